@@ -1,0 +1,46 @@
+"""Agent room: frontier planner with beam search, score-term fusion, the shared stop rule, variants.
+
+Public surface:
+- `Agent`, `AgentConfig`, `VARIANTS`, `variant_config`, `StepInfo`, `StepMode`, `StepTimings` (agent.py)
+- `Planner`, `PlannerConfig`, `PlannerLimits`, `Candidate`, `GoalTarget`, `PlanResult` (planner.py)
+- `StopRule`, `StopConfig`, `StopDecision`, `StopReason`, `GoalSignal`, `ValueConcentration` (stop.py)
+- `Reasoner`, `ScoreTerm`, `ScoreContext`, `ValueConcentrationSource` (interfaces.py)
+- `PriorValueTerm`, `PriorTermConfig` (scoring.py); `run_episode`, `EpisodeTrace` (loop.py)
+"""
+
+from robot_nav.agent.agent import VARIANTS, Agent, AgentConfig, StepInfo, StepMode, StepTimings, variant_config
+from robot_nav.agent.interfaces import Reasoner, ScoreContext, ScoreTerm, ValueConcentrationSource
+from robot_nav.agent.loop import EpisodeTrace, run_episode
+from robot_nav.agent.planner import Candidate, GoalTarget, Planner, PlannerConfig, PlannerLimits, PlanResult
+from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
+from robot_nav.agent.stop import GoalSignal, StopConfig, StopDecision, StopReason, StopRule, ValueConcentration
+
+__all__ = [
+    "VARIANTS",
+    "Agent",
+    "AgentConfig",
+    "Candidate",
+    "EpisodeTrace",
+    "GoalSignal",
+    "GoalTarget",
+    "PlanResult",
+    "Planner",
+    "PlannerConfig",
+    "PlannerLimits",
+    "PriorTermConfig",
+    "PriorValueTerm",
+    "Reasoner",
+    "ScoreContext",
+    "ScoreTerm",
+    "StepInfo",
+    "StepMode",
+    "StepTimings",
+    "StopConfig",
+    "StopDecision",
+    "StopReason",
+    "StopRule",
+    "ValueConcentration",
+    "ValueConcentrationSource",
+    "run_episode",
+    "variant_config",
+]

@@ -1,0 +1,289 @@
+"""The closed-loop agent: Mapper -> Reasoner -> Planner (beam, S_base + score terms) -> StopRule -> Action.
+
+Variants are configurations of this one class (`VARIANTS`): `frontier` uses S_base only, `vlfm` adds the
+language prior term (`PriorValueTerm`). `vista` / `vistav2` plug their imagination `ScoreTerm` into the
+same fusion sum via `Agent(..., imagination=term)` with `AgentConfig.use_imagination=True`.
+
+All variants share one sensor suite and one stop rule: when a reasoner is given it is used for goal
+grounding (the stop rule) by every variant, including `frontier`; only `vlfm`+ also score with V_prior.
+
+Episode start: the agent first turns in place once (`initial_spin`) to see around itself, as a real
+robot would. When the planner finds no reachable target, it turns in place (searching) and the stop rule
+ends the episode after `StopConfig.no_frontier_patience` such decisions.
+
+    python -c "from robot_nav.agent import VARIANTS; print(sorted(VARIANTS))"
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robot_nav.agent.interfaces import Reasoner, ScoreContext, ScoreTerm, ValueConcentrationSource
+from robot_nav.agent.planner import Candidate, GoalTarget, Planner, PlannerConfig, PlannerLimits, PlanResult
+from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
+from robot_nav.agent.stop import GoalSignal, StopConfig, StopDecision, StopReason, StopRule
+from robot_nav.errors import ConfigError
+from robot_nav.mapping.mapper import Mapper, MapperConfig, MapState
+from robot_nav.robot.types import Action, Observation
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    variant: str = "frontier"  # name recorded in logs/results
+    mapper: MapperConfig = field(default_factory=MapperConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    stop: StopConfig = field(default_factory=StopConfig)
+    prior: PriorTermConfig | None = None  # V_prior score term (vlfm and later); None = not used
+    use_imagination: bool = False  # True: an imagination ScoreTerm must be passed to Agent
+    goal_target_confidence: float = 0.3  # [-] grounding confidence above which the goal becomes a target
+    goal_target_radius: float = 0.6  # [m] goal region radius handed to the planner
+    initial_spin: bool = True  # turn in place once (2 pi) at episode start
+
+    def __post_init__(self) -> None:
+        if not self.variant or not isinstance(self.variant, str):
+            raise ConfigError(f"AgentConfig.variant must be a non-empty string, got {self.variant!r}")
+        if not (0.0 <= self.goal_target_confidence <= 1.0):
+            raise ConfigError(
+                f"AgentConfig.goal_target_confidence must be in [0, 1], got {self.goal_target_confidence!r}"
+            )
+        if not (math.isfinite(self.goal_target_radius) and self.goal_target_radius > 0):
+            raise ConfigError(f"AgentConfig.goal_target_radius must be > 0, got {self.goal_target_radius!r}")
+
+
+VARIANTS: dict[str, AgentConfig] = {
+    "frontier": AgentConfig(variant="frontier"),
+    "vlfm": AgentConfig(variant="vlfm", prior=PriorTermConfig()),
+}
+
+
+def variant_config(name: str) -> AgentConfig:
+    """The registered config of variant `name` (ConfigError naming the known ones otherwise)."""
+    try:
+        return VARIANTS[name]
+    except KeyError:
+        raise ConfigError(f"unknown agent variant {name!r}; known: {', '.join(sorted(VARIANTS))}") from None
+
+
+class StepMode(enum.Enum):
+    SPIN = "spin"  # initial look-around
+    PLAN = "plan"  # executing the best candidate's first action
+    SEARCH = "search"  # no candidate: turning in place
+    STOP = "stop"
+
+
+@dataclass(frozen=True)
+class StepTimings:
+    mapping_s: float  # [s]
+    reasoner_s: float  # [s] prior + goal grounding
+    planning_s: float  # [s] search + rollouts + beam, including scoring
+    scoring_s: float  # [s] inside score terms only
+    total_s: float  # [s]
+
+
+@dataclass(frozen=True, eq=False)
+class StepInfo:
+    """Everything about one decision, for logging (Rerun) and evaluation."""
+
+    step: int
+    mode: StepMode
+    action: Action
+    stop: StopDecision
+    map_state: MapState
+    goal: GoalSignal
+    v_prior: np.ndarray | None  # (H, W) aligned with map_state
+    plan: PlanResult | None  # None while spinning
+    term_names: tuple[str, ...]  # score terms, in fusion order
+    term_scores: np.ndarray  # (n_terms, K) per final candidate, same order as plan.candidates
+    timings: StepTimings
+
+    @property
+    def chosen(self) -> Candidate | None:
+        return self.plan.best if self.plan is not None and self.mode is StepMode.PLAN else None
+
+
+class Agent:
+    """One agent for all variants. `reset(instruction)`, then `act(observation) -> Action` each step."""
+
+    def __init__(
+        self,
+        config: AgentConfig,
+        robot_limits: PlannerLimits,
+        reasoner: Reasoner | None = None,
+        imagination: ScoreTerm | None = None,
+    ) -> None:
+        if config.prior is not None and reasoner is None:
+            raise ConfigError(f"agent variant {config.variant!r} scores with V_prior and needs a reasoner")
+        if config.use_imagination and imagination is None:
+            raise ConfigError(f"agent variant {config.variant!r} needs an imagination score term")
+        if imagination is not None and not config.use_imagination:
+            raise ConfigError(f"agent variant {config.variant!r} does not use imagination, but one was given")
+        self.config = config
+        self.limits = robot_limits
+        self.reasoner = reasoner
+        mapper_cfg = config.mapper
+        if robot_limits.robot_radius is not None:
+            mapper_cfg = dataclasses.replace(mapper_cfg, robot_radius=robot_limits.robot_radius)
+        self.mapper = Mapper(mapper_cfg)
+        self.planner = Planner(config.planner, robot_limits)
+        self.stop_rule = StopRule(config.stop)
+        terms: list[ScoreTerm] = []
+        if config.prior is not None:
+            terms.append(PriorValueTerm(config.prior))
+        if imagination is not None:
+            terms.append(imagination)
+        self.terms: tuple[ScoreTerm, ...] = tuple(terms)
+        self.instruction = ""
+        self._last: StepInfo | None = None
+        self.reset("")
+
+    # ------------------------------------------------------------------------------------------ API
+    def reset(self, instruction: str) -> None:
+        self.instruction = instruction
+        self.mapper.reset()
+        self.stop_rule.reset()
+        if self.reasoner is not None:
+            self.reasoner.reset(instruction)
+        for term in self.terms:
+            term.reset(instruction)
+        self._step = 0
+        self._previous_target: tuple[float, float] | None = None
+        step_yaw = self.limits.omega_max * self.config.planner.kappa * self.limits.control_dt
+        self._spin_left = int(math.ceil(2 * math.pi / step_yaw)) if self.config.initial_spin else 0
+        self._last = None
+
+    @property
+    def last_info(self) -> StepInfo | None:
+        return self._last
+
+    def act(self, observation: Observation) -> Action:
+        return self.step(observation).action
+
+    def step(self, obs: Observation) -> StepInfo:
+        t0 = time.perf_counter()
+        cfg = self.config
+        state = self.mapper.update(obs)
+        t_map = time.perf_counter()
+
+        goal = GoalSignal.none()
+        v_prior: np.ndarray | None = None
+        if self.reasoner is not None:
+            goal = self.reasoner.goal_confidence(self.instruction, obs, state)
+            if cfg.prior is not None:
+                v_prior = np.asarray(self.reasoner.prior(self.instruction, obs, state), dtype=np.float64)
+                if v_prior.shape != state.shape or not np.all(np.isfinite(v_prior)):
+                    raise ValueError(
+                        f"Reasoner.prior must return a finite grid of the map's shape {state.shape}, "
+                        f"got {v_prior.shape}"
+                    )
+        t_reason = time.perf_counter()
+
+        context = ScoreContext(self._step, self.instruction, obs, state, v_prior)
+        scoring = _Scoring(self.terms, context)
+        plan: PlanResult | None = None
+        term_scores = np.zeros((len(self.terms), 0))
+        if self._spin_left > 0:
+            self._spin_left -= 1
+            has_candidates = True  # still looking around: not evidence of an exhausted map
+            mode = StepMode.SPIN
+        else:
+            goals: list[GoalTarget] = []
+            if goal.xy is not None and goal.confidence >= cfg.goal_target_confidence:
+                goals.append(GoalTarget(goal.xy, goal.confidence, cfg.goal_target_radius))
+            plan = self.planner.plan(
+                state,
+                obs.odom,
+                goals=goals,
+                score_fn=scoring if self.terms else None,
+                previous_target=self._previous_target,
+                v0=obs.odom_v,
+            )
+            term_scores = scoring.breakdown(plan.candidates)
+            has_candidates = bool(plan.candidates)
+            mode = StepMode.PLAN if has_candidates else StepMode.SEARCH
+        t_plan = time.perf_counter()
+
+        value = None
+        for term in self.terms:
+            if isinstance(term, ValueConcentrationSource):
+                value = term.concentration(context)
+        decision = self.stop_rule.check(self._step, goal, has_candidates, value)
+        kappa = cfg.planner.kappa
+        if decision.stop:
+            action, mode = Action.make_stop(kappa), StepMode.STOP
+        elif mode is StepMode.PLAN:
+            assert plan is not None and plan.best is not None
+            action = plan.best.first_action
+            self._previous_target = plan.best.target
+        else:  # spin or search: turn in place at the yaw-rate limit
+            action = Action(0.0, 0.0, self.limits.omega_max * kappa * self.limits.control_dt, kappa)
+        t_end = time.perf_counter()
+        info = StepInfo(
+            step=self._step,
+            mode=mode,
+            action=action,
+            stop=decision,
+            map_state=state,
+            goal=goal,
+            v_prior=v_prior,
+            plan=plan,
+            term_names=tuple(t.name for t in self.terms),
+            term_scores=term_scores,
+            timings=StepTimings(
+                mapping_s=t_map - t0,
+                reasoner_s=t_reason - t_map,
+                planning_s=t_plan - t_reason,
+                scoring_s=scoring.elapsed,
+                total_s=t_end - t0,
+            ),
+        )
+        self._step += 1
+        self._last = info
+        return info
+
+
+class _Scoring:
+    """The fusion point: sum of all score terms, remembering the per-term rows of the last call."""
+
+    def __init__(self, terms: Sequence[ScoreTerm], context: ScoreContext) -> None:
+        self.terms = tuple(terms)
+        self.context = context
+        self.elapsed = 0.0
+        self._last: tuple[dict[int, int], np.ndarray] = ({}, np.zeros((len(self.terms), 0)))
+
+    def __call__(self, candidates: Sequence[Candidate]) -> np.ndarray:
+        t = time.perf_counter()
+        rows = []
+        for term in self.terms:
+            row = np.asarray(term.score(candidates, self.context), dtype=np.float64).reshape(-1)
+            if row.shape != (len(candidates),) or not np.all(np.isfinite(row)):
+                raise ValueError(f"score term {term.name!r} returned {row.shape} / non-finite for {len(candidates)}")
+            rows.append(row)
+        mat = np.stack(rows) if rows else np.zeros((0, len(candidates)))
+        self._last = ({id(c): i for i, c in enumerate(candidates)}, mat)
+        self.elapsed += time.perf_counter() - t
+        return mat.sum(axis=0)
+
+    def breakdown(self, candidates: Sequence[Candidate]) -> np.ndarray:
+        index, mat = self._last
+        if not self.terms or not candidates:
+            return np.zeros((len(self.terms), len(candidates)))
+        return mat[:, [index[id(c)] for c in candidates]]
+
+
+__all__ = [
+    "VARIANTS",
+    "Agent",
+    "AgentConfig",
+    "StepInfo",
+    "StepMode",
+    "StepTimings",
+    "StopReason",
+    "variant_config",
+]

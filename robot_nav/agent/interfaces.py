@@ -1,0 +1,63 @@
+"""The agent's plug-in interfaces: the language `Reasoner` (LANGUAGE room), score terms fused with S_base
+(the `vlfm` prior term here; the imagination term of `vista`/`vistav2` from the WORLD-MODEL room), and the
+optional value-concentration cue of the stop rule.
+
+Fusion is one sum, never an if-chain: S_fused(A) = S_base(A) + sum_terms term.score(A). Each term carries
+its own weight (l1, l2, gamma) and may return 0 for candidates it gates out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from robot_nav.agent.planner import Candidate
+from robot_nav.agent.stop import GoalSignal, ValueConcentration
+from robot_nav.mapping.mapper import MapState
+from robot_nav.robot.types import Observation
+
+
+@runtime_checkable
+class Reasoner(Protocol):
+    """Language side of the agent. Implementations must only use the Observation (no ground truth)."""
+
+    def reset(self, instruction: str) -> None:
+        """Start a new episode with this instruction (parse it, clear accumulated maps)."""
+
+    def prior(self, instruction: str, obs: Observation, map_state: MapState) -> np.ndarray:
+        """V_prior: (H, W) float grid aligned with `map_state` (same shape/origin), values in [0, 1]."""
+
+    def goal_confidence(self, instruction: str, obs: Observation, map_state: MapState) -> GoalSignal:
+        """How confidently the goal landmark is grounded now, how far it is, and where (odom)."""
+
+
+@dataclass(frozen=True, eq=False)
+class ScoreContext:
+    """Everything a score term may look at for one decision."""
+
+    step: int  # decision index in the episode
+    instruction: str
+    observation: Observation
+    map_state: MapState
+    v_prior: np.ndarray | None  # (H, W) aligned with map_state, or None when the variant has no prior
+
+
+@runtime_checkable
+class ScoreTerm(Protocol):
+    """An additive score term: returns (K,) finite scores for K candidates (already weighted)."""
+
+    name: str
+
+    def reset(self, instruction: str) -> None: ...
+
+    def score(self, candidates: Sequence[Candidate], context: ScoreContext) -> np.ndarray: ...
+
+
+@runtime_checkable
+class ValueConcentrationSource(Protocol):
+    """Optional extra of an imagination term: the stop rule's value-concentration cue."""
+
+    def concentration(self, context: ScoreContext) -> ValueConcentration | None: ...

@@ -1,0 +1,481 @@
+"""Frontier planner: frontiers (and goal targets) -> collision-free grid paths -> H feasible actions each,
+re-ranked by an n-layer beam search whose scores are `S_base` plus pluggable extra terms.
+
+Pipeline of `Planner.plan(map_state, pose, ...)`:
+
+1. one Dijkstra from the robot's cell over the 8-connected navigable grid (`scipy.sparse.csgraph`), with
+   edge cost = length * (1 + clearance_weight * p), p = max(0, 1 - clearance / clearance_distance), so
+   paths keep away from walls; a robot standing inside the inflated zone is snapped to the nearest
+   navigable cell (<= `max_start_snap`);
+2. seeds: per frontier the reachable member cell nearest its centroid; per `GoalTarget` the reachable
+   cell within its radius nearest its centre; the `max_seeds` best seeds by a path-cost/gain preview;
+3. each seed is rolled out for H steps by a pure-pursuit unicycle controller along its path (one rollout
+   per heading offset in `branch_offsets`), giving actions `Action(dx, dy, dtheta, kappa)` in the robot
+   frame — each is a constant-curvature arc with v <= v_max, |omega| <= omega_max over kappa*control_dt,
+   (dx, dy) its chord, so `hypot(dx, dy) <= v_max*kappa*dt` and `|dtheta| <= omega_max*kappa*dt` — and
+   the odom poses x_tau reached after each step;
+4. beam: score all rollouts (S_base + `score_fn`), keep the top `beam_width` (K), extend each by another
+   H steps per heading offset, rescore, ... for `beam_layers` (n) layers; the best final candidate wins
+   and only its first action is executed (receding horizon).
+
+S_base (higher is better), every term in metres / square metres / radians:
+
+    S_base = w_gain * gain                        frontier: unexplored area [m^2] near the target
+                                                  goal target: goal_gain * value
+           - w_distance * (travelled + remaining) rollout arc length + path length left from x_end [m]
+           - w_turn * sum |dtheta|                heading change of the rollout [rad]
+           - w_clearance * mean_tau p(x_tau)      proximity to obstacles, p as above
+           + w_persist * [target within persist_radius of the previous target]   (hysteresis)
+
+Rollouts whose poses come closer than `robot_radius` to an obstacle cell are dropped (collision).
+
+    python -c "from robot_nav.agent.planner import PlannerConfig; print(PlannerConfig())"
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from robot_nav.errors import ConfigError
+from robot_nav.mapping.mapper import MapState
+from robot_nav.robot.types import Action, Pose2D
+
+ScoreFn = Callable[[Sequence["Candidate"]], np.ndarray]  # candidates -> (K,) extra scores, added to S_base
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+@dataclass(frozen=True)
+class PlannerLimits:
+    """The robot limits the planner needs; build with `from_spec(robot_spec)` (duck-typed on RobotSpec)."""
+
+    v_max: float  # [m/s] forward speed limit
+    omega_max: float  # [rad/s] yaw-rate limit
+    control_dt: float = 0.1  # [s] one control period
+    a_max: float | None = None  # [m/s^2] if set, planned forward speed ramps at most this fast
+    robot_radius: float | None = None  # [m] footprint radius; overrides the mapper/planner default if set
+
+    def __post_init__(self) -> None:
+        for name in ("v_max", "omega_max", "control_dt"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"PlannerLimits.{name} must be finite and > 0, got {value!r}")
+        for name in ("a_max", "robot_radius"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"PlannerLimits.{name} must be None or finite and > 0, got {value!r}")
+
+    @classmethod
+    def from_spec(cls, spec: object, control_dt: float = 0.1) -> PlannerLimits:
+        """From any object with v_max/omega_max (and optionally a_max, footprint_radius), e.g. RobotSpec."""
+        try:
+            v_max, omega_max = float(spec.v_max), float(spec.omega_max)  # type: ignore[attr-defined]
+        except AttributeError as exc:
+            raise ConfigError(f"robot spec {type(spec).__name__} lacks v_max/omega_max") from exc
+        a_max = getattr(spec, "a_max", None)
+        radius = getattr(spec, "footprint_radius", None)
+        return cls(
+            v_max=v_max,
+            omega_max=omega_max,
+            control_dt=control_dt,
+            a_max=float(a_max) if a_max is not None else None,
+            robot_radius=float(radius) if radius is not None else None,
+        )
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    horizon: int = 4  # H [steps] per beam layer
+    kappa: float = 2.0  # [-] duration of each planned step in control periods
+    beam_width: int = 8  # K [candidates] kept after each layer
+    beam_layers: int = 2  # n [layers] of expansion (total rollout n*H steps)
+    branch_offsets: tuple[float, ...] = (0.0, -0.4, 0.4)  # [rad] heading offsets tried per expansion
+    max_seeds: int = 12  # [targets] frontiers/goals rolled out (best by preview score)
+    lookahead: float = 0.35  # [m] pure-pursuit lookahead along the path
+    turn_in_place: float = 0.7  # [rad] heading error above which the robot turns on the spot
+    reach_tolerance: float = 0.10  # [m] a path end closer than this counts as reached
+    robot_radius: float = 0.18  # [m] collision radius for rollouts (PlannerLimits.robot_radius overrides)
+    clearance_distance: float = 0.45  # [m] distance to obstacles below which cost rises
+    clearance_weight: float = 3.0  # [-] path-cost multiplier at zero clearance
+    max_start_snap: float = 0.6  # [m] farthest the start may be snapped onto the navigable grid
+    w_gain: float = 1.0  # [1/m^2] weight of frontier exploration gain
+    goal_gain: float = 6.0  # [m^2] gain of a goal target of value 1
+    w_distance: float = 0.5  # [1/m] weight of travelled + remaining path length
+    w_turn: float = 0.1  # [1/rad] weight of summed heading change
+    w_clearance: float = 1.0  # [-] weight of mean obstacle proximity along the rollout
+    w_persist: float = 1.0  # [-] bonus for keeping the previous target
+    persist_radius: float = 0.5  # [m] targets this close to the previous one count as the same
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "beam_width", "beam_layers", "max_seeds"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ConfigError(f"PlannerConfig.{name} must be an int >= 1, got {value!r}")
+        for name in ("kappa", "lookahead", "turn_in_place", "reach_tolerance", "clearance_distance"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"PlannerConfig.{name} must be finite and > 0, got {value!r}")
+        for name in (
+            "robot_radius",
+            "clearance_weight",
+            "max_start_snap",
+            "w_gain",
+            "goal_gain",
+            "w_distance",
+            "w_turn",
+            "w_clearance",
+            "w_persist",
+            "persist_radius",
+        ):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"PlannerConfig.{name} must be finite and >= 0, got {value!r}")
+        if not self.branch_offsets or not all(math.isfinite(o) for o in self.branch_offsets):
+            raise ConfigError(f"PlannerConfig.branch_offsets must be non-empty and finite, got {self.branch_offsets}")
+
+
+@dataclass(frozen=True)
+class GoalTarget:
+    """A goal estimate the planner should also plan to (e.g. a grounded landmark or a value peak)."""
+
+    xy: tuple[float, float]  # [m] odom
+    value: float = 1.0  # [-] in [0, 1]; scales the goal's gain
+    radius: float = 0.5  # [m] any navigable cell this close to xy counts as the goal region
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """One candidate motion: n*H actions, the poses they reach, and the grid path they follow."""
+
+    actions: tuple[Action, ...]  # n*H actions in the robot frame at the time of each step
+    poses: np.ndarray  # (n*H, 3) odom (x, y, yaw) after each action (x_tau)
+    path: np.ndarray  # (P, 2) odom (x, y) grid path from the robot to the target
+    target: tuple[float, float]  # [m] odom path end
+    S_base: float  # planner-native score (see module docstring)
+    frontier_id: int | None  # MapState.frontiers index, None for goal targets
+    is_goal: bool = False  # True when the target is a GoalTarget
+    offsets: tuple[float, ...] = ()  # [rad] heading offset used in each beam layer
+
+    @property
+    def first_action(self) -> Action:
+        return self.actions[0]
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    candidates: tuple[Candidate, ...]  # final-layer candidates, best first
+    base_scores: np.ndarray  # (K,) S_base
+    extra_scores: np.ndarray  # (K,) score_fn output (zeros without a hook)
+    total_scores: np.ndarray  # (K,) S_base + extra, descending
+    n_seeds: int  # reachable targets rolled out
+    n_scored: int  # candidates scored over all layers
+
+    @property
+    def best(self) -> Candidate | None:
+        return self.candidates[0] if self.candidates else None
+
+
+@dataclass(frozen=True, eq=False)
+class _Seed:
+    path: np.ndarray  # (P, 2)
+    cum: np.ndarray  # (P,) arc length along path
+    face: tuple[float, float]  # point to face once the path end is reached
+    gain: float  # [m^2]
+    frontier_id: int | None
+    is_goal: bool
+    persist: bool
+
+
+@dataclass(frozen=True, eq=False)
+class _Rollout:
+    seed: _Seed
+    actions: tuple[Action, ...]
+    poses: np.ndarray  # (T, 3)
+    v_end: float  # [m/s]
+    travelled: float  # [m]
+    turn: float  # [rad]
+    offsets: tuple[float, ...]
+    progress: int  # index of the nearest path point after the last step
+    collided: bool = False
+    prox: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (T,) obstacle proximity
+
+
+_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # each undirected 8-neighbour edge once
+
+
+class Planner:
+    def __init__(self, config: PlannerConfig | None = None, limits: PlannerLimits | None = None) -> None:
+        self.config = config or PlannerConfig()
+        self.limits = limits or PlannerLimits(v_max=0.5, omega_max=1.5)
+        self.robot_radius = (
+            self.limits.robot_radius if self.limits.robot_radius is not None else self.config.robot_radius
+        )
+
+    # ---------------------------------------------------------------------------------------- search
+    def shortest_paths(
+        self, state: MapState, start_xy: tuple[float, float]
+    ) -> tuple[np.ndarray, np.ndarray, tuple[int, int, int, int], int] | None:
+        """Dijkstra from the (snapped) start cell over the navigable grid, cropped to its bounding box.
+
+        Returns (dist (h, w) [m-equivalent], predecessors (h*w,), crop (y0, y1, x0, x1), start index),
+        or None when no navigable cell is within `max_start_snap` of the start.
+        """
+        cfg = self.config
+        nav = state.navigable
+        ys, xs = np.nonzero(nav)
+        if len(ys) == 0:
+            return None
+        y0, y1 = int(ys.min()), int(ys.max()) + 1
+        x0, x1 = int(xs.min()), int(xs.max()) + 1
+        sub = nav[y0:y1, x0:x1]
+        h, w = sub.shape
+        start_cell = state.world_to_cell(np.array(start_xy))
+        sy, sx = int(start_cell[0]) - y0, int(start_cell[1]) - x0
+        if not (0 <= sy < h and 0 <= sx < w and sub[sy, sx]):
+            d2 = (ys - y0 - sy) ** 2 + (xs - x0 - sx) ** 2
+            k = int(np.argmin(d2))
+            if math.sqrt(d2[k]) * state.resolution > cfg.max_start_snap:
+                return None
+            sy, sx = int(ys[k]) - y0, int(xs[k]) - x0
+        clear = state.clearance[y0:y1, x0:x1].astype(np.float64)
+        pen = 1.0 + cfg.clearance_weight * np.clip(1.0 - clear / cfg.clearance_distance, 0.0, 1.0)
+        idx = np.arange(h * w).reshape(h, w)
+        rows, cols, wts = [], [], []
+        for dy, dx in _NEIGHBOURS:
+            ya, yb = 0, h - dy
+            xa, xb = max(0, -dx), w - max(0, dx)
+            a = (slice(ya, yb), slice(xa, xb))
+            b = (slice(ya + dy, yb + dy), slice(xa + dx, xb + dx))
+            both = sub[a] & sub[b]
+            length = state.resolution * math.hypot(dx, dy)
+            rows.append(idx[a][both])
+            cols.append(idx[b][both])
+            wts.append(length * 0.5 * (pen[a][both] + pen[b][both]))
+        graph = coo_matrix(
+            (np.concatenate(wts), (np.concatenate(rows), np.concatenate(cols))), shape=(h * w, h * w)
+        ).tocsr()
+        start = sy * w + sx
+        dist, pred = dijkstra(graph, directed=False, indices=start, return_predecessors=True)
+        return dist.reshape(h, w), pred, (y0, y1, x0, x1), start
+
+    @staticmethod
+    def _trace(pred: np.ndarray, end: int, start: int) -> list[int]:
+        out = [end]
+        while out[-1] != start:
+            p = int(pred[out[-1]])
+            if p < 0:
+                break
+            out.append(p)
+        return out[::-1]
+
+    def _seeds(
+        self,
+        state: MapState,
+        pose: Pose2D,
+        goals: Sequence[GoalTarget],
+        previous_target: tuple[float, float] | None,
+    ) -> list[_Seed]:
+        cfg = self.config
+        found = self.shortest_paths(state, (pose.x, pose.y))
+        if found is None:
+            return []
+        dist, pred, (y0, y1, x0, x1), start = found
+        h, w = dist.shape
+        raw: list[tuple[float, int, tuple[float, float], float, int | None, bool]] = []
+        for f in state.frontiers:
+            cy, cx = f.cells[:, 0] - y0, f.cells[:, 1] - x0
+            inside = (cy >= 0) & (cy < h) & (cx >= 0) & (cx < w)
+            cy, cx = cy[inside], cx[inside]
+            d = dist[cy, cx] if len(cy) else np.zeros(0)
+            ok = np.isfinite(d)
+            if not ok.any():
+                continue
+            cy, cx, d = cy[ok], cx[ok], d[ok]
+            fy = (f.centroid[1] - state.origin[1]) / state.resolution - 0.5 - y0
+            fx = (f.centroid[0] - state.origin[0]) / state.resolution - 0.5 - x0
+            k = int(np.argmin((cy - fy) ** 2 + (cx - fx) ** 2))
+            raw.append((float(d[k]), int(cy[k] * w + cx[k]), f.centroid, f.gain, f.id, False))
+        for g in goals:
+            gc = state.world_to_cell(np.array(g.xy))
+            rad = max(int(math.ceil(g.radius / state.resolution)), 0)
+            ya, yb = max(int(gc[0]) - rad - y0, 0), min(int(gc[0]) + rad + 1 - y0, h)
+            xa, xb = max(int(gc[1]) - rad - x0, 0), min(int(gc[1]) + rad + 1 - x0, w)
+            if ya >= yb or xa >= xb:
+                continue
+            win = dist[ya:yb, xa:xb]
+            gy, gx = np.mgrid[ya:yb, xa:xb]
+            near = ((gy - (int(gc[0]) - y0)) ** 2 + (gx - (int(gc[1]) - x0)) ** 2) <= rad * rad
+            cand = np.where(near & np.isfinite(win), win, np.inf)
+            if not np.isfinite(cand).any():
+                continue
+            k = int(np.argmin(cand))
+            raw.append((float(cand.flat[k]), int(gy.flat[k] * w + gx.flat[k]), g.xy, cfg.goal_gain * g.value, None, True))
+        if not raw:
+            return []
+        preview = [cfg.w_gain * gain - cfg.w_distance * d for d, _, _, gain, _, _ in raw]
+        order = np.argsort(preview)[::-1][: cfg.max_seeds]
+        seeds: list[_Seed] = []
+        for i in order:
+            _, end, face, gain, fid, is_goal = raw[int(i)]
+            cells = np.array(self._trace(pred, end, start))
+            iy, ix = cells // w + y0, cells % w + x0
+            path = state.cell_to_world(np.stack([iy, ix], axis=-1))
+            path = np.vstack([[pose.x, pose.y], path])
+            cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+            persist = previous_target is not None and math.dist(path[-1], previous_target) <= cfg.persist_radius
+            seeds.append(_Seed(path, cum, face, gain, fid, is_goal, persist))
+        return seeds
+
+    # --------------------------------------------------------------------------------------- rollout
+    def _rollout(self, seed: _Seed, start: np.ndarray, v0: float, progress: int, offset: float, steps: int):
+        cfg, lim = self.config, self.limits
+        T = cfg.kappa * lim.control_dt
+        x, y, yaw = float(start[0]), float(start[1]), float(start[2])
+        v_prev = v0
+        actions: list[Action] = []
+        poses = np.zeros((steps, 3))
+        travelled = turn = 0.0
+        path, cum = seed.path, seed.cum
+        for k in range(steps):
+            # closest path point at or after the current progress (monotone)
+            window = path[progress : progress + 40]
+            progress += int(np.argmin(np.hypot(window[:, 0] - x, window[:, 1] - y)))
+            remaining = cum[-1] - cum[progress] + math.hypot(path[progress, 0] - x, path[progress, 1] - y)
+            if remaining > cfg.reach_tolerance:
+                s_goal = cum[progress] + cfg.lookahead
+                j = min(int(np.searchsorted(cum, s_goal)), len(path) - 1)
+                tx, ty = path[j]
+                desired = math.atan2(ty - y, tx - x) + offset
+                err = _wrap(desired - yaw)
+                v = 0.0 if abs(err) > cfg.turn_in_place else lim.v_max * math.cos(err)
+                v = min(v, remaining / T)
+            else:  # at the target: face the frontier / goal
+                desired = math.atan2(seed.face[1] - y, seed.face[0] - x) + offset
+                err = _wrap(desired - yaw) if math.dist(seed.face, (x, y)) > 1e-6 else 0.0
+                v = 0.0
+            if lim.a_max is not None:
+                v = min(v, v_prev + lim.a_max * T)
+            v = max(v, 0.0)
+            w = max(-lim.omega_max, min(lim.omega_max, err / T))
+            dth = w * T
+            if abs(dth) > 1e-9:
+                rad = v * T / dth
+                dxl, dyl = rad * math.sin(dth), rad * (1.0 - math.cos(dth))
+            else:
+                dxl, dyl = v * T, 0.0
+            actions.append(Action(dxl, dyl, dth, cfg.kappa))
+            c, s = math.cos(yaw), math.sin(yaw)
+            x, y = x + c * dxl - s * dyl, y + s * dxl + c * dyl
+            yaw = _wrap(yaw + dth)
+            poses[k] = (x, y, yaw)
+            travelled += v * T
+            turn += abs(dth)
+            v_prev = v
+        return actions, poses, v_prev, travelled, turn, progress
+
+    def _expand(self, state: MapState, parent: _Rollout | None, seed: _Seed, start, v0, offset) -> _Rollout:
+        steps = self.config.horizon
+        if parent is None:
+            acts, poses, v_end, trav, turn, prog = self._rollout(seed, start, v0, 0, offset, steps)
+            base = (tuple(acts), poses, trav, turn, (offset,))
+        else:
+            acts, poses, v_end, trav, turn, prog = self._rollout(
+                seed, parent.poses[-1], parent.v_end, parent.progress, offset, steps
+            )
+            base = (
+                parent.actions + tuple(acts),
+                np.vstack([parent.poses, poses]),
+                parent.travelled + trav,
+                parent.turn + turn,
+                (*parent.offsets, offset),
+            )
+        all_poses = base[1]
+        clear = state.sample(state.clearance, all_poses[:, :2], fill=1e6)
+        start_clear = float(state.sample(state.clearance, np.asarray(start)[None, :2], fill=1e6)[0])
+        # colliding = inside the footprint of an obstacle cell, unless already there and not getting closer
+        collided = bool(np.any(clear < min(self.robot_radius, start_clear - 1e-6)))
+        prox = np.clip(1.0 - clear / self.config.clearance_distance, 0.0, 1.0)
+        return _Rollout(seed, base[0], all_poses, v_end, base[2], base[3], base[4], prog, collided, prox)
+
+    def _score_base(self, r: _Rollout) -> float:
+        cfg = self.config
+        seed = r.seed
+        x, y = r.poses[-1, 0], r.poses[-1, 1]
+        p = seed.path[r.progress]
+        remaining = seed.cum[-1] - seed.cum[r.progress] + math.hypot(p[0] - x, p[1] - y)
+        return float(
+            cfg.w_gain * seed.gain
+            - cfg.w_distance * (r.travelled + remaining)
+            - cfg.w_turn * r.turn
+            - cfg.w_clearance * float(r.prox.mean())
+            + (cfg.w_persist if seed.persist else 0.0)
+        )
+
+    @staticmethod
+    def _candidate(r: _Rollout, s_base: float) -> Candidate:
+        return Candidate(
+            actions=r.actions,
+            poses=r.poses,
+            path=r.seed.path,
+            target=(float(r.seed.path[-1, 0]), float(r.seed.path[-1, 1])),
+            S_base=s_base,
+            frontier_id=r.seed.frontier_id,
+            is_goal=r.seed.is_goal,
+            offsets=r.offsets,
+        )
+
+    # ------------------------------------------------------------------------------------------ plan
+    def plan(
+        self,
+        state: MapState,
+        pose: Pose2D | None = None,
+        goals: Sequence[GoalTarget] = (),
+        score_fn: ScoreFn | None = None,
+        previous_target: tuple[float, float] | None = None,
+        v0: float = 0.0,
+    ) -> PlanResult:
+        """Beam search over candidate motions; `pose` defaults to the snapshot's odom pose."""
+        cfg = self.config
+        pose = pose or state.pose
+        seeds = self._seeds(state, pose, goals, previous_target)
+        start = np.array([pose.x, pose.y, pose.yaw])
+        beam: list[tuple[_Rollout, float, float]] = []
+        n_scored = 0
+        empty = np.zeros(0)
+        for layer in range(cfg.beam_layers):
+            expanded: list[_Rollout] = []
+            parents: list[_Rollout | None] = [None] if layer == 0 else [b[0] for b in beam]
+            for parent in parents:
+                for seed in seeds if parent is None else [parent.seed]:
+                    for off in cfg.branch_offsets:
+                        r = self._expand(state, parent, seed, start, max(v0, 0.0), off)
+                        if not r.collided:
+                            expanded.append(r)
+            if not expanded:
+                beam = []
+                break
+            base = np.array([self._score_base(r) for r in expanded])
+            cands = [self._candidate(r, s) for r, s in zip(expanded, base, strict=True)]
+            extra = np.zeros(len(cands))
+            if score_fn is not None:
+                extra = np.asarray(score_fn(cands), dtype=np.float64).reshape(-1)
+                if extra.shape != (len(cands),) or not np.all(np.isfinite(extra)):
+                    raise ValueError(f"score_fn must return {len(cands)} finite scores, got shape {extra.shape}")
+            n_scored += len(cands)
+            total = base + extra
+            order = np.argsort(-total, kind="stable")[: cfg.beam_width]
+            beam = [(expanded[i], float(base[i]), float(extra[i])) for i in order]
+            last_cands = [cands[i] for i in order]
+        if not beam:
+            return PlanResult((), empty, empty, empty, len(seeds), n_scored)
+        base_s = np.array([b[1] for b in beam])
+        extra_s = np.array([b[2] for b in beam])
+        return PlanResult(tuple(last_cands), base_s, extra_s, base_s + extra_s, len(seeds), n_scored)

@@ -1,0 +1,131 @@
+"""The one stop rule shared by every variant (DESIGN.md: fair comparisons need one stop rule).
+
+`StopRule.check(...)` stops, in priority order, when
+1. the goal is grounded: the reasoner's `GoalSignal.confidence >= confidence_threshold` and its
+   `distance <= stop_distance`, for `confirm_steps` consecutive decisions;
+2. the value concentrates near the agent (imagination variants; off unless `value_mass_threshold` is set):
+   `ValueConcentration.mass_near >= value_mass_threshold` together with a grounding confidence of at
+   least `value_confidence_floor`;
+3. no reachable frontier or goal target has existed for `no_frontier_patience` consecutive decisions;
+4. the step limit `max_steps` is reached.
+
+    python -c "from robot_nav.agent.stop import StopConfig; print(StopConfig())"
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from robot_nav.errors import ConfigError
+
+
+class StopReason(enum.Enum):
+    NONE = "none"
+    GOAL_GROUNDED = "goal_grounded"
+    VALUE_CONCENTRATED = "value_concentrated"
+    NO_FRONTIER = "no_frontier"
+    STEP_LIMIT = "step_limit"
+
+
+@dataclass(frozen=True)
+class GoalSignal:
+    """The reasoner's estimate that the instruction's goal is in view (odom frame)."""
+
+    confidence: float  # [-] in [0, 1]
+    distance: float  # [m] from base_link to the grounded goal; inf when unknown
+    xy: tuple[float, float] | None = None  # [m] odom position of the grounded goal, if localised
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.confidence) and 0.0 <= self.confidence <= 1.0):
+            raise ValueError(f"GoalSignal.confidence must be in [0, 1], got {self.confidence!r}")
+        if math.isnan(self.distance) or self.distance < 0:
+            raise ValueError(f"GoalSignal.distance must be >= 0 (inf allowed), got {self.distance!r}")
+
+    @classmethod
+    def none(cls) -> GoalSignal:
+        return cls(0.0, math.inf, None)
+
+
+@dataclass(frozen=True)
+class ValueConcentration:
+    """How much of the (imagined) value mass lies near the agent; provided by imagination variants."""
+
+    mass_near: float  # [-] fraction in [0, 1] of the value map within a radius of the robot
+
+
+@dataclass(frozen=True)
+class StopConfig:
+    max_steps: int = 500  # [decisions] step limit
+    confidence_threshold: float = 0.6  # [-] goal grounding confidence needed to stop
+    stop_distance: float = 1.0  # [m] the grounded goal must be at most this far
+    confirm_steps: int = 2  # [decisions] consecutive grounded decisions before stopping
+    no_frontier_patience: int = 8  # [decisions] without any candidate before stopping
+    value_mass_threshold: float | None = None  # [-] value-concentration cue; None disables it
+    value_confidence_floor: float = 0.3  # [-] grounding confidence needed with the value cue
+
+    def __post_init__(self) -> None:
+        for name in ("max_steps", "confirm_steps", "no_frontier_patience"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ConfigError(f"StopConfig.{name} must be an int >= 1, got {value!r}")
+        for name in ("confidence_threshold", "value_confidence_floor"):
+            value = getattr(self, name)
+            if not (0.0 <= value <= 1.0):
+                raise ConfigError(f"StopConfig.{name} must be in [0, 1], got {value!r}")
+        if not (math.isfinite(self.stop_distance) and self.stop_distance > 0):
+            raise ConfigError(f"StopConfig.stop_distance must be finite and > 0, got {self.stop_distance!r}")
+        if self.value_mass_threshold is not None and not (0.0 < self.value_mass_threshold <= 1.0):
+            raise ConfigError(
+                f"StopConfig.value_mass_threshold must be None or in (0, 1], got {self.value_mass_threshold!r}"
+            )
+
+
+@dataclass(frozen=True)
+class StopDecision:
+    stop: bool
+    reason: StopReason
+
+
+class StopRule:
+    """Stateful (counts consecutive grounded / candidate-less decisions); `reset()` per episode."""
+
+    def __init__(self, config: StopConfig | None = None) -> None:
+        self.config = config or StopConfig()
+        self.reset()
+
+    def reset(self) -> None:
+        self._grounded = 0
+        self._no_candidates = 0
+
+    @property
+    def steps_without_candidates(self) -> int:
+        return self._no_candidates
+
+    def check(
+        self,
+        step: int,
+        goal: GoalSignal,
+        has_candidates: bool,
+        value: ValueConcentration | None = None,
+    ) -> StopDecision:
+        """Decide at decision `step` (0-based count of decisions already taken)."""
+        cfg = self.config
+        grounded = goal.confidence >= cfg.confidence_threshold and goal.distance <= cfg.stop_distance
+        self._grounded = self._grounded + 1 if grounded else 0
+        self._no_candidates = 0 if has_candidates else self._no_candidates + 1
+        if self._grounded >= cfg.confirm_steps:
+            return StopDecision(True, StopReason.GOAL_GROUNDED)
+        if (
+            cfg.value_mass_threshold is not None
+            and value is not None
+            and value.mass_near >= cfg.value_mass_threshold
+            and goal.confidence >= cfg.value_confidence_floor
+        ):
+            return StopDecision(True, StopReason.VALUE_CONCENTRATED)
+        if self._no_candidates >= cfg.no_frontier_patience:
+            return StopDecision(True, StopReason.NO_FRONTIER)
+        if step + 1 >= cfg.max_steps:
+            return StopDecision(True, StopReason.STEP_LIMIT)
+        return StopDecision(False, StopReason.NONE)

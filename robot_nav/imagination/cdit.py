@@ -1,0 +1,312 @@
+"""CDiT: the Conditional Diffusion Transformer of Navigation World Models (Bar et al., 2025), with
+VISTAv2 conditioning.
+
+Per block (adaLN-Zero everywhere, DiT names):
+  target-frame latent patches self-attend       x = x + g1 * SelfAttn(mod(LN(x), s1, b1))
+  context tokens enter by cross-attention       x = x + g2 * CrossAttn(q=mod(LN(x), s2, b2), kv=LN(ctx))
+  pointwise MLP                                  x = x + g3 * MLP(mod(LN(x), s3, b3))
+Context tokens are the patch tokens of the last m frames (N tokens each), so the cross-attention costs
+O(N * m * N): linear in m (self-attention over all m + 1 frames, as in a plain DiT, would be quadratic).
+Context keys/values depend only on the context, so a sampler computes them once per rollout step
+(`encode_context`) and reuses them for every denoising step.
+
+Conditioning vector c (B, D) = t_embedder(diffusion t) + a_embedder(action token) + step_embedder(tau)
++ mode_embedder(turn/straight) + y_embedder(instruction embedding), where the action token is
+`[dx/sx, dy/sy, sin dtheta, cos dtheta, kappa/sk]` with (sx, sy, sk) from the training manifest,
+tau in 1..H the rollout step (sinusoidal code) and the mode bit = |dtheta| > turn_threshold.
+
+    python -m robot_nav.imagination.cdit   # parameter counts of the registry
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from robot_nav.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class CDiTConfig:
+    latent_channels: int = 4  # z of the VAE latent
+    latent_size: int = 16  # h = w of the latent grid
+    patch_size: int = 2  # p: tokens per frame N = (latent_size / p)^2
+    hidden_size: int = 128  # D
+    depth: int = 4  # number of CDiT blocks
+    num_heads: int = 4
+    mlp_ratio: float = 4.0
+    context_frames: int = 4  # m
+    horizon: int = 4  # H: max rollout step (range of the step code)
+    text_dim: int = 384  # instruction embedding size
+    action_dim: int = 5  # [dx/sx, dy/sy, sin dtheta, cos dtheta, kappa/sk]
+    turn_threshold: float = 0.05  # [rad] |dtheta| above this is a "turn" step (mode bit)
+
+    def __post_init__(self) -> None:
+        if self.latent_size % self.patch_size:
+            raise ConfigError(f"latent_size {self.latent_size} not divisible by patch_size {self.patch_size}")
+        if self.hidden_size % self.num_heads or self.hidden_size % 4:
+            raise ConfigError(
+                f"hidden_size {self.hidden_size} must divide by num_heads {self.num_heads} and 4"
+            )
+        if min(self.depth, self.context_frames, self.horizon, self.num_heads) < 1:
+            raise ConfigError(f"depth, context_frames, horizon, num_heads must be >= 1, got {self}")
+
+    @property
+    def num_patches(self) -> int:
+        return (self.latent_size // self.patch_size) ** 2
+
+
+CDiT_models: dict[str, CDiTConfig] = {
+    "tiny": CDiTConfig(hidden_size=128, depth=4, num_heads=4),
+    "small": CDiTConfig(hidden_size=256, depth=6, num_heads=4),
+    "base": CDiTConfig(hidden_size=384, depth=12, num_heads=6),
+}
+
+
+def cdit_config(size: str, **overrides: object) -> CDiTConfig:
+    if size not in CDiT_models:
+        raise ConfigError(f"unknown CDiT size {size!r}; choose one of {sorted(CDiT_models)}")
+    return replace(CDiT_models[size], **overrides)
+
+
+def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    return x * (1 + scale.unsqueeze(1)) + shift.unsqueeze(1)
+
+
+def timestep_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
+    """Sinusoidal code of t (B,) -> (B, dim) (DiT's TimestepEmbedder)."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(max_period) * torch.arange(half, dtype=torch.float32) / half)
+    args = t.float()[:, None] * freqs[None]
+    return torch.cat([torch.cos(args), torch.sin(args)], dim=-1)
+
+
+def sincos_pos_embed_2d(dim: int, grid: int) -> torch.Tensor:
+    """(grid*grid, dim) fixed 2-D sin-cos position embedding (MAE / DiT)."""
+    ys, xs = torch.meshgrid(
+        torch.arange(grid, dtype=torch.float32), torch.arange(grid, dtype=torch.float32), indexing="ij"
+    )
+    return torch.cat(
+        [
+            timestep_embedding(ys.ravel(), dim // 2, 10000.0),
+            timestep_embedding(xs.ravel(), dim // 2, 10000.0),
+        ],
+        1,
+    )
+
+
+class TimestepEmbedder(nn.Module):
+    """Scalar (diffusion time in [0, 1] scaled to [0, 1000], or rollout step) -> (B, D) via sinusoid + MLP."""
+
+    def __init__(self, hidden_size: int, freq_dim: int = 256, scale: float = 1.0) -> None:
+        super().__init__()
+        self.freq_dim, self.scale = freq_dim, scale
+        self.mlp = nn.Sequential(
+            nn.Linear(freq_dim, hidden_size), nn.SiLU(), nn.Linear(hidden_size, hidden_size)
+        )
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        w = self.mlp[0].weight
+        return self.mlp(timestep_embedding(t * self.scale, self.freq_dim).to(w.dtype))
+
+
+class PatchEmbed(nn.Module):
+    """(B, C, h, w) -> (B, N, D) with a p x p strided conv."""
+
+    def __init__(self, channels: int, hidden: int, patch: int) -> None:
+        super().__init__()
+        self.proj = nn.Conv2d(channels, hidden, patch, stride=patch)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.proj(x).flatten(2).transpose(1, 2)
+
+
+class Attention(nn.Module):
+    def __init__(self, dim: int, heads: int, cross: bool) -> None:
+        super().__init__()
+        self.heads, self.cross = heads, cross
+        if cross:
+            self.q = nn.Linear(dim, dim)
+            self.kv = nn.Linear(dim, 2 * dim)
+        else:
+            self.qkv = nn.Linear(dim, 3 * dim)
+        self.proj = nn.Linear(dim, dim)
+
+    def _split(self, x: torch.Tensor) -> torch.Tensor:  # (B, L, D) -> (B, heads, L, D/heads)
+        B, L, D = x.shape
+        return x.view(B, L, self.heads, D // self.heads).transpose(1, 2)
+
+    def context_kv(self, ctx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """ctx (B, m*N, D) -> k, v (B, heads, m*N, D/heads)."""
+        k, v = self.kv(ctx).chunk(2, dim=-1)
+        return self._split(k), self._split(v)
+
+    def forward(self, x: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        B, N, D = x.shape
+        if self.cross:
+            assert kv is not None
+            q = self._split(self.q(x))
+            k, v = kv
+        else:
+            q, k, v = (self._split(t) for t in self.qkv(x).chunk(3, dim=-1))
+        o = F.scaled_dot_product_attention(q, k, v)  # (B, heads, N, D/heads)
+        return self.proj(o.transpose(1, 2).reshape(B, N, D))
+
+
+class CDiTBlock(nn.Module):
+    def __init__(self, dim: int, heads: int, mlp_ratio: float) -> None:
+        super().__init__()
+        self.norm1 = nn.LayerNorm(dim, elementwise_affine=False, eps=1e-6)
+        self.attn = Attention(dim, heads, cross=False)
+        self.norm2 = nn.LayerNorm(dim, elementwise_affine=False, eps=1e-6)
+        self.norm_ctx = nn.LayerNorm(dim, eps=1e-6)
+        self.cross_attn = Attention(dim, heads, cross=True)
+        self.norm3 = nn.LayerNorm(dim, elementwise_affine=False, eps=1e-6)
+        hidden = int(dim * mlp_ratio)
+        self.mlp = nn.Sequential(nn.Linear(dim, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, dim))
+        self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(dim, 9 * dim))
+
+    def context_kv(self, ctx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.cross_attn.context_kv(self.norm_ctx(ctx))
+
+    def forward(
+        self, x: torch.Tensor, c: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor]
+    ) -> torch.Tensor:
+        """x (B, N, D) target tokens, c (B, D) conditioning, kv from `context_kv` -> (B, N, D)."""
+        s1, b1, g1, s2, b2, g2, s3, b3, g3 = self.adaLN_modulation(c).chunk(9, dim=1)  # each (B, D)
+        x = x + g1.unsqueeze(1) * self.attn(modulate(self.norm1(x), b1, s1))
+        x = x + g2.unsqueeze(1) * self.cross_attn(modulate(self.norm2(x), b2, s2), kv)
+        x = x + g3.unsqueeze(1) * self.mlp(modulate(self.norm3(x), b3, s3))
+        return x
+
+
+class FinalLayer(nn.Module):
+    def __init__(self, dim: int, patch: int, channels: int) -> None:
+        super().__init__()
+        self.norm_final = nn.LayerNorm(dim, elementwise_affine=False, eps=1e-6)
+        self.linear = nn.Linear(dim, patch * patch * channels)
+        self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(dim, 2 * dim))
+
+    def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        shift, scale = self.adaLN_modulation(c).chunk(2, dim=1)
+        return self.linear(modulate(self.norm_final(x), shift, scale))
+
+
+@dataclass(frozen=True)
+class Conditioning:
+    """Everything a CDiT call is conditioned on besides the noisy target and diffusion time."""
+
+    action: torch.Tensor  # (B, 5) normalised action token of this rollout step
+    step: torch.Tensor  # (B,) rollout step tau in 1..H (float)
+    mode: torch.Tensor  # (B,) long, 1 = turn, 0 = straight
+    text: torch.Tensor  # (B, 384) instruction embedding
+
+
+def action_tokens(
+    actions: torch.Tensor, scales: tuple[float, float, float], turn_threshold: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """actions (..., 4) raw (dx, dy, dtheta, kappa) -> tokens (..., 5), mode bits (...,) long."""
+    sx, sy, sk = scales
+    dx, dy, dth, k = actions.unbind(-1)
+    tok = torch.stack([dx / sx, dy / sy, torch.sin(dth), torch.cos(dth), k / sk], dim=-1)
+    return tok, (dth.abs() > turn_threshold).long()
+
+
+class CDiT(nn.Module):
+    def __init__(self, config: CDiTConfig) -> None:
+        super().__init__()
+        self.config = cfg = config
+        D, p, C = cfg.hidden_size, cfg.patch_size, cfg.latent_channels
+        self.x_embedder = PatchEmbed(C, D, p)
+        self.t_embedder = TimestepEmbedder(D, scale=1000.0)
+        self.step_embedder = TimestepEmbedder(D, scale=1.0)
+        self.a_embedder = nn.Sequential(nn.Linear(cfg.action_dim, D), nn.SiLU(), nn.Linear(D, D))
+        self.mode_embedder = nn.Embedding(2, D)
+        self.y_embedder = nn.Sequential(nn.Linear(cfg.text_dim, D), nn.SiLU(), nn.Linear(D, D))
+        self.register_buffer(
+            "pos_embed", sincos_pos_embed_2d(D, cfg.latent_size // p)[None], persistent=False
+        )
+        self.frame_embed = nn.Parameter(torch.zeros(1, cfg.context_frames, 1, D))  # which context frame
+        self.blocks = nn.ModuleList([CDiTBlock(D, cfg.num_heads, cfg.mlp_ratio) for _ in range(cfg.depth)])
+        self.final_layer = FinalLayer(D, p, C)
+        self.initialize_weights()
+
+    def initialize_weights(self) -> None:
+        """DiT init: xavier linears, adaLN-Zero (modulation and final layer zero) -> every block is identity."""
+
+        def _basic(m: nn.Module) -> None:
+            if isinstance(m, nn.Linear):
+                nn.init.xavier_uniform_(m.weight)
+                nn.init.zeros_(m.bias)
+
+        self.apply(_basic)
+        w = self.x_embedder.proj.weight
+        nn.init.xavier_uniform_(w.view(w.shape[0], -1))
+        nn.init.normal_(self.frame_embed, std=0.02)
+        for emb in (self.t_embedder, self.step_embedder):
+            nn.init.normal_(emb.mlp[0].weight, std=0.02)
+            nn.init.normal_(emb.mlp[2].weight, std=0.02)
+        for blk in self.blocks:
+            nn.init.zeros_(blk.adaLN_modulation[-1].weight)
+            nn.init.zeros_(blk.adaLN_modulation[-1].bias)
+        nn.init.zeros_(self.final_layer.adaLN_modulation[-1].weight)
+        nn.init.zeros_(self.final_layer.adaLN_modulation[-1].bias)
+        nn.init.zeros_(self.final_layer.linear.weight)
+        nn.init.zeros_(self.final_layer.linear.bias)
+
+    def unpatchify(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, N, p*p*C) -> (B, C, h, w)."""
+        cfg = self.config
+        p, C, g = cfg.patch_size, cfg.latent_channels, cfg.latent_size // cfg.patch_size
+        x = x.view(x.shape[0], g, g, p, p, C)
+        return torch.einsum("bhwpqc->bchpwq", x).reshape(x.shape[0], C, g * p, g * p)
+
+    def embed_context(self, context: torch.Tensor) -> torch.Tensor:
+        """context (B, m', C, h, w) latents, m' <= m (the most recent frame last) -> tokens (B, m'*N, D)."""
+        B, m = context.shape[:2]
+        tok = self.x_embedder(context.flatten(0, 1).to(self.pos_embed.dtype)).view(B, m, -1, self.config.hidden_size)  # (B, m', N, D)
+        tok = tok + self.pos_embed[:, None] + self.frame_embed[:, self.config.context_frames - m :]
+        return tok.flatten(1, 2)
+
+    def encode_context(self, context: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Per-block cross-attention keys/values of the context (B, m, C, h, w); reuse across denoising steps."""
+        ctx = self.embed_context(context)
+        return [blk.context_kv(ctx) for blk in self.blocks]
+
+    def condition(self, t: torch.Tensor, cond: Conditioning) -> torch.Tensor:
+        """t (B,) diffusion time in [0, 1] -> c (B, D)."""
+        return (
+            self.t_embedder(t)
+            + self.a_embedder(cond.action.to(self.pos_embed.dtype))
+            + self.step_embedder(cond.step)
+            + self.mode_embedder(cond.mode)
+            + self.y_embedder(cond.text.to(self.pos_embed.dtype))
+        )
+
+    def forward_kv(
+        self,
+        x: torch.Tensor,
+        t: torch.Tensor,
+        cond: Conditioning,
+        kvs: list[tuple[torch.Tensor, torch.Tensor]],
+    ) -> torch.Tensor:
+        """x (B, C, h, w) noisy target latent, t (B,) -> model output (B, C, h, w) (v-prediction)."""
+        h = self.x_embedder(x.to(self.pos_embed.dtype)) + self.pos_embed  # (B, N, D)
+        c = self.condition(t, cond)  # (B, D)
+        for blk, kv in zip(self.blocks, kvs, strict=True):
+            h = blk(h, c, kv)
+        return self.unpatchify(self.final_layer(h, c))  # (B, C, h, w)
+
+    def forward(
+        self, x: torch.Tensor, t: torch.Tensor, context: torch.Tensor, cond: Conditioning
+    ) -> torch.Tensor:
+        return self.forward_kv(x, t, cond, self.encode_context(context))
+
+
+if __name__ == "__main__":
+    for name, cfg in CDiT_models.items():
+        print(name, sum(p.numel() for p in CDiT(cfg).parameters()) / 1e6, "M params")

@@ -1,0 +1,169 @@
+"""CLI of the imagination room: data collection, training, export and evaluation of the world model.
+
+    robot-nav collect --split train --out data/wm/train --frames 200000
+    robot-nav train vae --data data/wm/train --steps 20000 --out checkpoints/vae.pt
+    robot-nav train world-model --data data/wm/train --vae checkpoints/vae.pt --size tiny --steps 100000 \
+        --out checkpoints/wm.pt [--resume]
+    robot-nav train distill --data data/wm/train --teacher checkpoints/wm.pt --steps 4000 --out checkpoints/st.pt
+    robot-nav train export --ckpt checkpoints/st.pt --out weights/wm_student.pt
+    robot-nav eval-wm --split val_unseen --ckpt weights/wm_student.pt --teacher checkpoints/wm.pt --json eval.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from robot_nav.imagination.cdit import CDiT_models
+from robot_nav.paths import repo_root
+
+
+def default_data_dir(split: str) -> str:
+    return str(repo_root() / "data" / "wm" / split)
+
+
+def _optim_args(p: argparse.ArgumentParser, steps_help: str = "total optimizer steps") -> None:
+    p.add_argument("--data", required=True, help="data directory written by `robot-nav collect`")
+    p.add_argument("--out", required=True, help="checkpoint file (loss log: <out>.jsonl)")
+    p.add_argument("--steps", type=int, default=1000, help=steps_help)
+    p.add_argument("--batch-size", type=int, default=32)
+    p.add_argument("--lr", type=float, default=3e-4)
+    p.add_argument("--warmup", type=int, default=100, help="[steps] linear LR warmup")
+    p.add_argument("--ema-decay", type=float, default=0.999)
+    p.add_argument("--grad-clip", type=float, default=1.0)
+    p.add_argument("--checkpoint-every", type=int, default=500, help="[steps]")
+    p.add_argument("--log-every", type=int, default=10, help="[steps]")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--bf16", action="store_true", help="bf16 autocast (see docs/world_model.md)")
+    p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
+    p.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
+    p.add_argument("--stop-at", type=int, default=0, help="stop this run at this step (schedule spans --steps)")
+    p.add_argument("--time-limit", type=float, default=0.0, help="[s] checkpoint and stop after this long")
+
+
+def _optim_kwargs(a: argparse.Namespace) -> dict:
+    return dict(
+        data=a.data, out=a.out, steps=a.steps, batch_size=a.batch_size, lr=a.lr, warmup=a.warmup,
+        ema_decay=a.ema_decay, grad_clip=a.grad_clip, checkpoint_every=a.checkpoint_every,
+        log_every=a.log_every, seed=a.seed, bf16=a.bf16, resume=a.resume, threads=a.threads,
+        stop_at=a.stop_at, time_limit=a.time_limit,
+    )  # fmt: skip
+
+
+def _summary(losses: list[float], out: str) -> int:
+    tail = losses[-10:]
+    msg = {"out": out, "steps_run": len(losses), "last_loss": (sum(tail) / len(tail)) if tail else None}
+    print(json.dumps(msg))
+    return 0
+
+
+def _cmd_train_vae(a: argparse.Namespace) -> int:
+    from robot_nav.imagination.train import VAETrainConfig, train_vae
+    from robot_nav.imagination.vae import VAEConfig
+
+    cfg = VAETrainConfig(**_optim_kwargs(a), vae=VAEConfig(base_channels=a.base_channels, kl_weight=a.kl_weight))
+    return _summary(train_vae(cfg), a.out)
+
+
+def _cmd_train_wm(a: argparse.Namespace) -> int:
+    from robot_nav.imagination.train import WorldModelTrainConfig, train_world_model
+
+    cfg = WorldModelTrainConfig(**_optim_kwargs(a), vae_ckpt=a.vae, size=a.size)
+    return _summary(train_world_model(cfg), a.out)
+
+
+def _cmd_train_distill(a: argparse.Namespace) -> int:
+    from robot_nav.imagination.train import DistillTrainConfig, train_distill
+
+    cfg = DistillTrainConfig(
+        **_optim_kwargs(a), teacher=a.teacher, teacher_steps=a.teacher_steps, final_steps=a.final_steps
+    )
+    return _summary(train_distill(cfg), a.out)
+
+
+def _cmd_export(a: argparse.Namespace) -> int:
+    from robot_nav.imagination.train import export_checkpoint
+
+    size = export_checkpoint(a.ckpt, a.out, half=not a.fp32)
+    print(json.dumps({"out": a.out, "bytes": size}))
+    return 0
+
+
+def _cmd_collect(a: argparse.Namespace) -> int:
+    from robot_nav.imagination.collect import CollectConfig, run_collect
+
+    cfg = CollectConfig(
+        split=a.split, out=a.out or default_data_dir(a.split), frames=a.frames, resolution=a.resolution,
+        seed=a.seed, frames_per_shard=a.frames_per_shard,
+    )  # fmt: skip
+    man = run_collect(cfg)
+    print(json.dumps({"out": cfg.out, "frames": man.frames, "trajectories": man.trajectories, "bytes": man.bytes}))
+    return 0
+
+
+def _cmd_eval(a: argparse.Namespace) -> int:
+    from robot_nav.imagination.evaluate import EvalConfig, run_eval_wm
+
+    cfg = EvalConfig(
+        data=a.data or default_data_dir(a.split), ckpt=a.ckpt, teacher=a.teacher or "", split=a.split,
+        windows=a.windows, samples=a.samples, json_out=a.json or "", seed=a.seed, teacher_steps=a.teacher_steps,
+    )  # fmt: skip
+    res = run_eval_wm(cfg)
+    if not a.json:
+        print(json.dumps(res, indent=1))
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    train = subparsers.add_parser("train", help="train the world model's VAE, CDiT teacher, or distilled student")
+    tsub = train.add_subparsers(dest="what", metavar="WHAT", parser_class=type(train))
+    train.set_defaults(func=lambda a: (train.print_help(), 2)[1])
+
+    p = tsub.add_parser("vae", help="train the RGB-D VAE")
+    _optim_args(p)
+    p.add_argument("--base-channels", type=int, default=32)
+    p.add_argument("--kl-weight", type=float, default=1e-4)
+    p.set_defaults(func=_cmd_train_vae)
+
+    p = tsub.add_parser("world-model", help="train the CDiT teacher (v-prediction diffusion)")
+    _optim_args(p)
+    p.add_argument("--vae", required=True, help="VAE checkpoint (from `train vae`)")
+    p.add_argument("--size", choices=sorted(CDiT_models), default="tiny")
+    p.set_defaults(func=_cmd_train_wm)
+
+    p = tsub.add_parser("distill", help="progressive distillation of a teacher into a <= 4-step student")
+    _optim_args(p, "optimizer steps per distillation stage")
+    p.add_argument("--teacher", required=True, help="world-model checkpoint")
+    p.add_argument("--teacher-steps", type=int, default=64)
+    p.add_argument("--final-steps", type=int, default=4)
+    p.set_defaults(func=_cmd_train_distill)
+
+    p = tsub.add_parser("export", help="slim a checkpoint for shipping (EMA weights, fp16)")
+    p.add_argument("--ckpt", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--fp32", action="store_true", help="keep fp32 weights")
+    p.set_defaults(func=_cmd_export)
+
+    p = subparsers.add_parser("collect", help="drive the simulated robot and record world-model training data")
+    p.add_argument("--split", default="train", help="scene split (train, val_seen, val_unseen, test)")
+    p.add_argument("--out", default="", help="output data directory (default data/wm/<split>)")
+    p.add_argument("--frames", type=int, default=10000)
+    p.add_argument("--resolution", type=int, default=64, help="[px] square frame size stored")
+    p.add_argument("--frames-per-shard", type=int, default=2048)
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_collect)
+
+    p = subparsers.add_parser("eval-wm", help="evaluate the world model against simulator ground truth")
+    p.add_argument("--split", default="val_unseen")
+    p.add_argument("--data", default="", help="data directory (default data/wm/<split>)")
+    p.add_argument("--ckpt", default=str(Path("weights") / "wm_student.pt"))
+    p.add_argument("--teacher", default="")
+    p.add_argument("--teacher-steps", type=int, default=50)
+    p.add_argument("--windows", type=int, default=64)
+    p.add_argument("--samples", type=int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", default="", help="write the results JSON here")
+    p.set_defaults(func=_cmd_eval)
+
+

@@ -1,0 +1,93 @@
+"""`robot-nav train language` (retrain the shipped patch encoder) and `robot-nav language parse`.
+
+    robot-nav train language --out weights/language/reasoner.safetensors --time-limit 480 --threads 2
+    robot-nav language parse "walk past the sofa, then turn left into the kitchen and stop by the fridge"
+    robot-nav language parse --r2r      # goal-landmark coverage on the shared R2R val_unseen instructions
+
+`train` is a command group other rooms may also add targets to: `train_subparsers(sub)` returns its
+sub-parsers, creating the group if no room has yet.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from robot_nav.errors import ConfigError
+
+_TRAIN_ATTR = "_robot_nav_train_targets"
+
+
+def train_subparsers(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
+    """The sub-parsers of the shared `train` command (created on first use)."""
+    parser = sub.choices.get("train")
+    if parser is None:
+        parser = sub.add_parser("train", help="train a model shipped in weights/")
+    targets = getattr(parser, _TRAIN_ATTR, None)
+    if targets is None:
+        targets = parser.add_subparsers(dest="target", metavar="TARGET", parser_class=type(parser))
+        setattr(parser, _TRAIN_ATTR, targets)
+    return targets
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from robot_nav.language.train import TrainConfig
+
+    d = TrainConfig()
+    t = train_subparsers(sub).add_parser(
+        "language", help="render training scenes and train the language patch encoder (contrastive)"
+    )
+    t.add_argument("--out", type=Path, default=d.out, help="weights file (.safetensors; a .json goes next to it)")
+    t.add_argument("--views-per-scene", type=int, default=d.views_per_scene, help="training renders per scene")
+    t.add_argument("--eval-views-per-scene", type=int, default=d.eval_views_per_scene, help="held-out renders per scene (0 = none)")
+    t.add_argument("--max-scenes", type=int, default=d.max_scenes, help="scenes per split (0 = all)")
+    t.add_argument("--time-limit", type=float, default=d.time_limit, help="optimisation budget [s]")
+    t.add_argument("--batch-size", type=int, default=d.batch_size)
+    t.add_argument("--lr", type=float, default=d.lr)
+    t.add_argument("--threads", type=int, default=d.threads, help="torch threads")
+    t.add_argument("--seed", type=int, default=d.seed)
+    t.set_defaults(func=_run_train)
+
+    lang = sub.add_parser("language", help="language tools (instruction parsing)")
+    lsub = lang.add_subparsers(dest="language_command", metavar="ACTION", parser_class=type(lang))
+    p = lsub.add_parser("parse", help="split an instruction and find its landmarks and goal")
+    p.add_argument("text", nargs="*", help="instruction text")
+    p.add_argument("--r2r", action="store_true", help="report goal-landmark coverage on the shared R2R file")
+    p.set_defaults(func=_run_parse)
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    from robot_nav.language.train import TrainConfig, run_train_language
+
+    cfg = TrainConfig(
+        out=args.out,
+        views_per_scene=args.views_per_scene,
+        eval_views_per_scene=args.eval_views_per_scene,
+        max_scenes=args.max_scenes,
+        time_limit=args.time_limit,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        threads=args.threads,
+        seed=args.seed,
+    )
+    run_train_language(cfg)
+    return 0
+
+
+def _run_parse(args: argparse.Namespace) -> int:
+    from robot_nav.language.text import parse_instruction, r2r_goal_coverage
+
+    if args.r2r:
+        try:
+            hits, total, _ = r2r_goal_coverage()
+        except FileNotFoundError as exc:
+            raise ConfigError(f"R2R instructions not found: {exc}") from exc
+        print(f"R2R val_unseen goal-landmark coverage: {hits}/{total} = {hits / max(total, 1):.4f}")
+        return 0
+    parsed = parse_instruction(" ".join(args.text))
+    for i, s in enumerate(parsed.sub_instructions):
+        print(f"[{i}] {s}")
+    for lm in parsed.landmarks:
+        print(f"landmark: {lm.phrase!r} (sub-instruction {lm.sub_index}, weight {lm.weight:.3f})")
+    print(f"goal: {parsed.goal_phrase!r}{'' if parsed.has_goal else ' (no landmark found; whole clause)'}")
+    return 0

@@ -1,0 +1,433 @@
+"""V_prior: language alignment splatted onto the agent's odom-frame grid, fused across views; goal grounding.
+
+Per frame (`splat_frame`):
+  1. pixels (strided) with valid depth are back-projected with the pinhole intrinsics, `T_base_camera`
+     and the odometry pose into the odom frame (x, y), exactly like the mapper;
+  2. each pixel's confidence is VLFM's `cos^2(theta / (hfov / 2) * pi / 2)`, theta = horizontal angle
+     from the optical axis;
+  3. per cell the frame value is the confidence-weighted Lehmer mean (sum w s^2 / sum w s, which leans
+     to the high values) of s(u, v) over the pixels that land there, after a Gaussian splat of `splat_sigma` metres (numerators and weights blurred alike);
+     optionally the free space along each ray also receives the pixel's value (`ray_weight`), so that
+     paths towards a seen landmark score high, not only the landmark's obstacle cells.
+Fusion across frames (VLFM): v <- (c v + c_f v_f) / (c + c_f), c <- (c^2 + c_f^2) / (c + c_f).
+
+The goal landmark's probability map is splatted the same way (hit points only) and gives
+`GoalGrounding`: the fused goal probability at its best cell, where that cell is, and how far it is from
+the robot — the stop rule's signal.
+
+`LanguageReasoner` is the `Reasoner` of the agent: `reset(instruction)`, `prior(instruction, obs, map)`.
+
+    python -m robot_nav.language.prior   # splats a synthetic frame and prints where the value lands
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from robot_nav.errors import ConfigError
+from robot_nav.robot.types import CameraIntrinsics, Observation, Pose2D
+
+
+@dataclass(frozen=True)
+class PriorConfig:
+    pixel_stride: int = 2  # [px] use every n-th pixel in u and v
+    min_depth: float = 0.1  # [m] depth below this (and 0) is invalid
+    max_range: float = 5.0  # [m] pixels farther (horizontally) are not splatted
+    max_height: float = 2.2  # [m] points above this (ceiling) are not splatted
+    splat_sigma: float = 0.05  # [m] Gaussian splat radius per frame (<= 0.3 cells: none)
+    support_min: float = 0.02  # [pixels] blurred pixel count below which a cell gets no frame value
+    full_coverage: float = 1.0  # [pixels] blurred pixel count at which a cell's confidence is not reduced
+    conf_power: float = 2.0  # [-] exponent of the cos fall-off with angle (VLFM: 2)
+    ray_weight: float = 0.5  # [-] confidence factor of free-space cells along a ray (0 = hit points only)
+    ray_samples: int = 4  # [-] free-space samples per ray, evenly spaced before the hit point
+    goal_top_k: int = 3  # [patches] frame goal confidence = mean of the top-k patch goal probabilities
+    goal_min_confidence: float = 0.1  # [-] fused confidence a cell needs to be a goal candidate
+
+    def __post_init__(self) -> None:
+        if self.pixel_stride < 1:
+            raise ConfigError(f"PriorConfig.pixel_stride must be >= 1, got {self.pixel_stride}")
+        for name in ("min_depth", "max_range", "max_height"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"PriorConfig.{name} must be finite and > 0, got {v!r}")
+        if not (math.isfinite(self.splat_sigma) and self.splat_sigma >= 0):
+            raise ConfigError(f"PriorConfig.splat_sigma must be >= 0, got {self.splat_sigma!r}")
+        if not (self.conf_power > 0):
+            raise ConfigError(f"PriorConfig.conf_power must be > 0, got {self.conf_power!r}")
+        if not (0.0 <= self.ray_weight <= 1.0):
+            raise ConfigError(f"PriorConfig.ray_weight must be in [0, 1], got {self.ray_weight!r}")
+        if self.ray_samples < 0 or self.goal_top_k < 1:
+            raise ConfigError(
+                f"PriorConfig.ray_samples must be >= 0 and goal_top_k >= 1, got {self.ray_samples}, {self.goal_top_k}"
+            )
+        if not (self.full_coverage >= self.support_min):
+            raise ConfigError(f"PriorConfig.full_coverage must be >= support_min, got {self.full_coverage}")
+        if not (self.support_min > 0 and 0 <= self.goal_min_confidence <= 1):
+            raise ConfigError(
+                f"PriorConfig.support_min must be > 0 and goal_min_confidence in [0, 1], got "
+                f"{self.support_min}, {self.goal_min_confidence}"
+            )
+
+
+@dataclass(frozen=True)
+class GridGeometry:
+    resolution: float  # [m] cell edge
+    origin: tuple[float, float]  # [m] odom (x, y) of the corner of cell (0, 0)
+    shape: tuple[int, int]  # (H, W) cells, indexed [iy, ix]
+
+    def __post_init__(self) -> None:
+        if not (self.resolution > 0 and math.isfinite(self.resolution)):
+            raise ConfigError(f"GridGeometry.resolution must be > 0, got {self.resolution!r}")
+        if len(self.shape) != 2 or min(self.shape) < 1:
+            raise ConfigError(f"GridGeometry.shape must be two positive ints, got {self.shape!r}")
+
+    @classmethod
+    def of(cls, grid_map: object) -> GridGeometry:
+        """Geometry of any map exposing `resolution`, `origin` and `shape` (e.g. mapping.MapState, NavGrid)."""
+        if isinstance(grid_map, GridGeometry):
+            return grid_map
+        try:
+            shape = getattr(grid_map, "shape", None)
+            if shape is None:
+                shape = grid_map.free.shape  # type: ignore[attr-defined]
+            return cls(float(grid_map.resolution), (float(grid_map.origin[0]), float(grid_map.origin[1])), tuple(int(s) for s in shape[:2]))  # type: ignore[attr-defined]
+        except AttributeError as exc:
+            raise ConfigError(f"cannot read grid geometry (resolution, origin, shape) from {type(grid_map).__name__}") from exc
+
+
+@dataclass(frozen=True)
+class GoalGrounding:
+    """The stop rule's language signal."""
+
+    confidence: float  # [-] fused goal-landmark probability at the best goal cell (0 if none)
+    distance: float  # [m] from base_link to that cell (inf if none)
+    position: tuple[float, float] | None  # [m] odom (x, y) of the best goal cell
+    frame_confidence: float  # [-] goal probability in the latest frame (mean of the top-k patches)
+    frame_distance: float  # [m] median range of the latest frame's goal pixels (inf if none)
+
+
+@dataclass(frozen=True, eq=False)
+class LanguagePrior:
+    """V_prior on the map's grid, plus the goal-landmark map and grounding."""
+
+    geometry: GridGeometry
+    value: np.ndarray  # (H, W) float32 in [0, 1], fused instruction alignment (0 where unseen)
+    confidence: np.ndarray  # (H, W) float32 in [0, 1], fused confidence of `value`
+    goal_value: np.ndarray  # (H, W) float32 in [0, 1], fused goal-landmark probability
+    goal_confidence: np.ndarray  # (H, W) float32 in [0, 1]
+    grounding: GoalGrounding
+    frame_score: float  # [-] frame-level alignment of the latest image
+
+    def value_at(self, xy: np.ndarray, fill: float = 0.0) -> np.ndarray:
+        """Nearest-cell V_prior at odom points (..., 2) [m]; `fill` outside the grid."""
+        xy = np.asarray(xy, dtype=np.float64)
+        g = self.geometry
+        ix = np.floor((xy[..., 0] - g.origin[0]) / g.resolution).astype(np.int64)
+        iy = np.floor((xy[..., 1] - g.origin[1]) / g.resolution).astype(np.int64)
+        inside = (ix >= 0) & (iy >= 0) & (ix < g.shape[1]) & (iy < g.shape[0])
+        out = np.full(xy.shape[:-1], fill, dtype=np.float64)
+        out[inside] = self.value[iy[inside], ix[inside]]
+        return out
+
+
+def pixel_confidence(intrinsics: CameraIntrinsics, u: np.ndarray, power: float = 2.0) -> np.ndarray:
+    """VLFM confidence cos^p(theta / (hfov/2) * pi/2), theta = horizontal angle of pixel column u."""
+    theta = np.arctan2(np.asarray(u, dtype=np.float64) - intrinsics.cx, intrinsics.fx)
+    half = intrinsics.hfov / 2.0
+    x = np.clip(np.abs(theta) / half, 0.0, 1.0) * (math.pi / 2.0)
+    return np.cos(x) ** power
+
+
+def backproject(
+    depth: np.ndarray, intrinsics: CameraIntrinsics, T_base_camera: np.ndarray, pose: Pose2D, stride: int = 1
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Strided pixels -> odom points. Returns (points (N, 3) odom [m], u (N,), v (N,), camera xy (2,)).
+
+    Only pixels with finite depth > 0 are returned; z of the points is height above base_link's plane.
+    """
+    h, w = depth.shape
+    vv, uu = np.mgrid[0:h:stride, 0:w:stride]
+    z = depth[vv, uu].astype(np.float64)
+    ok = np.isfinite(z) & (z > 0)
+    uu, vv, z = uu[ok], vv[ok], z[ok]
+    pc = np.stack([(uu - intrinsics.cx) / intrinsics.fx * z, (vv - intrinsics.cy) / intrinsics.fy * z, z], 1)
+    T = np.asarray(T_base_camera, dtype=np.float64)
+    pb = pc @ T[:3, :3].T + T[:3, 3]  # (N, 3) base_link
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    xo = pose.x + c * pb[:, 0] - s * pb[:, 1]
+    yo = pose.y + s * pb[:, 0] + c * pb[:, 1]
+    cam = np.array([pose.x + c * T[0, 3] - s * T[1, 3], pose.y + s * T[0, 3] + c * T[1, 3]])
+    return np.stack([xo, yo, pb[:, 2]], 1), uu, vv, cam
+
+
+def _blur(grid: np.ndarray, sigma_cells: float) -> np.ndarray:
+    if sigma_cells <= 0.3:
+        return grid
+    k = int(2 * math.ceil(3 * sigma_cells) + 1)
+    return cv2.GaussianBlur(grid, (k, k), sigma_cells, borderType=cv2.BORDER_CONSTANT)
+
+
+def splat_frame(
+    values: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    T_base_camera: np.ndarray,
+    pose: Pose2D,
+    geometry: GridGeometry,
+    config: PriorConfig | None = None,
+    rays: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One frame's per-cell value and confidence: values (H, W) in [0, 1] at the depth image's resolution.
+
+    Returns (value (Hg, Wg) float32, confidence (Hg, Wg) float32); confidence 0 where the frame saw nothing.
+    """
+    cfg = config or PriorConfig()
+    if values.shape != depth.shape:
+        raise ConfigError(f"alignment map {values.shape} and depth {depth.shape} differ in shape")
+    depth = np.where(np.isfinite(depth) & (depth >= cfg.min_depth), depth, 0.0)
+    pts, uu, vv, cam = backproject(depth, intrinsics, T_base_camera, pose, cfg.pixel_stride)
+    rng = np.hypot(pts[:, 0] - cam[0], pts[:, 1] - cam[1])
+    keep = (rng <= cfg.max_range) & (pts[:, 2] <= cfg.max_height)
+    pts, uu, vv = pts[keep], uu[keep], vv[keep]
+    val = np.clip(values[vv, uu].astype(np.float64), 0.0, 1.0)
+    conf = pixel_confidence(intrinsics, uu, cfg.conf_power)
+    xy, ww, vals = [pts[:, :2]], [conf], [val]
+    if rays and cfg.ray_weight > 0 and cfg.ray_samples > 0 and len(pts):
+        for t in (np.arange(cfg.ray_samples) + 0.5) / (cfg.ray_samples + 0.5):
+            xy.append(cam + t * (pts[:, :2] - cam))
+            ww.append(conf * cfg.ray_weight)
+            vals.append(val)
+    xy_a, w_a, v_a = np.concatenate(xy), np.concatenate(ww), np.concatenate(vals)
+    g = geometry
+    ix = np.floor((xy_a[:, 0] - g.origin[0]) / g.resolution).astype(np.int64)
+    iy = np.floor((xy_a[:, 1] - g.origin[1]) / g.resolution).astype(np.int64)
+    inside = (ix >= 0) & (iy >= 0) & (ix < g.shape[1]) & (iy < g.shape[0])
+    flat = iy[inside] * g.shape[1] + ix[inside]
+    n = g.shape[0] * g.shape[1]
+    w_in, v_in = w_a[inside], v_a[inside]
+    # Lehmer mean (p = 2) of the pixel values per cell: sum w s^2 / sum w s. A landmark that covers only
+    # part of a cell's pixels (a picture on a wall column) is not averaged away by the wall around it.
+    num = np.bincount(flat, weights=w_in * v_in * v_in, minlength=n).reshape(g.shape).astype(np.float32)
+    mid = np.bincount(flat, weights=w_in * v_in, minlength=n).reshape(g.shape).astype(np.float32)
+    den = np.bincount(flat, weights=w_in, minlength=n).reshape(g.shape).astype(np.float32)
+    cnt = np.bincount(flat, minlength=n).reshape(g.shape).astype(np.float32)
+    lehmer = np.where(mid > 1e-12, num / np.maximum(mid, 1e-12), 0.0).astype(np.float32)  # per-cell value
+    sigma = cfg.splat_sigma / g.resolution
+    vden, den, cnt = _blur(lehmer * den, sigma), _blur(den, sigma), _blur(cnt, sigma)
+    support = cnt >= cfg.support_min
+    value = np.where(support, vden / np.maximum(den, 1e-12), 0.0).astype(np.float32)
+    coverage = np.clip(cnt / cfg.full_coverage, 0.0, 1.0)  # fades out at the splat's rim
+    confidence = np.where(support, den / np.maximum(cnt, 1e-12) * coverage, 0.0).astype(np.float32)
+    return np.clip(value, 0, 1), np.clip(confidence, 0, 1)
+
+
+def fuse(
+    value: np.ndarray, confidence: np.ndarray, frame_value: np.ndarray, frame_confidence: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """VLFM weighted running average: returns the new (value, confidence) grids."""
+    c_sum = confidence + frame_confidence
+    seen = c_sum > 1e-9
+    safe = np.where(seen, c_sum, 1.0)
+    v = np.where(seen, (confidence * value + frame_confidence * frame_value) / safe, value)
+    c = np.where(seen, (confidence**2 + frame_confidence**2) / safe, confidence)
+    return v.astype(np.float32), c.astype(np.float32)
+
+
+def _rewindow(grid: np.ndarray, old: GridGeometry, new: GridGeometry) -> np.ndarray:
+    """Copy a grid onto a new window (same resolution: exact overlap copy; else nearest-cell resample)."""
+    out = np.zeros(new.shape, dtype=np.float32)
+    if abs(old.resolution - new.resolution) < 1e-9:
+        dx = int(round((old.origin[0] - new.origin[0]) / new.resolution))
+        dy = int(round((old.origin[1] - new.origin[1]) / new.resolution))
+        y0, x0 = max(0, dy), max(0, dx)
+        y1, x1 = min(new.shape[0], dy + old.shape[0]), min(new.shape[1], dx + old.shape[1])
+        if y1 > y0 and x1 > x0:
+            out[y0:y1, x0:x1] = grid[y0 - dy : y1 - dy, x0 - dx : x1 - dx]
+        return out
+    iy, ix = np.mgrid[0 : new.shape[0], 0 : new.shape[1]]
+    x = new.origin[0] + (ix + 0.5) * new.resolution
+    y = new.origin[1] + (iy + 0.5) * new.resolution
+    ox = np.floor((x - old.origin[0]) / old.resolution).astype(np.int64)
+    oy = np.floor((y - old.origin[1]) / old.resolution).astype(np.int64)
+    ok = (ox >= 0) & (oy >= 0) & (ox < old.shape[1]) & (oy < old.shape[0])
+    out[ok] = grid[oy[ok], ox[ok]]
+    return out
+
+
+class PriorMap:
+    """Fused value + goal maps on a window that follows the agent's map geometry."""
+
+    def __init__(self, config: PriorConfig | None = None) -> None:
+        self.config = config or PriorConfig()
+        self.geometry: GridGeometry | None = None
+        self.value = self.confidence = self.goal_value = self.goal_confidence = np.zeros((0, 0), np.float32)
+
+    def ensure(self, geometry: GridGeometry) -> None:
+        if self.geometry == geometry:
+            return
+        if self.geometry is None:
+            z = np.zeros(geometry.shape, np.float32)
+            self.value, self.confidence, self.goal_value, self.goal_confidence = z, z.copy(), z.copy(), z.copy()
+        else:
+            old = self.geometry
+            self.value, self.confidence, self.goal_value, self.goal_confidence = (
+                _rewindow(g, old, geometry) for g in (self.value, self.confidence, self.goal_value, self.goal_confidence)
+            )
+        self.geometry = geometry
+
+    def integrate(
+        self, s: np.ndarray, goal: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics, T_base_camera: np.ndarray, pose: Pose2D
+    ) -> None:
+        assert self.geometry is not None, "call ensure(geometry) first"
+        fv, fc = splat_frame(s, depth, intrinsics, T_base_camera, pose, self.geometry, self.config, rays=True)
+        self.value, self.confidence = fuse(self.value, self.confidence, fv, fc)
+        gv, gc = splat_frame(goal, depth, intrinsics, T_base_camera, pose, self.geometry, self.config, rays=False)
+        self.goal_value, self.goal_confidence = fuse(self.goal_value, self.goal_confidence, gv, gc)
+
+    def best_goal(self, pose: Pose2D) -> tuple[float, float, tuple[float, float] | None]:
+        """(fused goal probability, distance [m] from pose, odom xy) of the best goal cell; (0, inf, None) if none.
+
+        The best cell maximises probability x confidence among cells with confidence >= goal_min_confidence.
+        """
+        if self.geometry is None or self.goal_value.size == 0:
+            return 0.0, math.inf, None
+        ok = self.goal_confidence >= self.config.goal_min_confidence
+        score = np.where(ok, self.goal_value * self.goal_confidence, -1.0)
+        idx = int(np.argmax(score))
+        if score.flat[idx] <= 0:
+            return 0.0, math.inf, None
+        value = float(self.goal_value.flat[idx])
+        iy, ix = divmod(idx, self.geometry.shape[1])
+        g = self.geometry
+        xy = (g.origin[0] + (ix + 0.5) * g.resolution, g.origin[1] + (iy + 0.5) * g.resolution)
+        return value, float(math.hypot(xy[0] - pose.x, xy[1] - pose.y)), xy
+
+
+class LanguageReasoner:
+    """The agent's language `Reasoner`: V_prior, goal grounding and frame scores for one instruction.
+
+    Implements `robot_nav.agent.interfaces.Reasoner`. Usage per episode: `reset(instruction)`, then each
+    step `prior(instruction, obs, map_state)` and `goal_confidence(instruction, obs, map_state)`.
+    `map_state` is anything with `resolution`, `origin`, `shape` (mapping.MapState); the prior follows
+    its window when it grows.
+    """
+
+    def __init__(self, scorer, config: PriorConfig | None = None) -> None:
+        self.scorer = scorer  # vision.LanguageScorer
+        self.config = config or PriorConfig()
+        self._instruction: str | None = None
+        self._map = PriorMap(self.config)
+        self._last_frame = (0.0, math.inf)
+        self._last: LanguagePrior | None = None
+        self._last_key: tuple | None = None
+
+    @classmethod
+    def from_weights(cls, path=None, config: PriorConfig | None = None) -> LanguageReasoner:
+        from robot_nav.language.vision import LanguageScorer
+
+        return cls(LanguageScorer.from_weights(path), config)
+
+    def reset(self, instruction: str) -> None:
+        self._instruction = instruction
+        self._map = PriorMap(self.config)
+        self._last_frame = (0.0, math.inf)
+        self._last = None
+        self._last_key = None
+        self.scorer.query(instruction)  # parse + encode once
+
+    @property
+    def parsed(self):
+        return self.scorer.query(self._instruction or "").parsed
+
+    def update(self, instruction: str, obs: Observation, grid_map: object) -> LanguagePrior:
+        """Integrate `obs` (once per observation) and return the full prior on `grid_map`'s window.
+
+        Resets when the instruction changes. Calling it again with the same observation object does not
+        integrate the frame twice (so `prior` and `goal_confidence` can both be called per decision).
+        """
+        if instruction != self._instruction:
+            self.reset(instruction)
+        geometry = GridGeometry.of(grid_map)
+        key = (id(obs), obs.stamp, geometry)
+        if self._last is not None and self._last_key == key:
+            return self._last
+        self._map.ensure(geometry)
+        frame_score = 0.0
+        if obs.frame_ok:
+            a = self.scorer.align(obs.rgb[None], instruction)
+            s, goal = a.s[0], a.goal[0]
+            if s.shape != obs.depth.shape:
+                s = cv2.resize(s, obs.depth.shape[::-1], interpolation=cv2.INTER_LINEAR)
+                goal = cv2.resize(goal, obs.depth.shape[::-1], interpolation=cv2.INTER_LINEAR)
+            self._map.integrate(s, goal, obs.depth, obs.intrinsics, obs.T_base_camera, obs.odom)
+            k = min(self.config.goal_top_k, a.goal_patch[0].size)
+            flat = np.sort(a.goal_patch[0].ravel())
+            frame_score = float(np.sort(a.s_patch[0].ravel())[-max(1, int(0.05 * a.s_patch[0].size)) :].mean())
+            self._last_frame = (float(flat[-k:].mean()), _goal_range(goal, obs, self.config))
+        conf, dist, xy = self._map.best_goal(obs.odom)
+        grounding = GoalGrounding(conf, dist, xy, self._last_frame[0], self._last_frame[1])
+        m = self._map
+        self._last = LanguagePrior(
+            geometry, m.value.copy(), m.confidence.copy(), m.goal_value.copy(), m.goal_confidence.copy(), grounding, frame_score
+        )
+        self._last_key = key
+        return self._last
+
+    @property
+    def last(self) -> LanguagePrior | None:
+        """The latest `update` result (for logging V_prior, goal map and grounding)."""
+        return self._last
+
+    def prior(self, instruction: str, obs: Observation, map_state: object) -> np.ndarray:
+        """`Reasoner.prior`: V_prior (H, W) float32 in [0, 1] aligned with `map_state`."""
+        return self.update(instruction, obs, map_state).value
+
+    def goal_confidence(self, instruction: str, obs: Observation, map_state: object):
+        """`Reasoner.goal_confidence` -> agent.stop.GoalSignal(confidence, distance [m], odom xy)."""
+        from robot_nav.agent.stop import GoalSignal
+
+        g = self.update(instruction, obs, map_state).grounding
+        conf = float(np.clip(g.confidence, 0.0, 1.0)) if math.isfinite(g.confidence) else 0.0
+        return GoalSignal(conf, g.distance, g.position)
+
+    def frame_scores(self, images, instruction: str | None = None) -> np.ndarray:
+        """Frame-level alignment (B,) of any images (B, 3, H, W), e.g. imagined frames."""
+        return self.scorer.frame_scores(images, instruction if instruction is not None else (self._instruction or ""))
+
+
+def _goal_range(goal: np.ndarray, obs: Observation, cfg: PriorConfig) -> float:
+    """Median horizontal range [m] of the pixels whose goal probability is within 80% of the frame's max."""
+    d = obs.depth
+    ok = np.isfinite(d) & (d >= cfg.min_depth)
+    if not ok.any():
+        return math.inf
+    peak = float(goal[ok].max())
+    if peak <= 0:
+        return math.inf
+    sel = ok & (goal >= 0.8 * peak)
+    v, u = np.nonzero(sel)
+    z = d[sel].astype(np.float64)
+    x = (u - obs.intrinsics.cx) / obs.intrinsics.fx * z
+    return float(np.median(np.hypot(x, z)))
+
+
+def _demo() -> int:
+    intr = CameraIntrinsics.from_hfov(128, 128, 79.0)
+    T = np.array([[0, 0, 1, 0.1], [-1, 0, 0, 0], [0, -1, 0, 0.3], [0, 0, 0, 1]], dtype=np.float64)
+    depth = np.full((128, 128), 2.0, np.float32)
+    s = np.zeros((128, 128), np.float32)
+    s[60:68, 60:68] = 1.0
+    geo = GridGeometry(0.05, (-5.0, -5.0), (200, 200))
+    v, c = splat_frame(s, depth, intr, T, Pose2D(0, 0, 0), geo, rays=False)
+    iy, ix = np.unravel_index(np.argmax(v * c), v.shape)
+    print(f"peak value {v[iy, ix]:.2f} at odom ({-5 + (ix + 0.5) * 0.05:.2f}, {-5 + (iy + 0.5) * 0.05:.2f}) m")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_demo())

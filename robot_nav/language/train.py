@@ -1,0 +1,231 @@
+"""Contrastive training of the patch encoder on labelled renders; evaluation of patch top-1 accuracy.
+
+Loss per step: InfoNCE(patch features, object-class bank) + room_weight * InfoNCE(patch features, room
+bank), the banks holding one randomly drawn phrasing per class (MiniLM embeddings, frozen), logits
+scaled by the encoder's learnable logit scale. Augmentation: horizontal flips and brightness/contrast.
+
+    robot-nav train language --out weights/language/reasoner.safetensors --time-limit 480
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from robot_nav.errors import ConfigError
+from robot_nav.language.data import PatchDataset
+from robot_nav.language.vision import (
+    PatchEncoder,
+    ReasonerWeightsMeta,
+    VisionConfig,
+    patch_infonce,
+    prepare_images,
+    save_weights,
+)
+from robot_nav.language.vocab import PhraseBank, build_phrase_bank
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    out: Path = Path("weights/language/reasoner.safetensors")  # weights file (+ .json config next to it)
+    train_split: str = "train"  # registry split rendered for training (never val_unseen/test)
+    eval_split: str = "val_unseen"  # held-out split rendered for the accuracy report only
+    views_per_scene: int = 60  # [views] training renders per scene
+    eval_views_per_scene: int = 20  # [views] held-out renders per scene
+    max_scenes: int = 0  # [scenes] cap per split (0 = all)
+    time_limit: float = 480.0  # [s] wall-clock budget of the optimisation loop
+    max_steps: int = 100_000  # [steps] upper bound on optimisation steps
+    batch_size: int = 24  # [images] per step
+    lr: float = 2e-3  # [-] AdamW peak learning rate (cosine decay over the time budget)
+    weight_decay: float = 0.02  # [-]
+    room_weight: float = 0.5  # [-] weight of the room-type InfoNCE term
+    threads: int = 2  # [threads] torch intra-op threads
+    seed: int = 0  # [-] rendering poses, init, batches
+    width: int = 96  # [channels] PatchEncoder width
+    blocks: int = 3  # [-] PatchEncoder residual blocks
+
+    def __post_init__(self) -> None:
+        if self.train_split in ("val_unseen", "test"):
+            raise ConfigError(f"TrainConfig.train_split must not be a held-out split, got {self.train_split!r}")
+        for name in ("views_per_scene", "batch_size", "threads", "max_steps"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.eval_views_per_scene < 0 or self.max_scenes < 0:
+            raise ConfigError("TrainConfig.eval_views_per_scene and max_scenes must be >= 0")
+        if not (self.time_limit > 0 and math.isfinite(self.time_limit)):
+            raise ConfigError(f"TrainConfig.time_limit must be > 0 [s], got {self.time_limit}")
+        if not (self.lr > 0 and self.weight_decay >= 0 and self.room_weight >= 0):
+            raise ConfigError(f"TrainConfig: lr > 0, weight_decay >= 0, room_weight >= 0 needed, got {self.lr}, {self.weight_decay}, {self.room_weight}")
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    steps: int
+    seconds: float  # [s] optimisation wall time
+    final_loss: float  # [-] mean loss of the last 20 steps
+    first_loss: float  # [-] mean loss of the first 20 steps
+    train_object_acc: float  # [-] patch top-1 on the last 20 training batches
+    eval_object_acc: float  # [-] patch top-1 on held-out views (nan if none)
+    eval_room_acc: float  # [-] room-type patch top-1 on held-out views (nan if none)
+    eval_patches: int  # [patches] labelled held-out object patches
+
+
+def _augment(x: torch.Tensor, yo: torch.Tensor, yr: torch.Tensor, gen: torch.Generator):
+    """x (B, 3, H, W) float, labels (B, g, g): random h-flip + brightness/contrast jitter."""
+    flip = torch.rand(x.shape[0], generator=gen) < 0.5
+    x = torch.where(flip[:, None, None, None], x.flip(-1), x)
+    yo = torch.where(flip[:, None, None], yo.flip(-1), yo)
+    yr = torch.where(flip[:, None, None], yr.flip(-1), yr)
+    b = 1.0 + 0.4 * (torch.rand(x.shape[0], 1, 1, 1, generator=gen) - 0.5)
+    c = 0.2 * (torch.rand(x.shape[0], 1, 1, 1, generator=gen) - 0.5)
+    mean = x.mean(dim=(1, 2, 3), keepdim=True)
+    return ((x - mean) * b + mean + c).clamp(0, 1), yo, yr
+
+
+def _draw_bank(bank: PhraseBank, gen: torch.Generator) -> torch.Tensor:
+    """One random phrasing per class -> (C, D)."""
+    emb = torch.from_numpy(bank.embeddings)  # (C, P, D)
+    idx = torch.randint(0, emb.shape[1], (emb.shape[0],), generator=gen)
+    return emb[torch.arange(emb.shape[0]), idx]
+
+
+def fit(
+    model: PatchEncoder,
+    data: PatchDataset,
+    obj_bank: PhraseBank,
+    room_bank: PhraseBank,
+    config: TrainConfig,
+    log: Callable[[str], None] = print,
+) -> tuple[int, float, list[float], list[float]]:
+    """Optimise `model` in place on `data`. Returns (steps, seconds, losses, object accuracies)."""
+    torch.manual_seed(config.seed)
+    gen = torch.Generator().manual_seed(config.seed)
+    opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    images = torch.from_numpy(data.images).permute(0, 3, 1, 2)  # (N, 3, H, W) uint8
+    yo_all = torch.from_numpy(data.object_labels.astype(np.int64))
+    yr_all = torch.from_numpy(data.room_labels.astype(np.int64))
+    losses: list[float] = []
+    accs: list[float] = []
+    t0 = time.monotonic()
+    step = 0
+    model.train()
+    while step < config.max_steps:
+        elapsed = time.monotonic() - t0
+        if elapsed >= config.time_limit:
+            break
+        frac = min(elapsed / config.time_limit, 1.0)
+        warm = min(1.0, (step + 1) / 30)
+        for g in opt.param_groups:
+            g["lr"] = config.lr * warm * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * frac)))
+        idx = torch.randint(0, len(data), (min(config.batch_size, len(data)),), generator=gen)
+        x = prepare_images(images[idx], model.config.image_size)
+        x, yo, yr = _augment(x, yo_all[idx], yr_all[idx], gen)
+        feats = model(x)  # (B, D, g, g)
+        scale = model.scale()
+        lo, acc = patch_infonce(feats, yo, _draw_bank(obj_bank, gen), scale)
+        lr_, _ = patch_infonce(feats, yr, _draw_bank(room_bank, gen), scale)
+        loss = lo + config.room_weight * lr_
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        losses.append(loss.item())
+        accs.append(float(acc))
+        step += 1
+        if step % 25 == 0:
+            log(f"  step {step:5d}  {time.monotonic() - t0:6.1f}s  loss {np.mean(losses[-25:]):.3f}  obj acc {np.nanmean(accs[-25:]):.3f}  T {1 / scale.item():.3f}")
+    model.eval()
+    return step, time.monotonic() - t0, losses, accs
+
+
+@torch.inference_mode()
+def evaluate(model: PatchEncoder, data: PatchDataset, obj_bank: PhraseBank, room_bank: PhraseBank, batch: int = 32) -> tuple[float, float, int]:
+    """Patch top-1 against class prototypes: (object accuracy, room accuracy, labelled object patches)."""
+    obj = torch.from_numpy(obj_bank.prototypes)
+    room = torch.from_numpy(room_bank.prototypes)
+    hit_o = n_o = hit_r = n_r = 0
+    model.eval()
+    for i in range(0, len(data), batch):
+        x = torch.from_numpy(data.images[i : i + batch]).permute(0, 3, 1, 2)
+        f = model(x)  # (b, D, g, g)
+        po = torch.einsum("bdhw,cd->bchw", f, obj).argmax(1)
+        pr = torch.einsum("bdhw,cd->bchw", f, room).argmax(1)
+        yo = torch.from_numpy(data.object_labels[i : i + batch].astype(np.int64))
+        yr = torch.from_numpy(data.room_labels[i : i + batch].astype(np.int64))
+        hit_o += int(((po == yo) & (yo >= 0)).sum())
+        n_o += int((yo >= 0).sum())
+        hit_r += int(((pr == yr) & (yr >= 0)).sum())
+        n_r += int((yr >= 0).sum())
+    return (hit_o / n_o if n_o else math.nan), (hit_r / n_r if n_r else math.nan), n_o
+
+
+def train_on(
+    train: PatchDataset,
+    held_out: PatchDataset | None,
+    text_encoder,
+    config: TrainConfig,
+    log: Callable[[str], None] = print,
+    save: bool = True,
+) -> tuple[PatchEncoder, ReasonerWeightsMeta, TrainResult]:
+    """Train on a dataset, evaluate on a held-out one (remapped onto the training classes), save."""
+    torch.set_num_threads(config.threads)
+    obj_bank = build_phrase_bank(train.object_classes, text_encoder)
+    room_bank = build_phrase_bank(train.room_classes, text_encoder, room=True) if train.room_classes else build_phrase_bank(("room",), text_encoder, room=True)
+    vcfg = VisionConfig(width=config.width, blocks=config.blocks)
+    torch.manual_seed(config.seed)
+    model = PatchEncoder(vcfg)
+    log(f"training on {len(train)} views, {len(train.object_classes)} object classes, {len(train.room_classes)} room types")
+    steps, secs, losses, accs = fit(model, train, obj_bank, room_bank, config, log)
+    eo = er = math.nan
+    n_eval = 0
+    if held_out is not None and len(held_out):
+        ho = held_out.remap(train.object_classes, train.room_classes)
+        eo, er, n_eval = evaluate(model, ho, obj_bank, room_bank)
+    k = min(20, len(losses))
+    result = TrainResult(
+        steps,
+        secs,
+        float(np.mean(losses[-k:])) if k else math.nan,
+        float(np.mean(losses[:k])) if k else math.nan,
+        float(np.nanmean(accs[-k:])) if k else math.nan,
+        eo,
+        er,
+        n_eval,
+    )
+    summary = (
+        f"{steps} steps in {secs:.0f}s on {len(train)} renders of split {config.train_split!r}; "
+        f"held-out {config.eval_split!r}: object patch top-1 {eo:.3f}, room top-1 {er:.3f} over {n_eval} patches; "
+        f"config {asdict(config)}"
+    )
+    meta = ReasonerWeightsMeta(vcfg, train.object_classes, train.room_classes, summary)
+    if save:
+        save_weights(model, meta, Path(config.out))
+        log(f"wrote {config.out} and {Path(config.out).with_suffix('.json')}")
+    return model, meta, result
+
+
+def run_train_language(config: TrainConfig, log: Callable[[str], None] = print) -> TrainResult:
+    """Render the training split (and the held-out split for the report), train, save the weights."""
+    from robot_nav.language.data import render_split
+    from robot_nav.language.text import shared_text_encoder
+
+    t = time.monotonic()
+    log(f"rendering split {config.train_split!r} ...")
+    train = render_split(config.train_split, config.views_per_scene, config.max_scenes, config.seed, log)
+    held = None
+    if config.eval_views_per_scene:
+        log(f"rendering held-out split {config.eval_split!r} (evaluation only) ...")
+        held = render_split(config.eval_split, config.eval_views_per_scene, config.max_scenes, config.seed + 1, log)
+    log(f"rendering took {time.monotonic() - t:.0f}s")
+    _, _, result = train_on(train, held, shared_text_encoder(), config, log)
+    log(
+        f"done: {result.steps} steps, loss {result.first_loss:.3f} -> {result.final_loss:.3f}; held-out object top-1 "
+        f"{result.eval_object_acc:.3f}, room top-1 {result.eval_room_acc:.3f} ({result.eval_patches} patches)"
+    )
+    return result

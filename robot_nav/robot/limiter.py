@@ -1,0 +1,309 @@
+"""Jerk-limited (v, omega) profiles with Ruckig that provably stay inside the robot's limits.
+
+    python benchmarks/limiter_cost.py                 # microseconds per step
+    robot-nav limits --json limits.json               # random + adversarial sweep, 0 violations expected
+
+Design (docs/robot.md has the argument in full):
+
+1. `action_to_twist` turns the action into a target twist; the target is scaled (uniformly, so the arc's
+   curvature is kept) into the wheel-speed box |w_l|, |w_r| <= W_eff, where
+   W_eff = min(wheel_speed_max, v_max / r, omega_max * track / (2 r)). That box implies |v| <= v_max,
+   |omega| <= omega_max and the wheel-speed diamond |v|/r + |omega| track / (2 r) <= wheel_speed_max.
+2. Ruckig (velocity interface, 2 DoF = the two wheel speeds) plans from the current state (w, dw/dt) to the
+   target with zero acceleration, wheel acceleration <= A_w = min(a_max / r, alpha_max track / (2 r)) and
+   wheel jerk <= J_w = min(j_max / r, jerk_omega_max track / (2 r)); those per-wheel bounds imply the body
+   bounds |a| <= a_max, |alpha| <= alpha_max, |jerk| <= j_max, |d alpha/dt| <= jerk_omega_max.
+   `Synchronization.Phase` makes both wheels arrive together, i.e. a straight segment in (v, omega).
+3. Velocity safety: Ruckig does not bound velocity in this interface, but a time-optimal 1-DoF profile
+   from (w0, a0) to a target w_t never leaves [min(w0, w_t), max(w_t, w_b)] with w_b = w0 + a0|a0| / (2 J_w)
+   (the "braking velocity"), and every state along it has its braking velocity between w_b and w_t. Since
+   every target is inside the box, the braking velocity stays inside the box by induction, hence so does
+   every velocity. Phase/time synchronisation stretches profiles and loses this argument, so every sample
+   is verified; on any violation the step is re-planned with `Synchronization.No` (per-wheel time-optimal,
+   covered by the argument) and counted in `LimiterStats.fallbacks`.
+4. Output samples are what a consumer sees: v, omega at t = dt, 2 dt, ..., N dt (N dt = kappa control_dt);
+   accel[k] = (v[k] - v[k-1]) / dt (a mean of the true acceleration, so <= a_max), and
+   jerk[k] = (accel[k] - accel[k-1]) / ((dt_k + dt_{k-1}) / 2) (<= j_max because acceleration is
+   j_max-Lipschitz); previous-step values carry across step boundaries. Every sample is checked.
+5. Invalid input never passes: `Action` rejects NaN/inf at construction; `step_raw` maps any invalid
+   number to STOP (a jerk-limited deceleration) and counts it in `LimiterStats.invalid_inputs`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchronization, Trajectory
+
+from robot_nav.errors import ConfigError
+from robot_nav.robot.kinematics import action_to_twist
+from robot_nav.robot.spec import RobotSpec
+from robot_nav.robot.types import Action, InvalidActionError, VelocityProfile
+
+_REL_TOL = 1e-6  # relative tolerance of the sample checks (floating point of Ruckig's polynomials)
+
+
+@dataclass(frozen=True)
+class LimiterLimits:
+    """The limits every output sample is checked against (body and wheel space)."""
+
+    v_max: float  # [m/s]
+    omega_max: float  # [rad/s]
+    a_max: float  # [m/s^2]
+    alpha_max: float  # [rad/s^2]
+    j_max: float  # [m/s^3]
+    jerk_omega_max: float  # [rad/s^3]
+    wheel_speed_max: float  # [rad/s]
+
+    @classmethod
+    def from_spec(cls, spec: RobotSpec) -> LimiterLimits:
+        return cls(
+            spec.v_max, spec.omega_max, spec.a_max, spec.alpha_max, spec.j_max, spec.jerk_omega_max,
+            spec.wheel_speed_max,
+        )
+
+
+@dataclass
+class LimiterStats:
+    """Counters since construction (mutable; read through `Limiter.stats`)."""
+
+    steps: int = 0
+    samples: int = 0
+    fallbacks: int = 0  # steps re-planned with per-wheel (unsynchronised) profiles after a failed check
+    invalid_inputs: int = 0  # step_raw inputs that were not finite / kappa <= 0, mapped to STOP
+    kappa_clamped: int = 0  # steps longer than max_step_duration, shortened
+    ruckig_errors: int = 0  # Ruckig calculation results other than Working/Finished
+    violations: int = 0  # samples that still broke a limit after the fallback (should stay 0)
+
+
+@dataclass(frozen=True)
+class _State:
+    wl: float = 0.0  # [rad/s] forward wheel speeds
+    wr: float = 0.0
+    al: float = 0.0  # [rad/s^2] wheel accelerations (exact, from the trajectory)
+    ar: float = 0.0
+    v: float = 0.0  # [m/s] last output sample
+    omega: float = 0.0
+    fd_accel: float = 0.0  # [m/s^2] last finite-difference accelerations
+    fd_alpha: float = 0.0
+    fd_dt: float = 0.0  # [s] sample period of those
+
+
+class Limiter:
+    """Stateful Ruckig limiter: `step(action)` -> the jerk-limited profile actually to be sent.
+
+    control_dt [s] is the length of kappa = 1; sample_dt [s] the output sample period (default 0.01 s);
+    max_step_duration [s] caps kappa * control_dt (huge kappa would otherwise mean hours of samples).
+    """
+
+    def __init__(
+        self,
+        spec: RobotSpec,
+        control_dt: float = 0.1,
+        sample_dt: float | None = None,
+        max_step_duration: float = 10.0,
+        heading_weight: float | None = None,
+    ) -> None:
+        sample_dt = 0.01 if sample_dt is None else sample_dt
+        for name, value in (("control_dt", control_dt), ("sample_dt", sample_dt), ("max_step_duration", max_step_duration)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ConfigError(f"Limiter {name} must be finite and > 0, got {value!r}")
+        if sample_dt > control_dt:
+            raise ConfigError(f"Limiter sample_dt ({sample_dt}) must not exceed control_dt ({control_dt})")
+        self.spec = spec
+        self.control_dt = float(control_dt)
+        self.sample_dt = float(sample_dt)
+        self.max_step_duration = float(max_step_duration)
+        self.heading_weight = heading_weight
+        self.limits = LimiterLimits.from_spec(spec)
+        r, b = spec.wheel_radius, spec.track_width
+        self._r, self._b = r, b
+        self.wheel_speed_eff = min(spec.wheel_speed_max, spec.v_max / r, spec.omega_max * b / (2.0 * r))  # [rad/s]
+        self.wheel_accel_max = min(spec.a_max / r, spec.alpha_max * b / (2.0 * r))  # [rad/s^2]
+        self.wheel_jerk_max = min(spec.j_max / r, spec.jerk_omega_max * b / (2.0 * r))  # [rad/s^3]
+        self._otg = Ruckig(2)
+        self._inp = InputParameter(2)
+        self._inp.control_interface = ControlInterface.Velocity
+        self._inp.current_position = [0.0, 0.0]
+        self._inp.target_acceleration = [0.0, 0.0]
+        self._inp.max_velocity = [self.wheel_speed_eff, self.wheel_speed_eff]  # unused by the interface
+        self._inp.max_acceleration = [self.wheel_accel_max, self.wheel_accel_max]
+        self._inp.max_jerk = [self.wheel_jerk_max, self.wheel_jerk_max]
+        self._traj = Trajectory(2)
+        self.stats = LimiterStats()
+        self._state = _State()
+
+    # ------------------------------------------------------------------ state
+    def reset(self, v: float = 0.0, omega: float = 0.0) -> None:
+        """Start from a steady twist (zero acceleration); it must be within the limits."""
+        for name, value in (("v", v), ("omega", omega)):
+            if not math.isfinite(value):
+                raise ConfigError(f"Limiter.reset {name} must be finite, got {value!r}")
+        wl, wr = self._wheels(v, omega)
+        if max(abs(wl), abs(wr)) > self.wheel_speed_eff * (1 + _REL_TOL):
+            raise ConfigError(f"Limiter.reset({v}, {omega}) is outside the wheel-speed limits")
+        v, omega = self._body(wl, wr)
+        self._state = _State(wl, wr, 0.0, 0.0, v, omega, 0.0, 0.0, 0.0)
+
+    @property
+    def velocity(self) -> tuple[float, float]:
+        """Current (v [m/s], omega [rad/s])."""
+        return self._state.v, self._state.omega
+
+    def _wheels(self, v: float, omega: float) -> tuple[float, float]:
+        half = 0.5 * self._b * omega
+        return (v - half) / self._r, (v + half) / self._r
+
+    def _body(self, wl: float, wr: float) -> tuple[float, float]:
+        return 0.5 * self._r * (wl + wr), self._r * (wr - wl) / self._b
+
+    def clamp_twist(self, v: float, omega: float) -> tuple[float, float]:
+        """Scale (v, omega) uniformly (same curvature) into the feasible wheel-speed box."""
+        wl, wr = self._wheels(v, omega)
+        peak = max(abs(wl), abs(wr))
+        if peak > self.wheel_speed_eff:
+            scale = self.wheel_speed_eff / peak
+            return v * scale, omega * scale
+        return v, omega
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, action: Action) -> VelocityProfile:
+        """Limit one action into a profile covering kappa * control_dt (STOP: decelerate towards zero)."""
+        duration = float(action.kappa) * self.control_dt
+        if duration > self.max_step_duration:
+            duration = self.max_step_duration
+            self.stats.kappa_clamped += 1
+        if action.stop:
+            v_cmd, w_cmd = 0.0, 0.0
+        else:
+            v_cmd, w_cmd = action_to_twist(action, self.spec, float(action.kappa) * self.control_dt, self.heading_weight)
+        return self._plan(v_cmd, w_cmd, duration, stop=action.stop)
+
+    def step_raw(self, dx: float, dy: float, dtheta: float, kappa: float = 1.0) -> VelocityProfile:
+        """Like `step` but for untrusted numbers: anything invalid becomes a counted STOP."""
+        try:
+            action = Action(dx, dy, dtheta, kappa)
+        except InvalidActionError:
+            self.stats.invalid_inputs += 1
+            k = float(kappa) if isinstance(kappa, (int, float)) and math.isfinite(kappa) and kappa > 0 else 1.0
+            return self._plan(0.0, 0.0, min(k * self.control_dt, self.max_step_duration), stop=True)
+        return self.step(action)
+
+    def stop_profile(self) -> VelocityProfile:
+        """Decelerate to standstill within the limits; the profile lasts until v = omega = 0 exactly."""
+        self._setup(0.0, 0.0, Synchronization.Phase)
+        res = self._otg.calculate(self._inp, self._traj)
+        duration = self._traj.duration if res in (Result.Working, Result.Finished) else 0.0
+        duration = max(duration, self.sample_dt)
+        n = max(1, math.ceil(duration / self.sample_dt - 1e-9))
+        return self._plan(0.0, 0.0, n * self.sample_dt, stop=True)
+
+    def _setup(self, wl_t: float, wr_t: float, sync: Synchronization) -> None:
+        s = self._state
+        self._inp.synchronization = sync
+        self._inp.current_velocity = [s.wl, s.wr]
+        self._inp.current_acceleration = [s.al, s.ar]
+        self._inp.target_velocity = [wl_t, wr_t]
+
+    def _plan(self, v_cmd: float, w_cmd: float, duration: float, stop: bool) -> VelocityProfile:
+        v_t, w_t = self.clamp_twist(v_cmd, w_cmd)
+        wl_t, wr_t = self._wheels(v_t, w_t)
+        cap = self.wheel_speed_eff
+        wl_t, wr_t = max(-cap, min(cap, wl_t)), max(-cap, min(cap, wr_t))
+        n = max(1, math.ceil(duration / self.sample_dt - 1e-9))
+        dt = duration / n
+        times = dt * np.arange(1, n + 1)
+        profile = None
+        for sync in (Synchronization.Phase, Synchronization.No):
+            self._setup(wl_t, wr_t, sync)
+            res = self._otg.calculate(self._inp, self._traj)
+            if res not in (Result.Working, Result.Finished):
+                self.stats.ruckig_errors += 1
+                continue
+            profile, end, ok = self._sample(times, dt, v_cmd, w_cmd, stop)
+            if ok:
+                break
+            if sync == Synchronization.Phase:
+                self.stats.fallbacks += 1
+        if profile is None:  # Ruckig failed in both modes: should not happen with valid limits
+            raise RuntimeError(f"Ruckig could not plan from {self._state} to wheel speeds ({wl_t}, {wr_t})")
+        if not ok:
+            self.stats.violations += int(self._count_violations(profile))
+        self._state = end
+        self.stats.steps += 1
+        self.stats.samples += profile.n
+        return profile
+
+    def _sample(
+        self, times: np.ndarray, dt: float, v_cmd: float, w_cmd: float, stop: bool
+    ) -> tuple[VelocityProfile, _State, bool]:
+        n = len(times)
+        wl = np.empty(n)
+        wr = np.empty(n)
+        al = np.empty(n)
+        ar = np.empty(n)
+        at = self._traj.at_time
+        for k, t in enumerate(times):
+            _, vel, acc = at(float(t))
+            wl[k], wr[k] = vel
+            al[k], ar[k] = acc
+        r, b = self._r, self._b
+        v = 0.5 * r * (wl + wr)
+        omega = r * (wr - wl) / b
+        s = self._state
+        v_prev = np.concatenate([[s.v], v[:-1]])
+        w_prev = np.concatenate([[s.omega], omega[:-1]])
+        accel = (v - v_prev) / dt
+        alpha = (omega - w_prev) / dt
+        acc_prev = np.concatenate([[s.fd_accel], accel[:-1]])
+        alp_prev = np.concatenate([[s.fd_alpha], alpha[:-1]])
+        spans = np.full(n, dt)
+        spans[0] = 0.5 * (dt + (s.fd_dt if s.fd_dt > 0 else dt))
+        jerk = (accel - acc_prev) / spans
+        jerk_omega = (alpha - alp_prev) / spans
+        if s.fd_dt == 0.0:  # first sample after reset: the state before it was at rest in acceleration
+            jerk[0] = (accel[0] - s.fd_accel) / dt
+            jerk_omega[0] = (alpha[0] - s.fd_alpha) / dt
+        profile = VelocityProfile(
+            dt=dt, v=v, omega=omega, accel=accel, alpha=alpha, jerk=jerk, jerk_omega=jerk_omega,
+            wheel_left=wl, wheel_right=wr, commanded_v=float(v_cmd), commanded_omega=float(w_cmd), stop=stop,
+        )
+        ok = self._count_violations(profile) == 0 and self._exact_ok(wl, wr, al, ar)
+        end = _State(
+            float(wl[-1]), float(wr[-1]), float(al[-1]), float(ar[-1]), float(v[-1]), float(omega[-1]),
+            float(accel[-1]), float(alpha[-1]), dt,
+        )
+        return profile, end, ok
+
+    def _exact_ok(self, wl: np.ndarray, wr: np.ndarray, al: np.ndarray, ar: np.ndarray) -> bool:
+        tol = 1.0 + _REL_TOL
+        return bool(
+            np.all(np.abs(wl) <= self.wheel_speed_eff * tol + 1e-12)
+            and np.all(np.abs(wr) <= self.wheel_speed_eff * tol + 1e-12)
+            and np.all(np.abs(al) <= self.wheel_accel_max * tol + 1e-12)
+            and np.all(np.abs(ar) <= self.wheel_accel_max * tol + 1e-12)
+        )
+
+    def _count_violations(self, p: VelocityProfile) -> int:
+        return int(np.count_nonzero(violation_mask(p, self.limits)))
+
+
+def violation_mask(p: VelocityProfile, limits: LimiterLimits, rel_tol: float = _REL_TOL) -> np.ndarray:
+    """Per-sample boolean: does any quantity of `p` exceed `limits` (relative tolerance `rel_tol`)?"""
+    tol = 1.0 + rel_tol
+    eps = 1e-9
+    bad = np.zeros(p.n, dtype=bool)
+    for arr, lim in (
+        (p.v, limits.v_max),
+        (p.omega, limits.omega_max),
+        (p.accel, limits.a_max),
+        (p.alpha, limits.alpha_max),
+        (p.jerk, limits.j_max),
+        (p.jerk_omega, limits.jerk_omega_max),
+        (p.wheel_left, limits.wheel_speed_max),
+        (p.wheel_right, limits.wheel_speed_max),
+    ):
+        bad |= ~np.isfinite(arr) | (np.abs(arr) > lim * tol + eps)
+    return bad

@@ -1,0 +1,381 @@
+"""`SimRobot`: the PyBullet implementation of the `Robot` interface (DIRECT mode, one client per robot).
+
+    python -c "from robot_nav.sim import SimRobot, build_test_room; from robot_nav.robot.spec import \
+load_robot_spec; r = SimRobot(load_robot_spec(), build_test_room()); o = r.reset(); print(o.rgb.shape)"
+
+Pipeline of one `apply(action)` (each stage is its own method, so fault injection and a safety guard can wrap
+one stage without touching the others):
+
+    _limit(action) -> VelocityProfile                 Limiter (Ruckig), stateful
+    _execute(profile) -> profile actually sent        per sample: wheel targets (kinematics), clamped to
+                                                      wheel_speed_max, VELOCITY_CONTROL at URDF effort;
+                                                      fixed-rate physics; encoders -> odometry; contacts
+
+Observations come from `_render()` (ER_TINY_RENDERER, CPU only): RGB uint8, metric z-depth float32 (no return
+within `far` -> 0, see `Observation`), instance segmentation (ground truth only). Time is sim time: it starts
+at 0 when the client connects and only ever grows (reset does not rewind it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pybullet as p
+
+from robot_nav.errors import RobotNavError, URDFError
+from robot_nav.robot.interface import Robot
+from robot_nav.robot.types import Action, GroundTruth, Observation, Pose2D, VelocityProfile
+from robot_nav.scenes.types import BuiltScene
+from robot_nav.sim.config import SimConfig
+from robot_nav.sim.odometry import WheelOdometry
+from robot_nav.sim.scene_loader import LoadedScene, load_scene
+
+if TYPE_CHECKING:  # the robot room's types; imported lazily at run time
+    from robot_nav.robot.spec import RobotSpec
+
+_WHEEL_TOL = 1e-6  # [-] relative tolerance before a wheel target counts as exceeding wheel_speed_max
+
+
+def _quat_to_yaw(q: tuple[float, float, float, float]) -> float:
+    x, y, z, w = q
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _pose_matrix(pos, quat) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(p.getMatrixFromQuaternion(quat), dtype=np.float64).reshape(3, 3)
+    T[:3, 3] = pos
+    return T
+
+
+def projection_from_intrinsics(intr) -> list[float]:
+    """OpenGL projection matrix (PyBullet's column-major 16 floats) of pinhole intrinsics.
+
+    Pixel (u, v) centres are at integer coordinates (u = fx X/Z + cx), so the image's left edge is u = -0.5.
+    """
+    n, f = float(intr.near), float(intr.far)
+    left = n * (-0.5 - intr.cx) / intr.fx
+    right = n * (intr.width - 0.5 - intr.cx) / intr.fx
+    top = n * (intr.cy + 0.5) / intr.fy
+    bottom = -n * (intr.height - 0.5 - intr.cy) / intr.fy
+    return list(p.computeProjectionMatrix(left, right, bottom, top, n, f))
+
+
+def linearize_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
+    """OpenGL depth buffer in [0, 1] -> metric z-depth [m] float32; no return (buffer ~ 1, beyond far) -> 0."""
+    buf = np.asarray(buffer, dtype=np.float64)
+    z = far * near / (far - (far - near) * buf)
+    z[buf >= 1.0 - 1e-7] = 0.0
+    return z.astype(np.float32)
+
+
+class SimRobot(Robot):
+    """A differential-drive robot from any URDF (via `RobotSpec`) in a PyBullet scene."""
+
+    def __init__(
+        self,
+        spec: RobotSpec,
+        scene: BuiltScene,
+        config: SimConfig | None = None,
+        limiter: Any | None = None,
+    ) -> None:
+        self.spec = spec
+        self.scene = scene
+        self.config = config or SimConfig()
+        self._limiter = limiter
+        self._client: int | None = None
+        self.body_id = -1
+        self.loaded_scene: LoadedScene | None = None
+        self._steps = 0  # physics steps since connect (the sim clock)
+        self._resets = 0
+        self._time_debt = 0.0  # [s] fractional physics step carried between apply() calls
+        self._frame_step = -1
+        self._frame: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.collisions = 0
+        self.collision_events: list[tuple[float, str]] = []  # (stamp [s], scene body name)
+        self._last_contact: dict[int, float] = {}
+        self.odom_origin = Pose2D(0.0, 0.0, 0.0)
+        self.wheel_clamps = 0  # samples whose wheel target had to be clamped to wheel_speed_max
+        self.max_wheel_target = 0.0  # [rad/s] largest |wheel velocity target| sent since reset
+        self.max_wheel_measured = 0.0  # [rad/s] largest |measured wheel joint velocity| since reset
+        self._odom = WheelOdometry(spec.wheel_radius, spec.track_width, self.config)
+
+    # ------------------------------------------------------------------ lifecycle
+    @property
+    def client_id(self) -> int:
+        if self._client is None:
+            raise RobotNavError("SimRobot is not connected (call connect() or use it as a context manager)")
+        return self._client
+
+    @property
+    def is_connected(self) -> bool:
+        return self._client is not None
+
+    @property
+    def sim_time(self) -> float:  # [s]
+        return self._steps / self.config.physics_hz
+
+    def connect(self) -> None:
+        if self._client is not None:
+            return
+        cid = p.connect(p.DIRECT)
+        if cid < 0:
+            raise RobotNavError("cannot start a PyBullet DIRECT client")
+        self._client = cid
+        try:
+            cfg = self.config
+            p.resetSimulation(physicsClientId=cid)
+            p.setGravity(0.0, 0.0, -cfg.gravity, physicsClientId=cid)
+            p.setPhysicsEngineParameter(
+                fixedTimeStep=cfg.physics_dt,
+                numSolverIterations=cfg.solver_iterations,
+                numSubSteps=0,
+                deterministicOverlappingPairs=1,
+                physicsClientId=cid,
+            )
+            self.loaded_scene = load_scene(cid, self.scene, cfg.non_collision_categories)
+            self._load_robot()
+            if self._limiter is None:
+                from robot_nav.robot.limiter import Limiter
+
+                self._limiter = Limiter(self.spec, control_dt=cfg.control_dt)
+        except BaseException:
+            self.close()
+            raise
+
+    def _load_robot(self) -> None:
+        """Load the robot through the robot room's PyBullet setup (inertias, wheel dynamics, motors)."""
+        from robot_nav.robot import pybullet_setup as setup
+
+        cid = self.client_id
+        try:
+            self.body_id = setup.load_robot(cid, self.spec)
+        except p.error as exc:
+            raise URDFError(f"PyBullet cannot load robot URDF {self.spec.sim_urdf_path}: {exc}") from exc
+        try:
+            self._wheels = setup.apply_wheel_dynamics(cid, self.body_id, self.spec)
+        except RuntimeError as exc:
+            raise URDFError(str(exc)) from exc
+        self._n_joints = p.getNumJoints(self.body_id, physicsClientId=cid)
+        # joint velocity = sign * forward rolling speed of the wheel (URDF axis direction)
+        self._signs = tuple(float(s) for s in self.spec.wheel_axis_signs)
+        info = p.getDynamicsInfo(self.body_id, -1, physicsClientId=cid)
+        self._T_root_com = _pose_matrix(info[3], info[4])
+        self._T_com_base = np.linalg.inv(self._T_root_com) @ np.asarray(self.spec.T_root_base, dtype=np.float64)
+
+    def close(self) -> None:
+        if self._client is not None:
+            try:
+                p.disconnect(physicsClientId=self._client)
+            except p.error:
+                pass
+            self._client = None
+            self.body_id = -1
+
+    def __del__(self) -> None:  # free the native client if the owner forgot close()
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # ------------------------------------------------------------------ reset / poses
+    def base_pose_3d(self) -> np.ndarray:
+        """(4, 4) pose of the base frame (spec.base_frame) in map (ground truth, sim only)."""
+        pos, orn = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client_id)
+        return _pose_matrix(pos, orn) @ self._T_com_base
+
+    def _gt_pose(self) -> Pose2D:
+        T = self.base_pose_3d()
+        return Pose2D(float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0]))
+
+    def _place(self, pose: Pose2D) -> None:
+        from robot_nav.robot.pybullet_setup import reset_base_pose
+
+        cid, body = self.client_id, self.body_id
+        reset_base_pose(cid, body, self.spec, pose)
+        # the robot room puts the URDF root on the floor; lift a URDF whose root is above its wheels' bottom
+        zmin = min(p.getAABB(body, j, physicsClientId=cid)[0][2] for j in range(-1, self._n_joints))
+        if zmin < -0.01:
+            pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+            p.resetBasePositionAndOrientation(body, [pos[0], pos[1], pos[2] - zmin], orn, physicsClientId=cid)
+
+    def reset(self, pose: Pose2D | None = None, seed: int | None = None) -> Observation:
+        """Place the robot at `pose` (map frame; default: the scene's start hint), settle it, zero odometry."""
+        if self._client is None:
+            self.connect()
+        if pose is None:
+            hint = self.scene.start_hint or (0.0, 0.0, 0.0)
+            pose = Pose2D(*hint)
+        for name, value in (("x", pose.x), ("y", pose.y), ("yaw", pose.yaw)):
+            if not math.isfinite(value):
+                raise RobotNavError(f"reset pose {name} must be finite, got {value!r}")
+        self._place(pose)
+        self._hold_wheels(0.0, 0.0)
+        for _ in range(round(self.config.settle_time * self.config.physics_hz)):
+            self._step_physics(track_contacts=False)
+        if seed is None:
+            seed = int(np.random.SeedSequence([self.config.seed, self._resets]).generate_state(1)[0])
+        self._resets += 1
+        self._odom.reset(*self._wheel_angles(), seed=seed)
+        self._limiter.reset(0.0, 0.0)
+        self.odom_origin = self._gt_pose()
+        self.collisions = 0
+        self.collision_events = []
+        self._last_contact = {b: self.sim_time for b in self._touching()}
+        self.wheel_clamps = 0
+        self.max_wheel_target = 0.0
+        self.max_wheel_measured = 0.0
+        self._time_debt = 0.0
+        return self.observe()
+
+    # ------------------------------------------------------------------ actuation
+    def _wheel_states(self) -> tuple[float, float, float, float]:
+        """Encoder readings: forward rolling angle [rad] and speed [rad/s] of (left, right)."""
+        st = p.getJointStates(self.body_id, list(self._wheels), physicsClientId=self.client_id)
+        sl, sr = self._signs
+        return sl * st[0][0], sr * st[1][0], sl * st[0][1], sr * st[1][1]
+
+    def _wheel_angles(self) -> tuple[float, float]:
+        al, ar, _, _ = self._wheel_states()
+        return al, ar
+
+    def _hold_wheels(self, w_left: float, w_right: float) -> None:
+        """Velocity targets [rad/s] of forward wheel rolling speed (VELOCITY_CONTROL at the effort limit)."""
+        from robot_nav.robot.pybullet_setup import set_wheel_speeds
+
+        set_wheel_speeds(self.client_id, self.body_id, self.spec, self._wheels, w_left, w_right)
+
+    def _touching(self) -> set[int]:
+        assert self.loaded_scene is not None
+        quiet = self.loaded_scene.non_collision_body_ids
+        d = self.config.contact_distance
+        return {
+            c[2]
+            for c in p.getContactPoints(bodyA=self.body_id, physicsClientId=self.client_id)
+            if c[2] != self.body_id and c[2] not in quiet and c[8] < d
+        }
+
+    def _step_physics(self, track_contacts: bool = True) -> None:
+        p.stepSimulation(physicsClientId=self.client_id)
+        self._steps += 1
+        if track_contacts:
+            now = self.sim_time
+            for b in self._touching():
+                last = self._last_contact.get(b)
+                if last is None or now - last > self.config.collision_release_time + 0.5 / self.config.physics_hz:
+                    self.collisions += 1
+                    inst = self.loaded_scene.instance_of_body(b) if self.loaded_scene else -1
+                    self.collision_events.append((now, self.loaded_scene.instance_names.get(inst, str(b))))
+                self._last_contact[b] = now
+
+    def _limit(self, action: Action) -> VelocityProfile:
+        return self._limiter.step(action)
+
+    def _wheel_targets(self, profile: VelocityProfile) -> tuple[np.ndarray, np.ndarray]:
+        from robot_nav.robot.kinematics import wheel_speeds
+
+        wl, wr = wheel_speeds(np.asarray(profile.v, np.float64), np.asarray(profile.omega, np.float64), self.spec)
+        return np.asarray(wl, np.float64).reshape(-1), np.asarray(wr, np.float64).reshape(-1)
+
+    def _execute(self, profile: VelocityProfile) -> VelocityProfile:
+        wmax = float(self.spec.wheel_speed_max)
+        wl, wr = self._wheel_targets(profile)
+        over = (np.abs(wl) > wmax * (1 + _WHEEL_TOL)) | (np.abs(wr) > wmax * (1 + _WHEEL_TOL))
+        self.wheel_clamps += int(over.sum())
+        wl = np.clip(wl, -wmax, wmax)
+        wr = np.clip(wr, -wmax, wmax)
+        if profile.n:
+            self.max_wheel_target = max(self.max_wheel_target, float(np.abs(wl).max()), float(np.abs(wr).max()))
+        hz = self.config.physics_hz
+        self._time_debt += profile.duration * hz
+        n_steps = int(math.floor(self._time_debt + 1e-9))
+        self._time_debt -= n_steps
+        current = -1
+        for k in range(n_steps):
+            i = min(int((k + 0.5) / hz / profile.dt), profile.n - 1) if profile.n else -1
+            if i != current:
+                current = i
+                self._hold_wheels(float(wl[i]), float(wr[i])) if i >= 0 else self._hold_wheels(0.0, 0.0)
+            self._step_physics()
+            al, ar, vl, vr = self._wheel_states()
+            self._odom.update(al, ar, 1.0 / hz)
+            self.max_wheel_measured = max(self.max_wheel_measured, abs(vl), abs(vr))
+        return dataclasses.replace(profile, wheel_left=wl, wheel_right=wr)
+
+    def apply(self, action: Action) -> VelocityProfile:
+        """Limit `action`, execute it for kappa * control_dt of sim time, return the profile actually sent."""
+        if self._client is None:
+            raise RobotNavError("SimRobot.apply before connect()/reset()")
+        return self._execute(self._limit(action))
+
+    # ------------------------------------------------------------------ sensing
+    def camera_pose(self) -> np.ndarray:
+        """(4, 4) pose of the camera optical frame in map (ground truth)."""
+        return self.base_pose_3d() @ np.asarray(self.spec.T_base_camera, dtype=np.float64)
+
+    def _render(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self._frame_step == self._steps and self._frame is not None:
+            return self._frame
+        intr = self.spec.intrinsics
+        T = self.camera_pose()
+        eye = T[:3, 3]
+        view = p.computeViewMatrix(eye.tolist(), (eye + T[:3, 2]).tolist(), (-T[:3, 1]).tolist())
+        flags = 0 if self.config.render_segmentation else p.ER_NO_SEGMENTATION_MASK
+        _, _, rgba, depth_buf, seg = p.getCameraImage(
+            intr.width,
+            intr.height,
+            viewMatrix=view,
+            projectionMatrix=projection_from_intrinsics(intr),
+            renderer=p.ER_TINY_RENDERER,
+            flags=flags,
+            physicsClientId=self.client_id,
+        )
+        h, w = intr.height, intr.width
+        rgb = np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3])
+        depth = linearize_depth(np.asarray(depth_buf).reshape(h, w), intr.near, intr.far)
+        if self.config.render_segmentation:
+            assert self.loaded_scene is not None
+            inst = self.loaded_scene.instances_from_mask(np.asarray(seg).reshape(h, w))
+        else:
+            inst = np.full((h, w), -1, dtype=np.int32)
+        self._frame = (rgb, depth, inst)
+        self._frame_step = self._steps
+        return self._frame
+
+    def observe(self) -> Observation:
+        rgb, depth, _ = self._render()
+        v, omega = self._odom.velocity
+        return Observation(
+            stamp=self.sim_time,
+            rgb=rgb,
+            depth=depth,
+            odom=self._odom.pose,
+            odom_v=v,
+            odom_omega=omega,
+            intrinsics=self.spec.intrinsics,
+            T_base_camera=np.asarray(self.spec.T_base_camera, dtype=np.float64),
+        )
+
+    def ground_truth(self) -> GroundTruth:
+        """Sim-only truth: base_link pose in map, instance segmentation of the current frame, collisions."""
+        _, _, inst = self._render()
+        assert self.loaded_scene is not None
+        return GroundTruth(
+            stamp=self.sim_time,
+            pose=self._gt_pose(),
+            segmentation=inst,
+            instance_categories=dict(self.loaded_scene.instance_categories),
+            collisions=self.collisions,
+        )
+
+    def odometry_in_map(self) -> Pose2D:
+        """The odometry pose mapped into the map frame through the ground-truth pose at reset."""
+        return self.odom_origin.compose(self._odom.pose)
+
+    def odometry_error(self) -> float:
+        """[m] |odometry - ground truth| in position (both in map, through the reset pose)."""
+        a, b = self.odometry_in_map(), self._gt_pose()
+        return math.hypot(a.x - b.x, a.y - b.y)

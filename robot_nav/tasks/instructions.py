@@ -1,0 +1,758 @@
+"""R2R-style instructions generated from a path through a SceneSpec, and their statistics next to R2R's.
+
+`describe_path` turns a path into what a person would mention, in order of arc length: the first turn from
+the start heading, turns at the path's corners (heading changes after Douglas-Peucker simplification),
+room changes (room polygons along the path), landmarks passed (objects whose footprint comes within
+`landmark_max_dist` of the path, with the side they are on), and the stop landmark (object nearest the
+goal). `render_instruction` phrases that description with a seeded choice among many templates and
+synonyms, several sentence structures ("turn left at the sofa", "once you enter the kitchen, take a
+right", "walk to the bed and wait there"), sentence splits, optional colours and sides, and a sampled
+target length (R2R: mean 26 words, 2.4 sentences). No R2R text is used by the generator.
+
+`instruction_stats` measures a set of instructions against reference ones (R2R val_unseen in ../shared):
+mean words, vocabulary overlap by type and by token, distinct-n.
+
+    python -m robot_nav.tasks.instructions   # stats of instructions generated on the procedural scenes
+"""
+
+from __future__ import annotations
+
+import colorsys
+import json
+import math
+import re
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from robot_nav.errors import ConfigError, EpisodeError
+from robot_nav.scenes.spec import Room, SceneObject, SceneSpec
+from robot_nav.tasks.geometry import (
+    cumulative_length,
+    distance_to_polyline,
+    footprint_distance,
+    point_in_polygon,
+    resample_polyline,
+    segment_headings,
+    simplify_polyline,
+    wrap_angle,
+)
+
+R2R_MEAN_WORDS = 26.1  # [words] R2R val_unseen (2,349 instructions), tokenised by `tokenize`
+
+
+@dataclass(frozen=True)
+class InstructionConfig:
+    target_words_mean: float = 25.0  # [words] mean of the sampled length target (R2R mean 26.1)
+    target_words_std: float = 10.0  # [words] spread of the target (R2R: std 11.6, 5-95 %: 12-47)
+    min_words: int = 8  # [words] lower clip of the target
+    max_words: int = 50  # [words] upper clip of the target
+    landmark_max_dist: float = 1.2  # [m] footprint-to-path distance under which an object counts as passed
+    stop_landmark_max_dist: float = 2.0  # [m] footprint-to-goal distance for the stop landmark
+    turn_min_deg: float = 30.0  # [deg] heading changes below this are "straight"
+    slight_max_deg: float = 55.0  # [deg] turns below this are slight ("bear left")
+    around_min_deg: float = 140.0  # [deg] turns above this are "turn around"
+    simplify_eps: float = 0.3  # [m] Douglas-Peucker tolerance before finding corners
+    merge_corner_dist: float = 0.9  # [m] corners closer than this merge into one turn
+    min_room_run: float = 0.6  # [m] shorter stays in a room (door crossings) are ignored
+    near_event_dist: float = 1.5  # [m] a landmark/room change this close to a turn is phrased with it
+    color_prob: float = 0.2  # [-] probability of naming an object's colour
+    sample_step: float = 0.1  # [m] resampling step used for room and landmark tests
+
+    def __post_init__(self) -> None:
+        for name in ("landmark_max_dist", "stop_landmark_max_dist", "simplify_eps", "sample_step"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"{name} must be > 0, got {v!r}")
+        if not 0 < self.turn_min_deg < self.slight_max_deg < self.around_min_deg < 180:
+            raise ConfigError(
+                "need 0 < turn_min_deg < slight_max_deg < around_min_deg < 180, got "
+                f"{self.turn_min_deg}, {self.slight_max_deg}, {self.around_min_deg}"
+            )
+        if not 1 <= self.min_words <= self.max_words:
+            raise ConfigError(f"need 1 <= min_words <= max_words, got {self.min_words}, {self.max_words}")
+        if not 0.0 <= self.color_prob <= 1.0:
+            raise ConfigError(f"color_prob must be in [0, 1], got {self.color_prob!r}")
+
+
+# ----------------------------------------------------------------------------------------------------------
+# What the path passes (no randomness).
+
+
+@dataclass(frozen=True)
+class Turn:
+    s: float  # [m] arc length of the corner
+    direction: str  # "left" | "right"
+    degrees: float  # [deg] absolute heading change
+    kind: str  # "slight" | "turn" | "around"
+
+
+@dataclass(frozen=True)
+class RoomChange:
+    s: float  # [m] arc length where the path enters `to_room`
+    from_room: Room | None
+    to_room: Room
+
+
+@dataclass(frozen=True)
+class LandmarkPass:
+    s: float  # [m] arc length of the closest approach
+    obj: SceneObject
+    side: str  # "left" | "right" | "ahead"
+    distance: float  # [m] footprint edge to path
+
+
+@dataclass(frozen=True)
+class PathDescription:
+    length: float  # [m]
+    initial_turn: Turn | None  # from the start heading to the first segment
+    turns: tuple[Turn, ...]
+    room_changes: tuple[RoomChange, ...]
+    landmarks: tuple[LandmarkPass, ...]
+    start_room: Room | None
+    goal_room: Room | None
+    stop_landmark: SceneObject | None
+    stop_relation: str  # "next_to" | "in_front_of" | "room" (no landmark)
+    final_heading: float  # [rad]
+
+
+def _classify_turn(angle: float, cfg: InstructionConfig, s: float) -> Turn | None:
+    deg = abs(math.degrees(angle))
+    if deg < cfg.turn_min_deg:
+        return None
+    kind = "slight" if deg < cfg.slight_max_deg else ("around" if deg >= cfg.around_min_deg else "turn")
+    return Turn(s=s, direction="left" if angle > 0 else "right", degrees=deg, kind=kind)
+
+
+def _room_at(spec: SceneSpec, xy: np.ndarray) -> Room | None:
+    for r in spec.rooms:
+        if point_in_polygon(xy, r.polygon):
+            return r
+    return None
+
+
+def describe_path(
+    path_xy: Sequence[Sequence[float]] | np.ndarray,
+    spec: SceneSpec,
+    start_yaw: float | None = None,
+    config: InstructionConfig | None = None,
+) -> PathDescription:
+    """Turns, room changes, landmarks and the stop landmark along `path_xy` (N, 2) [m] through `spec`."""
+    cfg = config or InstructionConfig()
+    path = np.asarray(path_xy, dtype=float)
+    if path.ndim != 2 or len(path) < 2 or path.shape[1] < 2:
+        raise EpisodeError(f"path: need at least 2 points of (x, y), got shape {path.shape}")
+    path = path[:, :2]
+    length = float(cumulative_length(path)[-1])
+    if length < 1e-6:
+        raise EpisodeError("path: has zero length")
+
+    # Turns at the corners of the simplified path, close corners merged.
+    simple = simplify_polyline(path, cfg.simplify_eps)
+    keep = np.ones(len(simple), dtype=bool)
+    keep[1:] = np.linalg.norm(np.diff(simple, axis=0), axis=1) > 1e-6
+    simple = simple[keep]
+    if len(simple) < 2:
+        simple = path[[0, -1]]
+    heads = segment_headings(simple)
+    s_vert = cumulative_length(simple)
+    turns: list[Turn] = []
+    pending_angle, pending_s = 0.0, None
+    for k in range(1, len(simple) - 1):
+        a = wrap_angle(heads[k] - heads[k - 1])
+        if pending_s is not None and s_vert[k] - pending_s < cfg.merge_corner_dist:
+            pending_angle = wrap_angle(pending_angle + a)
+            continue
+        if pending_s is not None:
+            t = _classify_turn(pending_angle, cfg, pending_s)
+            if t:
+                turns.append(t)
+        pending_angle, pending_s = a, float(s_vert[k])
+    if pending_s is not None:
+        t = _classify_turn(pending_angle, cfg, pending_s)
+        if t:
+            turns.append(t)
+    initial = None
+    if start_yaw is not None:
+        # Corners right at the start are part of the first turn ("turn right", not "turn right, bear left").
+        a0 = wrap_angle(heads[0] - start_yaw)
+        while turns and turns[0].s < cfg.merge_corner_dist:
+            t0 = turns.pop(0)
+            a0 = wrap_angle(a0 + math.radians(t0.degrees if t0.direction == "left" else -t0.degrees))
+        initial = _classify_turn(a0, cfg, 0.0)
+
+    # Rooms along the densely resampled path; short stays (door frames) dropped.
+    dense = resample_polyline(path, cfg.sample_step)
+    s_dense = cumulative_length(dense)
+    rooms_at = [_room_at(spec, p) for p in dense]
+    runs: list[tuple[Room | None, float, float]] = []  # (room, s_start, s_end)
+    for r, s in zip(rooms_at, s_dense, strict=True):
+        if runs and runs[-1][0] is r:
+            runs[-1] = (r, runs[-1][1], float(s))
+        else:
+            runs.append((r, float(s), float(s)))
+    solid = [
+        run
+        for i, run in enumerate(runs)
+        if run[0] is not None and (run[2] - run[1] >= cfg.min_room_run or i in (0, len(runs) - 1))
+    ]
+    merged: list[tuple[Room, float, float]] = []
+    for r, s0, s1 in solid:
+        if merged and merged[-1][0] is r:
+            merged[-1] = (r, merged[-1][1], s1)
+        else:
+            merged.append((r, s0, s1))  # type: ignore[arg-type]
+    changes = tuple(
+        RoomChange(s=merged[i][1], from_room=merged[i - 1][0], to_room=merged[i][0])
+        for i in range(1, len(merged))
+    )
+    start_room = rooms_at[0] or (merged[0][0] if merged else None)
+    goal_room = rooms_at[-1] or (merged[-1][0] if merged else None)
+
+    # Landmarks: objects whose footprint comes close to the path, with the side they are on.
+    goal = path[-1]
+    final_heading = float(heads[-1])
+    stop_obj, stop_d = None, math.inf
+    for o in spec.objects:
+        d_goal = footprint_distance(o, goal)
+        same_room = goal_room is None or o.room is None or o.room == goal_room.name
+        if d_goal <= cfg.stop_landmark_max_dist and same_room and d_goal < stop_d:
+            stop_obj, stop_d = o, d_goal
+    passes: list[LandmarkPass] = []
+    for o in spec.objects:
+        if o is stop_obj:
+            continue
+        centre = np.array(o.position[:2])
+        d_c, s_c, k = distance_to_polyline(centre, dense)
+        edge = footprint_distance(o, dense[min(k, len(dense) - 1)])
+        d = min(edge, d_c)
+        if d > cfg.landmark_max_dist or s_c > length - 0.5:
+            continue  # far from the path, or only at the very goal (the stop landmark covers that)
+        kk = min(k, len(dense) - 2)
+        t = dense[kk + 1] - dense[kk]
+        v = centre - dense[kk]
+        along = float(np.dot(t, v)) / (np.linalg.norm(t) + 1e-12)
+        cross = float(t[0] * v[1] - t[1] * v[0])
+        if s_c < 1e-6 and along < 0:
+            continue  # behind the start
+        side = (
+            "ahead"
+            if abs(cross) / (np.linalg.norm(t) + 1e-12) < 0.3 and along > 0
+            else ("left" if cross > 0 else "right")
+        )
+        passes.append(LandmarkPass(s=s_c, obj=o, side=side, distance=d))
+    passes.sort(key=lambda p: (p.s, p.obj.id))
+    relation = "room"
+    if stop_obj is not None:
+        rel = np.array(stop_obj.position[:2]) - goal
+        bearing = wrap_angle(math.atan2(rel[1], rel[0]) - final_heading)
+        relation = (
+            "in_front_of" if abs(bearing) < math.radians(35) and np.linalg.norm(rel) > 0.3 else "next_to"
+        )
+    return PathDescription(
+        length=length,
+        initial_turn=initial,
+        turns=tuple(turns),
+        room_changes=changes,
+        landmarks=tuple(passes),
+        start_room=start_room,
+        goal_room=goal_room,
+        stop_landmark=stop_obj,
+        stop_relation=relation,
+        final_heading=final_heading,
+    )
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Words.
+
+# Category -> ways people name it (first is the plain name). Unknown categories: underscores -> spaces.
+CATEGORY_NAMES: dict[str, tuple[str, ...]] = {
+    "sofa": ("couch", "sofa"),
+    "tv": ("tv", "television"),
+    "fridge": ("fridge", "refrigerator"),
+    "bookshelf": ("bookshelf", "bookcase", "shelves"),
+    "plant": ("plant", "potted plant"),
+    "wardrobe": ("wardrobe", "closet"),
+    "bathtub": ("bathtub", "tub"),
+    "rug": ("rug", "carpet"),
+    "painting": ("painting", "picture"),
+    "oven": ("oven", "stove"),
+    "washing_machine": ("washing machine", "washer"),
+    "cooking_counter": ("counter", "kitchen counter"),
+    "counter": ("counter",),
+    "washing_basin": ("sink", "basin"),
+    "closet": ("closet", "wardrobe"),
+    "stairs": ("stairs", "staircase", "steps"),
+    "dining_table": ("dining table", "table"),
+    "coffee_table": ("coffee table", "table"),
+    "armchair": ("armchair", "chair"),
+    "nightstand": ("nightstand", "bedside table"),
+    "desk": ("desk",),
+    "lamp": ("lamp", "floor lamp"),
+    "chair": ("chair",),
+    "table": ("table", "coffee table", "side table"),
+    "office_chair": ("office chair", "desk chair", "chair"),
+    "bed": ("bed",),
+    "toilet": ("toilet",),
+    "sink": ("sink",),
+    "shower": ("shower",),
+    "cabinet": ("cabinet", "cupboard"),
+    "dresser": ("dresser", "chest of drawers"),
+    "piano": ("piano",),
+    "fireplace": ("fireplace",),
+    "mirror": ("mirror",),
+    "door_mat": ("door mat", "mat"),
+    "kitchen_island": ("kitchen island", "island"),
+}
+
+ROOM_NAMES: dict[str, tuple[str, ...]] = {
+    "living_room": ("living room", "lounge", "family room"),
+    "dining_room": ("dining room", "dining area"),
+    "corridor": ("hallway", "hall", "corridor"),
+    "hallway": ("hallway", "hall", "corridor"),
+    "hall": ("hallway", "hall"),
+    "entrance": ("entryway", "entrance", "foyer"),
+    "office": ("office", "study"),
+    "study": ("study", "office"),
+    "laundry": ("laundry room",),
+    "laundry_room": ("laundry room",),
+    "bathroom": ("bathroom",),
+    "bedroom": ("bedroom",),
+    "kitchen": ("kitchen",),
+    "closet": ("closet", "walk-in closet"),
+    "balcony": ("balcony",),
+    "storage": ("storage room",),
+}
+CORRIDOR_TYPES = frozenset({"corridor", "hallway", "hall", "entrance"})
+
+
+def category_phrase(category: str) -> str:
+    """The plain English name of an object category ("washing_machine" -> "washing machine")."""
+    return CATEGORY_NAMES.get(category, (category.replace("_", " "),))[0]
+
+
+def room_phrase(room_type: str) -> str:
+    return ROOM_NAMES.get(room_type, (room_type.replace("_", " "),))[0]
+
+
+def color_name(rgb: Sequence[float]) -> str | None:
+    """A basic colour word for an rgb in [0, 1], or None when it is too dull to name."""
+    h, s, v = colorsys.rgb_to_hsv(*(float(c) for c in rgb[:3]))
+    if v < 0.18:
+        return "black"
+    if s < 0.15:
+        return "white" if v > 0.82 else ("gray" if v > 0.35 else "dark")
+    deg = h * 360.0
+    if deg < 15 or deg >= 340:
+        return "red" if v > 0.35 else "brown"
+    if deg < 45:
+        return "brown" if v < 0.65 or s < 0.45 else "orange"
+    if deg < 70:
+        return "yellow" if v > 0.6 else "brown"
+    if deg < 165:
+        return "green"
+    if deg < 255:
+        return "blue"
+    if deg < 290:
+        return "purple"
+    return "pink"
+
+
+def tokenize(text: str) -> list[str]:
+    """Lower-case word tokens (letters, with inner apostrophes); the tokeniser of every word statistic."""
+    return re.findall(r"[a-z]+(?:'[a-z]+)?", text.lower())
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Rendering (seeded).
+
+
+@dataclass(frozen=True)
+class GeneratedInstruction:
+    text: str
+    description: PathDescription
+    stop_phrase: str | None  # the words naming the stop landmark (e.g. "bed", "red chair"), if any
+
+
+class _Clause:
+    """A phrase for one or more path events: several wordings, from short to long."""
+
+    __slots__ = ("lead", "optional", "s", "variants")
+
+    def __init__(self, s: float, variants: list[str], optional: bool, lead: str | None = None) -> None:
+        self.s = s
+        self.variants = variants  # sorted short -> long is not required; chosen by the length fitter
+        self.optional = optional  # may be dropped to meet the length target
+        self.lead = lead  # "when ..." form usable before a following turn
+
+
+class _Renderer:
+    def __init__(self, desc: PathDescription, rng: np.random.Generator, cfg: InstructionConfig) -> None:
+        self.d = desc
+        self.rng = rng
+        self.cfg = cfg
+        self._names: dict[str, str] = {}
+
+    def pick(self, options: Sequence[str]) -> str:
+        return options[int(self.rng.integers(len(options)))]
+
+    def obj(self, o: SceneObject) -> str:
+        if o.id not in self._names:
+            name = self.pick(CATEGORY_NAMES.get(o.category, (o.category.replace("_", " "),)))
+            col = color_name(o.color)
+            if col and col != "dark" and self.rng.random() < self.cfg.color_prob:
+                name = f"{col} {name}"
+            self._names[o.id] = name
+        return self._names[o.id]
+
+    def room(self, r: Room) -> str:
+        key = "room:" + r.name
+        if key not in self._names:
+            self._names[key] = self.pick(ROOM_NAMES.get(r.type, (r.type.replace("_", " "),)))
+        return self._names[key]
+
+    # -- single events -------------------------------------------------------------------------------
+    def turn_words(self, t: Turn) -> list[str]:
+        d = t.direction
+        if t.kind == "around":
+            return ["turn around", "turn all the way around", f"make a sharp {d}", f"turn sharply {d}"]
+        if t.kind == "slight":
+            return [f"bear {d}", f"veer {d}", f"turn slightly {d}", f"make a slight {d}", f"go slightly {d}"]
+        return [f"turn {d}", f"take a {d}", f"make a {d}", f"turn to your {d}", f"take a {d} turn", f"go {d}"]
+
+    def initial_turn_words(self, t: Turn) -> list[str]:
+        d = t.direction
+        if t.kind == "around":
+            return ["turn around", "turn around", "turn all the way around", "turn to face the other way"]
+        if t.kind == "slight":
+            return [f"turn slightly {d}", f"face slightly to your {d}", f"turn a bit to the {d}"]
+        return [f"turn {d}", f"turn to your {d}", f"face {d}", f"turn to the {d}"]
+
+    def room_change_clause(self, rc: RoomChange) -> _Clause:
+        to = self.room(rc.to_room)
+        fr = self.room(rc.from_room) if rc.from_room is not None else None
+        into_corr = rc.to_room.type in CORRIDOR_TYPES
+        short = [f"enter the {to}", f"walk into the {to}", f"go into the {to}", f"head into the {to}"]
+        if into_corr:
+            short += [f"go into the {to}", f"walk out into the {to}", f"step into the {to}"]
+        long = [f"go through the doorway into the {to}", f"walk through the door into the {to}"]
+        if fr is not None and rc.from_room.type not in CORRIDOR_TYPES:
+            short += [f"exit the {fr}", f"leave the {fr}", f"walk out of the {fr}"]
+            long += [f"exit the {fr} and enter the {to}", f"walk out of the {fr} into the {to}",
+                     f"leave the {fr} through the door"]  # fmt: skip
+        elif fr is not None:
+            long += [f"walk down the {fr} into the {to}", f"continue down the {fr} and enter the {to}",
+                     f"go to the end of the {fr} and into the {to}"]  # fmt: skip
+        lead = self.pick([f"once you enter the {to}", f"when you get to the {to}", f"once inside the {to}",
+                          f"when you are in the {to}", f"as you enter the {to}"])  # fmt: skip
+        return _Clause(rc.s, [self.pick(short), self.pick(long)], optional=False, lead=lead)
+
+    def landmark_clause(self, lp: LandmarkPass) -> _Clause:
+        n = self.obj(lp.obj)
+        if lp.side == "ahead":
+            short = [
+                f"walk towards the {n}",
+                f"head toward the {n}",
+                f"go towards the {n}",
+                f"walk to the {n}",
+            ]
+            long = [f"walk straight towards the {n}", f"go straight ahead toward the {n}",
+                    f"continue forward to the {n}"]  # fmt: skip
+        else:
+            short = [f"walk past the {n}", f"go past the {n}", f"pass the {n}", f"walk by the {n}"]
+            long = [f"walk past the {n} on your {lp.side}", f"keep the {n} on your {lp.side}",
+                    f"go straight past the {n}", f"continue past the {n} on your {lp.side}",
+                    f"pass the {n} on your {lp.side}", f"walk straight past the {n}"]  # fmt: skip
+        lead = self.pick([f"when you reach the {n}", f"after passing the {n}", f"once you pass the {n}",
+                          f"at the {n}", f"just past the {n}"])  # fmt: skip
+        if lp.side == "ahead":
+            lead = self.pick([f"when you reach the {n}", f"at the {n}", f"once you get to the {n}"])
+        return _Clause(lp.s, [self.pick(short), self.pick(long)], optional=True, lead=lead)
+
+    def straight_clause(self, s: float, room: Room | None) -> _Clause:
+        short = ["walk straight", "go straight", "walk forward", "go forward", "continue straight",
+                 "keep going straight", "head straight"]  # fmt: skip
+        long = ["walk straight ahead", "continue straight ahead", "keep walking forward"]
+        if room is not None:
+            r = self.room(room)
+            if room.type in CORRIDOR_TYPES:
+                long += [f"walk down the {r}", f"go down the {r}", f"continue down the {r}"]
+            else:
+                long += [f"walk across the {r}", f"go through the {r}", f"walk through the {r}"]
+        return _Clause(s, [self.pick(short), self.pick(long)], optional=True)
+
+    def stop_clause(self) -> _Clause:
+        d = self.d
+        s = d.length
+        if d.stop_landmark is not None:
+            n = self.obj(d.stop_landmark)
+            if d.stop_relation == "in_front_of":
+                short = [f"stop in front of the {n}", f"wait in front of the {n}", f"stop at the {n}",
+                         f"stop when you reach the {n}", f"stop once you get to the {n}",
+                         f"walk to the {n} and stop", f"go to the {n} and wait there"]  # fmt: skip
+            else:
+                short = [f"stop next to the {n}", f"wait by the {n}", f"stop beside the {n}", f"wait near the {n}",
+                         f"stand next to the {n}", f"stop by the {n}", f"wait next to the {n}",
+                         f"stop near the {n}", f"walk to the {n} and stop"]  # fmt: skip
+            long = list(short)
+            if d.goal_room is not None:
+                r = self.room(d.goal_room)
+                long = [f"{v} in the {r}" for v in short if not v.endswith(("stop", "there"))]
+                long += [f"stop in the {r} next to the {n}", f"wait in the {r} by the {n}"]
+            return _Clause(s, [self.pick(short), self.pick(long)], optional=False)
+        if d.goal_room is not None:
+            r = self.room(d.goal_room)
+            short = [
+                f"stop in the {r}",
+                f"wait in the {r}",
+                f"stop once you are in the {r}",
+                f"stop inside the {r}",
+            ]
+            long = [
+                f"stop in the middle of the {r}",
+                f"wait just inside the {r}",
+                f"stop when you are inside the {r}",
+            ]
+            return _Clause(s, [self.pick(short), self.pick(long)], optional=False)
+        return _Clause(s, ["stop", "wait there", "stop there"], optional=False)
+
+    # -- the whole instruction -----------------------------------------------------------------------
+    def clauses(self) -> list[_Clause]:
+        d, cfg = self.d, self.cfg
+        out: list[_Clause] = []
+        if d.initial_turn is not None:
+            out.append(_Clause(0.0, [self.pick(self.initial_turn_words(d.initial_turn))] * 2, optional=False))
+        events: list[tuple[float, int, object]] = []
+        events += [(t.s, 1, t) for t in d.turns]
+        events += [(rc.s, 0, rc) for rc in d.room_changes]
+        events += [(lp.s, 2, lp) for lp in d.landmarks]
+        events.sort(key=lambda e: (e[0], e[1]))
+        # At most one landmark per stretch between consecutive turns/room changes (people name few).
+        kept: list[tuple[float, int, object]] = []
+        seen_lm = False
+        for e in events:
+            if e[1] == 2:
+                if seen_lm:
+                    continue
+                seen_lm = True
+            else:
+                seen_lm = False
+            kept.append(e)
+        pending: _Clause | None = None  # previous landmark/room clause, may become the turn's lead
+        last_s = 0.0
+        for s, kind, ev in kept:
+            if kind == 1:
+                assert isinstance(ev, Turn)
+                words = self.turn_words(ev)
+                if s - last_s > 3.0:  # a long stretch before this turn
+                    out.append(self.straight_clause((last_s + s) / 2, self._room_before(s)))
+                if pending is not None and s - pending.s < cfg.near_event_dist and self.rng.random() < 0.45:
+                    out.remove(pending)
+                    text = f"{pending.lead}, {self.pick(words)}"
+                    out.append(_Clause(s, [text, text], optional=False))
+                else:
+                    lm = self._landmark_near(s, kept)
+                    variants = [self.pick(words)]
+                    if lm is not None:
+                        n = self.obj(lm.obj)
+                        variants.append(self.pick([f"{variants[0]} at the {n}", f"{variants[0]} after the {n}",
+                                                   f"{variants[0]} just past the {n}"]))  # fmt: skip
+                    else:
+                        variants.append(self.pick([f"{variants[0]} and walk straight", f"{variants[0]} and go forward",
+                                                   f"{variants[0]} and continue", variants[0]]))  # fmt: skip
+                    out.append(_Clause(s, variants, optional=False))
+                pending = None
+            else:
+                c = self.room_change_clause(ev) if kind == 0 else self.landmark_clause(ev)  # type: ignore[arg-type]
+                out.append(c)
+                pending = c if c.lead else None
+            last_s = s
+        if not out or (len(out) == 1 and d.initial_turn is not None):
+            out.append(self.straight_clause(d.length / 2, d.start_room))
+        out.append(self.stop_clause())
+        return out
+
+    def _room_before(self, s: float) -> Room | None:
+        room = self.d.start_room
+        for rc in self.d.room_changes:
+            if rc.s <= s:
+                room = rc.to_room
+        return room
+
+    def _landmark_near(self, s: float, kept: list[tuple[float, int, object]]) -> LandmarkPass | None:
+        for lp in self.d.landmarks:
+            if abs(lp.s - s) < 1.0 and not any(e[2] is lp for e in kept):
+                return lp
+        return None
+
+    def fit(self, clauses: list[_Clause], target: int) -> list[str]:
+        """Choose a wording per clause and drop optional ones so the word count approaches `target`."""
+        choice = [int(self.rng.integers(len(c.variants))) for c in clauses]
+        alive = [True] * len(clauses)
+
+        def words() -> int:
+            return sum(
+                len(tokenize(c.variants[k])) + 1 for c, k, a in zip(clauses, choice, alive, strict=True) if a
+            )
+
+        order = [int(i) for i in self.rng.permutation(len(clauses))]
+        for i in order:  # too long: shorter wordings first, then drop optional clauses
+            if words() <= target:
+                break
+            choice[i] = min(range(len(clauses[i].variants)), key=lambda k: len(clauses[i].variants[k]))
+        for i in order:
+            if words() <= target + 3:
+                break
+            if clauses[i].optional:
+                alive[i] = False
+        for i in order:  # too short: longer wordings
+            if words() >= target:
+                break
+            choice[i] = max(range(len(clauses[i].variants)), key=lambda k: len(clauses[i].variants[k]))
+        return [c.variants[k] for c, k, a in zip(clauses, choice, alive, strict=True) if a]
+
+    def join(self, phrases: list[str]) -> str:
+        n = len(phrases)
+        # number of sentences: ~ one per 1-2.5 phrases (R2R: 2.4 sentences per instruction)
+        k = int(np.clip(round(n / self.rng.uniform(1.5, 2.8)), 1, n))
+        cuts = (
+            sorted(int(c) for c in self.rng.choice(np.arange(1, n), size=k - 1, replace=False))
+            if k > 1
+            else []
+        )
+        groups, prev = [], 0
+        for c in [*cuts, n]:
+            groups.append(phrases[prev:c])
+            prev = c
+        sentences = []
+        for g in groups:
+            text = g[0]
+            for j, p in enumerate(g[1:]):
+                last = j == len(g) - 2
+                conn = self.pick([" and ", ", then ", " then ", ", and ", " and then "] if last else
+                                 [", ", " and ", ", then ", " then "])  # fmt: skip
+                text += conn + p
+            sentences.append(text[0].upper() + text[1:] + ".")
+        return " ".join(sentences)
+
+
+def render_instruction(
+    desc: PathDescription, seed: int | np.random.Generator, config: InstructionConfig | None = None
+) -> GeneratedInstruction:
+    """Phrase `desc` as an R2R-style instruction; the same seed gives the same text."""
+    cfg = config or InstructionConfig()
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    r = _Renderer(desc, rng, cfg)
+    target = int(
+        np.clip(round(rng.normal(cfg.target_words_mean, cfg.target_words_std)), cfg.min_words, cfg.max_words)
+    )
+    clauses = r.clauses()
+    text = r.join(r.fit(clauses, target))
+    stop = r.obj(desc.stop_landmark) if desc.stop_landmark is not None else None
+    return GeneratedInstruction(text=text, description=desc, stop_phrase=stop)
+
+
+def generate_instruction(
+    path_xy: Sequence[Sequence[float]] | np.ndarray,
+    spec: SceneSpec,
+    start_yaw: float | None,
+    seed: int | np.random.Generator,
+    config: InstructionConfig | None = None,
+) -> GeneratedInstruction:
+    """R2R-style instruction for following `path_xy` (N, 2) [m] through `spec` from heading `start_yaw` [rad]."""
+    return render_instruction(describe_path(path_xy, spec, start_yaw, config), seed, config)
+
+
+def objectnav_instruction(category: str) -> str:
+    """RoboTHOR-style object-goal instruction: "find the <category>"."""
+    return f"find the {category_phrase(category)}"
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Statistics against a reference corpus.
+
+
+@dataclass(frozen=True)
+class InstructionStats:
+    n: int  # [-] instructions
+    mean_words: float
+    median_words: float
+    std_words: float
+    mean_sentences: float
+    vocab_size: int  # [-] word types
+    distinct_1: float  # distinct unigrams / unigrams
+    distinct_2: float
+    distinct_3: float
+
+
+@dataclass(frozen=True)
+class VocabularyOverlap:
+    type_overlap: float  # fraction of generated word types that occur in the reference vocabulary
+    token_coverage: float  # fraction of generated tokens whose type occurs in the reference vocabulary
+    reference_type_coverage: float  # fraction of reference word types the generator ever uses
+    oov_types: tuple[str, ...]  # generated types missing from the reference, most frequent first
+
+
+def _distinct(tok_lists: Sequence[list[str]], n: int) -> float:
+    grams: Counter[tuple[str, ...]] = Counter()
+    for t in tok_lists:
+        grams.update(tuple(t[i : i + n]) for i in range(len(t) - n + 1))
+    total = sum(grams.values())
+    return len(grams) / total if total else 0.0
+
+
+def instruction_stats(texts: Sequence[str]) -> InstructionStats:
+    """Length, sentence and diversity statistics (distinct-n over the whole set, Li et al. 2016)."""
+    if not texts:
+        raise EpisodeError("instruction_stats: no instructions")
+    toks = [tokenize(t) for t in texts]
+    lens = np.array([len(t) for t in toks], dtype=float)
+    sents = [len([s for s in re.split(r"[.!?]+", t) if tokenize(s)]) for t in texts]
+    vocab = {w for t in toks for w in t}
+    return InstructionStats(
+        n=len(texts),
+        mean_words=float(lens.mean()),
+        median_words=float(np.median(lens)),
+        std_words=float(lens.std()),
+        mean_sentences=float(np.mean(sents)),
+        vocab_size=len(vocab),
+        distinct_1=_distinct(toks, 1),
+        distinct_2=_distinct(toks, 2),
+        distinct_3=_distinct(toks, 3),
+    )
+
+
+def vocabulary_overlap(generated: Sequence[str], reference: Sequence[str]) -> VocabularyOverlap:
+    gen = Counter(w for t in generated for w in tokenize(t))
+    ref = {w for t in reference for w in tokenize(t)}
+    if not gen or not ref:
+        raise EpisodeError("vocabulary_overlap: empty corpus")
+    inside = [w for w in gen if w in ref]
+    return VocabularyOverlap(
+        type_overlap=len(inside) / len(gen),
+        token_coverage=sum(gen[w] for w in inside) / sum(gen.values()),
+        reference_type_coverage=len(inside) / len(ref),
+        oov_types=tuple(w for w, _ in gen.most_common() if w not in ref),
+    )
+
+
+def r2r_instructions_path() -> Path:
+    from robot_nav.paths import shared_dir
+
+    return shared_dir() / "instructions" / "R2R_val_unseen.json"
+
+
+def load_r2r_instructions(path: str | Path | None = None) -> list[str] | None:
+    """The human R2R val_unseen instructions (list of strings), or None when ../shared is absent."""
+    p = Path(path) if path is not None else r2r_instructions_path()
+    if not p.is_file():
+        return None
+    try:
+        data = json.loads(p.read_text())
+        return [str(i) for e in data for i in e["instructions"]]
+    except (json.JSONDecodeError, KeyError, TypeError) as exc:
+        raise EpisodeError(f"{p}: not an R2R instruction file ({exc})") from exc

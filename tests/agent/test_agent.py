@@ -1,0 +1,169 @@
+"""Agent variants, the reasoner/score-term interfaces and closed loops in an analytic world."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pytest
+
+from robot_nav.agent import (
+    VARIANTS,
+    Agent,
+    AgentConfig,
+    Candidate,
+    GoalSignal,
+    PlannerLimits,
+    Reasoner,
+    ScoreContext,
+    ScoreTerm,
+    StepMode,
+    StopReason,
+    run_episode,
+    variant_config,
+)
+from robot_nav.errors import ConfigError
+from robot_nav.mapping import MapState
+from robot_nav.mapping.synthetic import SegmentWorld, SegmentWorldRobot, forward_camera
+from robot_nav.robot.types import CameraIntrinsics, Observation, Pose2D
+
+INTR = CameraIntrinsics.from_hfov(128, 128, 79.0)
+CAM = forward_camera(0.6)
+LIMITS = PlannerLimits(v_max=0.5, omega_max=2.0, control_dt=0.1, a_max=1.0, robot_radius=0.2)
+# T-shaped world: start in the stem, branches to the left (y > 0) and right (y < 0) in odom.
+T_WORLD = SegmentWorld.from_polylines(
+    [
+        [(-1.0, -0.8), (3.0, -0.8), (3.0, -6.0), (4.8, -6.0), (4.8, 6.0), (3.0, 6.0), (3.0, 0.8), (-1.0, 0.8)],
+        [(-1.0, -0.8), (-1.0, 0.8)],
+    ]
+)
+
+
+class SideReasoner:
+    """Fake reasoner: V_prior = 1 on one side (sign of y in odom), goal grounded once near `goal_xy`."""
+
+    def __init__(self, side: float, goal_xy: tuple[float, float] | None = None) -> None:
+        self.side = side
+        self.goal_xy = goal_xy
+        self.resets: list[str] = []
+
+    def reset(self, instruction: str) -> None:
+        self.resets.append(instruction)
+
+    def prior(self, instruction: str, obs: Observation, map_state: MapState) -> np.ndarray:
+        h, w = map_state.shape
+        ys = map_state.origin[1] + (np.arange(h) + 0.5) * map_state.resolution
+        return np.repeat((np.sign(ys) == self.side).astype(np.float64)[:, None], w, axis=1)
+
+    def goal_confidence(self, instruction: str, obs: Observation, map_state: MapState) -> GoalSignal:
+        if self.goal_xy is None:
+            return GoalSignal.none()
+        d = math.dist((obs.odom.x, obs.odom.y), self.goal_xy)
+        return GoalSignal(0.9 if d < 2.5 else 0.0, d, self.goal_xy if d < 2.5 else None)
+
+
+def make_robot(**kw) -> SegmentWorldRobot:
+    return SegmentWorldRobot(T_WORLD, INTR, CAM, Pose2D(0.0, 0.0, 0.0), radius=0.2, **kw)
+
+
+def test_registry_and_protocols() -> None:
+    assert set(VARIANTS) >= {"frontier", "vlfm"}
+    assert VARIANTS["frontier"].prior is None and VARIANTS["vlfm"].prior is not None
+    with pytest.raises(ConfigError, match="unknown agent variant 'nope'"):
+        variant_config("nope")
+    assert isinstance(SideReasoner(1.0), Reasoner)
+    with pytest.raises(ConfigError, match="needs a reasoner"):
+        Agent(VARIANTS["vlfm"], LIMITS)
+    with pytest.raises(ConfigError, match="imagination"):
+        Agent(AgentConfig(variant="vistav2", use_imagination=True), LIMITS)
+
+
+def first_turn_side(variant: str, side: float) -> float:
+    robot = make_robot()
+    agent = Agent(VARIANTS[variant], LIMITS, reasoner=SideReasoner(side))
+    agent.reset("go to the kitchen")
+    trace = run_episode(robot, agent, 60)
+    assert trace.collisions == 0
+    return float(np.sign(robot.pose.y))
+
+
+def test_vlfm_follows_the_prior_frontier_does_not_care() -> None:
+    assert first_turn_side("vlfm", +1.0) == +1.0
+    assert first_turn_side("vlfm", -1.0) == -1.0
+    # the frontier variant goes the same way whatever the prior says
+    assert first_turn_side("frontier", +1.0) == first_turn_side("frontier", -1.0)
+
+
+class CountingTerm:
+    """A score term (the imagination plug-in point): prefers candidates turning right."""
+
+    name = "imagination"
+
+    def __init__(self) -> None:
+        self.calls = 0
+
+    def reset(self, instruction: str) -> None:
+        self.calls = 0
+
+    def score(self, candidates: Sequence[Candidate], context: ScoreContext) -> np.ndarray:
+        self.calls += 1
+        assert context.v_prior is not None and context.v_prior.shape == context.map_state.shape
+        return np.array([-c.poses[-1, 1] for c in candidates])
+
+
+def test_extra_score_term_plugs_into_the_same_fusion() -> None:
+    term = CountingTerm()
+    assert isinstance(term, ScoreTerm)
+    cfg = AgentConfig(variant="vistav2-test", prior=VARIANTS["vlfm"].prior, use_imagination=True, initial_spin=False)
+    agent = Agent(cfg, LIMITS, reasoner=SideReasoner(1.0), imagination=term)
+    robot = make_robot()
+    agent.reset("x")
+    info = agent.step(robot.observe())
+    assert info.mode is StepMode.PLAN and term.calls == agent.config.planner.beam_layers
+    assert info.term_names == ("prior", "imagination")
+    k = len(info.plan.candidates)
+    assert info.term_scores.shape == (2, k)
+    assert np.allclose(info.term_scores.sum(axis=0), info.plan.extra_scores)
+    assert np.allclose(info.term_scores[1], [-c.poses[-1, 1] for c in info.plan.candidates])
+    assert info.action == info.plan.best.first_action
+    assert info.timings.total_s >= info.timings.planning_s >= info.timings.scoring_s > 0
+
+
+def test_bad_prior_grid_is_rejected() -> None:
+    class Bad(SideReasoner):
+        def prior(self, instruction, obs, map_state):
+            return np.zeros((3, 3))
+
+    agent = Agent(VARIANTS["vlfm"], LIMITS, reasoner=Bad(1.0))
+    agent.reset("x")
+    with pytest.raises(ValueError, match="Reasoner.prior"):
+        agent.step(make_robot().observe())
+
+
+def test_closed_loop_explores_then_stops_on_goal() -> None:
+    goal = (3.9, 4.5)  # in the left branch
+    reasoner = SideReasoner(+1.0, goal_xy=goal)
+    agent = Agent(VARIANTS["vlfm"], LIMITS, reasoner=reasoner)
+    agent.reset("walk to the end of the left hallway")
+    robot = make_robot(odom_scale_std=0.02, odom_yaw_drift=0.01, seed=4)
+    infos = []
+    trace = run_episode(robot, agent, 200, on_step=lambda info, _: infos.append(info))
+    assert reasoner.resets == ["", "walk to the end of the left hallway"]
+    assert trace.stopped and trace.stop_reason is StopReason.GOAL_GROUNDED
+    assert math.dist((robot.odom.x, robot.odom.y), goal) <= agent.config.stop.stop_distance + 0.3
+    assert trace.collisions == 0
+    assert trace.explored_area[-1] > 2 * trace.explored_area[0]
+    assert infos[0].mode is StepMode.SPIN and infos[-1].mode is StepMode.STOP
+    assert any(c.is_goal for i in infos if i.plan for c in i.plan.candidates)
+
+
+def test_closed_loop_frontier_exhausts_a_closed_world() -> None:
+    world = SegmentWorld.box_room(4.0, 3.0, -0.5, -1.5).with_box(2.0, 0.5, 0.5, 0.5, 0.6)
+    robot = SegmentWorldRobot(world, INTR, CAM, Pose2D(0.0, 0.0, 0.0), radius=0.2, odom_scale_std=0.02, seed=1)
+    agent = Agent(VARIANTS["frontier"], LIMITS)
+    agent.reset("")
+    trace = run_episode(robot, agent, 300)
+    assert trace.stopped and trace.stop_reason is StopReason.NO_FRONTIER
+    assert trace.collisions == 0
+    assert trace.explored_area[-1] > 0.85 * 4.5 * 4.5 - 0.25
