@@ -8,12 +8,27 @@ Public surface:
 - `PriorValueTerm`, `PriorTermConfig` (scoring.py); `run_episode`, `EpisodeTrace` (loop.py)
 """
 
-from robot_nav.agent.agent import VARIANTS, Agent, AgentConfig, StepInfo, StepMode, StepTimings, variant_config
+from robot_nav.agent.agent import (
+    VARIANTS,
+    Agent,
+    AgentConfig,
+    StepInfo,
+    StepMode,
+    StepTimings,
+    variant_config,
+)
 from robot_nav.agent.interfaces import Reasoner, ScoreContext, ScoreTerm, ValueConcentrationSource
 from robot_nav.agent.loop import EpisodeTrace, run_episode
 from robot_nav.agent.planner import Candidate, GoalTarget, Planner, PlannerConfig, PlannerLimits, PlanResult
 from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
-from robot_nav.agent.stop import GoalSignal, StopConfig, StopDecision, StopReason, StopRule, ValueConcentration
+from robot_nav.agent.stop import (
+    GoalSignal,
+    StopConfig,
+    StopDecision,
+    StopReason,
+    StopRule,
+    ValueConcentration,
+)
 
 __all__ = [
     "VARIANTS",

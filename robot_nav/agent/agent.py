@@ -7,9 +7,10 @@ same fusion sum via `Agent(..., imagination=term)` with `AgentConfig.use_imagina
 All variants share one sensor suite and one stop rule: when a reasoner is given it is used for goal
 grounding (the stop rule) by every variant, including `frontier`; only `vlfm`+ also score with V_prior.
 
-Episode start: the agent first turns in place once (`initial_spin`) to see around itself, as a real
-robot would. When the planner finds no reachable target, it turns in place (searching) and the stop rule
-ends the episode after `StopConfig.no_frontier_patience` such decisions.
+Episode start: the agent first turns in place once (`initial_spin`, until odometry reports a full turn)
+to see around itself, as a real robot would. When the planner finds no reachable target, it turns in
+place (searching) and the stop rule ends the episode after `StopConfig.no_frontier_patience` such
+decisions.
 
     python -c "from robot_nav.agent import VARIANTS; print(sorted(VARIANTS))"
 """
@@ -44,7 +45,10 @@ class AgentConfig:
     use_imagination: bool = False  # True: an imagination ScoreTerm must be passed to Agent
     goal_target_confidence: float = 0.3  # [-] grounding confidence above which the goal becomes a target
     goal_target_radius: float = 0.6  # [m] goal region radius handed to the planner
-    initial_spin: bool = True  # turn in place once (2 pi) at episode start
+    initial_spin: bool = True  # turn in place once (2 pi by odometry) at episode start
+    stuck_window: int = 25  # [decisions] on one target without stuck_progress -> give the target up
+    stuck_progress: float = 0.25  # [m] path-length decrease towards the target expected over the window
+    give_up_decisions: int = 150  # [decisions] a given-up target stays blocked this long
 
     def __post_init__(self) -> None:
         if not self.variant or not isinstance(self.variant, str):
@@ -55,6 +59,12 @@ class AgentConfig:
             )
         if not (math.isfinite(self.goal_target_radius) and self.goal_target_radius > 0):
             raise ConfigError(f"AgentConfig.goal_target_radius must be > 0, got {self.goal_target_radius!r}")
+        for name in ("stuck_window", "give_up_decisions"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ConfigError(f"AgentConfig.{name} must be an int >= 1, got {value!r}")
+        if not (math.isfinite(self.stuck_progress) and self.stuck_progress >= 0):
+            raise ConfigError(f"AgentConfig.stuck_progress must be finite and >= 0, got {self.stuck_progress!r}")
 
 
 VARIANTS: dict[str, AgentConfig] = {
@@ -101,6 +111,7 @@ class StepInfo:
     plan: PlanResult | None  # None while spinning
     term_names: tuple[str, ...]  # score terms, in fusion order
     term_scores: np.ndarray  # (n_terms, K) per final candidate, same order as plan.candidates
+    blocked: tuple[tuple[float, float], ...]  # [m] odom targets given up (no progress), still blocked
     timings: StepTimings
 
     @property
@@ -154,8 +165,14 @@ class Agent:
             term.reset(instruction)
         self._step = 0
         self._previous_target: tuple[float, float] | None = None
+        self._target_history: list[float] = []  # remaining path length [m] per decision on the same target
+        self._blocked: list[tuple[tuple[float, float], int]] = []  # (target, blocked until decision)
         step_yaw = self.limits.omega_max * self.config.planner.kappa * self.limits.control_dt
-        self._spin_left = int(math.ceil(2 * math.pi / step_yaw)) if self.config.initial_spin else 0
+        # the spin ends once odometry has turned 2 pi, or after twice the nominal number of steps (the
+        # limiter's ramps make real turns slower than commanded)
+        self._spin_left = 2 * math.ceil(2 * math.pi / step_yaw) if self.config.initial_spin else 0
+        self._spin_turned = 0.0  # [rad]
+        self._spin_last_yaw: float | None = None
         self._last = None
 
     @property
@@ -188,6 +205,12 @@ class Agent:
         scoring = _Scoring(self.terms, context)
         plan: PlanResult | None = None
         term_scores = np.zeros((len(self.terms), 0))
+        if self._spin_left > 0 and self._spin_last_yaw is not None:
+            turned = obs.odom.yaw - self._spin_last_yaw
+            self._spin_turned += abs(math.atan2(math.sin(turned), math.cos(turned)))
+            if self._spin_turned >= 2 * math.pi - 0.2:
+                self._spin_left = 0
+        self._spin_last_yaw = obs.odom.yaw
         if self._spin_left > 0:
             self._spin_left -= 1
             has_candidates = True  # still looking around: not evidence of an exhausted map
@@ -203,6 +226,7 @@ class Agent:
                 score_fn=scoring if self.terms else None,
                 previous_target=self._previous_target,
                 v0=obs.odom_v,
+                blocked=[xy for xy, _ in self._blocked],
             )
             term_scores = scoring.breakdown(plan.candidates)
             has_candidates = bool(plan.candidates)
@@ -220,8 +244,10 @@ class Agent:
         elif mode is StepMode.PLAN:
             assert plan is not None and plan.best is not None
             action = plan.best.first_action
+            self._track_progress(plan.best)
             self._previous_target = plan.best.target
         else:  # spin or search: turn in place at the yaw-rate limit
+            self._target_history = []
             action = Action(0.0, 0.0, self.limits.omega_max * kappa * self.limits.control_dt, kappa)
         t_end = time.perf_counter()
         info = StepInfo(
@@ -235,6 +261,7 @@ class Agent:
             plan=plan,
             term_names=tuple(t.name for t in self.terms),
             term_scores=term_scores,
+            blocked=tuple(xy for xy, _ in self._blocked),
             timings=StepTimings(
                 mapping_s=t_map - t0,
                 reasoner_s=t_reason - t_map,
@@ -246,6 +273,24 @@ class Agent:
         self._step += 1
         self._last = info
         return info
+
+
+    def _track_progress(self, best: Candidate) -> None:
+        """Give up a target the robot makes no progress towards (stuck, or a frontier it cannot clear)."""
+        cfg = self.config
+        self._blocked = [(xy, until) for xy, until in self._blocked if until > self._step]
+        remaining = float(np.hypot(*np.diff(best.path, axis=0).T).sum()) if len(best.path) > 1 else 0.0
+        same = self._previous_target is not None and (
+            math.dist(best.target, self._previous_target) <= cfg.planner.persist_radius
+        )
+        self._target_history = [*self._target_history, remaining] if same else [remaining]
+        window = cfg.stuck_window
+        if len(self._target_history) > window:
+            if self._target_history[-window - 1] - remaining < cfg.stuck_progress:
+                self._blocked.append((best.target, self._step + cfg.give_up_decisions))
+                self._target_history = []
+            else:
+                self._target_history = self._target_history[-window - 1 :]
 
 
 class _Scoring:
@@ -263,7 +308,9 @@ class _Scoring:
         for term in self.terms:
             row = np.asarray(term.score(candidates, self.context), dtype=np.float64).reshape(-1)
             if row.shape != (len(candidates),) or not np.all(np.isfinite(row)):
-                raise ValueError(f"score term {term.name!r} returned {row.shape} / non-finite for {len(candidates)}")
+                raise ValueError(
+                    f"score term {term.name!r} returned {row.shape} / non-finite for {len(candidates)}"
+                )
             rows.append(row)
         mat = np.stack(rows) if rows else np.zeros((0, len(candidates)))
         self._last = ({id(c): i for i, c in enumerate(candidates)}, mat)

@@ -113,6 +113,7 @@ class PlannerConfig:
     w_clearance: float = 1.0  # [-] weight of mean obstacle proximity along the rollout
     w_persist: float = 1.0  # [-] bonus for keeping the previous target
     persist_radius: float = 0.5  # [m] targets this close to the previous one count as the same
+    blocked_radius: float = 0.6  # [m] targets this close to a blocked point are skipped
 
     def __post_init__(self) -> None:
         for name in ("horizon", "beam_width", "beam_layers", "max_seeds"):
@@ -134,12 +135,15 @@ class PlannerConfig:
             "w_clearance",
             "w_persist",
             "persist_radius",
+            "blocked_radius",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"PlannerConfig.{name} must be finite and >= 0, got {value!r}")
         if not self.branch_offsets or not all(math.isfinite(o) for o in self.branch_offsets):
-            raise ConfigError(f"PlannerConfig.branch_offsets must be non-empty and finite, got {self.branch_offsets}")
+            raise ConfigError(
+                f"PlannerConfig.branch_offsets must be non-empty and finite, got {self.branch_offsets}"
+            )
 
 
 @dataclass(frozen=True)
@@ -282,12 +286,13 @@ class Planner:
         pose: Pose2D,
         goals: Sequence[GoalTarget],
         previous_target: tuple[float, float] | None,
+        blocked: Sequence[tuple[float, float]] = (),
     ) -> list[_Seed]:
         cfg = self.config
         found = self.shortest_paths(state, (pose.x, pose.y))
         if found is None:
             return []
-        dist, pred, (y0, y1, x0, x1), start = found
+        dist, pred, (y0, _y1, x0, _x1), start = found
         h, w = dist.shape
         raw: list[tuple[float, int, tuple[float, float], float, int | None, bool]] = []
         for f in state.frontiers:
@@ -305,7 +310,7 @@ class Planner:
             raw.append((float(d[k]), int(cy[k] * w + cx[k]), f.centroid, f.gain, f.id, False))
         for g in goals:
             gc = state.world_to_cell(np.array(g.xy))
-            rad = max(int(math.ceil(g.radius / state.resolution)), 0)
+            rad = max(math.ceil(g.radius / state.resolution), 0)
             ya, yb = max(int(gc[0]) - rad - y0, 0), min(int(gc[0]) + rad + 1 - y0, h)
             xa, xb = max(int(gc[1]) - rad - x0, 0), min(int(gc[1]) + rad + 1 - x0, w)
             if ya >= yb or xa >= xb:
@@ -317,7 +322,23 @@ class Planner:
             if not np.isfinite(cand).any():
                 continue
             k = int(np.argmin(cand))
-            raw.append((float(cand.flat[k]), int(gy.flat[k] * w + gx.flat[k]), g.xy, cfg.goal_gain * g.value, None, True))
+            raw.append(
+                (
+                    float(cand.flat[k]),
+                    int(gy.flat[k] * w + gx.flat[k]),
+                    g.xy,
+                    cfg.goal_gain * g.value,
+                    None,
+                    True,
+                )
+            )
+        if blocked and raw:
+            ends = np.array([[e // w + y0, e % w + x0] for _, e, _, _, _, _ in raw])
+            end_xy = state.cell_to_world(ends)  # (N, 2)
+            bl = np.asarray(blocked, dtype=np.float64).reshape(-1, 2)
+            d_bl = np.hypot(end_xy[:, None, 0] - bl[None, :, 0], end_xy[:, None, 1] - bl[None, :, 1])
+            keep = d_bl.min(axis=1) > cfg.blocked_radius
+            raw = [r for r, k in zip(raw, keep, strict=True) if k]
         if not raw:
             return []
         preview = [cfg.w_gain * gain - cfg.w_distance * d for d, _, _, gain, _, _ in raw]
@@ -330,7 +351,9 @@ class Planner:
             path = state.cell_to_world(np.stack([iy, ix], axis=-1))
             path = np.vstack([[pose.x, pose.y], path])
             cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
-            persist = previous_target is not None and math.dist(path[-1], previous_target) <= cfg.persist_radius
+            persist = (
+                previous_target is not None and math.dist(path[-1], previous_target) <= cfg.persist_radius
+            )
             seeds.append(_Seed(path, cum, face, gain, fid, is_goal, persist))
         return seeds
 
@@ -381,7 +404,16 @@ class Planner:
             v_prev = v
         return actions, poses, v_prev, travelled, turn, progress
 
-    def _expand(self, state: MapState, parent: _Rollout | None, seed: _Seed, start, v0, offset) -> _Rollout:
+    def _expand(
+        self,
+        state: MapState,
+        parent: _Rollout | None,
+        seed: _Seed,
+        start: np.ndarray,
+        v0: float,
+        offset: float,
+        collide_below: float,
+    ) -> _Rollout:
         steps = self.config.horizon
         if parent is None:
             acts, poses, v_end, trav, turn, prog = self._rollout(seed, start, v0, 0, offset, steps)
@@ -399,9 +431,8 @@ class Planner:
             )
         all_poses = base[1]
         clear = state.sample(state.clearance, all_poses[:, :2], fill=1e6)
-        start_clear = float(state.sample(state.clearance, np.asarray(start)[None, :2], fill=1e6)[0])
         # colliding = inside the footprint of an obstacle cell, unless already there and not getting closer
-        collided = bool(np.any(clear < min(self.robot_radius, start_clear - 1e-6)))
+        collided = bool(np.any(clear < collide_below))
         prox = np.clip(1.0 - clear / self.config.clearance_distance, 0.0, 1.0)
         return _Rollout(seed, base[0], all_poses, v_end, base[2], base[3], base[4], prog, collided, prox)
 
@@ -441,13 +472,24 @@ class Planner:
         score_fn: ScoreFn | None = None,
         previous_target: tuple[float, float] | None = None,
         v0: float = 0.0,
+        blocked: Sequence[tuple[float, float]] = (),
     ) -> PlanResult:
-        """Beam search over candidate motions; `pose` defaults to the snapshot's odom pose."""
+        """Beam search over candidate motions; `pose` defaults to the snapshot's odom pose.
+
+        `goals`: extra targets (grounded goal, value peaks); `score_fn`: the fusion hook (extra scores added
+        to S_base); `previous_target`: the last chosen target (hysteresis bonus); `v0` [m/s]: current forward
+        speed (start of the acceleration ramp); `blocked`: odom points whose targets within
+        `blocked_radius` are skipped (the agent's give-up list).
+        """
         cfg = self.config
         pose = pose or state.pose
-        seeds = self._seeds(state, pose, goals, previous_target)
+        seeds = self._seeds(state, pose, goals, previous_target, blocked)
         start = np.array([pose.x, pose.y, pose.yaw])
         beam: list[tuple[_Rollout, float, float]] = []
+        # colliding = closer to an obstacle cell than the footprint radius; a robot already that close may
+        # move but not get closer
+        start_clear = float(state.sample(state.clearance, start[None, :2], fill=1e6)[0])
+        collide_below = min(self.robot_radius, start_clear - 1e-6)
         n_scored = 0
         empty = np.zeros(0)
         for layer in range(cfg.beam_layers):
@@ -456,7 +498,7 @@ class Planner:
             for parent in parents:
                 for seed in seeds if parent is None else [parent.seed]:
                     for off in cfg.branch_offsets:
-                        r = self._expand(state, parent, seed, start, max(v0, 0.0), off)
+                        r = self._expand(state, parent, seed, start, max(v0, 0.0), off, collide_below)
                         if not r.collided:
                             expanded.append(r)
             if not expanded:
@@ -468,7 +510,9 @@ class Planner:
             if score_fn is not None:
                 extra = np.asarray(score_fn(cands), dtype=np.float64).reshape(-1)
                 if extra.shape != (len(cands),) or not np.all(np.isfinite(extra)):
-                    raise ValueError(f"score_fn must return {len(cands)} finite scores, got shape {extra.shape}")
+                    raise ValueError(
+                        f"score_fn must return {len(cands)} finite scores, got shape {extra.shape}"
+                    )
             n_scored += len(cands)
             total = base + extra
             order = np.argsort(-total, kind="stable")[: cfg.beam_width]

@@ -54,7 +54,7 @@ class PriorValueTerm:
         state = context.map_state
         n = max(len(c.poses) for c in candidates)
         disc = cfg.gamma ** np.arange(1, n + 1)  # (T,) gamma^tau, tau = 1..T
-        r = max(int(math.ceil(cfg.target_radius / state.resolution)), 0)
+        r = max(math.ceil(cfg.target_radius / state.resolution), 0)
         h, w = state.shape
         for i, c in enumerate(candidates):
             vals = state.sample(v, c.poses[:, :2], fill=0.0)  # (T,)

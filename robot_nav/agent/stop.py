@@ -78,7 +78,8 @@ class StopConfig:
             raise ConfigError(f"StopConfig.stop_distance must be finite and > 0, got {self.stop_distance!r}")
         if self.value_mass_threshold is not None and not (0.0 < self.value_mass_threshold <= 1.0):
             raise ConfigError(
-                f"StopConfig.value_mass_threshold must be None or in (0, 1], got {self.value_mass_threshold!r}"
+                "StopConfig.value_mass_threshold must be None or in (0, 1], "
+                f"got {self.value_mass_threshold!r}"
             )
 
 

@@ -115,10 +115,23 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     return 0
 
 
+_TRAIN_ATTR = "_robot_nav_train_targets"  # the shared `train` group protocol (same as robot_nav.language.cli)
+
+
+def train_subparsers(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
+    """The sub-parsers of the shared `train` command (created on first use by whichever room comes first)."""
+    parser = sub.choices.get("train")
+    if parser is None:
+        parser = sub.add_parser("train", help="train a model shipped in weights/")
+    targets = getattr(parser, _TRAIN_ATTR, None)
+    if targets is None:
+        targets = parser.add_subparsers(dest="target", metavar="TARGET", parser_class=type(parser))
+        setattr(parser, _TRAIN_ATTR, targets)
+    return targets
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
-    train = subparsers.add_parser("train", help="train the world model's VAE, CDiT teacher, or distilled student")
-    tsub = train.add_subparsers(dest="what", metavar="WHAT", parser_class=type(train))
-    train.set_defaults(func=lambda a: (train.print_help(), 2)[1])
+    tsub = train_subparsers(subparsers)
 
     p = tsub.add_parser("vae", help="train the RGB-D VAE")
     _optim_args(p)

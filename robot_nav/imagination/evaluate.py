@@ -23,6 +23,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from scipy import ndimage
 from scipy import stats as sstats
 
 from robot_nav.errors import ConfigError
@@ -132,9 +133,16 @@ def forward_warp(
 def reprojection_baseline(
     rgb: np.ndarray, depth: np.ndarray, camera: CameraInfo, pose_src: np.ndarray, pose_tgt: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Forward warp, holes filled from the un-warped frame (so every pixel has a prediction)."""
+    """Forward warp, then every hole (disocclusion, magnification gap, out-of-view) takes the value of the
+    nearest warped pixel (exact Euclidean nearest neighbour, scipy.ndimage), so each pixel has a prediction.
+    rgb (H, W, 3), depth (H, W) [m]."""
     w_rgb, w_d, valid = forward_warp(rgb, depth, camera, pose_src, pose_tgt)
-    return np.where(valid[..., None], w_rgb, rgb), np.where(valid, w_d, depth)
+    if valid.all():
+        return w_rgb, w_d
+    if not valid.any():
+        return rgb, depth
+    _, (iy, ix) = ndimage.distance_transform_edt(~valid, return_indices=True)
+    return w_rgb[iy, ix], w_d[iy, ix]
 
 
 def copy_last_baseline(rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -257,7 +265,7 @@ def run_eval_wm(cfg: EvalConfig) -> dict:
 
         e_true, e_other = err(rgb_p, d_p), err(rgb_o, d_o)
         errs_true[name] = e_true
-        moved = np.abs(b.actions - other).sum(dim=(1, 2)).numpy() > 1e-6
+        moved = ((b.actions - other).abs().sum(dim=(1, 2)) > 1e-6).numpy()
         result.setdefault("action_discrimination", {})[name] = action_discrimination(e_true[moved], e_other[moved])
         r, rho = sigma_error_correlation(sigma, e_true)
         result.setdefault("sigma_error_correlation", {})[name] = {"pearson": r, "spearman": rho}

@@ -127,7 +127,7 @@ def render_views(
     views: int,
     seed: int = 0,
     robot_spec=None,
-    grid_size: int = 16,
+    grid_size: int = 8,
     min_fraction: float = 0.4,
 ) -> PatchDataset:
     """Render `views` labelled frames of one scene from random navigable poses (uniform yaw)."""
@@ -200,7 +200,9 @@ def _registry():
     return found["list_scenes"], found["load_named_spec"], found["build_scene"]
 
 
-def render_split(split: str, views_per_scene: int, max_scenes: int = 0, seed: int = 0, log=print) -> PatchDataset:
+def render_split(
+    split: str, views_per_scene: int, max_scenes: int = 0, seed: int = 0, grid_size: int = 8, log=print
+) -> PatchDataset:
     """Render every scene (or the first `max_scenes`) of a registry split; `train` for training data."""
     list_scenes, load_named_spec, build_scene = _registry()
     infos = list_scenes(split)
@@ -214,7 +216,7 @@ def render_split(split: str, views_per_scene: int, max_scenes: int = 0, seed: in
         spec = load_named_spec(name)
         if spec.split is not None and spec.split != split:
             raise RobotNavError(f"scene {name!r} is listed in split {split!r} but its spec says {spec.split!r}")
-        parts.append(render_views(spec, build_scene(spec), views_per_scene, seed=seed * 100_003 + k))
+        parts.append(render_views(spec, build_scene(spec), views_per_scene, seed=seed * 100_003 + k, grid_size=grid_size))
         log(f"  rendered {name} ({split}): {views_per_scene} views")
     return PatchDataset.concat(parts)
 

@@ -198,8 +198,11 @@ def splat_frame(
     conf = pixel_confidence(intrinsics, uu, cfg.conf_power)
     xy, ww, vals = [pts[:, :2]], [conf], [val]
     if rays and cfg.ray_weight > 0 and cfg.ray_samples > 0 and len(pts):
-        for t in (np.arange(cfg.ray_samples) + 0.5) / (cfg.ray_samples + 0.5):
-            xy.append(cam + t * (pts[:, :2] - cam))
+        # deterministic per-pixel jitter (golden-ratio sequence) so the samples of many pixels cover the ray
+        jitter = np.mod(vv * 0.6180339887 + uu * 0.7548776662, 1.0)
+        for k in range(cfg.ray_samples):
+            t = (k + jitter) / (cfg.ray_samples + 0.5)
+            xy.append(cam + t[:, None] * (pts[:, :2] - cam))
             ww.append(conf * cfg.ray_weight)
             vals.append(val)
     xy_a, w_a, v_a = np.concatenate(xy), np.concatenate(ww), np.concatenate(vals)

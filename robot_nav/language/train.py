@@ -41,14 +41,15 @@ class TrainConfig:
     max_scenes: int = 0  # [scenes] cap per split (0 = all)
     time_limit: float = 480.0  # [s] wall-clock budget of the optimisation loop
     max_steps: int = 100_000  # [steps] upper bound on optimisation steps
-    batch_size: int = 24  # [images] per step
+    batch_size: int = 32  # [images] per step
     lr: float = 2e-3  # [-] AdamW peak learning rate (cosine decay over the time budget)
     weight_decay: float = 0.02  # [-]
     room_weight: float = 0.5  # [-] weight of the room-type InfoNCE term
     threads: int = 2  # [threads] torch intra-op threads
     seed: int = 0  # [-] rendering poses, init, batches
-    width: int = 96  # [channels] PatchEncoder width
-    blocks: int = 3  # [-] PatchEncoder residual blocks
+    image_size: int = 64  # [px] PatchEncoder input size (8x8 patches at 64 px); renders are 128 px
+    width: int = 64  # [channels] PatchEncoder width
+    blocks: int = 2  # [-] PatchEncoder residual blocks
 
     def __post_init__(self) -> None:
         if self.train_split in ("val_unseen", "test"):
@@ -177,7 +178,10 @@ def train_on(
     torch.set_num_threads(config.threads)
     obj_bank = build_phrase_bank(train.object_classes, text_encoder)
     room_bank = build_phrase_bank(train.room_classes, text_encoder, room=True) if train.room_classes else build_phrase_bank(("room",), text_encoder, room=True)
-    vcfg = VisionConfig(width=config.width, blocks=config.blocks)
+    vcfg = VisionConfig(image_size=config.image_size, width=config.width, blocks=config.blocks)
+    grid = vcfg.grid
+    if train.object_labels.shape[1] != grid:
+        raise ConfigError(f"training labels are {train.object_labels.shape[1]}x{train.object_labels.shape[2]} patches, the model makes {grid}x{grid}")
     torch.manual_seed(config.seed)
     model = PatchEncoder(vcfg)
     log(f"training on {len(train)} views, {len(train.object_classes)} object classes, {len(train.room_classes)} room types")
@@ -217,11 +221,12 @@ def run_train_language(config: TrainConfig, log: Callable[[str], None] = print) 
 
     t = time.monotonic()
     log(f"rendering split {config.train_split!r} ...")
-    train = render_split(config.train_split, config.views_per_scene, config.max_scenes, config.seed, log)
+    grid = config.image_size // 8
+    train = render_split(config.train_split, config.views_per_scene, config.max_scenes, config.seed, grid, log)
     held = None
     if config.eval_views_per_scene:
         log(f"rendering held-out split {config.eval_split!r} (evaluation only) ...")
-        held = render_split(config.eval_split, config.eval_views_per_scene, config.max_scenes, config.seed + 1, log)
+        held = render_split(config.eval_split, config.eval_views_per_scene, config.max_scenes, config.seed + 1, grid, log)
     log(f"rendering took {time.monotonic() - t:.0f}s")
     _, _, result = train_on(train, held, shared_text_encoder(), config, log)
     log(

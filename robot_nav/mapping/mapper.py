@@ -4,14 +4,17 @@ One `Mapper.update(observation)` call:
 
 1. back-projects the metric z-depth image with the pinhole intrinsics and `T_base_camera` into base_link,
    then into the odom frame with the (noisy) odometry pose — vectorised numpy, no per-pixel loop;
-2. marks obstacle hits (and joins the nearest hits of adjacent columns by line drawing, so walls seen at
-   grazing angles have no holes): points whose height above the floor is inside `[obstacle_z_min, obstacle_z_max]`
-   and whose horizontal range is <= `max_range` + footprint (log-odds evidence, so that noise and moved things clear);
+2. marks obstacle hits: points whose height above the floor is inside `[obstacle_z_min, obstacle_z_max]`
+   and whose horizontal range is <= `max_range` + footprint (log-odds evidence, so that noise and moved
+   things clear); the nearest hits of adjacent columns are joined by line drawing, so that walls seen at
+   grazing angles have no holes;
 3. marks explored free space: per image column the free range is the distance to the nearest obstacle
    point of that column, or — when the column sees no obstacle — the farthest distance up to which the
    column's rays are known to stay inside the floor-to-band-top slab (floor returns, band exits and
    no-return pixels), clipped to `max_range`; the visible fan (camera + one vertex per column) is filled
-   with one `cv2.fillPoly` call;
+   with one `cv2.fillPoly` call. All of the fan becomes explored, but cells nearer than where a column's
+   steepest ray reaches `obstacle_z_min` (the blind zone below the camera) get no free evidence, so an
+   obstacle seen from afar is not erased when the robot comes close;
 4. navigable = explored, not obstacle, not within `robot_radius` (+ `inflation`) of an obstacle
    (`cv2.dilate` with a disk);
 5. frontiers = navigable cells 8-adjacent to unexplored cells, grouped with
@@ -57,7 +60,9 @@ class MapperConfig:
     occupied_threshold: float = 0.5  # [-] log-odds above which a cell is an obstacle
     min_frontier_cells: int = 6  # [cells] frontier components smaller than this are dropped
     connect_gap: float = 0.3  # [m] nearest obstacle points of adjacent columns closer than this are joined
-    gain_radius: float = 1.0  # [m] half-width of the square around a frontier target whose unexplored area is its gain
+    gain_radius: float = (
+        1.0  # [m] half-width of the square around a frontier target whose unexplored area is its gain
+    )
 
     def __post_init__(self) -> None:
         positive = ("resolution", "initial_size", "grow_chunk", "max_size", "max_range", "gain_radius")
@@ -80,7 +85,9 @@ class MapperConfig:
                 f"{self.robot_radius!r}, {self.inflation!r}, {self.min_depth!r}"
             )
         if self.initial_size > self.max_size:
-            raise ConfigError(f"MapperConfig.initial_size {self.initial_size} exceeds max_size {self.max_size}")
+            raise ConfigError(
+                f"MapperConfig.initial_size {self.initial_size} exceeds max_size {self.max_size}"
+            )
         if not (self.log_odds_hit > 0 > self.log_odds_free):
             raise ConfigError(
                 f"MapperConfig needs log_odds_hit > 0 > log_odds_free, got {self.log_odds_hit}, "
@@ -206,16 +213,16 @@ class Mapper:
         res = cfg.resolution
         reach = cfg.max_range + 1.0
         if self._log_odds is None:
-            n = int(math.ceil(max(cfg.initial_size, 2 * reach) / res))
+            n = math.ceil(max(cfg.initial_size, 2 * reach) / res)
             self._origin = (x - n * res / 2.0, y - n * res / 2.0)
             self._log_odds = np.zeros((n, n), dtype=np.float32)
             self._explored = np.zeros((n, n), dtype=bool)
             return
         h, w = self._log_odds.shape
         x0, y0 = self._origin
-        chunk = int(math.ceil(cfg.grow_chunk / res))
-        need = int(math.ceil(reach / res))
-        cx, cy = int(math.floor((x - x0) / res)), int(math.floor((y - y0) / res))
+        chunk = math.ceil(cfg.grow_chunk / res)
+        need = math.ceil(reach / res)
+        cx, cy = math.floor((x - x0) / res), math.floor((y - y0) / res)
         left = max(0, need - cx)
         bottom = max(0, need - cy)
         right = max(0, cx + need - (w - 1))
@@ -241,7 +248,9 @@ class Mapper:
         depth = np.asarray(obs.depth, dtype=np.float64)
         intr = obs.intrinsics
         if depth.shape != (intr.height, intr.width):
-            raise ValueError(f"depth shape {depth.shape} does not match intrinsics {(intr.height, intr.width)}")
+            raise ValueError(
+                f"depth shape {depth.shape} does not match intrinsics {(intr.height, intr.width)}"
+            )
         T = np.asarray(obs.T_base_camera, dtype=np.float64)
         if T.shape != (4, 4) or not np.all(np.isfinite(T)):
             raise ValueError(f"T_base_camera must be a finite 4x4 matrix, got shape {T.shape}")
@@ -287,18 +296,30 @@ class Mapper:
         col_free = r_free.max(axis=0)  # (W,)
         col_obst = np.where(obstacle_px, r, np.inf).min(axis=0)  # (W,)
         col_range = np.minimum(np.minimum(col_free, col_obst), cfg.max_range)  # (W,)
+        # Blind zone: closer than where the steepest ray of a column reaches the band bottom, low obstacles
+        # are not seen; cells there become explored but get no free evidence (obstacles seen before stay).
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_low = np.where(dz < -1e-9, (cfg.obstacle_z_min - cam_h) / dz, np.inf)
+        t_low = np.where(t_low < 0, 0.0, t_low)
+        col_near = np.minimum((t_low * dxy).min(axis=0), col_range)  # (W,)
 
         # Column azimuths from the principal row's rays (exact for a level camera).
-        row = int(round(min(max(intr.cy, 0.0), intr.height - 1)))
+        row = round(min(max(intr.cy, 0.0), intr.height - 1))
         az_x, az_y = dx[row], dy[row]
         norm = np.maximum(np.hypot(az_x, az_y), 1e-9)
-        fan_x = cam[0] + col_range * az_x / norm
-        fan_y = cam[1] + col_range * az_y / norm
-        poly = np.stack([np.concatenate([[cam[0]], fan_x]), np.concatenate([[cam[1]], fan_y])], axis=-1)
         shift = 4
-        pix = np.round(((poly - np.array([x0, y0])) / res - 0.5) * (1 << shift)).astype(np.int32)
-        fan = np.zeros((h_grid, w_grid), dtype=np.uint8)
-        cv2.fillPoly(fan, [pix.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=shift)
+
+        def fill_fan(col_r: np.ndarray) -> np.ndarray:
+            fan_x = cam[0] + col_r * az_x / norm
+            fan_y = cam[1] + col_r * az_y / norm
+            poly = np.stack([np.concatenate([[cam[0]], fan_x]), np.concatenate([[cam[1]], fan_y])], axis=-1)
+            pix = np.round(((poly - np.array([x0, y0])) / res - 0.5) * (1 << shift)).astype(np.int32)
+            out = np.zeros((h_grid, w_grid), dtype=np.uint8)
+            cv2.fillPoly(out, [pix.reshape(-1, 1, 2)], 1, lineType=cv2.LINE_8, shift=shift)
+            return out.astype(bool)
+
+        fan = fill_fan(col_range)
+        blind = fill_fan(col_near) if np.any(col_near > res) else np.zeros_like(fan)
 
         # Obstacle hits (one count per cell per frame).
         hit = np.zeros((h_grid, w_grid), dtype=np.uint8)
@@ -319,25 +340,28 @@ class Mapper:
             ny = cam[1] + tn * dy[nearest_row, cols]
             pair = has[:-1] & has[1:] & (np.hypot(np.diff(nx), np.diff(ny)) <= cfg.connect_gap)
             if pair.any():
-                ends = np.stack([np.stack([nx[:-1], ny[:-1]], -1), np.stack([nx[1:], ny[1:]], -1)], axis=1)[pair]
+                ends = np.stack([np.stack([nx[:-1], ny[:-1]], -1), np.stack([nx[1:], ny[1:]], -1)], axis=1)[
+                    pair
+                ]
                 seg = np.round(((ends - np.array([x0, y0])) / res - 0.5) * (1 << shift)).astype(np.int32)
                 cv2.polylines(hit, list(seg), False, 1, lineType=cv2.LINE_8, shift=shift)
         # The robot's own footprint is free and known.
         body = np.zeros((h_grid, w_grid), dtype=np.uint8)
         rc = (
-            int(round((pose.x - x0) / res - 0.5)),
-            int(round((pose.y - y0) / res - 0.5)),
+            round((pose.x - x0) / res - 0.5),
+            round((pose.y - y0) / res - 0.5),
         )
-        cv2.circle(body, rc, max(int(round(cfg.robot_radius / res)), 1), 1, thickness=-1)
+        cv2.circle(body, rc, max(round(cfg.robot_radius / res), 1), 1, thickness=-1)
 
         hit_b = hit.astype(bool)
         near_hit = cv2.dilate(hit, np.ones((3, 3), np.uint8)).astype(bool)
-        free_b = (fan.astype(bool) & ~near_hit) | (body.astype(bool) & ~hit_b)
+        body_b = body.astype(bool)
+        free_b = (fan & ~blind & ~near_hit) | (body_b & ~hit_b)
         lo = self._log_odds
         lo[free_b] += cfg.log_odds_free
         lo[hit_b] += cfg.log_odds_hit
         np.clip(lo, cfg.log_odds_min, cfg.log_odds_max, out=lo)
-        self._explored |= free_b | hit_b
+        self._explored |= fan | hit_b | body_b
         self._step += 1
         self._state = self._snapshot(pose)
         return self._state
@@ -353,7 +377,7 @@ class Mapper:
         clearance = cv2.distanceTransform((1 - obstacle_u8), cv2.DIST_L2, 5).astype(np.float32) * res
         if not obstacle.any():
             clearance[:] = np.float32(1e6)
-        radius_cells = int(math.ceil((cfg.robot_radius + cfg.inflation) / res - 1e-9))
+        radius_cells = math.ceil((cfg.robot_radius + cfg.inflation) / res - 1e-9)
         inflated = cv2.dilate(obstacle_u8, _disk(radius_cells)).astype(bool)
         navigable = explored & ~obstacle & ~inflated
         unknown_u8 = (~explored).astype(np.uint8)
@@ -384,7 +408,7 @@ class Mapper:
             return ()
         integral = cv2.integral(unknown_u8)  # (H+1, W+1)
         h, w = unknown_u8.shape
-        g = int(math.ceil(cfg.gain_radius / res))
+        g = math.ceil(cfg.gain_radius / res)
         ys, xs = np.nonzero(labels)
         lab = labels[ys, xs]
         order = np.argsort(lab, kind="stable")

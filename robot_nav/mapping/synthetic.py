@@ -10,6 +10,7 @@ exact geometry without a physics engine; it is not used by the agent at run time
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -33,7 +34,7 @@ class SegmentWorld:
 
     @classmethod
     def from_polylines(cls, polylines: list[list[tuple[float, float]]], height: float = 2.5) -> SegmentWorld:
-        segs = [(*a, *b) for line in polylines for a, b in zip(line[:-1], line[1:], strict=True)]
+        segs = [(*a, *b) for line in polylines for a, b in itertools.pairwise(line)]
         return cls(np.array(segs, dtype=np.float64), np.full(len(segs), height))
 
     @classmethod
@@ -45,11 +46,13 @@ class SegmentWorld:
         """A copy with an axis-aligned box (centre, size [m], height [m]) added."""
         x1, x2, y1, y2 = cx - sx / 2, cx + sx / 2, cy - sy / 2, cy + sy / 2
         faces = np.array([[x1, y1, x2, y1], [x2, y1, x2, y2], [x2, y2, x1, y2], [x1, y2, x1, y1]])
-        return SegmentWorld(np.vstack([self.segments, faces]), np.concatenate([self.heights, np.full(4, height)]))
+        return SegmentWorld(
+            np.vstack([self.segments, faces]), np.concatenate([self.heights, np.full(4, height)])
+        )
 
 
 def forward_camera(height: float = 0.3, pitch: float = 0.0, x: float = 0.0) -> np.ndarray:
-    """(4, 4) T_base_camera of a forward-looking optical frame at `height` [m], pitched down by `pitch` [rad]."""
+    """(4, 4) T_base_camera: forward-looking optical frame at `height` [m], pitched down by `pitch` [rad]."""
     # Optical axes expressed in base_link: x_opt = -y_base, y_opt = -z_base, z_opt = +x_base (level camera).
     R_level = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
     cp, sp = math.cos(pitch), math.sin(pitch)
@@ -184,7 +187,7 @@ class SegmentWorldRobot:
         w = np.clip((q * e).sum(1) / np.maximum((e * e).sum(1), 1e-12), 0.0, 1.0)
         return float(np.min(np.hypot(*(q - w[:, None] * e).T)))
 
-    def apply(self, action) -> None:  # noqa: ANN001 - robot_nav.robot.types.Action
+    def apply(self, action) -> None:
         T = action.kappa * self.control_dt
         self.time += T
         if action.stop:
@@ -195,9 +198,11 @@ class SegmentWorldRobot:
         arc = chord * (dth / 2) / math.sin(dth / 2) if abs(dth) > 1e-9 else chord
         delta = Pose2D(action.dx, action.dy, dth)
         new = self.pose.compose(delta)
-        n = max(int(math.ceil(arc / 0.02)), 1)
+        n = max(math.ceil(arc / 0.02), 1)
         ok = all(
-            self._clearance(*(self.pose.compose(Pose2D(action.dx * f, action.dy * f, dth * f)).as_array()[:2]))
+            self._clearance(
+                *(self.pose.compose(Pose2D(action.dx * f, action.dy * f, dth * f)).as_array()[:2])
+            )
             >= self.radius
             for f in np.linspace(1.0 / n, 1.0, n)
         )

@@ -1,12 +1,13 @@
 """The robot room: URDF spec via Pinocchio, diff-drive kinematics, Ruckig limiter, the Robot interface.
 
-    from robot_nav.robot import load_robot_spec, Limiter, Action
-    spec = load_robot_spec()                      # our robot, robots/rn_diffbot/rn_diffbot.urdf
-    profile = Limiter(spec).step(Action(0.05, 0.0, 0.1))
+from robot_nav.robot import load_robot_spec, Limiter, Action
+spec = load_robot_spec()                      # our robot, robots/rn_diffbot/rn_diffbot.urdf
+profile = Limiter(spec).step(Action(0.05, 0.0, 0.1))
 """
 
 from robot_nav.robot.interface import Robot
 from robot_nav.robot.kinematics import action_to_twist, arc_endpoint, body_twist, wheel_speeds
+from robot_nav.robot.limiter import Limiter, LimiterLimits, LimiterStats, violation_mask
 from robot_nav.robot.presets import PRESETS, PublishedLimits, published_limits
 from robot_nav.robot.pybullet_setup import (
     WheelDynamics,
@@ -34,6 +35,9 @@ __all__ = [
     "CameraIntrinsics",
     "GroundTruth",
     "InvalidActionError",
+    "Limiter",
+    "LimiterLimits",
+    "LimiterStats",
     "Observation",
     "Pose2D",
     "PublishedLimits",
@@ -52,6 +56,7 @@ __all__ = [
     "published_limits",
     "reset_base_pose",
     "set_wheel_speeds",
+    "violation_mask",
     "wheel_joint_indices",
     "wheel_speeds",
 ]

@@ -1,6 +1,6 @@
 """Differential-drive kinematics and how an action (dx, dy, dtheta) becomes one body twist (v, omega).
 
-    python -c "from robot_nav.robot import *; s = load_robot_spec(); print(action_to_twist(Action(0.05, 0.01, 0.2), s, 0.1))"
+    python -c "from robot_nav.robot import *; print(wheel_speeds(0.3, 1.0, load_robot_spec()))"
 
 Wheel speeds are forward angular speeds [rad/s] (positive rolls the robot forward); the URDF axis sign is
 applied only where joints are driven (`pybullet_setup.set_wheel_speeds`).
@@ -22,12 +22,15 @@ i.e. a heading error of 1 rad costs as much as a position error of l metres. For
 linear least squares (s* = d.u / u.u with u = p(1, phi)); phi is found by a grid search over [-pi, pi]
 refined by golden-section search. Consequences (tested in tests/robot/test_kinematics.py):
 
-- consistent actions, i.e. those on an arc (dtheta = 2 atan2(dy, dx), like pure pursuit produces), and pure
-  forward / pure rotation / forward+turn actions are executed exactly (J = 0);
+- consistent actions, i.e. those on an arc (dtheta = 2 atan2(dy, dx), like pure pursuit produces), pure
+  forward and pure rotation actions are executed exactly (J = 0);
+- "forward and turn" (dx, 0, dtheta) cannot be exact (any turning arc drifts sideways by ~dx dtheta / 2);
+  the optimum splits the residual between a few mm of position and a few mrad of heading;
 - an action behind the robot is driven in reverse (s < 0);
-- a purely sideways request (0, dy, 0) cannot be met in one step; the arc with the least J moves a little
-  forward-left and turns slightly; the residual is the price of the non-holonomic base and is reported by
-  `robot-nav limits` as `tracking_error`.
+- a purely sideways request (0, dy, 0) cannot be met in one step: every arc towards (0, dy) costs more
+  heading error than it saves, so the least-J arc is to stay put (the planner has to turn first). Mixed
+  requests (dx, dy, dtheta) get the compromise arc; the residual is the price of the non-holonomic base and
+  is reported by `robot-nav limits` as `tracking_error`.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from robot_nav.robot.spec import RobotSpec
 from robot_nav.robot.types import Action
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+_GRID = np.linspace(-math.pi, math.pi, 49)  # [rad] coarse search grid of the arc's heading change
 
 
 def wheel_speeds(v: float, omega: float, spec: RobotSpec) -> tuple[float, float]:
@@ -82,9 +86,7 @@ def _cost(dx: float, dy: float, dtheta: float, phi: float, ell: float) -> float:
     return ex * ex + ey * ey + eh * eh
 
 
-def displacement_to_arc(
-    dx: float, dy: float, dtheta: float, heading_weight: float
-) -> tuple[float, float]:
+def displacement_to_arc(dx: float, dy: float, dtheta: float, heading_weight: float) -> tuple[float, float]:
     """The arc (s [m], phi [rad]) minimising J (module docstring) for a requested (dx, dy, dtheta)."""
     for name, value in (("dx", dx), ("dy", dy), ("dtheta", dtheta), ("heading_weight", heading_weight)):
         if not math.isfinite(value):
@@ -96,14 +98,18 @@ def displacement_to_arc(
     phi_arc = 2.0 * math.atan2(dy, dx)
     phi_arc = math.atan2(math.sin(phi_arc), math.cos(phi_arc))
     candidates = [phi_arc, max(-math.pi, min(math.pi, dtheta)), 0.0]
-    grid = np.linspace(-math.pi, math.pi, 49)
-    costs = [_cost(dx, dy, dtheta, float(g), ell) for g in grid]
+    grid = _GRID
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ux = np.where(np.abs(grid) < 1e-6, 1.0, np.sin(grid) / grid)
+        uy = np.where(np.abs(grid) < 1e-6, 0.5 * grid, (1.0 - np.cos(grid)) / grid)
+    s_best = (dx * ux + dy * uy) / (ux * ux + uy * uy)
+    costs = (s_best * ux - dx) ** 2 + (s_best * uy - dy) ** 2 + (ell * (grid - dtheta)) ** 2
     k = int(np.argmin(costs))
     lo, hi = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, len(grid) - 1)])
     a, b = lo, hi
     c, d = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
     fc, fd = _cost(dx, dy, dtheta, c, ell), _cost(dx, dy, dtheta, d, ell)
-    for _ in range(40):
+    for _ in range(32):  # bracket 0.26 rad * 0.618^32 < 1e-7 rad
         if fc < fd:
             b, d, fd = d, c, fc
             c = b - _GOLDEN * (b - a)

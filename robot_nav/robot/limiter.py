@@ -21,10 +21,12 @@ Design (docs/robot.md has the argument in full):
    every velocity. Phase/time synchronisation stretches profiles and loses this argument, so every sample
    is verified; on any violation the step is re-planned with `Synchronization.No` (per-wheel time-optimal,
    covered by the argument) and counted in `LimiterStats.fallbacks`.
-4. Output samples are what a consumer sees: v, omega at t = dt, 2 dt, ..., N dt (N dt = kappa control_dt);
-   accel[k] = (v[k] - v[k-1]) / dt (a mean of the true acceleration, so <= a_max), and
-   jerk[k] = (accel[k] - accel[k-1]) / ((dt_k + dt_{k-1}) / 2) (<= j_max because acceleration is
-   j_max-Lipschitz); previous-step values carry across step boundaries. Every sample is checked.
+4. Output samples are what a consumer sees: v, omega, accel, alpha at t = dt, 2 dt, ..., N dt
+   (N dt = kappa control_dt, dt <= sample_dt) are the planned profile's exact values; jerk[k] =
+   (accel[k] - accel[k-1]) / dt is the mean jerk over the sample period (|.| <= j_max since the
+   acceleration is j_max-Lipschitz), with accel[-1] the state carried over from the previous step. The
+   finite differences (v[k] - v[k-1]) / dt are means of the acceleration and are checked against a_max
+   too. Every sample of every step is checked.
 5. Invalid input never passes: `Action` rejects NaN/inf at construction; `step_raw` maps any invalid
    number to STOP (a jerk-limited deceleration) and counts it in `LimiterStats.invalid_inputs`.
 """
@@ -60,7 +62,12 @@ class LimiterLimits:
     @classmethod
     def from_spec(cls, spec: RobotSpec) -> LimiterLimits:
         return cls(
-            spec.v_max, spec.omega_max, spec.a_max, spec.alpha_max, spec.j_max, spec.jerk_omega_max,
+            spec.v_max,
+            spec.omega_max,
+            spec.a_max,
+            spec.alpha_max,
+            spec.j_max,
+            spec.jerk_omega_max,
             spec.wheel_speed_max,
         )
 
@@ -73,7 +80,7 @@ class LimiterStats:
     samples: int = 0
     fallbacks: int = 0  # steps re-planned with per-wheel (unsynchronised) profiles after a failed check
     invalid_inputs: int = 0  # step_raw inputs that were not finite / kappa <= 0, mapped to STOP
-    kappa_clamped: int = 0  # steps longer than max_step_duration, shortened
+    kappa_clamped: int = 0  # steps outside [min_step_duration, max_step_duration], clamped into it
     ruckig_errors: int = 0  # Ruckig calculation results other than Working/Finished
     violations: int = 0  # samples that still broke a limit after the fallback (should stay 0)
 
@@ -86,16 +93,15 @@ class _State:
     ar: float = 0.0
     v: float = 0.0  # [m/s] last output sample
     omega: float = 0.0
-    fd_accel: float = 0.0  # [m/s^2] last finite-difference accelerations
-    fd_alpha: float = 0.0
-    fd_dt: float = 0.0  # [s] sample period of those
 
 
 class Limiter:
     """Stateful Ruckig limiter: `step(action)` -> the jerk-limited profile actually to be sent.
 
     control_dt [s] is the length of kappa = 1; sample_dt [s] the output sample period (default 0.01 s);
-    max_step_duration [s] caps kappa * control_dt (huge kappa would otherwise mean hours of samples).
+    max_step_duration [s] caps kappa * control_dt (huge kappa would otherwise mean hours of samples);
+    min_step_duration [s] floors it (below ~1 ms no physics step can execute it and the finite-difference
+    jerk of a 1e-13 s sample is floating-point noise). Both clamps are counted in `stats.kappa_clamped`.
     """
 
     def __init__(
@@ -105,9 +111,16 @@ class Limiter:
         sample_dt: float | None = None,
         max_step_duration: float = 10.0,
         heading_weight: float | None = None,
+        min_step_duration: float = 1e-3,
     ) -> None:
         sample_dt = 0.01 if sample_dt is None else sample_dt
-        for name, value in (("control_dt", control_dt), ("sample_dt", sample_dt), ("max_step_duration", max_step_duration)):
+        checks = (
+            ("control_dt", control_dt),
+            ("sample_dt", sample_dt),
+            ("max_step_duration", max_step_duration),
+            ("min_step_duration", min_step_duration),
+        )
+        for name, value in checks:
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"Limiter {name} must be finite and > 0, got {value!r}")
         if sample_dt > control_dt:
@@ -116,11 +129,14 @@ class Limiter:
         self.control_dt = float(control_dt)
         self.sample_dt = float(sample_dt)
         self.max_step_duration = float(max_step_duration)
+        self.min_step_duration = float(min(min_step_duration, sample_dt))
         self.heading_weight = heading_weight
         self.limits = LimiterLimits.from_spec(spec)
         r, b = spec.wheel_radius, spec.track_width
         self._r, self._b = r, b
-        self.wheel_speed_eff = min(spec.wheel_speed_max, spec.v_max / r, spec.omega_max * b / (2.0 * r))  # [rad/s]
+        self.wheel_speed_eff = min(
+            spec.wheel_speed_max, spec.v_max / r, spec.omega_max * b / (2.0 * r)
+        )  # [rad/s]
         self.wheel_accel_max = min(spec.a_max / r, spec.alpha_max * b / (2.0 * r))  # [rad/s^2]
         self.wheel_jerk_max = min(spec.j_max / r, spec.jerk_omega_max * b / (2.0 * r))  # [rad/s^3]
         self._otg = Ruckig(2)
@@ -145,7 +161,7 @@ class Limiter:
         if max(abs(wl), abs(wr)) > self.wheel_speed_eff * (1 + _REL_TOL):
             raise ConfigError(f"Limiter.reset({v}, {omega}) is outside the wheel-speed limits")
         v, omega = self._body(wl, wr)
-        self._state = _State(wl, wr, 0.0, 0.0, v, omega, 0.0, 0.0, 0.0)
+        self._state = _State(wl, wr, 0.0, 0.0, v, omega)
 
     @property
     def velocity(self) -> tuple[float, float]:
@@ -171,15 +187,20 @@ class Limiter:
     # ------------------------------------------------------------------ stepping
     def step(self, action: Action) -> VelocityProfile:
         """Limit one action into a profile covering kappa * control_dt (STOP: decelerate towards zero)."""
-        duration = float(action.kappa) * self.control_dt
-        if duration > self.max_step_duration:
-            duration = self.max_step_duration
-            self.stats.kappa_clamped += 1
+        duration = self._duration(float(action.kappa))
         if action.stop:
             v_cmd, w_cmd = 0.0, 0.0
         else:
-            v_cmd, w_cmd = action_to_twist(action, self.spec, float(action.kappa) * self.control_dt, self.heading_weight)
+            v_cmd, w_cmd = action_to_twist(action, self.spec, self.control_dt, self.heading_weight)
         return self._plan(v_cmd, w_cmd, duration, stop=action.stop)
+
+    def _duration(self, kappa: float) -> float:
+        """kappa * control_dt clamped to [min_step_duration, max_step_duration] (clamps are counted)."""
+        duration = kappa * self.control_dt
+        if duration > self.max_step_duration or duration < self.min_step_duration:
+            self.stats.kappa_clamped += 1
+            duration = min(max(duration, self.min_step_duration), self.max_step_duration)
+        return duration
 
     def step_raw(self, dx: float, dy: float, dtheta: float, kappa: float = 1.0) -> VelocityProfile:
         """Like `step` but for untrusted numbers: anything invalid becomes a counted STOP."""
@@ -187,8 +208,12 @@ class Limiter:
             action = Action(dx, dy, dtheta, kappa)
         except InvalidActionError:
             self.stats.invalid_inputs += 1
-            k = float(kappa) if isinstance(kappa, (int, float)) and math.isfinite(kappa) and kappa > 0 else 1.0
-            return self._plan(0.0, 0.0, min(k * self.control_dt, self.max_step_duration), stop=True)
+            k = (
+                float(kappa)
+                if isinstance(kappa, (int, float)) and math.isfinite(kappa) and kappa > 0
+                else 1.0
+            )
+            return self._plan(0.0, 0.0, self._duration(k), stop=True)
         return self.step(action)
 
     def stop_profile(self) -> VelocityProfile:
@@ -252,28 +277,39 @@ class Limiter:
         r, b = self._r, self._b
         v = 0.5 * r * (wl + wr)
         omega = r * (wr - wl) / b
+        accel = 0.5 * r * (al + ar)  # exact accelerations of the planned profile at the sample times
+        alpha = r * (ar - al) / b
         s = self._state
+        acc_prev = np.concatenate([[0.5 * r * (s.al + s.ar)], accel[:-1]])
+        alp_prev = np.concatenate([[r * (s.ar - s.al) / b], alpha[:-1]])
+        jerk = (accel - acc_prev) / dt  # mean jerk over each sample period: |.| <= j_max (Lipschitz)
+        jerk_omega = (alpha - alp_prev) / dt
         v_prev = np.concatenate([[s.v], v[:-1]])
+        fd_ok = bool(np.all(np.abs(v - v_prev) <= self.limits.a_max * dt * (1 + _REL_TOL) + 1e-12))
         w_prev = np.concatenate([[s.omega], omega[:-1]])
-        accel = (v - v_prev) / dt
-        alpha = (omega - w_prev) / dt
-        acc_prev = np.concatenate([[s.fd_accel], accel[:-1]])
-        alp_prev = np.concatenate([[s.fd_alpha], alpha[:-1]])
-        spans = np.full(n, dt)
-        spans[0] = 0.5 * (dt + (s.fd_dt if s.fd_dt > 0 else dt))
-        jerk = (accel - acc_prev) / spans
-        jerk_omega = (alpha - alp_prev) / spans
-        if s.fd_dt == 0.0:  # first sample after reset: the state before it was at rest in acceleration
-            jerk[0] = (accel[0] - s.fd_accel) / dt
-            jerk_omega[0] = (alpha[0] - s.fd_alpha) / dt
+        fd_ok &= bool(np.all(np.abs(omega - w_prev) <= self.limits.alpha_max * dt * (1 + _REL_TOL) + 1e-12))
         profile = VelocityProfile(
-            dt=dt, v=v, omega=omega, accel=accel, alpha=alpha, jerk=jerk, jerk_omega=jerk_omega,
-            wheel_left=wl, wheel_right=wr, commanded_v=float(v_cmd), commanded_omega=float(w_cmd), stop=stop,
+            dt=dt,
+            v=v,
+            omega=omega,
+            accel=accel,
+            alpha=alpha,
+            jerk=jerk,
+            jerk_omega=jerk_omega,
+            wheel_left=wl,
+            wheel_right=wr,
+            commanded_v=float(v_cmd),
+            commanded_omega=float(w_cmd),
+            stop=stop,
         )
-        ok = self._count_violations(profile) == 0 and self._exact_ok(wl, wr, al, ar)
+        ok = fd_ok and self._count_violations(profile) == 0 and self._exact_ok(wl, wr, al, ar)
         end = _State(
-            float(wl[-1]), float(wr[-1]), float(al[-1]), float(ar[-1]), float(v[-1]), float(omega[-1]),
-            float(accel[-1]), float(alpha[-1]), dt,
+            float(wl[-1]),
+            float(wr[-1]),
+            float(al[-1]),
+            float(ar[-1]),
+            float(v[-1]),
+            float(omega[-1]),
         )
         return profile, end, ok
 

@@ -1,7 +1,8 @@
 """Loading a `RobotSpec` into PyBullet so that it drives without skidding, and measuring that it does.
 
     python -m robot_nav.robot.pybullet_setup            # skid/tracking measurement of our robot (JSON)
-    python -m robot_nav.robot.pybullet_setup --robot ../shared/robots/turtlebot3_description/urdf/turtlebot3_waffle_pi.urdf
+    python -m robot_nav.robot.pybullet_setup \
+        --robot ../shared/robots/turtlebot3_description/urdf/turtlebot3_waffle_pi.urdf
 
 What the simulator must do (the SIM engineer calls these, nothing else):
 
@@ -34,7 +35,9 @@ from robot_nav.robot.types import Pose2D
 class WheelDynamics:
     """Contact and motor settings that make a diff-drive URDF track its wheel speeds in PyBullet."""
 
-    wheel_lateral_friction: float = 1.0  # [-] tyre/floor Coulomb friction (PyBullet multiplies by the floor's)
+    wheel_lateral_friction: float = (
+        1.0  # [-] tyre/floor Coulomb friction (PyBullet multiplies by the floor's)
+    )
     wheel_spinning_friction: float = 0.0  # [m] torsional friction of the tyre contact
     wheel_rolling_friction: float = 0.0  # [m] rolling resistance of the tyre
     wheel_friction_anchor: bool = False  # Bullet friction anchors; measured to add slip in turns
@@ -167,7 +170,9 @@ def apply_wheel_dynamics(
                 rollingFriction=dynamics.passive_rolling_friction,
                 physicsClientId=client,
             )
-        p.setJointMotorControl2(body, j, p.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0, physicsClientId=client)
+        p.setJointMotorControl2(
+            body, j, p.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0, physicsClientId=client
+        )
     set_wheel_speeds(client, body, spec, (left, right), 0.0, 0.0, dynamics)
     return left, right
 
@@ -240,7 +245,16 @@ class TrackingReport:
 def default_test_commands(spec: RobotSpec) -> list[tuple[float, float]]:
     """Steady (v, omega) commands spanning the wheel-speed diamond (each wheel <= 90 % of its limit)."""
     out = []
-    for fv, fw in [(0.5, 0), (0.9, 0), (-0.5, 0), (0, 0.5), (0, -0.9), (0.45, 0.45), (-0.3, 0.3), (0.6, -0.3)]:
+    for fv, fw in [
+        (0.5, 0),
+        (0.9, 0),
+        (-0.5, 0),
+        (0, 0.5),
+        (0, -0.9),
+        (0.45, 0.45),
+        (-0.3, 0.3),
+        (0.6, -0.3),
+    ]:
         out.append((fv * spec.v_max, fw * spec.omega_max))
     return out
 
@@ -253,7 +267,7 @@ def measure_tracking(
     settle_s: float = 1.0,
     measure_s: float = 2.0,
 ) -> TrackingReport:
-    """Drive `spec` on a flat `pybullet_data` plane with constant wheel speeds for each command and compare the
+    """Drive `spec` on a flat `pybullet_data` plane with constant wheel speeds for each command; compare the
     achieved body twist (from base_link displacement after `settle_s`) with the commanded one."""
     import pybullet as p
     import pybullet_data

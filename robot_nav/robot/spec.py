@@ -1,7 +1,8 @@
 """Robot spec from any differential-drive URDF, via Pinocchio.
 
     python -c "from robot_nav.robot import load_robot_spec; print(load_robot_spec())"
-    robot-nav limits --robot ../shared/robots/turtlebot3_description/urdf/turtlebot3_waffle_pi.urdf --json l.json
+    robot-nav limits --json l.json \
+        --robot ../shared/robots/turtlebot3_description/urdf/turtlebot3_waffle_pi.urdf
 
 `load_robot_spec(urdf, config)` reads everything the stack needs from the URDF:
 
@@ -56,7 +57,12 @@ def _positive(name: str, value: float | None, allow_none: bool = True) -> None:
         if allow_none:
             return
         raise ConfigError(f"RobotConfig.{name} must be set")
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float))
+        or not math.isfinite(value)
+        or value <= 0
+    ):
         raise ConfigError(f"RobotConfig.{name} must be a finite number > 0, got {value!r}")
 
 
@@ -86,24 +92,32 @@ class RobotConfig:
         if self.wheel_joints is not None:
             joints = tuple(self.wheel_joints)
             if len(joints) != 2 or not all(isinstance(j, str) and j.strip() for j in joints):
-                raise ConfigError(f"RobotConfig.wheel_joints must be two joint names (left, right), got {joints!r}")
+                raise ConfigError(
+                    f"RobotConfig.wheel_joints must be two joint names (left, right), got {joints!r}"
+                )
             if joints[0] == joints[1]:
                 raise ConfigError(f"RobotConfig.wheel_joints must name two different joints, got {joints!r}")
             object.__setattr__(self, "wheel_joints", (joints[0].strip(), joints[1].strip()))
-        if self.camera_frame is not None and (not isinstance(self.camera_frame, str) or not self.camera_frame):
+        if self.camera_frame is not None and (
+            not isinstance(self.camera_frame, str) or not self.camera_frame
+        ):
             raise ConfigError(f"RobotConfig.camera_frame must be a frame name, got {self.camera_frame!r}")
         for name in ("wheel_speed_max", "v_max", "omega_max", "alpha_max", "jerk_omega_max"):
             _positive(name, getattr(self, name))
         for name in ("a_max", "j_max", "depth_near", "depth_far"):
             _positive(name, getattr(self, name), allow_none=False)
         if not (0.0 < float(self.camera_hfov_deg) < 180.0):
-            raise ConfigError(f"RobotConfig.camera_hfov_deg must be in (0, 180), got {self.camera_hfov_deg!r}")
+            raise ConfigError(
+                f"RobotConfig.camera_hfov_deg must be in (0, 180), got {self.camera_hfov_deg!r}"
+            )
         for name in ("image_width", "image_height"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not (8 <= value <= 4096):
                 raise ConfigError(f"RobotConfig.{name} must be an int in [8, 4096], got {value!r}")
         if self.depth_far <= self.depth_near:
-            raise ConfigError(f"RobotConfig.depth_far ({self.depth_far}) must exceed depth_near ({self.depth_near})")
+            raise ConfigError(
+                f"RobotConfig.depth_far ({self.depth_far}) must exceed depth_near ({self.depth_near})"
+            )
 
 
 @dataclass(frozen=True)
@@ -176,7 +190,7 @@ def _package_root(urdf_path: Path, package: str) -> Path | None:
 def resolve_mesh_uri(uri: str, urdf_path: Path) -> Path:
     """Absolute path of a URDF mesh URI (`package://NAME/rel`, `file://abs`, or a path relative to the URDF).
 
-    A `package://` URI whose package cannot be found resolves to a path that does not exist (the caller warns).
+    A `package://` URI whose package cannot be found resolves to a non-existent path (the caller warns).
     """
     if uri.startswith("package://"):
         rest = uri[len("package://") :]
@@ -275,7 +289,9 @@ def _sanitize(urdf_path: Path, root: ET.Element, source_text: str) -> tuple[Path
             ET.SubElement(inertial, "mass", {"value": f"{_TINY_MASS:g}"})
             i = 0.4 * _TINY_MASS * 0.01**2
             ET.SubElement(
-                inertial, "inertia", {"ixx": f"{i:g}", "iyy": f"{i:g}", "izz": f"{i:g}", "ixy": "0", "ixz": "0", "iyz": "0"}
+                inertial,
+                "inertia",
+                {"ixx": f"{i:g}", "iyy": f"{i:g}", "izz": f"{i:g}", "ixy": "0", "ixz": "0", "iyz": "0"},
             )
     return _write_sim_copy(urdf_path, root, source_text), notes
 
@@ -323,7 +339,7 @@ def _geom_points(geometry: object) -> np.ndarray:
         t = np.linspace(0.0, 2.0 * math.pi, 256, endpoint=False)
         r, hl = float(geometry.radius), float(geometry.halfLength)
         ring = np.stack([r * np.cos(t), r * np.sin(t), np.zeros_like(t)], axis=1)
-        return np.concatenate([ring + [0, 0, hl], ring - [0, 0, hl]])
+        return np.concatenate([ring + np.array([0.0, 0.0, hl]), ring - np.array([0.0, 0.0, hl])])
     if isinstance(geometry, coal.Sphere):
         t = np.linspace(0.0, 2.0 * math.pi, 256, endpoint=False)
         r = float(geometry.radius)
@@ -333,7 +349,13 @@ def _geom_points(geometry: object) -> np.ndarray:
         t = np.linspace(0.0, 2.0 * math.pi, 128, endpoint=False)
         r, hl = float(geometry.radius), float(geometry.halfLength)
         ring = np.stack([r * np.cos(t), r * np.sin(t), np.zeros_like(t)], axis=1)
-        return np.concatenate([ring + [0, 0, hl], ring - [0, 0, hl], [[0, 0, hl + r], [0, 0, -hl - r]]])
+        return np.concatenate(
+            [
+                ring + np.array([0.0, 0.0, hl]),
+                ring - np.array([0.0, 0.0, hl]),
+                [[0, 0, hl + r], [0, 0, -hl - r]],
+            ]
+        )
     vertices = getattr(geometry, "vertices", None)
     if callable(vertices):
         v = np.asarray(vertices(), dtype=float).reshape(-1, 3)
@@ -489,8 +511,9 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
         left, right = chosen
         if abs(left.axis[1]) < _LATERAL_COS or abs(right.axis[1]) < _LATERAL_COS:
             raise URDFError(
-                f"URDF {urdf_path.name}: wheel joints {config.wheel_joints} must rotate about the lateral (y) axis"
-                f" of {base_frame}; axes are {np.round(left.axis, 3).tolist()}, {np.round(right.axis, 3).tolist()}"
+                f"URDF {urdf_path.name}: wheel joints {config.wheel_joints} must rotate about the lateral y "
+                f"axis of {base_frame}; axes are {np.round(left.axis, 3).tolist()}, "
+                f"{np.round(right.axis, 3).tolist()}"
             )
         if not left.position[1] > right.position[1]:
             raise URDFError(
@@ -510,7 +533,8 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
             others = ", ".join(sorted(set(revolute) - {c.name for c in candidates})) or "none"
             what = "no" if not candidates else "ambiguous"
             raise URDFError(
-                f"URDF {urdf_path.name}: {what} wheel joints: need exactly one lateral-axis continuous/revolute "
+                f"URDF {urdf_path.name}: {what} wheel joints: need exactly one lateral-axis "
+                "continuous/revolute "
                 f"joint on each side; candidates: {listing}; other revolute joints: {others}. "
                 "Pass wheel_joints=(LEFT, RIGHT) / --wheel-joints LEFT,RIGHT"
             )
@@ -541,15 +565,20 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
     wheel_radius = float(np.mean(radii))
     track = float(np.linalg.norm(left.position - right.position))
     if wheel_radius <= 1e-4 or track <= 1e-3:
-        raise URDFError(f"URDF {urdf_path.name}: degenerate wheels (radius {wheel_radius} m, track {track} m)")
-    notes: list[str] = [f"wheel_radius {wheel_radius:.4f} m, track_width {track:.4f} m: from the URDF (Pinocchio)"]
+        raise URDFError(
+            f"URDF {urdf_path.name}: degenerate wheels (radius {wheel_radius} m, track {track} m)"
+        )
+    notes: list[str] = [
+        f"wheel_radius {wheel_radius:.4f} m, track_width {track:.4f} m: from the URDF (Pinocchio)"
+    ]
     axle = 0.5 * (left.position + right.position)
     if config.sim_sphere_wheels:
         _sphere_wheels(root, (left.child, right.child), wheel_radius)
         sim_path = _write_sim_copy(urdf_path.resolve(), root, text)
         notes.append(
             f"sim copy: wheel collision of {left.child}/{right.child} replaced by spheres of radius "
-            f"{wheel_radius:.4f} m (single rolling contact; RobotConfig.sim_sphere_wheels=False keeps the URDF's)"
+            f"{wheel_radius:.4f} m (single rolling contact; RobotConfig.sim_sphere_wheels=False keeps the "
+            "URDF's)"
         )
     if np.hypot(axle[0], axle[1]) > 0.01:
         notes.append(
@@ -586,10 +615,14 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
                 "no override was given: pass RobotConfig(wheel_speed_max=...) (or v_max=/omega_max=; CLI: "
                 "--wheel-speed-max / --v-max / --omega-max)"
             )
-        need = [x for x in (
-            v_max / wheel_radius if v_max is not None else None,
-            omega_max * track / (2.0 * wheel_radius) if omega_max is not None else None,
-        ) if x is not None]
+        need = [
+            x
+            for x in (
+                v_max / wheel_radius if v_max is not None else None,
+                omega_max * track / (2.0 * wheel_radius) if omega_max is not None else None,
+            )
+            if x is not None
+        ]
         wheel_speed_max = float(max(need))
         notes.append(
             f"wheel_speed_max {wheel_speed_max:.4g} rad/s: derived so that v_max and omega_max are each "
@@ -612,18 +645,26 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
         warnings.warn(f"{name}: {notes[-1]}", stacklevel=2)
         v_max = v_wheel
     if omega_max > omega_wheel * (1 + 1e-9):
-        notes.append(f"omega_max capped from {omega_max:.4g} to {omega_wheel:.4g} rad/s by the wheel speed limit")
+        notes.append(
+            f"omega_max capped from {omega_max:.4g} to {omega_wheel:.4g} rad/s by the wheel speed limit"
+        )
         warnings.warn(f"{name}: {notes[-1]}", stacklevel=2)
         omega_max = omega_wheel
     alpha_max = config.alpha_max if config.alpha_max is not None else 2.0 * config.a_max / track
-    jerk_omega_max = config.jerk_omega_max if config.jerk_omega_max is not None else 2.0 * config.j_max / track
+    jerk_omega_max = (
+        config.jerk_omega_max if config.jerk_omega_max is not None else 2.0 * config.j_max / track
+    )
     notes.append(
-        f"a_max {config.a_max:g} m/s^2, j_max {config.j_max:g} m/s^3: RobotConfig (a URDF carries no such limits)"
+        f"a_max {config.a_max:g} m/s^2, j_max {config.j_max:g} m/s^3: RobotConfig "
+        "(a URDF carries no such limits)"
     )
     notes.append(
         f"alpha_max {alpha_max:.4g} rad/s^2, jerk_omega_max {jerk_omega_max:.4g} rad/s^3: "
-        + ("RobotConfig" if config.alpha_max is not None and config.jerk_omega_max is not None else
-           "2 * a_max / track_width and 2 * j_max / track_width unless set in RobotConfig")
+        + (
+            "RobotConfig"
+            if config.alpha_max is not None and config.jerk_omega_max is not None
+            else "2 * a_max / track_width and 2 * j_max / track_width unless set in RobotConfig"
+        )
     )
     efforts = [c.effort_limit for c in (left, right)]
     effort = float(min(efforts)) if all(e is not None for e in efforts) else None  # type: ignore[type-var]
@@ -659,7 +700,9 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
         T_base_camera = T_base_frame.copy()
         if "optical" not in camera_frame.lower():
             T_base_camera[:3, :3] = T_base_frame[:3, :3] @ R_BODY_OPTICAL
-            notes.append(f"camera {camera_frame!r} taken as a body-style frame (x forward) and rotated to optical")
+            notes.append(
+                f"camera {camera_frame!r} taken as a body-style frame (x forward) and rotated to optical"
+            )
         notes.append(f"camera: frame {camera_frame!r}, {T_base_camera[2, 3]:.3f} m above {base_frame}")
     else:
         top = 0.0
@@ -671,7 +714,10 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
         T_base_camera = np.eye(4)
         T_base_camera[:3, :3] = R_BODY_OPTICAL
         T_base_camera[:3, 3] = [axle[0], 0.0, top + 0.02]
-        msg = f"URDF {urdf_path.name} has no camera frame: using a virtual camera {top + 0.02:.3f} m up, facing +x"
+        msg = (
+            f"URDF {urdf_path.name} has no camera frame: using a virtual camera {top + 0.02:.3f} m up, "
+            "facing +x"
+        )
         warnings.warn(msg, stacklevel=2)
         notes.append(msg)
 

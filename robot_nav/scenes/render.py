@@ -43,7 +43,7 @@ def render_topdown(spec: SceneSpec, px_per_m: float = 50.0, robot_radius: float 
         return np.stack([u, v], axis=-1).round().astype(np.int32)
 
     img = np.full((H, W, 3), 255, np.uint8)
-    cv2.fillPoly(img, [P(spec.floor.polygon)], (235, 235, 230))
+    cv2.fillPoly(img, [P(spec.floor.polygon)], (222, 222, 222))
     for r in spec.rooms:
         cv2.fillPoly(img, [P(r.polygon)], ROOM_COLORS.get(r.type, (210, 210, 210)))
     if robot_radius is not None:

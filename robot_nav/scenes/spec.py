@@ -257,10 +257,20 @@ class SceneSpec:
     @property
     def spec_hash(self) -> str:
         """16 hex digits of sha256 of the canonical JSON (without `split`, which changes no geometry)."""
-        d = self.to_dict()
+        d = _floatify(self.to_dict())  # 1 and 1.0 hash alike, so a JSON round trip keeps the hash
         d.pop("split", None)
         canon = json.dumps(d, sort_keys=True, separators=(",", ":"), allow_nan=False)
         return hashlib.sha256(canon.encode()).hexdigest()[:16]
+
+
+def _floatify(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _floatify(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_floatify(v) for v in x]
+    if isinstance(x, int) and not isinstance(x, bool):
+        return float(x)
+    return x
 
 
 def _listify(x: Any) -> Any:

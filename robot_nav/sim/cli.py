@@ -50,7 +50,9 @@ class DriveConfig:
         if (self.actions_path is None) == (self.random_steps is None):
             raise ConfigError("drive needs exactly one of --actions FILE.jsonl or --random N")
         if self.random_steps is not None and (
-            isinstance(self.random_steps, bool) or not isinstance(self.random_steps, int) or self.random_steps < 1
+            isinstance(self.random_steps, bool)
+            or not isinstance(self.random_steps, int)
+            or self.random_steps < 1
         ):
             raise ConfigError(f"--random N must be an int >= 1, got {self.random_steps!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
@@ -124,10 +126,14 @@ def read_actions(path: Path) -> list[Action]:
         except json.JSONDecodeError as exc:
             raise ConfigError(f"{where}: not valid JSON ({exc.msg})") from None
         if not isinstance(obj, dict):
-            raise ConfigError(f"{where}: expected an object {{dx, dy, dtheta, kappa}}, got {type(obj).__name__}")
+            raise ConfigError(
+                f"{where}: expected an object {{dx, dy, dtheta, kappa}}, got {type(obj).__name__}"
+            )
         unknown = set(obj) - allowed
         if unknown:
-            raise ConfigError(f"{where}: unknown keys {sorted(unknown)} (allowed: dx, dy, dtheta, kappa, stop)")
+            raise ConfigError(
+                f"{where}: unknown keys {sorted(unknown)} (allowed: dx, dy, dtheta, kappa, stop)"
+            )
         missing = {"dx", "dy", "dtheta"} - set(obj)
         if missing:
             raise ConfigError(f"{where}: missing keys {sorted(missing)}")
@@ -164,7 +170,9 @@ def random_actions(n: int, spec: Any, control_dt: float, seed: int) -> list[Acti
         elif mode < 0.32:
             out.append(Action(0.5 * dmax, float(rng.uniform(-0.5, 0.5)) * dmax, 0.0, kappa))  # sideways
         else:
-            out.append(Action(float(rng.uniform(0.3, 1.0)) * dmax, 0.0, float(rng.uniform(-1, 1)) * tmax, kappa))
+            out.append(
+                Action(float(rng.uniform(0.3, 1.0)) * dmax, 0.0, float(rng.uniform(-1, 1)) * tmax, kappa)
+            )
     return out
 
 
@@ -180,7 +188,9 @@ def resolve_drive_scene(name: str) -> BuiltScene:
         try:
             from robot_nav.scenes.registry import resolve_scene  # type: ignore[no-redef]
         except ImportError:
-            raise SceneError(f"unknown scene {name!r}: only 'test_room' is available (no scene registry)") from None
+            raise SceneError(
+                f"unknown scene {name!r}: only 'test_room' is available (no scene registry)"
+            ) from None
     return resolve_scene(name)
 
 
@@ -223,7 +233,9 @@ def run_drive(config: DriveConfig) -> DriveResult:
     if config.rrd_path is not None:
         from robot_nav.viz import RunRecorder
 
-        recorder = RunRecorder(config.rrd_path, recording_name=f"drive {spec.name} in {scene.name}", config=config)
+        recorder = RunRecorder(
+            config.rrd_path, recording_name=f"drive {spec.name} in {scene.name}", config=config
+        )
         recorder.log_config(spec, name="robot_spec")
     peak = dict.fromkeys(("v", "omega", "a", "alpha", "jerk", "jerk_omega", "wheel_speed"), 0.0)
     violations = 0
@@ -274,7 +286,12 @@ def run_drive(config: DriveConfig) -> DriveResult:
                 final_odometry=odom_map,
                 max=MotionStats(**peak, wheel_speed_measured=robot.max_wheel_measured),
                 limits=MotionStats(
-                    spec.v_max, spec.omega_max, spec.a_max, spec.alpha_max, spec.j_max, spec.jerk_omega_max,
+                    spec.v_max,
+                    spec.omega_max,
+                    spec.a_max,
+                    spec.alpha_max,
+                    spec.j_max,
+                    spec.jerk_omega_max,
                     spec.wheel_speed_max,
                 ),
                 violations=violations,
@@ -389,4 +406,12 @@ def register(subparsers: Any) -> None:
     parser.set_defaults(func=run)
 
 
-__all__ = ["DriveConfig", "DriveResult", "MotionStats", "RobotNavError", "read_actions", "register", "run_drive"]
+__all__ = [
+    "DriveConfig",
+    "DriveResult",
+    "MotionStats",
+    "RobotNavError",
+    "read_actions",
+    "register",
+    "run_drive",
+]

@@ -5,10 +5,10 @@ does not move (a real wheel encoder does not drift at standstill):
 
 - per-step slip: each wheel's encoder-measured rolling distance in one physics step is scaled by
   `1 + N(0, odom_slip_std)`, so the position error per step is proportional to the distance of that step;
-- per-episode wheel-radius (scale) error: each wheel's distance is scaled by `1 + b`, `b ~ N(0, odom_scale_std)`
-  drawn at `reset` (a systematic error that grows linearly with distance);
-- heading drift: a per-episode heading drift rate `d ~ N(0, odom_yaw_drift_std)` [rad per metre of wheel travel]
-  plus a heading random walk of `odom_yaw_walk_std` [rad / sqrt(m)].
+- per-episode wheel-radius (scale) error: each wheel's distance is scaled by `1 + b`,
+  `b ~ N(0, odom_scale_std)` drawn at `reset` (a systematic error that grows linearly with distance);
+- heading drift: a per-episode heading drift rate `d ~ N(0, odom_yaw_drift_std)` [rad per metre of wheel
+  travel] plus a heading random walk of `odom_yaw_walk_std` [rad / sqrt(m)].
 
 On top, encoder quantisation (`encoder_ticks_per_rev`) turns joint angles into integer ticks as a real
 incremental encoder does.
@@ -46,8 +46,8 @@ class SimConfig:
     # --- rendering ---
     render_segmentation: bool = True  # render the sim-only instance segmentation (ground truth)
     # --- contacts ---
-    non_collision_categories: tuple[str, ...] = ("floor",)  # [-] scene categories whose contacts are no collision
-    collision_release_time: float = 0.2  # [s] a body must be out of contact this long before a new event counts
+    non_collision_categories: tuple[str, ...] = ("floor",)  # [-] categories whose contacts don't count
+    collision_release_time: float = 0.2  # [s] out of contact this long before a new event counts
     contact_distance: float = 0.001  # [m] contact points closer than this count as touching
     seed: int = 0  # [-] seed of the odometry noise (reset(seed=...) overrides it per episode)
 
@@ -82,7 +82,8 @@ class SimConfig:
             isinstance(c, str) for c in self.non_collision_categories
         ):
             raise ConfigError(
-                f"SimConfig.non_collision_categories must be a tuple of str, got {self.non_collision_categories!r}"
+                "SimConfig.non_collision_categories must be a tuple of str, "
+                f"got {self.non_collision_categories!r}"
             )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise ConfigError(f"SimConfig.seed must be an int, got {self.seed!r}")

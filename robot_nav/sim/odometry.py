@@ -48,7 +48,9 @@ class WheelOdometry:
         self._last_ticks = (self._quantise(angle_left), self._quantise(angle_right))
         b = self._rng.normal(0.0, cfg.odom_scale_std, size=2) if cfg.odom_scale_std > 0 else np.zeros(2)
         self._scale = (1.0 + float(b[0]), 1.0 + float(b[1]))
-        self._drift_rate = float(self._rng.normal(0.0, cfg.odom_yaw_drift_std)) if cfg.odom_yaw_drift_std else 0.0
+        self._drift_rate = (
+            float(self._rng.normal(0.0, cfg.odom_yaw_drift_std)) if cfg.odom_yaw_drift_std else 0.0
+        )
         self._recent.clear()
         self.distance = 0.0
 

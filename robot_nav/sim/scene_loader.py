@@ -53,7 +53,7 @@ class LoadedScene:
         return None
 
     def instances_from_mask(self, mask: np.ndarray) -> np.ndarray:
-        """PyBullet segmentation mask (body ids, -1 = background) -> (H, W) int32 instance ids, -1 = nothing."""
+        """PyBullet segmentation mask (body ids, -1 = background) -> (H, W) int32 instance ids (-1: none)."""
         mask = np.asarray(mask)
         valid = (mask >= 0) & (mask < len(self._lut))
         out = np.full(mask.shape, -1, dtype=np.int32)
@@ -61,7 +61,7 @@ class LoadedScene:
         return out
 
     def category_mask(self, instances: np.ndarray, categories: tuple[str, ...] | None = None) -> np.ndarray:
-        """(H, W) instance ids -> (H, W) int32 index into `categories` (default `self.categories`), -1 = none."""
+        """(H, W) instance ids -> (H, W) int32 index into `categories` (default self.categories), -1 none."""
         cats = self.categories if categories is None else categories
         index = {c: i for i, c in enumerate(cats)}
         n = max(self.instance_categories, default=-1) + 2
@@ -128,7 +128,9 @@ def load_scene(
             flags = 0 if _is_convex_mesh(Path(mesh)) else p.GEOM_FORCE_CONCAVE_TRIMESH
             col = p.createCollisionShape(p.GEOM_MESH, fileName=mesh, flags=flags, physicsClientId=client_id)
             if col < 0:
-                raise SceneError(f"scene body {body.name!r}: PyBullet cannot build a collision shape from {mesh}")
+                raise SceneError(
+                    f"scene body {body.name!r}: PyBullet cannot build a collision shape from {mesh}"
+                )
         bid = p.createMultiBody(
             baseMass=0.0,
             baseCollisionShapeIndex=col,
@@ -146,7 +148,11 @@ def load_scene(
         instance_names[i] = body.name
 
     plane_col = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client_id)
-    plane_vis = -1
+    # PyBullet renders a body without a visual shape through its collision shape: with a scene floor, give
+    # the plane a tiny visual far below the floor so it never shows (nor z-fights with the floor mesh).
+    plane_vis = p.createVisualShape(
+        p.GEOM_SPHERE, radius=1e-3, visualFramePosition=[0.0, 0.0, -50.0], physicsClientId=client_id
+    )
     if not has_floor:
         x0, y0, x1, y1 = scene.bounds
         half = [max(abs(x1 - x0), 1.0) / 2 + 1.0, max(abs(y1 - y0), 1.0) / 2 + 1.0, 0.0005]
@@ -158,7 +164,10 @@ def load_scene(
             physicsClientId=client_id,
         )
     ground = p.createMultiBody(
-        baseMass=0.0, baseCollisionShapeIndex=plane_col, baseVisualShapeIndex=plane_vis, physicsClientId=client_id
+        baseMass=0.0,
+        baseCollisionShapeIndex=plane_col,
+        baseVisualShapeIndex=plane_vis,
+        physicsClientId=client_id,
     )
     for bid in [*body_ids, ground]:
         p.changeDynamics(bid, -1, lateralFriction=1.0, physicsClientId=client_id)
@@ -171,7 +180,9 @@ def load_scene(
         lut[ground] = g
         instance_categories[g] = "floor"
         instance_names[g] = GROUND_PLANE_NAME
-    quiet = {ground} | {bid for bid, b in zip(body_ids, scene.bodies, strict=True) if b.category in non_collision_categories}
+    quiet = {ground} | {
+        bid for bid, b in zip(body_ids, scene.bodies, strict=True) if b.category in non_collision_categories
+    }
     return LoadedScene(
         client_id=client_id,
         scene=scene,

@@ -65,7 +65,7 @@ def projection_from_intrinsics(intr) -> list[float]:
 
 
 def linearize_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
-    """OpenGL depth buffer in [0, 1] -> metric z-depth [m] float32; no return (buffer ~ 1, beyond far) -> 0."""
+    """OpenGL depth buffer in [0, 1] -> metric z-depth [m] float32; no return (buffer ~ 1, past far) -> 0."""
     buf = np.asarray(buffer, dtype=np.float64)
     z = far * near / (far - (far - near) * buf)
     z[buf >= 1.0 - 1e-7] = 0.0
@@ -164,7 +164,9 @@ class SimRobot(Robot):
         self._signs = tuple(float(s) for s in self.spec.wheel_axis_signs)
         info = p.getDynamicsInfo(self.body_id, -1, physicsClientId=cid)
         self._T_root_com = _pose_matrix(info[3], info[4])
-        self._T_com_base = np.linalg.inv(self._T_root_com) @ np.asarray(self.spec.T_root_base, dtype=np.float64)
+        self._T_com_base = np.linalg.inv(self._T_root_com) @ np.asarray(
+            self.spec.T_root_base, dtype=np.float64
+        )
 
     def close(self) -> None:
         if self._client is not None:
@@ -203,7 +205,7 @@ class SimRobot(Robot):
             p.resetBasePositionAndOrientation(body, [pos[0], pos[1], pos[2] - zmin], orn, physicsClientId=cid)
 
     def reset(self, pose: Pose2D | None = None, seed: int | None = None) -> Observation:
-        """Place the robot at `pose` (map frame; default: the scene's start hint), settle it, zero odometry."""
+        """Place the robot at `pose` (map; default: the scene's start hint), let it settle, zero odometry."""
         if self._client is None:
             self.connect()
         if pose is None:
@@ -265,7 +267,10 @@ class SimRobot(Robot):
             now = self.sim_time
             for b in self._touching():
                 last = self._last_contact.get(b)
-                if last is None or now - last > self.config.collision_release_time + 0.5 / self.config.physics_hz:
+                if (
+                    last is None
+                    or now - last > self.config.collision_release_time + 0.5 / self.config.physics_hz
+                ):
                     self.collisions += 1
                     inst = self.loaded_scene.instance_of_body(b) if self.loaded_scene else -1
                     self.collision_events.append((now, self.loaded_scene.instance_names.get(inst, str(b))))
@@ -277,7 +282,9 @@ class SimRobot(Robot):
     def _wheel_targets(self, profile: VelocityProfile) -> tuple[np.ndarray, np.ndarray]:
         from robot_nav.robot.kinematics import wheel_speeds
 
-        wl, wr = wheel_speeds(np.asarray(profile.v, np.float64), np.asarray(profile.omega, np.float64), self.spec)
+        wl, wr = wheel_speeds(
+            np.asarray(profile.v, np.float64), np.asarray(profile.omega, np.float64), self.spec
+        )
         return np.asarray(wl, np.float64).reshape(-1), np.asarray(wr, np.float64).reshape(-1)
 
     def _execute(self, profile: VelocityProfile) -> VelocityProfile:
@@ -288,10 +295,12 @@ class SimRobot(Robot):
         wl = np.clip(wl, -wmax, wmax)
         wr = np.clip(wr, -wmax, wmax)
         if profile.n:
-            self.max_wheel_target = max(self.max_wheel_target, float(np.abs(wl).max()), float(np.abs(wr).max()))
+            self.max_wheel_target = max(
+                self.max_wheel_target, float(np.abs(wl).max()), float(np.abs(wr).max())
+            )
         hz = self.config.physics_hz
         self._time_debt += profile.duration * hz
-        n_steps = int(math.floor(self._time_debt + 1e-9))
+        n_steps = math.floor(self._time_debt + 1e-9)
         self._time_debt -= n_steps
         current = -1
         for k in range(n_steps):
@@ -370,6 +379,11 @@ class SimRobot(Robot):
             instance_categories=dict(self.loaded_scene.instance_categories),
             collisions=self.collisions,
         )
+
+    def ground_truth_pose(self) -> Pose2D:
+        """Sim-only base_link pose in map, without rendering (cheaper than `ground_truth()` when only the
+        pose is needed)."""
+        return self._gt_pose()
 
     def odometry_in_map(self) -> Pose2D:
         """The odometry pose mapped into the map frame through the ground-truth pose at reset."""

@@ -9,7 +9,7 @@ Layout (map frame, z up; x in [0, 6], y in [0, 5]):
   cabinet in the side room; a visual-only floor slab (category "floor").
 
 The start hint (1.5, 2.5, 0) faces the partition wall 2.5 m ahead with nothing in between. Meshes are
-written once as .obj under `robot_nav.paths.cache_dir()/scenes/test_room_v1/`.
+written once as .obj under `robot_nav.paths.cache_dir()/scenes/test_room_v2/`.
 
     python -c "from robot_nav.sim.test_room import build_test_room; print(build_test_room())"
 """
@@ -26,7 +26,7 @@ from robot_nav.paths import cache_dir
 from robot_nav.scenes.types import BuiltScene, SceneBody
 
 TEST_ROOM_NAME = "test_room"
-_VERSION = "v1"  # bump when the geometry below changes (the cache is keyed by it)
+_VERSION = "v2"  # bump when the geometry below changes (the cache is keyed by it)
 WALL_HEIGHT = 2.5  # [m]
 WALL_T = 0.1  # [m]
 
@@ -53,9 +53,7 @@ def _geometry() -> list[tuple[str, str, object, tuple[float, float, float, float
         ]
     )
     legs = [
-        _box(x - 0.03, y - 0.03, 0.0, x + 0.03, y + 0.03, 0.72)
-        for x in (1.95, 3.05)
-        for y in (3.45, 4.15)
+        _box(x - 0.03, y - 0.03, 0.0, x + 0.03, y + 0.03, 0.72) for x in (1.95, 3.05) for y in (3.45, 4.15)
     ]
     table = trimesh.util.concatenate([_box(1.9, 3.4, 0.72, 3.1, 4.2, 0.76), *legs])
     plant = trimesh.creation.cylinder(radius=0.2, height=1.0, sections=24)
@@ -80,6 +78,8 @@ def _write_atomic(mesh, path: Path) -> None:
     fd, tmp = tempfile.mkstemp(suffix=".obj", dir=path.parent)
     os.close(fd)
     try:
+        mesh = mesh.copy()
+        mesh.unmerge_vertices()  # per-face vertices: flat shading (sharp edges), not averaged normals
         mesh.export(tmp, file_type="obj", include_normals=True)
         os.replace(tmp, path)
     finally:

@@ -59,8 +59,15 @@ def split_scene_specs(split: str, source: str = "all", max_scenes: int | None = 
         from robot_nav.scenes.registry import list_scenes, load_named_spec
     except ModuleNotFoundError as exc:  # pragma: no cover - only before the registry exists
         raise SceneError("the scene registry robot_nav.scenes.registry is not available") from exc
-    scene_split = "train" if split == "val_seen" else split
-    infos = [i for i in list_scenes(scene_split) if source == "all" or i.source == source]
+    infos = [i for i in list_scenes(split) if source == "all" or i.source == source]  # val_seen: train scenes
+    missing = [i.name for i in infos if not i.available]
+    if missing:
+        print(
+            f"robot-nav episodes: {len(missing)} floor-plan scenes of {split} are unavailable "
+            "(../shared absent); generating without them",
+            file=sys.stderr,
+        )
+    infos = [i for i in infos if i.available]
     if max_scenes is not None:
         infos = infos[:max_scenes]
     specs = []
@@ -201,7 +208,10 @@ def _sources(eps: EpisodeSet) -> dict[str, int]:
         from robot_nav.scenes.registry import list_scenes
     except ModuleNotFoundError:  # pragma: no cover
         return {}
-    by_name = {i.name: i.source for i in list_scenes(None)}
+    try:
+        by_name = {i.name: i.source for i in list_scenes(None)}
+    except SceneError:  # no manifest
+        return {}
     out: dict[str, int] = {}
     for sid in eps.scene_ids:
         src = by_name.get(sid, "unknown")

@@ -48,6 +48,7 @@ from robot_nav.tasks.instructions import InstructionConfig, generate_instruction
 R2R_LOG_DISTANCE_MEAN = 2.214
 R2R_LOG_DISTANCE_STD = 0.274
 _SPLIT_CODE = {s: i for i, s in enumerate(SPLITS)}
+GOAL_DRAWS = 6  # [-] goals tried per R2R-style episode for one whose start can match the target distance
 # Categories that make poor object goals (flat, hung on walls, or structural).
 OBJECTNAV_EXCLUDED: frozenset[str] = frozenset(
     {"rug", "painting", "door_mat", "mirror", "curtain", "counter"}
@@ -124,6 +125,12 @@ class _SceneSampler:
     def field(self, goal_xy: tuple[float, float]) -> np.ndarray:
         return self.grid.geodesic_field(goal_xy)
 
+    def gap(self, fld: np.ndarray, lo: float, hi: float, target: float) -> float | None:
+        """[m] how close the geodesic values in [lo, hi] come to `target` (None: no value in range)."""
+        vals = fld[self.cells[:, 0], self.cells[:, 1]]
+        ok = np.isfinite(vals) & (vals >= lo) & (vals <= hi)
+        return float(np.min(np.abs(vals[ok] - target))) if ok.any() else None
+
     def pick_start(
         self, fld: np.ndarray, lo: float, hi: float, target: float | None, rng: np.random.Generator
     ) -> tuple[int, int] | None:
@@ -192,16 +199,23 @@ def generate_scene_episodes(
     out: list[Episode] = []
     for k in range(cfg.episodes_per_scene):
         ep = None
-        for _ in range(cfg.max_tries):
-            target = float(
-                np.clip(
-                    rng.lognormal(R2R_LOG_DISTANCE_MEAN, R2R_LOG_DISTANCE_STD),
-                    cfg.min_geodesic,
-                    cfg.max_geodesic,
-                )
-            )
-            giy, gix = sampler.random_cell(rng)
-            goal = sampler.xy(giy, gix)
+        target = float(
+            np.clip(rng.lognormal(R2R_LOG_DISTANCE_MEAN, R2R_LOG_DISTANCE_STD), cfg.min_geodesic, cfg.max_geodesic)
+        )
+        best: tuple[float, tuple[float, float]] | None = None  # (gap to target [m], goal) over the draws
+        for attempt in range(cfg.max_tries):
+            if attempt < GOAL_DRAWS:  # look for a goal that offers a start at the target distance
+                goal = sampler.xy(*sampler.random_cell(rng))
+                gap = sampler.gap(sampler.field(goal), cfg.min_geodesic, cfg.max_geodesic, target)
+                if gap is None:
+                    continue
+                if best is None or gap < best[0]:
+                    best = (gap, goal)
+                if gap > 0.5 and attempt < GOAL_DRAWS - 1:
+                    continue
+                goal = best[1]
+            else:  # the best goal failed later on (no path): plain random goals
+                goal = sampler.xy(*sampler.random_cell(rng))
             fld = sampler.field(goal)
             cell = sampler.pick_start(fld, cfg.min_geodesic, cfg.max_geodesic, target, rng)
             if cell is None:

@@ -46,7 +46,7 @@ R2R_MEAN_WORDS = 26.1  # [words] R2R val_unseen (2,349 instructions), tokenised 
 
 @dataclass(frozen=True)
 class InstructionConfig:
-    target_words_mean: float = 25.0  # [words] mean of the sampled length target (R2R mean 26.1)
+    target_words_mean: float = 20.0  # [words] mean of the sampled target (mandatory clauses add; R2R: 26.1)
     target_words_std: float = 10.0  # [words] spread of the target (R2R: std 11.6, 5-95 %: 12-47)
     min_words: int = 8  # [words] lower clip of the target
     max_words: int = 50  # [words] upper clip of the target
@@ -179,7 +179,7 @@ def describe_path(
     if start_yaw is not None:
         # Corners right at the start are part of the first turn ("turn right", not "turn right, bear left").
         a0 = wrap_angle(heads[0] - start_yaw)
-        while turns and turns[0].s < cfg.merge_corner_dist:
+        while turns and turns[0].s < 1.5 * cfg.merge_corner_dist:
             t0 = turns.pop(0)
             a0 = wrap_angle(a0 + math.radians(t0.degrees if t0.direction == "left" else -t0.degrees))
         initial = _classify_turn(a0, cfg, 0.0)
@@ -284,7 +284,7 @@ CATEGORY_NAMES: dict[str, tuple[str, ...]] = {
     "washing_machine": ("washing machine", "washer"),
     "cooking_counter": ("counter", "kitchen counter"),
     "counter": ("counter",),
-    "washing_basin": ("sink", "basin"),
+    "washing_basin": ("sink", "wash basin"),
     "closet": ("closet", "wardrobe"),
     "stairs": ("stairs", "staircase", "steps"),
     "dining_table": ("dining table", "table"),
@@ -310,7 +310,7 @@ CATEGORY_NAMES: dict[str, tuple[str, ...]] = {
 }
 
 ROOM_NAMES: dict[str, tuple[str, ...]] = {
-    "living_room": ("living room", "lounge", "family room"),
+    "living_room": ("living room", "lounge"),
     "dining_room": ("dining room", "dining area"),
     "corridor": ("hallway", "hall", "corridor"),
     "hallway": ("hallway", "hall", "corridor"),
@@ -320,6 +320,7 @@ ROOM_NAMES: dict[str, tuple[str, ...]] = {
     "study": ("study", "office"),
     "laundry": ("laundry room",),
     "laundry_room": ("laundry room",),
+    "washing_room": ("laundry room", "washroom"),
     "bathroom": ("bathroom",),
     "bedroom": ("bedroom",),
     "kitchen": ("kitchen",),
@@ -328,6 +329,7 @@ ROOM_NAMES: dict[str, tuple[str, ...]] = {
     "storage": ("storage room",),
 }
 CORRIDOR_TYPES = frozenset({"corridor", "hallway", "hall", "entrance"})
+OUTDOOR_TYPES = frozenset({"balcony", "terrace", "patio", "porch"})  # "on the balcony", not "in"
 
 
 def category_phrase(category: str) -> str:
@@ -379,15 +381,21 @@ class GeneratedInstruction:
 
 
 class _Clause:
-    """A phrase for one or more path events: several wordings, from short to long."""
+    """A phrase for one or more path events, in a short and a long wording."""
 
-    __slots__ = ("lead", "optional", "s", "variants")
+    __slots__ = ("lead", "priority", "s", "variants")
 
-    def __init__(self, s: float, variants: list[str], optional: bool, lead: str | None = None) -> None:
+    def __init__(self, s: float, variants: list[str], priority: int, lead: str | None = None) -> None:
         self.s = s
-        self.variants = variants  # sorted short -> long is not required; chosen by the length fitter
-        self.optional = optional  # may be dropped to meet the length target
+        self.variants = variants  # [short, long] wordings; the length fitter picks one
+        self.priority = priority  # 0: always kept; higher: dropped first to meet the length target
         self.lead = lead  # "when ..." form usable before a following turn
+
+
+# Priorities of clauses (higher = dropped first when the sampled length target is short).
+_KEEP, _TURN, _LANDMARK, _EXTRA = 0, 1, 2, 3
+_MOVE = ("walk", "go", "head", "move", "continue", "proceed")
+_STOP_VERBS = ("stop", "wait", "stand", "stop and wait")
 
 
 class _Renderer:
@@ -396,13 +404,22 @@ class _Renderer:
         self.rng = rng
         self.cfg = cfg
         self._names: dict[str, str] = {}
+        self._last_first = ""
 
     def pick(self, options: Sequence[str]) -> str:
-        return options[int(self.rng.integers(len(options)))]
+        """A random option, avoiding one that starts with the same word as the previous pick."""
+        fresh = [o for o in options if o.split(" ", 1)[0] != self._last_first] or list(options)
+        out = fresh[int(self.rng.integers(len(fresh)))]
+        self._last_first = out.split(" ", 1)[0]
+        return out
+
+    def move(self) -> str:
+        return _MOVE[int(self.rng.integers(len(_MOVE)))]
 
     def obj(self, o: SceneObject) -> str:
         if o.id not in self._names:
-            name = self.pick(CATEGORY_NAMES.get(o.category, (o.category.replace("_", " "),)))
+            names = CATEGORY_NAMES.get(o.category, (o.category.replace("_", " "),))
+            name = names[int(self.rng.integers(len(names)))]
             col = color_name(o.color)
             if col and col != "dark" and self.rng.random() < self.cfg.color_prob:
                 name = f"{col} {name}"
@@ -412,164 +429,185 @@ class _Renderer:
     def room(self, r: Room) -> str:
         key = "room:" + r.name
         if key not in self._names:
-            self._names[key] = self.pick(ROOM_NAMES.get(r.type, (r.type.replace("_", " "),)))
+            names = ROOM_NAMES.get(r.type, (r.type.replace("_", " "),))
+            self._names[key] = names[int(self.rng.integers(len(names)))]
         return self._names[key]
 
     # -- single events -------------------------------------------------------------------------------
     def turn_words(self, t: Turn) -> list[str]:
         d = t.direction
-        if t.kind == "around":
-            return ["turn around", "turn all the way around", f"make a sharp {d}", f"turn sharply {d}"]
+        if t.kind == "around":  # a hairpin in the middle of a path
+            return [f"make a sharp {d}", f"turn sharply {d}", f"take a sharp {d}", f"turn sharply to the {d}",
+                    f"make a hard {d}", f"turn {d} and head back"]  # fmt: skip
         if t.kind == "slight":
-            return [f"bear {d}", f"veer {d}", f"turn slightly {d}", f"make a slight {d}", f"go slightly {d}"]
-        return [f"turn {d}", f"take a {d}", f"make a {d}", f"turn to your {d}", f"take a {d} turn", f"go {d}"]
+            return [f"bear {d}", f"veer {d}", f"turn slightly {d}", f"make a slight {d}", f"go slightly {d}",
+                    f"take a slight {d}", f"veer slightly to the {d}", f"turn slightly to your {d}"]  # fmt: skip
+        return [f"turn {d}", f"take a {d}", f"make a {d}", f"turn to your {d}", f"take a {d} turn", f"go {d}",
+                f"make a {d} turn", f"turn to the {d}", f"hang a {d}"]  # fmt: skip
 
     def initial_turn_words(self, t: Turn) -> list[str]:
         d = t.direction
         if t.kind == "around":
-            return ["turn around", "turn around", "turn all the way around", "turn to face the other way"]
+            return ["turn around", "turn all the way around", "turn to face the other way",
+                    "turn to face the opposite direction", "turn around completely", "turn back"]  # fmt: skip
         if t.kind == "slight":
-            return [f"turn slightly {d}", f"face slightly to your {d}", f"turn a bit to the {d}"]
-        return [f"turn {d}", f"turn to your {d}", f"face {d}", f"turn to the {d}"]
+            return [f"turn slightly {d}", f"face slightly to your {d}", f"turn a bit to the {d}",
+                    f"turn slightly to your {d}", f"veer {d}"]  # fmt: skip
+        return [f"turn {d}", f"turn to your {d}", f"face {d}", f"turn to the {d}", f"turn to face {d}",
+                f"start by turning {d}"]  # fmt: skip
 
     def room_change_clause(self, rc: RoomChange) -> _Clause:
         to = self.room(rc.to_room)
         fr = self.room(rc.from_room) if rc.from_room is not None else None
-        into_corr = rc.to_room.type in CORRIDOR_TYPES
-        short = [f"enter the {to}", f"walk into the {to}", f"go into the {to}", f"head into the {to}"]
-        if into_corr:
-            short += [f"go into the {to}", f"walk out into the {to}", f"step into the {to}"]
-        long = [f"go through the doorway into the {to}", f"walk through the door into the {to}"]
-        if fr is not None and rc.from_room.type not in CORRIDOR_TYPES:
-            short += [f"exit the {fr}", f"leave the {fr}", f"walk out of the {fr}"]
-            long += [f"exit the {fr} and enter the {to}", f"walk out of the {fr} into the {to}",
-                     f"leave the {fr} through the door"]  # fmt: skip
+        v = self.move()
+        short = [f"enter the {to}", f"{v} into the {to}", f"step into the {to}", f"make your way into the {to}"]
+        long = [f"{v} through the doorway into the {to}", f"{v} through the door into the {to}",
+                f"{v} through the open door to the {to}"]  # fmt: skip
+        if rc.to_room.type in CORRIDOR_TYPES:
+            short += [f"{v} out into the {to}", f"step out into the {to}"]
+        leaving_start = rc.from_room is not None and rc.from_room is self.d.start_room
+        if fr is not None and rc.from_room.type not in CORRIDOR_TYPES and leaving_start:
+            short += [f"exit the {fr}", f"leave the {fr}", f"{v} out of the {fr}", f"get out of the {fr}"]
+            long += [f"exit the {fr} and enter the {to}", f"{v} out of the {fr} into the {to}",
+                     f"leave the {fr} through the door", f"exit the {fr} into the {to}",
+                     f"leave the {fr} and {v} into the {to}"]  # fmt: skip
+        elif fr is not None and rc.from_room.type not in CORRIDOR_TYPES:
+            long += [f"{v} through the {fr} into the {to}", f"{v} across the {fr} and into the {to}"]
         elif fr is not None:
-            long += [f"walk down the {fr} into the {to}", f"continue down the {fr} and enter the {to}",
-                     f"go to the end of the {fr} and into the {to}"]  # fmt: skip
+            long += [f"{v} down the {fr} into the {to}", f"{v} down the {fr} and enter the {to}",
+                     f"{v} to the end of the {fr} and into the {to}", f"{v} along the {fr} into the {to}",
+                     f"{v} straight until you reach the {to}"]  # fmt: skip
         lead = self.pick([f"once you enter the {to}", f"when you get to the {to}", f"once inside the {to}",
-                          f"when you are in the {to}", f"as you enter the {to}"])  # fmt: skip
-        return _Clause(rc.s, [self.pick(short), self.pick(long)], optional=False, lead=lead)
+                          f"when you are in the {to}", f"as you enter the {to}", f"as soon as you enter the {to}",
+                          f"after entering the {to}", f"once you are in the {to}"])  # fmt: skip
+        return _Clause(rc.s, [self.pick(short), self.pick(long)], _KEEP, lead=lead)
 
-    def landmark_clause(self, lp: LandmarkPass) -> _Clause:
+    def landmark_clause(self, lp: LandmarkPass, priority: int) -> _Clause:
         n = self.obj(lp.obj)
+        v = self.move()
         if lp.side == "ahead":
-            short = [
-                f"walk towards the {n}",
-                f"head toward the {n}",
-                f"go towards the {n}",
-                f"walk to the {n}",
-            ]
-            long = [f"walk straight towards the {n}", f"go straight ahead toward the {n}",
-                    f"continue forward to the {n}"]  # fmt: skip
+            short = [f"{v} towards the {n}", f"{v} toward the {n}", f"{v} to the {n}", f"{v} up to the {n}"]
+            long = [f"{v} straight towards the {n}", f"{v} straight ahead toward the {n}",
+                    f"{v} forward until you reach the {n}", f"{v} in the direction of the {n}",
+                    f"{v} straight until you get to the {n}"]  # fmt: skip
+            lead = self.pick([f"when you reach the {n}", f"at the {n}", f"once you get to the {n}",
+                              f"when you get to the {n}", f"once you reach the {n}"])  # fmt: skip
         else:
-            short = [f"walk past the {n}", f"go past the {n}", f"pass the {n}", f"walk by the {n}"]
-            long = [f"walk past the {n} on your {lp.side}", f"keep the {n} on your {lp.side}",
-                    f"go straight past the {n}", f"continue past the {n} on your {lp.side}",
-                    f"pass the {n} on your {lp.side}", f"walk straight past the {n}"]  # fmt: skip
-        lead = self.pick([f"when you reach the {n}", f"after passing the {n}", f"once you pass the {n}",
-                          f"at the {n}", f"just past the {n}"])  # fmt: skip
-        if lp.side == "ahead":
-            lead = self.pick([f"when you reach the {n}", f"at the {n}", f"once you get to the {n}"])
-        return _Clause(lp.s, [self.pick(short), self.pick(long)], optional=True, lead=lead)
+            side = lp.side
+            short = [f"{v} past the {n}", f"pass the {n}", f"{v} by the {n}", f"{v} straight past the {n}"]
+            long = [f"{v} past the {n} on your {side}", f"keep the {n} on your {side}",
+                    f"pass the {n} on your {side}", f"{v} forward, passing the {n} on your {side}",
+                    f"{v} with the {n} on your {side}", f"{v} past the {n} to your {side}",
+                    f"{v} straight, keeping the {n} to your {side}"]  # fmt: skip
+            lead = self.pick([f"when you reach the {n}", f"after passing the {n}", f"once you pass the {n}",
+                              f"at the {n}", f"just past the {n}", f"after you pass the {n}",
+                              f"when you get to the {n}"])  # fmt: skip
+        return _Clause(lp.s, [self.pick(short), self.pick(long)], priority, lead=lead)
 
     def straight_clause(self, s: float, room: Room | None) -> _Clause:
-        short = ["walk straight", "go straight", "walk forward", "go forward", "continue straight",
-                 "keep going straight", "head straight"]  # fmt: skip
-        long = ["walk straight ahead", "continue straight ahead", "keep walking forward"]
+        v = self.move()
+        short = [f"{v} straight", f"{v} forward", f"{v} straight ahead", "keep going straight", "keep walking"]
+        long = [f"{v} straight ahead for a few steps", "keep walking straight ahead", f"{v} forward a few steps"]
         if room is not None:
             r = self.room(room)
             if room.type in CORRIDOR_TYPES:
-                long += [f"walk down the {r}", f"go down the {r}", f"continue down the {r}"]
+                long += [f"{v} down the {r}", f"{v} along the {r}", f"{v} straight down the {r}"]
             else:
-                long += [f"walk across the {r}", f"go through the {r}", f"walk through the {r}"]
-        return _Clause(s, [self.pick(short), self.pick(long)], optional=True)
+                long += [f"{v} across the {r}", f"{v} through the {r}", f"{v} straight through the {r}"]
+        return _Clause(s, [self.pick(short), self.pick(long)], _TURN)
 
     def stop_clause(self) -> _Clause:
         d = self.d
         s = d.length
+        sv = _STOP_VERBS[int(self.rng.integers(len(_STOP_VERBS)))]
+        v = self.move()
+        r = self.room(d.goal_room) if d.goal_room is not None else None
         if d.stop_landmark is not None:
             n = self.obj(d.stop_landmark)
             if d.stop_relation == "in_front_of":
-                short = [f"stop in front of the {n}", f"wait in front of the {n}", f"stop at the {n}",
-                         f"stop when you reach the {n}", f"stop once you get to the {n}",
-                         f"walk to the {n} and stop", f"go to the {n} and wait there"]  # fmt: skip
+                rels = ("in front of", "at", "just before", "facing", "in front of")
             else:
-                short = [f"stop next to the {n}", f"wait by the {n}", f"stop beside the {n}", f"wait near the {n}",
-                         f"stand next to the {n}", f"stop by the {n}", f"wait next to the {n}",
-                         f"stop near the {n}", f"walk to the {n} and stop"]  # fmt: skip
-            long = list(short)
-            if d.goal_room is not None:
-                r = self.room(d.goal_room)
-                long = [f"{v} in the {r}" for v in short if not v.endswith(("stop", "there"))]
-                long += [f"stop in the {r} next to the {n}", f"wait in the {r} by the {n}"]
-            return _Clause(s, [self.pick(short), self.pick(long)], optional=False)
-        if d.goal_room is not None:
-            r = self.room(d.goal_room)
-            short = [
-                f"stop in the {r}",
-                f"wait in the {r}",
-                f"stop once you are in the {r}",
-                f"stop inside the {r}",
-            ]
-            long = [
-                f"stop in the middle of the {r}",
-                f"wait just inside the {r}",
-                f"stop when you are inside the {r}",
-            ]
-            return _Clause(s, [self.pick(short), self.pick(long)], optional=False)
-        return _Clause(s, ["stop", "wait there", "stop there"], optional=False)
+                rels = ("next to", "by", "beside", "near", "right next to", "next to", "by")
+            rel = rels[int(self.rng.integers(len(rels)))]
+            short = [f"{sv} {rel} the {n}", f"stop when you reach the {n}", f"stop once you get to the {n}",
+                     f"{v} to the {n} and stop", f"{v} to the {n} and wait there", f"{sv} {rel} the {n}",
+                     f"stop as soon as you reach the {n}", f"wait once you are {rel} the {n}"]  # fmt: skip
+            long = [f"{sv} {rel} the {n}"]
+            if r is not None:
+                long = [f"{sv} {rel} the {n} in the {r}", f"{sv} in the {r} {rel} the {n}",
+                        f"stop in the {r} once you reach the {n}", f"{v} to the {n} in the {r} and stop there"]  # fmt: skip
+            return _Clause(s, [self.pick(short), self.pick(long)], _KEEP)
+        if r is not None:
+            short = [f"{sv} in the {r}", f"stop once you are in the {r}", f"stop inside the {r}",
+                     f"wait just inside the {r}", f"stop once inside the {r}"]  # fmt: skip
+            long = [f"stop in the middle of the {r}", f"wait once you are inside the {r}",
+                    f"{v} into the {r} and stop there", f"{sv} when you are inside the {r}"]  # fmt: skip
+            return _Clause(s, [self.pick(short), self.pick(long)], _KEEP)
+        return _Clause(s, ["stop", "wait there", "stop there"], _KEEP)
 
     # -- the whole instruction -----------------------------------------------------------------------
     def clauses(self) -> list[_Clause]:
         d, cfg = self.d, self.cfg
         out: list[_Clause] = []
         if d.initial_turn is not None:
-            out.append(_Clause(0.0, [self.pick(self.initial_turn_words(d.initial_turn))] * 2, optional=False))
+            w = self.pick(self.initial_turn_words(d.initial_turn))
+            out.append(_Clause(0.0, [w, w], _KEEP))
         events: list[tuple[float, int, object]] = []
         events += [(t.s, 1, t) for t in d.turns]
         events += [(rc.s, 0, rc) for rc in d.room_changes]
         events += [(lp.s, 2, lp) for lp in d.landmarks]
         events.sort(key=lambda e: (e[0], e[1]))
-        # At most one landmark per stretch between consecutive turns/room changes (people name few).
-        kept: list[tuple[float, int, object]] = []
-        seen_lm = False
-        for e in events:
-            if e[1] == 2:
-                if seen_lm:
-                    continue
-                seen_lm = True
-            else:
-                seen_lm = False
-            kept.append(e)
+        consumed: set[int] = set()
         pending: _Clause | None = None  # previous landmark/room clause, may become the turn's lead
-        last_s = 0.0
-        for s, kind, ev in kept:
+        last_s, landmarks_in_stretch = 0.0, 0
+        for i, (s, kind, ev) in enumerate(events):
+            if id(ev) in consumed:
+                continue
             if kind == 1:
                 assert isinstance(ev, Turn)
-                words = self.turn_words(ev)
+                landmarks_in_stretch = 0
                 if s - last_s > 3.0:  # a long stretch before this turn
                     out.append(self.straight_clause((last_s + s) / 2, self._room_before(s)))
+                words = self.pick(self.turn_words(ev))
+                nxt = events[i + 1] if i + 1 < len(events) else None
                 if pending is not None and s - pending.s < cfg.near_event_dist and self.rng.random() < 0.45:
                     out.remove(pending)
-                    text = f"{pending.lead}, {self.pick(words)}"
-                    out.append(_Clause(s, [text, text], optional=False))
+                    text = f"{pending.lead}, {words}"
+                    out.append(_Clause(s, [text, text], _KEEP))
+                elif (
+                    nxt is not None and nxt[1] == 0 and nxt[0] - s < cfg.near_event_dist and self.rng.random() < 0.5
+                ):
+                    rc = nxt[2]
+                    assert isinstance(rc, RoomChange)
+                    consumed.add(id(rc))
+                    to = self.room(rc.to_room)
+                    text = self.pick([f"{words} into the {to}", f"{words} and enter the {to}",
+                                      f"{words} and {self.move()} into the {to}"])  # fmt: skip
+                    out.append(_Clause(s, [text, text], _KEEP))
                 else:
-                    lm = self._landmark_near(s, kept)
-                    variants = [self.pick(words)]
+                    lm = self._landmark_near(s, events, consumed)
+                    variants = [words]
                     if lm is not None:
+                        consumed.add(id(lm))
                         n = self.obj(lm.obj)
-                        variants.append(self.pick([f"{variants[0]} at the {n}", f"{variants[0]} after the {n}",
-                                                   f"{variants[0]} just past the {n}"]))  # fmt: skip
+                        rel = "before" if lm.s > s else self.pick(("at", "after", "just past", "by"))
+                        variants.append(f"{words} {rel} the {n}")
                     else:
-                        variants.append(self.pick([f"{variants[0]} and walk straight", f"{variants[0]} and go forward",
-                                                   f"{variants[0]} and continue", variants[0]]))  # fmt: skip
-                    out.append(_Clause(s, variants, optional=False))
+                        variants.append(self.pick([f"{words} and {self.move()} straight", f"{words} and go forward",
+                                                   f"{words} and continue", f"{words} and keep going"]))  # fmt: skip
+                    out.append(_Clause(s, variants, _LANDMARK if ev.kind == "slight" else _TURN))
                 pending = None
+            elif kind == 0:
+                assert isinstance(ev, RoomChange)
+                landmarks_in_stretch = 0
+                pending = self.room_change_clause(ev)
+                out.append(pending)
             else:
-                c = self.room_change_clause(ev) if kind == 0 else self.landmark_clause(ev)  # type: ignore[arg-type]
+                assert isinstance(ev, LandmarkPass)
+                landmarks_in_stretch += 1
+                c = self.landmark_clause(ev, _LANDMARK if landmarks_in_stretch == 1 else _EXTRA)
                 out.append(c)
-                pending = c if c.lead else None
+                pending = c
             last_s = s
         if not out or (len(out) == 1 and d.initial_turn is not None):
             out.append(self.straight_clause(d.length / 2, d.start_room))
@@ -583,32 +621,37 @@ class _Renderer:
                 room = rc.to_room
         return room
 
-    def _landmark_near(self, s: float, kept: list[tuple[float, int, object]]) -> LandmarkPass | None:
-        for lp in self.d.landmarks:
-            if abs(lp.s - s) < 1.0 and not any(e[2] is lp for e in kept):
-                return lp
+    def _landmark_near(self, s: float, events: list[tuple[float, int, object]], consumed: set[int]):
+        for e in events:
+            if e[1] == 2 and abs(e[0] - s) < 1.0 and id(e[2]) not in consumed:
+                return e[2]
         return None
 
     def fit(self, clauses: list[_Clause], target: int) -> list[str]:
-        """Choose a wording per clause and drop optional ones so the word count approaches `target`."""
+        """Choose a wording per clause and drop low-priority ones so the word count approaches `target`."""
         choice = [int(self.rng.integers(len(c.variants))) for c in clauses]
         alive = [True] * len(clauses)
 
         def words() -> int:
-            return sum(
-                len(tokenize(c.variants[k])) + 1 for c, k, a in zip(clauses, choice, alive, strict=True) if a
-            )
+            return sum(len(tokenize(c.variants[k])) + 1 for c, k, a in zip(clauses, choice, alive, strict=True) if a)
 
         order = [int(i) for i in self.rng.permutation(len(clauses))]
-        for i in order:  # too long: shorter wordings first, then drop optional clauses
+
+        def drop(prio: int) -> None:
+            for i in order:
+                if words() <= target + 2:
+                    return
+                if clauses[i].priority == prio:
+                    alive[i] = False
+
+        drop(_EXTRA)  # too long: drop extra landmarks, use shorter wordings, then drop landmarks/slight turns
+        for i in order:
             if words() <= target:
                 break
             choice[i] = min(range(len(clauses[i].variants)), key=lambda k: len(clauses[i].variants[k]))
-        for i in order:
-            if words() <= target + 3:
-                break
-            if clauses[i].optional:
-                alive[i] = False
+        drop(_LANDMARK)
+        if target <= 20:  # a terse instruction ("go into the kitchen and stop by the sink") skips turns
+            drop(_TURN)
         for i in order:  # too short: longer wordings
             if words() >= target:
                 break
@@ -617,27 +660,37 @@ class _Renderer:
 
     def join(self, phrases: list[str]) -> str:
         n = len(phrases)
-        # number of sentences: ~ one per 1-2.5 phrases (R2R: 2.4 sentences per instruction)
-        k = int(np.clip(round(n / self.rng.uniform(1.5, 2.8)), 1, n))
-        cuts = (
-            sorted(int(c) for c in self.rng.choice(np.arange(1, n), size=k - 1, replace=False))
-            if k > 1
-            else []
-        )
+        # number of sentences: ~ one per 1.3-2.5 phrases (R2R: 2.4 sentences per instruction)
+        k = int(np.clip(round(n / self.rng.uniform(1.3, 2.5)), 1, n))
+        cuts = sorted(int(c) for c in self.rng.choice(np.arange(1, n), size=k - 1, replace=False)) if k > 1 else []
         groups, prev = [], 0
         for c in [*cuts, n]:
             groups.append(phrases[prev:c])
             prev = c
         sentences = []
-        for g in groups:
+        for si, g in enumerate(groups):
             text = g[0]
+            if si > 0 and self.rng.random() < 0.2:
+                text = self.pick(["then ", "next, ", "from there, ", "after that, ", "now "]) + text
             for j, p in enumerate(g[1:]):
                 last = j == len(g) - 2
-                conn = self.pick([" and ", ", then ", " then ", ", and ", " and then "] if last else
-                                 [", ", " and ", ", then ", " then "])  # fmt: skip
-                text += conn + p
+                conns = [" and ", ", then ", " then ", ", and ", " and then "] if last else [", ", " and ", ", then "]
+                text += conns[int(self.rng.integers(len(conns)))] + p
             sentences.append(text[0].upper() + text[1:] + ".")
-        return " ".join(sentences)
+        return self._outdoor(" ".join(sentences))
+
+    def _outdoor(self, text: str) -> str:
+        """Prepositions of outdoor rooms: on/onto the balcony rather than in/into it."""
+        names = {self._names["room:" + r.name] for r in self._rooms() if r.type in OUTDOOR_TYPES}
+        for n in names:
+            text = re.sub(rf"\b(?:just )?inside the {n}\b", f"on the {n}", text)
+            text = re.sub(rf"\binto the {n}\b", f"onto the {n}", text)
+            text = re.sub(rf"\bin the {n}\b", f"on the {n}", text)
+        return text
+
+    def _rooms(self) -> list[Room]:
+        rooms = [self.d.start_room, self.d.goal_room, *(rc.to_room for rc in self.d.room_changes)]
+        return [r for r in rooms if r is not None and "room:" + r.name in self._names]
 
 
 def render_instruction(

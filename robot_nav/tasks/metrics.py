@@ -57,7 +57,9 @@ class NavGridLike(Protocol):
 
     def geodesic_field(self, goal_xy: tuple[float, float]) -> np.ndarray: ...  # (H, W) [m], inf unreachable
 
-    def world_to_cell(self, xy: tuple[float, float]) -> tuple[int, int]: ...  # (ix, iy)
+    def world_to_cell(self, xy: np.ndarray) -> np.ndarray: ...  # (..., 2) [m] -> (..., 2) int (ix, iy)
+
+    def nearest_free_cell(self, xy: np.ndarray) -> tuple[int, int] | None: ...  # (ix, iy) within snap radius
 
 
 @dataclass(frozen=True)
@@ -274,26 +276,30 @@ def evaluate_episode(
     )
 
 
-def goal_distance_fn(navgrid: NavGridLike, goals_xy: Sequence[Sequence[float]]) -> DistanceToGoal:
-    """A DistanceToGoal over a navigable grid: min over goals of the geodesic field, looked up per cell.
+def goal_distance_fn(navgrid: NavGridLike, goals_xy: Sequence[Sequence[float]] | np.ndarray) -> DistanceToGoal:
+    """A DistanceToGoal over a navigable grid: min over goals of the geodesic field at each position's cell.
 
-    The fields are computed once (one `geodesic_field` per goal), so evaluating a whole trajectory is cheap.
+    The fields are computed once (one `geodesic_field` per goal), so evaluating a trajectory is cheap. A
+    position in a non-free cell (e.g. pressed against furniture after a collision) is snapped to the nearest
+    free cell within the grid's snap radius, as habitat-lab snaps positions to the navmesh.
     """
-    if len(goals_xy) == 0:
+    goals = np.asarray(goals_xy, dtype=float).reshape(-1, 2) if len(goals_xy) else np.zeros((0, 2))
+    if len(goals) == 0:
         raise EpisodeError("goals: an episode needs at least one goal")
-    field = None
-    for g in goals_xy:
-        f = np.asarray(navgrid.geodesic_field((float(g[0]), float(g[1]))), dtype=float)
-        field = f if field is None else np.minimum(field, f)
-    assert field is not None
+    field = np.minimum.reduce([np.asarray(navgrid.geodesic_field((float(x), float(y))), float) for x, y in goals])
     h, w = field.shape
 
     def distance(xy: np.ndarray) -> np.ndarray:
-        pts = np.atleast_2d(np.asarray(xy, dtype=float))
-        out = np.empty(len(pts))
-        for i, (x, y) in enumerate(pts[:, :2]):
-            ix, iy = navgrid.world_to_cell((float(x), float(y)))
-            out[i] = field[iy, ix] if (0 <= ix < w and 0 <= iy < h) else math.inf
+        pts = np.atleast_2d(np.asarray(xy, dtype=float))[:, :2]
+        cells = np.asarray(navgrid.world_to_cell(pts)).reshape(-1, 2)  # (N, 2) (ix, iy)
+        ix, iy = cells[:, 0], cells[:, 1]
+        inside = (ix >= 0) & (ix < w) & (iy >= 0) & (iy < h)
+        out = np.full(len(pts), math.inf)
+        out[inside] = field[iy[inside], ix[inside]]
+        for i in np.nonzero(~np.isfinite(out))[0]:
+            snapped = navgrid.nearest_free_cell(pts[i])
+            if snapped is not None:
+                out[i] = field[snapped[1], snapped[0]]
         return out
 
     return distance

@@ -129,9 +129,13 @@ class RunRecorder:
         self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for name, color in (("commanded", (160, 160, 160)), ("limited", (30, 120, 230))):
             for q in ("v", "omega"):
-                self.stream.log(f"control/{q}/{name}", rr.SeriesLines(colors=[color], names=[name]), static=True)
+                self.stream.log(
+                    f"control/{q}/{name}", rr.SeriesLines(colors=[color], names=[name]), static=True
+                )
         for side, color in (("left", (220, 80, 60)), ("right", (60, 160, 80))):
-            self.stream.log(f"control/wheels/{side}", rr.SeriesLines(colors=[color], names=[side]), static=True)
+            self.stream.log(
+                f"control/wheels/{side}", rr.SeriesLines(colors=[color], names=[side]), static=True
+            )
         if config is not None:
             self.log_config(config)
 
@@ -139,7 +143,9 @@ class RunRecorder:
     def log_config(self, config: object, name: str = "resolved") -> str:
         """Store a (dataclass) config as JSON text at `config/<name>`; returns the JSON."""
         text = json.dumps(to_jsonable(config), indent=2, sort_keys=True)
-        self.stream.log(f"config/{name}", self._rr.TextDocument(text, media_type=self._rr.MediaType.TEXT), static=True)
+        self.stream.log(
+            f"config/{name}", self._rr.TextDocument(text, media_type=self._rr.MediaType.TEXT), static=True
+        )
         return text
 
     def log_scene(self, scene: Any) -> None:
@@ -149,7 +155,7 @@ class RunRecorder:
         rr = self._rr
         for body in scene.bodies:
             mesh = trimesh.load(body.mesh_path, force="mesh", process=False)
-            rgba = [int(round(float(c) * 255)) for c in body.rgba]
+            rgba = [round(float(c) * 255) for c in body.rgba]
             self.stream.log(
                 f"world/scene/{rr.escape_entity_path_part(body.name)}",
                 rr.Mesh3D(
@@ -172,7 +178,9 @@ class RunRecorder:
         if changed:
             rr = self._rr
             infos = [rr.AnnotationInfo(id=0, label="none", color=(0, 0, 0))]
-            infos += [rr.AnnotationInfo(id=i, label=c, color=category_color(i)) for c, i in self._categories.items()]
+            infos += [
+                rr.AnnotationInfo(id=i, label=c, color=category_color(i)) for c, i in self._categories.items()
+            ]
             self.stream.log("world", rr.AnnotationContext(infos), static=True)
 
     def log_camera(self, intrinsics: CameraIntrinsics, T_base_camera: np.ndarray) -> None:
@@ -193,18 +201,22 @@ class RunRecorder:
             static=True,
         )
         self.stream.log(
-            "world/robot/body", rr.Arrows3D(origins=[[0, 0, 0.05]], vectors=[[0.3, 0, 0]], colors=[(30, 120, 230)]),
+            "world/robot/body",
+            rr.Arrows3D(origins=[[0, 0, 0.05]], vectors=[[0.3, 0, 0]], colors=[(30, 120, 230)]),
             static=True,
         )
         self.stream.log(
-            "world/odometry/body", rr.Arrows3D(origins=[[0, 0, 0.05]], vectors=[[0.3, 0, 0]], colors=[(230, 150, 30)]),
+            "world/odometry/body",
+            rr.Arrows3D(origins=[[0, 0, 0.05]], vectors=[[0.3, 0, 0]], colors=[(230, 150, 30)]),
             static=True,
         )
 
     # ------------------------------------------------------------------ per step
     def set_time(self, step: int, stamp: float) -> None:
         """Start logging decision step `step` at sim time `stamp` [s]; flushes the previous steps' data."""
-        if self.flush_every and (self._last_flush_step is None or step - self._last_flush_step >= self.flush_every):
+        if self.flush_every and (
+            self._last_flush_step is None or step - self._last_flush_step >= self.flush_every
+        ):
             self.stream.flush()
             self._last_flush_step = int(step)
         self.stream.set_time("step", sequence=int(step))
@@ -235,7 +247,8 @@ class RunRecorder:
             point = T[:3, 3].tolist()
         else:
             self.stream.log(
-                "world/robot", rr.Transform3D(translation=[gt.pose.x, gt.pose.y, 0.0], quaternion=_yaw_quat(gt.pose.yaw))
+                "world/robot",
+                rr.Transform3D(translation=[gt.pose.x, gt.pose.y, 0.0], quaternion=_yaw_quat(gt.pose.yaw)),
             )
             point = [gt.pose.x, gt.pose.y, 0.0]
         self._append_traj("ground_truth", [point[0], point[1], 0.02], (30, 120, 230))
@@ -247,18 +260,21 @@ class RunRecorder:
         rr = self._rr
         self.stream.log(
             "world/odometry",
-            rr.Transform3D(translation=[odom_in_map.x, odom_in_map.y, 0.0], quaternion=_yaw_quat(odom_in_map.yaw)),
+            rr.Transform3D(
+                translation=[odom_in_map.x, odom_in_map.y, 0.0], quaternion=_yaw_quat(odom_in_map.yaw)
+            ),
         )
         self._append_traj("odometry", [odom_in_map.x, odom_in_map.y, 0.02], (230, 150, 30))
 
     def _append_traj(self, name: str, point: list[float], color: tuple[int, int, int]) -> None:
         self._traj[name].append(point)
         self.stream.log(
-            f"world/trajectory/{name}", self._rr.LineStrips3D([_decimate(self._traj[name])], colors=[color], radii=0.01)
+            f"world/trajectory/{name}",
+            self._rr.LineStrips3D([_decimate(self._traj[name])], colors=[color], radii=0.01),
         )
 
     def log_profile(self, profile: VelocityProfile, t0: float) -> None:
-        """Commanded vs limited v and omega (and wheel targets) at the profile's sample times after `t0` [s]."""
+        """Commanded vs limited v, omega (and wheel targets) at the profile's sample times after `t0` [s]."""
         if profile.n == 0:
             return
         rr = self._rr
@@ -273,7 +289,9 @@ class RunRecorder:
             "control/wheels/right": profile.wheel_right,
         }
         for path, values in series.items():
-            self.stream.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+            self.stream.send_columns(
+                path, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values, float))
+            )
 
     def log_scalar(self, path: str, value: float) -> None:
         self.stream.log(path, self._rr.Scalars([float(value)]))

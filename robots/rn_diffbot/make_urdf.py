@@ -143,7 +143,7 @@ def make_urdf(d: Dims = Dims()) -> str:
         ]
     for name, sx, lift in (("front", 1.0, d.anti_tip_clearance), ("back", -1.0, 0.0)):
         out += [
-            f"  <!-- passive ball caster ({name}); pybullet_setup.apply_wheel_dynamics makes it near frictionless -->\n",
+            f"  <!-- passive ball caster ({name}); apply_wheel_dynamics makes it near frictionless -->\n",
             f'  <joint name="caster_{name}_joint" type="fixed">\n'
             '    <parent link="base_link"/>\n'
             f'    <child link="caster_{name}_link"/>\n'

@@ -74,7 +74,7 @@
     </inertial>
   </link>
 
-  <!-- passive ball caster (front); pybullet_setup.apply_wheel_dynamics makes it near frictionless -->
+  <!-- passive ball caster (front); apply_wheel_dynamics makes it near frictionless -->
   <joint name="caster_front_joint" type="fixed">
     <parent link="base_link"/>
     <child link="caster_front_link"/>
@@ -97,7 +97,7 @@
     </inertial>
   </link>
 
-  <!-- passive ball caster (back); pybullet_setup.apply_wheel_dynamics makes it near frictionless -->
+  <!-- passive ball caster (back); apply_wheel_dynamics makes it near frictionless -->
   <joint name="caster_back_joint" type="fixed">
     <parent link="base_link"/>
     <child link="caster_back_link"/>

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 
@@ -34,7 +35,16 @@ LIMITS = PlannerLimits(v_max=0.5, omega_max=2.0, control_dt=0.1, a_max=1.0, robo
 # T-shaped world: start in the stem, branches to the left (y > 0) and right (y < 0) in odom.
 T_WORLD = SegmentWorld.from_polylines(
     [
-        [(-1.0, -0.8), (3.0, -0.8), (3.0, -6.0), (4.8, -6.0), (4.8, 6.0), (3.0, 6.0), (3.0, 0.8), (-1.0, 0.8)],
+        [
+            (-1.0, -0.8),
+            (3.0, -0.8),
+            (3.0, -6.0),
+            (4.8, -6.0),
+            (4.8, 6.0),
+            (3.0, 6.0),
+            (3.0, 0.8),
+            (-1.0, 0.8),
+        ],
         [(-1.0, -0.8), (-1.0, 0.8)],
     ]
 )
@@ -60,11 +70,11 @@ class SideReasoner:
         if self.goal_xy is None:
             return GoalSignal.none()
         d = math.dist((obs.odom.x, obs.odom.y), self.goal_xy)
-        return GoalSignal(0.9 if d < 2.5 else 0.0, d, self.goal_xy if d < 2.5 else None)
+        return GoalSignal(0.9 if d < 4.0 else 0.0, d, self.goal_xy if d < 4.0 else None)
 
 
-def make_robot(**kw) -> SegmentWorldRobot:
-    return SegmentWorldRobot(T_WORLD, INTR, CAM, Pose2D(0.0, 0.0, 0.0), radius=0.2, **kw)
+def make_robot(start: Pose2D = Pose2D(0.0, 0.0, 0.0), **kw) -> SegmentWorldRobot:
+    return SegmentWorldRobot(T_WORLD, INTR, CAM, start, radius=0.2, **kw)
 
 
 def test_registry_and_protocols() -> None:
@@ -80,10 +90,11 @@ def test_registry_and_protocols() -> None:
 
 
 def first_turn_side(variant: str, side: float) -> float:
-    robot = make_robot()
-    agent = Agent(VARIANTS[variant], LIMITS, reasoner=SideReasoner(side))
+    robot = make_robot(Pose2D(1.5, 0.0, 0.0))
+    config = dataclasses.replace(VARIANTS[variant], initial_spin=False)
+    agent = Agent(config, LIMITS, reasoner=SideReasoner(side))
     agent.reset("go to the kitchen")
-    trace = run_episode(robot, agent, 60)
+    trace = run_episode(robot, agent, 30)
     assert trace.collisions == 0
     return float(np.sign(robot.pose.y))
 
@@ -115,7 +126,9 @@ class CountingTerm:
 def test_extra_score_term_plugs_into_the_same_fusion() -> None:
     term = CountingTerm()
     assert isinstance(term, ScoreTerm)
-    cfg = AgentConfig(variant="vistav2-test", prior=VARIANTS["vlfm"].prior, use_imagination=True, initial_spin=False)
+    cfg = AgentConfig(
+        variant="vistav2-test", prior=VARIANTS["vlfm"].prior, use_imagination=True, initial_spin=False
+    )
     agent = Agent(cfg, LIMITS, reasoner=SideReasoner(1.0), imagination=term)
     robot = make_robot()
     agent.reset("x")
@@ -137,7 +150,7 @@ def test_bad_prior_grid_is_rejected() -> None:
 
     agent = Agent(VARIANTS["vlfm"], LIMITS, reasoner=Bad(1.0))
     agent.reset("x")
-    with pytest.raises(ValueError, match="Reasoner.prior"):
+    with pytest.raises(ValueError, match=r"Reasoner\.prior"):
         agent.step(make_robot().observe())
 
 
@@ -160,10 +173,32 @@ def test_closed_loop_explores_then_stops_on_goal() -> None:
 
 def test_closed_loop_frontier_exhausts_a_closed_world() -> None:
     world = SegmentWorld.box_room(4.0, 3.0, -0.5, -1.5).with_box(2.0, 0.5, 0.5, 0.5, 0.6)
-    robot = SegmentWorldRobot(world, INTR, CAM, Pose2D(0.0, 0.0, 0.0), radius=0.2, odom_scale_std=0.02, seed=1)
+    robot = SegmentWorldRobot(
+        world, INTR, CAM, Pose2D(0.0, 0.0, 0.0), radius=0.2, odom_scale_std=0.02, seed=1
+    )
     agent = Agent(VARIANTS["frontier"], LIMITS)
     agent.reset("")
     trace = run_episode(robot, agent, 300)
     assert trace.stopped and trace.stop_reason is StopReason.NO_FRONTIER
     assert trace.collisions == 0
     assert trace.explored_area[-1] > 0.85 * 4.5 * 4.5 - 0.25
+
+
+def test_agent_gives_up_a_target_it_makes_no_progress_to() -> None:
+    class Stuck(SegmentWorldRobot):
+        def apply(self, action):  # wheels spin, robot stays (e.g. wedged); odometry is honest
+            return None
+
+    robot = Stuck(T_WORLD, INTR, CAM, Pose2D(0.0, 0.0, 0.0), radius=0.2)
+    config = dataclasses.replace(VARIANTS["frontier"], initial_spin=False, stuck_window=10)
+    agent = Agent(config, LIMITS)
+    agent.reset("")
+    infos = []
+    run_episode(robot, agent, 20, on_step=lambda info, _: infos.append(info))
+    first = infos[0].chosen.target
+    assert not infos[9].blocked
+    assert any(i.blocked for i in infos[10:13])
+    blocked = next(i for i in infos if i.blocked).blocked[0]
+    assert math.dist(blocked, first) < 0.5
+    later = [i.chosen.target for i in infos[12:] if i.chosen is not None]
+    assert all(math.dist(t, blocked) > config.planner.blocked_radius for t in later)

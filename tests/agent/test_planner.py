@@ -57,7 +57,8 @@ def test_every_action_is_feasible_and_poses_follow_from_actions(state: MapState)
             assert np.allclose(p.as_array()[:2], x_tau[:2], atol=1e-9)
         # speeds change at most a_max per step
         arc = [
-            math.hypot(a.dx, a.dy) * ((a.dtheta / 2) / math.sin(a.dtheta / 2) if abs(a.dtheta) > 1e-9 else 1.0)
+            math.hypot(a.dx, a.dy)
+            * ((a.dtheta / 2) / math.sin(a.dtheta / 2) if abs(a.dtheta) > 1e-9 else 1.0)
             for a in cand.actions
         ]
         v = np.array(arc) / T
@@ -126,7 +127,13 @@ def test_start_inside_inflation_is_snapped(state: MapState) -> None:
 def test_limits_and_config_validation() -> None:
     spec = SimpleNamespace(v_max=0.26, omega_max=1.82, a_max=0.5, footprint_radius=0.2)
     lim = PlannerLimits.from_spec(spec, control_dt=0.05)
-    assert (lim.v_max, lim.omega_max, lim.control_dt, lim.a_max, lim.robot_radius) == (0.26, 1.82, 0.05, 0.5, 0.2)
+    assert (lim.v_max, lim.omega_max, lim.control_dt, lim.a_max, lim.robot_radius) == (
+        0.26,
+        1.82,
+        0.05,
+        0.5,
+        0.2,
+    )
     with pytest.raises(ConfigError, match="v_max"):
         PlannerLimits.from_spec(SimpleNamespace(omega_max=1.0))
     with pytest.raises(ConfigError, match="omega_max"):

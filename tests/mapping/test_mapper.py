@@ -168,3 +168,17 @@ def test_snapshot_is_read_only() -> None:
     state = Mapper().update(synthetic_observation(SegmentWorld.box_room(3, 3), Pose2D(1, 1, 0), INTR, CAM))
     with pytest.raises(ValueError):
         state.obstacle[0, 0] = True
+
+
+def test_low_obstacle_in_the_blind_zone_is_not_erased() -> None:
+    world = SegmentWorld(np.zeros((0, 4)), np.zeros(0)).with_box(3.0, 0.0, 0.2, 0.6, 0.15)
+    cam = forward_camera(0.9)  # sees the floor only from ~1 m on
+    mapper = Mapper()
+    far = mapper.update(synthetic_observation(world, Pose2D(0.0, 0.0, 0.0), INTR, cam))
+    face = obstacle_xy(far)
+    assert len(face) > 3 and np.all((face[:, 0] > 2.85) & (face[:, 0] < 3.15))
+    for _ in range(4):  # the box is now 0.5-0.7 m ahead, below every ray of the camera
+        near = mapper.update(synthetic_observation(world, Pose2D(2.4, 0.0, 0.0), INTR, cam))
+    assert len(obstacle_xy(near)) >= len(face)
+    cells = near.world_to_cell(np.array([2.7, 0.0]))
+    assert near.explored[cells[0], cells[1]]  # the blind zone still counts as explored

@@ -81,7 +81,9 @@ def test_test_room_loads_with_categories():
         for i, bid in enumerate(loaded.body_ids):
             assert loaded.instance_of_body(bid) == i
             assert loaded.instance_categories[i] == room.bodies[i].category
-        floor_ids = {bid for bid, b in zip(loaded.body_ids, room.bodies, strict=True) if b.category == "floor"}
+        floor_ids = {
+            bid for bid, b in zip(loaded.body_ids, room.bodies, strict=True) if b.category == "floor"
+        }
         assert floor_ids | {loaded.ground_body_id} == set(loaded.non_collision_body_ids)
         mask = np.array([[loaded.body_ids[3], -1], [loaded.ground_body_id, 999]])
         inst = loaded.instances_from_mask(mask)

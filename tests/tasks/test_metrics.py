@@ -17,6 +17,7 @@ from robot_nav.tasks.metrics import (
     compare_paired,
     compute_episode_metrics,
     dtw_distance,
+    goal_distance_fn,
     ndtw,
     path_length,
     spl,
@@ -218,3 +219,19 @@ def test_compare_paired():
     assert d.ci_low < d.mean_diff < d.ci_high and d.ci_high - d.ci_low < 0.01
     with pytest.raises(EpisodeError, match="different episodes"):
         compare_paired(a, b[:-1])
+
+
+def test_goal_distance_on_a_navgrid_goes_around_walls(apartment):
+    """Geodesic, not euclidean: from the bedroom to the kitchen the path goes through two doors."""
+    from robot_nav.scenes.navgrid import build_navgrid
+
+    grid = build_navgrid(apartment, 0.18)
+    f = goal_distance_fn(grid, [(8.9, 4.5)])
+    d = f(np.array([[1.5, 1.0], [8.9, 4.5], [3.0, 3.5]]))
+    assert d[1] < 0.06
+    assert d[0] == pytest.approx(grid.geodesic_distance((1.5, 1.0), (8.9, 4.5)), abs=0.1)
+    assert d[0] > math.dist((1.5, 1.0), (8.9, 4.5)) + 0.3
+    # inside the bed's footprint (not free): snapped only within the snap radius; the middle of the bed is not
+    assert not np.isfinite(f(np.array([[1.2, 2.9]])))[0]
+    two = goal_distance_fn(grid, [(8.9, 4.5), (5.0, 1.0)])(np.array([[1.5, 1.0]]))
+    assert two[0] == pytest.approx(grid.geodesic_distance((1.5, 1.0), (5.0, 1.0)), abs=0.1)

@@ -1,0 +1,97 @@
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from robot_nav.imagination.data import (
+    CameraInfo,
+    DataFormatError,
+    ShardWriter,
+    StreamPosition,
+    SyntheticConfig,
+    WindowDataset,
+    load_manifest,
+    load_shard,
+    synthetic_trajectories,
+    write_synthetic,
+)
+
+
+def test_writer_roundtrip_and_stats(tmp_path):
+    cfg = SyntheticConfig(trajectories=5, length=15, resolution=8, seed=3)
+    trajs = synthetic_trajectories(cfg)
+    man = write_synthetic(tmp_path / "d", cfg, frames_per_shard=32)
+    assert man.frames == 75 and man.trajectories == 5
+    assert sum(s.frames for s in man.shards) == 75 and len(man.shards) >= 2
+    acts = np.concatenate([t.actions for t in trajs]).astype(np.float64)
+    np.testing.assert_allclose(man.action_stats.mean, acts.mean(0), atol=1e-6)
+    np.testing.assert_allclose(man.action_stats.std, acts.std(0), atol=1e-6)
+    sh = load_shard(tmp_path / "d" / man.shards[0].file)
+    n0 = man.shards[0].traj_lengths[0]
+    np.testing.assert_array_equal(sh.rgb[:n0], trajs[0].rgb)
+    np.testing.assert_allclose(sh.depth[:n0], trajs[0].depth, rtol=1e-3)
+    np.testing.assert_allclose(sh.actions[: n0 - 1], trajs[0].actions)
+    assert np.all(sh.actions[n0 - 1] == 0)  # padding row at the end of each trajectory
+    assert str(sh.traj_text[0]) == trajs[0].instruction
+
+
+def test_windows_stay_inside_trajectories(tmp_path):
+    cfg = SyntheticConfig(trajectories=4, length=12, resolution=8)
+    trajs = synthetic_trajectories(cfg)
+    write_synthetic(tmp_path / "d", cfg, frames_per_shard=24)
+    ds = WindowDataset(tmp_path / "d", 4, 4, epochs=1)
+    wins = list(ds)
+    assert len(wins) == 4 * (12 - 8 + 1) == ds.manifest.windows(8)
+    all_acts = np.concatenate([t.actions for t in trajs])
+    for w in wins:
+        assert w.frames.shape == (8, 4, 8, 8) and w.actions.shape == (4, 4)
+        # each window's actions are 4 consecutive actions of one trajectory
+        a = w.actions.numpy()
+        hits = [i for i in range(len(all_acts) - 3) if np.allclose(all_acts[i : i + 4], a)]
+        assert hits
+
+
+def test_long_trajectory_split_keeps_windows(tmp_path):
+    cfg = SyntheticConfig(trajectories=1, length=50, resolution=8)
+    (t,) = synthetic_trajectories(cfg)
+    with ShardWriter(tmp_path / "d", 8, "x", CameraInfo.from_hfov(8), frames_per_shard=20, overlap=7) as w:
+        w.append(t)
+    man = load_manifest(tmp_path / "d")
+    assert man.windows(8) == 50 - 8 + 1  # every window survives the cuts
+    assert all(s.frames <= 20 for s in man.shards)
+
+
+def test_stream_resume_position(syn_dir):
+    ds = WindowDataset(syn_dir, 4, 4, seed=5, shards_in_memory=1)
+    it = iter(ds)
+    first = [next(it) for _ in range(13)]
+    pos = ds.yielded
+    nxt = [next(it) for _ in range(30)]  # crosses into a new epoch
+    ds2 = WindowDataset(syn_dir, 4, 4, seed=5, shards_in_memory=1, position=pos)
+    it2 = iter(ds2)
+    for w in nxt:
+        assert np.array_equal(next(it2).frames.numpy(), w.frames.numpy())
+    assert pos == StreamPosition(0, 13) and len(first) == 13
+
+
+def test_bad_inputs(tmp_path):
+    with pytest.raises(DataFormatError, match="manifest.json"):
+        load_manifest(tmp_path)
+    (tmp_path / "manifest.json").write_text("{not json")
+    with pytest.raises(DataFormatError, match="not valid JSON"):
+        load_manifest(tmp_path)
+    (tmp_path / "manifest.json").write_text(json.dumps({"version": 1}))
+    with pytest.raises(DataFormatError, match="missing"):
+        load_manifest(tmp_path)
+    (tmp_path / "s.npz").write_bytes(b"garbage")
+    with pytest.raises(DataFormatError, match="unreadable"):
+        load_shard(tmp_path / "s.npz")
+    (t,) = synthetic_trajectories(SyntheticConfig(trajectories=1, length=9, resolution=8))
+    with pytest.raises(DataFormatError, match="depth"):
+        type(t)(t.rgb, t.depth[:, :4], t.poses, t.actions, "x", t.instruction_embedding, "s")
+    bad = t.depth.copy()
+    bad[0, 0, 0] = np.nan
+    with pytest.raises(DataFormatError, match="non-finite"):
+        type(t)(t.rgb, bad, t.poses, t.actions, "x", t.instruction_embedding, "s")

@@ -1,0 +1,84 @@
+from __future__ import annotations
+
+import torch
+
+from robot_nav.imagination.cdit import CDiT, CDiTConfig
+from robot_nav.imagination.data import ActionStats
+from robot_nav.imagination.rollout import WorldModel
+from robot_nav.imagination.vae import VAE, VAEConfig
+
+
+def _wm(perturb: bool = True) -> WorldModel:
+    torch.manual_seed(0)
+    cdit = CDiT(CDiTConfig(latent_size=4, patch_size=2, hidden_size=32, depth=2, num_heads=2))
+    if perturb:  # move away from the adaLN-Zero init so outputs depend on the noise
+        for p in cdit.parameters():
+            torch.nn.init.normal_(p, std=0.05)
+    return WorldModel(VAE(VAEConfig(base_channels=8)), cdit, ActionStats.default(), sample_steps=4)
+
+
+def test_rollout_shapes_and_sparse_decoding():
+    wm = _wm()
+    K, S, H = 3, 2, 4
+    acts = torch.zeros(K, H, 4)
+    acts[..., 3] = 1.0
+    res = wm.rollout(torch.rand(4, 4, 16, 16) * 2 - 1, acts, torch.randn(384), samples=S, decode_every=2)
+    assert res.latents.shape == (K, S, H, 4, 4, 4)
+    assert res.decoded_steps == (2, 4)
+    assert res.rgb.shape == (K, S, 2, 3, 16, 16) and res.depth.shape == (K, S, 2, 16, 16)
+    assert res.sigma.shape == (K,) and bool((res.sigma > 0).all())
+    assert res.rgb_spread.shape == (K, 2, 16, 16) and res.depth_spread.shape == (K, 2, 16, 16)
+    assert float(res.rgb.min()) >= 0 and float(res.rgb.max()) <= 1
+    one = wm.rollout(torch.randn(4, 4, 4, 4), acts, torch.randn(384), samples=1, decode_every=1)  # latent context
+    assert one.decoded_steps == (1, 2, 3, 4) and torch.count_nonzero(one.sigma) == 0
+
+
+def test_rollout_is_autoregressive_and_seeded():
+    wm = _wm()
+    seen = []
+    orig = wm.cdit.encode_context
+
+    def spy(window):
+        seen.append(window.clone())
+        return orig(window)
+
+    wm.cdit.encode_context = spy
+    ctx = torch.randn(2, 4, 4, 4, 4)
+    acts = torch.rand(2, 3, 4)
+    out = wm.rollout_latents(ctx, acts, torch.randn(2, 384), generator=torch.Generator().manual_seed(1))
+    assert len(seen) == 3  # context keys/values once per rollout step, not per denoising step
+    torch.testing.assert_close(seen[1][:, -1], out[:, 0])  # step 2 sees the prediction of step 1
+    torch.testing.assert_close(seen[2][:, -2:], out[:, :2])
+    torch.testing.assert_close(seen[1][:, :3], ctx[:, 1:])  # sliding window
+    again = wm.rollout_latents(ctx, acts, torch.randn(2, 384), generator=torch.Generator().manual_seed(1))
+    assert not torch.equal(out, again)  # text differs -> output differs
+    wm.cdit.encode_context = orig
+    t = torch.randn(2, 384)
+    a = wm.rollout_latents(ctx, acts, t, generator=torch.Generator().manual_seed(3))
+    b = wm.rollout_latents(ctx, acts, t, generator=torch.Generator().manual_seed(3))
+    torch.testing.assert_close(a, b)
+
+
+def test_candidates_batched_equal_individual():
+    wm = _wm()
+    ctx = torch.randn(4, 4, 4, 4)
+    acts = torch.rand(3, 4, 4)
+    text = torch.randn(384)
+    noise = torch.randn(3, 4, 4, 4, 4)
+    batched = wm.rollout_latents(ctx[None].expand(3, -1, -1, -1, -1), acts, text[None].expand(3, -1), noise=noise)
+    for k in range(3):
+        single = wm.rollout_latents(ctx[None], acts[k : k + 1], text[None], noise=noise[k : k + 1])
+        torch.testing.assert_close(batched[k : k + 1], single, atol=1e-5, rtol=1e-4)
+
+
+def test_bf16_inference_close_to_fp32():
+    wm32 = _wm()
+    wm16 = WorldModel(wm32.vae, type(wm32.cdit)(wm32.cdit.config), wm32.action_stats, 4, torch.bfloat16)
+    wm16.cdit.load_state_dict({k: v.to(torch.bfloat16) for k, v in wm32.cdit.state_dict().items()})
+    wm32 = _wm()
+    ctx, acts, text = torch.randn(2, 4, 4, 4, 4), torch.rand(2, 2, 4), torch.randn(2, 384)
+    noise = torch.randn(2, 2, 4, 4, 4)
+    a = wm32.rollout_latents(ctx, acts, text, noise=noise)
+    b = wm16.rollout_latents(ctx, acts, text, noise=noise)
+    assert b.dtype == torch.float32
+    assert float((a - b).abs().mean()) < 0.1 * float(a.abs().mean()) + 1e-3

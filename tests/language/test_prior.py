@@ -1,0 +1,193 @@
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from robot_nav.errors import ConfigError
+from robot_nav.language.prior import (
+    GridGeometry,
+    LanguageReasoner,
+    PriorConfig,
+    PriorMap,
+    _rewindow,
+    backproject,
+    fuse,
+    pixel_confidence,
+    splat_frame,
+)
+from robot_nav.robot.types import CameraIntrinsics, Observation, Pose2D
+
+INTR = CameraIntrinsics.from_hfov(64, 64, 79.0)
+# optical frame (x right, y down, z forward) in base_link (x forward, y left, z up), 0.1 m ahead, 0.3 m up
+T_BC = np.array([[0, 0, 1, 0.1], [-1, 0, 0, 0], [0, -1, 0, 0.3], [0, 0, 0, 1]], dtype=np.float64)
+GEO = GridGeometry(0.05, (-5.0, -5.0), (200, 200))
+
+
+def _cell_xy(geo, iy, ix):
+    return geo.origin[0] + (ix + 0.5) * geo.resolution, geo.origin[1] + (iy + 0.5) * geo.resolution
+
+
+def test_backproject_known_pixel():
+    depth = np.zeros((64, 64), np.float32)
+    depth[32, 40] = 2.0
+    pts, u, v, cam = backproject(depth, INTR, T_BC, Pose2D(1.0, 2.0, math.pi / 2))
+    assert len(pts) == 1
+    lateral = (40 - INTR.cx) / INTR.fx * 2.0  # right of the optical axis
+    # robot faces +y: forward 2.1 m -> +y, right -> +x
+    np.testing.assert_allclose(pts[0, :2], [1.0 + lateral, 2.0 + 2.1], atol=1e-9)
+    np.testing.assert_allclose(cam, [1.0, 2.1], atol=1e-9)
+
+
+def test_splat_puts_high_alignment_pixel_on_the_right_cell():
+    depth = np.full((64, 64), 3.0, np.float32)
+    s = np.zeros((64, 64), np.float32)
+    s[20:24, 50:54] = 1.0  # a small high-alignment blob right of centre
+    pose = Pose2D(0.5, -0.5, 0.3)
+    cfg = PriorConfig(pixel_stride=1, ray_weight=0.0)
+    v, c = splat_frame(s, depth, INTR, T_BC, pose, GEO, cfg, rays=False)
+    iy, ix = np.unravel_index(np.argmax(v * c), v.shape)
+    # expected odom point of the blob's centre pixel
+    pts, _, _, _ = backproject(np.where(s > 0, depth, 0), INTR, T_BC, pose)
+    expect = pts[:, :2].mean(axis=0)
+    got = _cell_xy(GEO, iy, ix)
+    assert math.dist(got, expect) < 0.12
+    assert v[iy, ix] > 0.8
+    # cells far from the blob (but seen) are low
+    far = backproject(np.where(np.arange(64)[None, :] < 10, depth, 0), INTR, T_BC, pose)[0][:, :2].mean(axis=0)
+    fy = int((far[1] - GEO.origin[1]) / GEO.resolution)
+    fx = int((far[0] - GEO.origin[0]) / GEO.resolution)
+    assert c[fy, fx] > 0 and v[fy, fx] < 0.1
+
+
+def test_rays_fill_free_space_towards_the_landmark():
+    depth = np.full((64, 64), 3.0, np.float32)
+    s = np.ones((64, 64), np.float32)
+    v, c = splat_frame(s, depth, INTR, T_BC, Pose2D(0, 0, 0), GEO, PriorConfig(), rays=True)
+    iy, ix = int((0 - GEO.origin[1]) / 0.05), int((1.5 - GEO.origin[0]) / 0.05)  # 1.5 m ahead, free space
+    assert c[iy, ix] > 0 and v[iy, ix] > 0.9
+    v2, c2 = splat_frame(s, depth, INTR, T_BC, Pose2D(0, 0, 0), GEO, PriorConfig(), rays=False)
+    assert c2[iy, ix] == 0
+
+
+def test_confidence_falls_off_from_optical_axis():
+    u = np.array([INTR.cx, INTR.cx + 10, INTR.width - 1])
+    conf = pixel_confidence(INTR, u)
+    assert conf[0] == pytest.approx(1.0) and conf[0] > conf[1] > conf[2] >= 0
+
+
+def test_confidence_weighting_across_two_views():
+    """A cell seen on-axis (value 1) and at the image edge (value 0) fuses closer to the on-axis value."""
+    cfg = PriorConfig(pixel_stride=1, ray_weight=0.0, splat_sigma=0.0)
+    target = (2.1, 0.0)
+    depth = np.full((64, 64), 2.0, np.float32)
+    v1, c1 = splat_frame(np.ones((64, 64), np.float32), depth, INTR, T_BC, Pose2D(0, 0, 0), GEO, cfg, rays=False)
+    # second view: rotated so the target is near the edge of the image, and it says 0
+    yaw = math.radians(33.0)
+    pose2 = Pose2D(0.0, 0.0, yaw)
+    d2 = np.full((64, 64), 2.0 * math.cos(yaw), np.float32)  # a plane: depth along the optical axis
+    v2, c2 = splat_frame(np.zeros((64, 64), np.float32), d2, INTR, T_BC, pose2, GEO, cfg, rays=False)
+    iy, ix = int((target[1] - GEO.origin[1]) / 0.05), int((target[0] - GEO.origin[0]) / 0.05)
+    assert c1[iy, ix] > 0.9 and 0 < c2[iy, ix] < 0.5
+    v, c = fuse(np.zeros_like(v1), np.zeros_like(c1), v1, c1)
+    v, c = fuse(v, c, v2, c2)
+    expect = c1[iy, ix] / (c1[iy, ix] + c2[iy, ix])
+    assert v[iy, ix] == pytest.approx(expect, rel=1e-5) and v[iy, ix] > 0.6
+    # VLFM confidence update
+    assert c[iy, ix] == pytest.approx((c1[iy, ix] ** 2 + c2[iy, ix] ** 2) / (c1[iy, ix] + c2[iy, ix]), rel=1e-5)
+
+
+def test_fuse_keeps_unseen_cells():
+    v = np.full((3, 3), 0.7, np.float32)
+    c = np.full((3, 3), 0.5, np.float32)
+    v2, c2 = fuse(v, c, np.zeros((3, 3), np.float32), np.zeros((3, 3), np.float32))
+    np.testing.assert_array_equal(v2, v)
+    np.testing.assert_array_equal(c2, c)
+
+
+def test_rewindow_same_resolution_and_resample():
+    old = GridGeometry(0.1, (0.0, 0.0), (10, 10))
+    g = np.zeros((10, 10), np.float32)
+    g[2, 3] = 1.0  # cell centre (0.35, 0.25)
+    new = GridGeometry(0.1, (-1.0, -0.5), (20, 20))
+    out = _rewindow(g, old, new)
+    assert out[7, 13] == 1.0 and out.sum() == 1.0
+    fine = _rewindow(g, old, GridGeometry(0.05, (0.0, 0.0), (20, 20)))
+    assert fine[4:6, 6:8].sum() == 4.0
+
+
+def test_prior_config_validation():
+    with pytest.raises(ConfigError, match="pixel_stride"):
+        PriorConfig(pixel_stride=0)
+    with pytest.raises(ConfigError, match="ray_weight"):
+        PriorConfig(ray_weight=2.0)
+    with pytest.raises(ConfigError, match="grid geometry"):
+        GridGeometry.of(object())
+
+
+class _Stub:
+    """Scorer test double: alignment = 1 on the right half of the image (where the 'goal' is)."""
+
+    class _Q:
+        pass
+
+    def query(self, instruction):
+        return None
+
+    def align(self, images, instruction):
+        from robot_nav.language.vision import Alignment
+
+        b, h, w = images.shape[0], images.shape[1], images.shape[2]
+        s = np.zeros((b, h, w), np.float32)
+        s[:, :, w // 2 + 8 :] = 1.0
+        sp = np.zeros((b, 8, 8), np.float32)
+        sp[:, :, 5:] = 1.0
+        return Alignment(s, s.copy(), sp, sp.copy())
+
+    def frame_scores(self, images, instruction):
+        return np.ones(len(images), np.float32)
+
+
+def _obs(pose, stamp=0.0):
+    return Observation(
+        stamp=stamp,
+        rgb=np.zeros((64, 64, 3), np.uint8),
+        depth=np.full((64, 64), 1.5, np.float32),
+        odom=pose,
+        odom_v=0.0,
+        odom_omega=0.0,
+        intrinsics=INTR,
+        T_base_camera=T_BC,
+    )
+
+
+def test_reasoner_prior_and_goal_signal_follow_the_map_window():
+    r = LanguageReasoner(_Stub())
+    r.reset("stop by the fridge")
+    geo = GridGeometry(0.05, (-3.0, -3.0), (120, 120))
+    obs = _obs(Pose2D(0, 0, 0))
+    v = r.prior("stop by the fridge", obs, geo)
+    assert v.shape == (120, 120) and v.dtype == np.float32 and 0 <= v.min() and v.max() <= 1
+    sig = r.goal_confidence("stop by the fridge", obs, geo)  # same obs: not integrated twice
+    assert sig.confidence > 0.8
+    assert sig.xy is not None and sig.xy[1] < 0  # right of the robot = -y
+    assert 1.0 < sig.distance < 2.2
+    # the agent's map grows: the prior follows, keeping what it saw
+    grown = GridGeometry(0.05, (-5.0, -3.0), (120, 160))
+    v2 = r.prior("stop by the fridge", _obs(Pose2D(0, 0, 0), 1.0), grown)
+    assert v2.shape == (120, 160)
+    assert r.last.grounding.position == pytest.approx(sig.xy, abs=0.11)
+    # a new instruction resets
+    r.prior("go to the bed", _obs(Pose2D(0, 0, math.pi), 2.0), grown)
+    assert r.last.value[:, 106:].max() == 0.0  # x >= 0.3 m: behind the new heading, not seen yet
+
+
+def test_reasoner_matches_agent_protocol():
+    interfaces = pytest.importorskip("robot_nav.agent.interfaces")
+    assert isinstance(LanguageReasoner(_Stub()), interfaces.Reasoner)
+
+
+def test_prior_map_no_goal():
+    m = PriorMap()
+    assert m.best_goal(Pose2D(0, 0, 0)) == (0.0, math.inf, None)

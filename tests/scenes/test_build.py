@@ -1,0 +1,47 @@
+"""build_scene: bodies, palette texture, caching keyed by spec hash."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from robot_nav.scenes.build import build_scene, scene_cache_dir
+from robot_nav.scenes.procedural import generate_apartment
+
+
+@pytest.fixture()
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("ROBOT_NAV_CACHE", str(tmp_path))
+    return tmp_path
+
+
+def test_build_bodies_and_cache(cache):
+    spec = generate_apartment(1)
+    scene = build_scene(spec)
+    names = [b.name for b in scene.bodies]
+    assert names[:3] == ["walls", "floor", "ceiling"]
+    assert len(scene.bodies) == len(spec.objects) + 3
+    assert len(set(names)) == len(names)
+    for b in scene.bodies:
+        assert b.mesh_path.is_file() and b.texture_path.is_file()
+    cats = {b.category for b in scene.bodies}
+    assert {"wall", "floor", "bed", "toilet"} <= cats
+    rug = [b for b in scene.bodies if b.category == "rug"]
+    assert all(not b.collide for b in rug)
+    mtime = scene.bodies[0].mesh_path.stat().st_mtime_ns
+    again = build_scene(spec)
+    assert again == scene and again.bodies[0].mesh_path.stat().st_mtime_ns == mtime  # cached, not rebuilt
+    moved = replace(spec, objects=spec.objects[:-1])
+    assert scene_cache_dir(moved) != scene_cache_dir(spec)
+    assert len(build_scene(moved).bodies) == len(scene.bodies) - 1
+
+
+def test_obj_is_loadable_by_trimesh(cache):
+    import trimesh
+
+    scene = build_scene(generate_apartment(2))
+    m = trimesh.load(scene.bodies[0].mesh_path, force="mesh")
+    assert len(m.faces) > 0
+    x0, y0, x1, y1 = scene.bounds
+    assert m.bounds[0][0] >= x0 - 0.2 and m.bounds[1][0] <= x1 + 0.2
