@@ -46,6 +46,7 @@ class AgentConfig:
     goal_target_confidence: float = 0.3  # [-] grounding confidence above which the goal becomes a target
     goal_target_radius: float = 0.6  # [m] goal region radius handed to the planner
     initial_spin: bool = True  # turn in place once (2 pi by odometry) at episode start
+    spin_rate: float = 0.5  # [-] fraction of omega_max used when turning in place (spin, search)
     stuck_window: int = 25  # [decisions] on one target without stuck_progress -> give the target up
     stuck_progress: float = 0.25  # [m] path-length decrease towards the target expected over the window
     give_up_decisions: int = 150  # [decisions] a given-up target stays blocked this long
@@ -59,12 +60,16 @@ class AgentConfig:
             )
         if not (math.isfinite(self.goal_target_radius) and self.goal_target_radius > 0):
             raise ConfigError(f"AgentConfig.goal_target_radius must be > 0, got {self.goal_target_radius!r}")
+        if not (0.0 < self.spin_rate <= 1.0):
+            raise ConfigError(f"AgentConfig.spin_rate must be in (0, 1], got {self.spin_rate!r}")
         for name in ("stuck_window", "give_up_decisions"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"AgentConfig.{name} must be an int >= 1, got {value!r}")
         if not (math.isfinite(self.stuck_progress) and self.stuck_progress >= 0):
-            raise ConfigError(f"AgentConfig.stuck_progress must be finite and >= 0, got {self.stuck_progress!r}")
+            raise ConfigError(
+                f"AgentConfig.stuck_progress must be finite and >= 0, got {self.stuck_progress!r}"
+            )
 
 
 VARIANTS: dict[str, AgentConfig] = {
@@ -167,7 +172,9 @@ class Agent:
         self._previous_target: tuple[float, float] | None = None
         self._target_history: list[float] = []  # remaining path length [m] per decision on the same target
         self._blocked: list[tuple[tuple[float, float], int]] = []  # (target, blocked until decision)
-        step_yaw = self.limits.omega_max * self.config.planner.kappa * self.limits.control_dt
+        step_yaw = (
+            self.config.spin_rate * self.limits.omega_max * self.config.planner.kappa * self.limits.control_dt
+        )
         # the spin ends once odometry has turned 2 pi, or after twice the nominal number of steps (the
         # limiter's ramps make real turns slower than commanded)
         self._spin_left = 2 * math.ceil(2 * math.pi / step_yaw) if self.config.initial_spin else 0
@@ -227,6 +234,7 @@ class Agent:
                 previous_target=self._previous_target,
                 v0=obs.odom_v,
                 blocked=[xy for xy, _ in self._blocked],
+                w0=obs.odom_omega,
             )
             term_scores = scoring.breakdown(plan.candidates)
             has_candidates = bool(plan.candidates)
@@ -246,9 +254,10 @@ class Agent:
             action = plan.best.first_action
             self._track_progress(plan.best)
             self._previous_target = plan.best.target
-        else:  # spin or search: turn in place at the yaw-rate limit
+        else:  # spin or search: turn in place (slower than the limit, so that it can stop quickly)
             self._target_history = []
-            action = Action(0.0, 0.0, self.limits.omega_max * kappa * self.limits.control_dt, kappa)
+            rate = cfg.spin_rate * self.limits.omega_max
+            action = Action(0.0, 0.0, rate * kappa * self.limits.control_dt, kappa)
         t_end = time.perf_counter()
         info = StepInfo(
             step=self._step,
@@ -273,7 +282,6 @@ class Agent:
         self._step += 1
         self._last = info
         return info
-
 
     def _track_progress(self, best: Candidate) -> None:
         """Give up a target the robot makes no progress towards (stuck, or a frontier it cannot clear)."""

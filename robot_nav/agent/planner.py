@@ -13,7 +13,10 @@ Pipeline of `Planner.plan(map_state, pose, ...)`:
    per heading offset in `branch_offsets`), giving actions `Action(dx, dy, dtheta, kappa)` in the robot
    frame — each is a constant-curvature arc with v <= v_max, |omega| <= omega_max over kappa*control_dt,
    (dx, dy) its chord, so `hypot(dx, dy) <= v_max*kappa*dt` and `|dtheta| <= omega_max*kappa*dt` — and
-   the odom poses x_tau reached after each step;
+   the odom poses x_tau predicted after each step. With `a_max` / `alpha_max` the commanded speeds change
+   by at most a_max*T / alpha_max*T per step, start from the measured (odom_v, odom_omega), follow
+   braking curves, and the predicted poses use the mean of the previous and commanded speeds (the
+   limiter ramps between them), so x_tau is where the robot will be, not where an ideal one would;
 4. beam: score all rollouts (S_base + `score_fn`), keep the top `beam_width` (K), extend each by another
    H steps per heading offset, rescore, ... for `beam_layers` (n) layers; the best final candidate wins
    and only its first action is executed (receding horizon).
@@ -25,6 +28,7 @@ S_base (higher is better), every term in metres / square metres / radians:
            - w_distance * (travelled + remaining) rollout arc length + path length left from x_end [m]
            - w_turn * sum |dtheta|                heading change of the rollout [rad]
            - w_clearance * mean_tau p(x_tau)      proximity to obstacles, p as above
+           - w_offset * sum |heading offsets|     the beam's deviations from path following [rad]
            + w_persist * [target within persist_radius of the previous target]   (hysteresis)
 
 Rollouts whose poses come closer than `robot_radius` to an obstacle cell are dropped (collision).
@@ -53,6 +57,15 @@ def _wrap(a: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
+def _arc(v: float, w: float, T: float) -> tuple[float, float, float]:
+    """(dx, dy, dtheta) in the start frame of a constant-twist (v, w) arc of duration T."""
+    dth = w * T
+    if abs(dth) > 1e-9:
+        rad = v / w
+        return rad * math.sin(dth), rad * (1.0 - math.cos(dth)), dth
+    return v * T, 0.0, dth
+
+
 @dataclass(frozen=True)
 class PlannerLimits:
     """The robot limits the planner needs; build with `from_spec(robot_spec)` (duck-typed on RobotSpec)."""
@@ -61,6 +74,7 @@ class PlannerLimits:
     omega_max: float  # [rad/s] yaw-rate limit
     control_dt: float = 0.1  # [s] one control period
     a_max: float | None = None  # [m/s^2] if set, planned forward speed ramps at most this fast
+    alpha_max: float | None = None  # [rad/s^2] if set, planned yaw rate ramps at most this fast
     robot_radius: float | None = None  # [m] footprint radius; overrides the mapper/planner default if set
 
     def __post_init__(self) -> None:
@@ -68,25 +82,27 @@ class PlannerLimits:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"PlannerLimits.{name} must be finite and > 0, got {value!r}")
-        for name in ("a_max", "robot_radius"):
+        for name in ("a_max", "alpha_max", "robot_radius"):
             value = getattr(self, name)
             if value is not None and not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"PlannerLimits.{name} must be None or finite and > 0, got {value!r}")
 
     @classmethod
     def from_spec(cls, spec: object, control_dt: float = 0.1) -> PlannerLimits:
-        """From any object with v_max/omega_max (and optionally a_max, footprint_radius), e.g. RobotSpec."""
+        """From any object with v_max/omega_max (optionally a_max, alpha_max, footprint_radius): RobotSpec."""
         try:
             v_max, omega_max = float(spec.v_max), float(spec.omega_max)  # type: ignore[attr-defined]
         except AttributeError as exc:
             raise ConfigError(f"robot spec {type(spec).__name__} lacks v_max/omega_max") from exc
         a_max = getattr(spec, "a_max", None)
+        alpha_max = getattr(spec, "alpha_max", None)
         radius = getattr(spec, "footprint_radius", None)
         return cls(
             v_max=v_max,
             omega_max=omega_max,
             control_dt=control_dt,
             a_max=float(a_max) if a_max is not None else None,
+            alpha_max=float(alpha_max) if alpha_max is not None else None,
             robot_radius=float(radius) if radius is not None else None,
         )
 
@@ -102,6 +118,7 @@ class PlannerConfig:
     lookahead: float = 0.35  # [m] pure-pursuit lookahead along the path
     turn_in_place: float = 0.7  # [rad] heading error above which the robot turns on the spot
     reach_tolerance: float = 0.10  # [m] a path end closer than this counts as reached
+    brake_margin: float = 0.5  # [-] fraction of a_max / alpha_max the braking curves assume
     robot_radius: float = 0.18  # [m] collision radius for rollouts (PlannerLimits.robot_radius overrides)
     clearance_distance: float = 0.45  # [m] distance to obstacles below which cost rises
     clearance_weight: float = 3.0  # [-] path-cost multiplier at zero clearance
@@ -112,6 +129,7 @@ class PlannerConfig:
     w_turn: float = 0.1  # [1/rad] weight of summed heading change
     w_clearance: float = 1.0  # [-] weight of mean obstacle proximity along the rollout
     w_persist: float = 1.0  # [-] bonus for keeping the previous target
+    w_offset: float = 0.3  # [1/rad] cost of the beam's heading offsets (sum of |offset| over layers)
     persist_radius: float = 0.5  # [m] targets this close to the previous one count as the same
     blocked_radius: float = 0.6  # [m] targets this close to a blocked point are skipped
 
@@ -120,7 +138,14 @@ class PlannerConfig:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"PlannerConfig.{name} must be an int >= 1, got {value!r}")
-        for name in ("kappa", "lookahead", "turn_in_place", "reach_tolerance", "clearance_distance"):
+        for name in (
+            "kappa",
+            "lookahead",
+            "turn_in_place",
+            "reach_tolerance",
+            "clearance_distance",
+            "brake_margin",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ConfigError(f"PlannerConfig.{name} must be finite and > 0, got {value!r}")
@@ -134,6 +159,7 @@ class PlannerConfig:
             "w_turn",
             "w_clearance",
             "w_persist",
+            "w_offset",
             "persist_radius",
             "blocked_radius",
         ):
@@ -204,6 +230,7 @@ class _Rollout:
     actions: tuple[Action, ...]
     poses: np.ndarray  # (T, 3)
     v_end: float  # [m/s]
+    w_end: float  # [rad/s]
     travelled: float  # [m]
     turn: float  # [rad]
     offsets: tuple[float, ...]
@@ -358,11 +385,17 @@ class Planner:
         return seeds
 
     # --------------------------------------------------------------------------------------- rollout
-    def _rollout(self, seed: _Seed, start: np.ndarray, v0: float, progress: int, offset: float, steps: int):
+    def _rollout(
+        self, seed: _Seed, start: np.ndarray, v0: float, w0: float, progress: int, offset: float, steps: int
+    ) -> tuple[list[Action], np.ndarray, float, float, float, float, int]:
+        """Pure pursuit from `start` with speed (v0, w0); returns actions, poses, v_end, w_end, length, turn,
+        path progress index. Speeds ramp by at most a_max*T / alpha_max*T per step (when the limits give
+        them) and follow braking curves v <= sqrt(2 b a_max d), |w| <= sqrt(2 b alpha_max |err|)
+        (b = brake_margin), so the commanded motion is one the limiter can actually follow."""
         cfg, lim = self.config, self.limits
         T = cfg.kappa * lim.control_dt
         x, y, yaw = float(start[0]), float(start[1]), float(start[2])
-        v_prev = v0
+        v_prev, w_prev = v0, w0
         actions: list[Action] = []
         poses = np.zeros((steps, 3))
         travelled = turn = 0.0
@@ -380,29 +413,41 @@ class Planner:
                 err = _wrap(desired - yaw)
                 v = 0.0 if abs(err) > cfg.turn_in_place else lim.v_max * math.cos(err)
                 v = min(v, remaining / T)
+                if lim.a_max is not None:  # brake for the distance left after this step's ramp
+                    left = max(remaining - 0.5 * v_prev * T, 0.0)
+                    v = min(v, math.sqrt(2.0 * cfg.brake_margin * lim.a_max * left))
             else:  # at the target: face the frontier / goal
                 desired = math.atan2(seed.face[1] - y, seed.face[0] - x) + offset
                 err = _wrap(desired - yaw) if math.dist(seed.face, (x, y)) > 1e-6 else 0.0
                 v = 0.0
-            if lim.a_max is not None:
-                v = min(v, v_prev + lim.a_max * T)
-            v = max(v, 0.0)
-            w = max(-lim.omega_max, min(lim.omega_max, err / T))
-            dth = w * T
-            if abs(dth) > 1e-9:
-                rad = v * T / dth
-                dxl, dyl = rad * math.sin(dth), rad * (1.0 - math.cos(dth))
+            if lim.alpha_max is not None:  # heading error left after this step's ramp, then a braking curve
+                err = err - 0.5 * w_prev * T
+                w = min(
+                    lim.omega_max, abs(err) / T, math.sqrt(2.0 * cfg.brake_margin * lim.alpha_max * abs(err))
+                )
             else:
-                dxl, dyl = v * T, 0.0
-            actions.append(Action(dxl, dyl, dth, cfg.kappa))
+                w = min(lim.omega_max, abs(err) / T)
+            w = math.copysign(w, err)
+            if lim.a_max is not None:
+                v = min(max(v, v_prev - lim.a_max * T), v_prev + lim.a_max * T)
+            if lim.alpha_max is not None:
+                w = min(max(w, w_prev - lim.alpha_max * T), w_prev + lim.alpha_max * T)
+            v = min(max(v, 0.0), lim.v_max)
+            w = min(max(w, -lim.omega_max), lim.omega_max)
+            actions.append(Action(*_arc(v, w, T), cfg.kappa))
+            # predicted motion: with acceleration limits the limiter ramps from the previous speeds to the
+            # commanded ones over the step (modelled as the mean); without them the command is executed
+            v_m = 0.5 * (v_prev + v) if lim.a_max is not None else v
+            w_m = 0.5 * (w_prev + w) if lim.alpha_max is not None else w
+            dxl, dyl, dth = _arc(v_m, w_m, T)
             c, s = math.cos(yaw), math.sin(yaw)
             x, y = x + c * dxl - s * dyl, y + s * dxl + c * dyl
             yaw = _wrap(yaw + dth)
             poses[k] = (x, y, yaw)
-            travelled += v * T
+            travelled += v_m * T
             turn += abs(dth)
-            v_prev = v
-        return actions, poses, v_prev, travelled, turn, progress
+            v_prev, w_prev = v, w
+        return actions, poses, v_prev, w_prev, travelled, turn, progress
 
     def _expand(
         self,
@@ -411,16 +456,17 @@ class Planner:
         seed: _Seed,
         start: np.ndarray,
         v0: float,
+        w0: float,
         offset: float,
         collide_below: float,
     ) -> _Rollout:
         steps = self.config.horizon
         if parent is None:
-            acts, poses, v_end, trav, turn, prog = self._rollout(seed, start, v0, 0, offset, steps)
+            acts, poses, v_end, w_end, trav, turn, prog = self._rollout(seed, start, v0, w0, 0, offset, steps)
             base = (tuple(acts), poses, trav, turn, (offset,))
         else:
-            acts, poses, v_end, trav, turn, prog = self._rollout(
-                seed, parent.poses[-1], parent.v_end, parent.progress, offset, steps
+            acts, poses, v_end, w_end, trav, turn, prog = self._rollout(
+                seed, parent.poses[-1], parent.v_end, parent.w_end, parent.progress, offset, steps
             )
             base = (
                 parent.actions + tuple(acts),
@@ -434,7 +480,9 @@ class Planner:
         # colliding = inside the footprint of an obstacle cell, unless already there and not getting closer
         collided = bool(np.any(clear < collide_below))
         prox = np.clip(1.0 - clear / self.config.clearance_distance, 0.0, 1.0)
-        return _Rollout(seed, base[0], all_poses, v_end, base[2], base[3], base[4], prog, collided, prox)
+        return _Rollout(
+            seed, base[0], all_poses, v_end, w_end, base[2], base[3], base[4], prog, collided, prox
+        )
 
     def _score_base(self, r: _Rollout) -> float:
         cfg = self.config
@@ -447,6 +495,7 @@ class Planner:
             - cfg.w_distance * (r.travelled + remaining)
             - cfg.w_turn * r.turn
             - cfg.w_clearance * float(r.prox.mean())
+            - cfg.w_offset * float(np.abs(r.offsets).sum())
             + (cfg.w_persist if seed.persist else 0.0)
         )
 
@@ -473,13 +522,14 @@ class Planner:
         previous_target: tuple[float, float] | None = None,
         v0: float = 0.0,
         blocked: Sequence[tuple[float, float]] = (),
+        w0: float = 0.0,
     ) -> PlanResult:
         """Beam search over candidate motions; `pose` defaults to the snapshot's odom pose.
 
         `goals`: extra targets (grounded goal, value peaks); `score_fn`: the fusion hook (extra scores added
-        to S_base); `previous_target`: the last chosen target (hysteresis bonus); `v0` [m/s]: current forward
-        speed (start of the acceleration ramp); `blocked`: odom points whose targets within
-        `blocked_radius` are skipped (the agent's give-up list).
+        to S_base); `previous_target`: the last chosen target (hysteresis bonus); `v0` [m/s], `w0`
+        [rad/s]: current forward speed and yaw rate (start of the ramps); `blocked`: odom points whose
+        targets within `blocked_radius` are skipped (the agent's give-up list).
         """
         cfg = self.config
         pose = pose or state.pose
@@ -498,7 +548,7 @@ class Planner:
             for parent in parents:
                 for seed in seeds if parent is None else [parent.seed]:
                     for off in cfg.branch_offsets:
-                        r = self._expand(state, parent, seed, start, max(v0, 0.0), off, collide_below)
+                        r = self._expand(state, parent, seed, start, max(v0, 0.0), w0, off, collide_below)
                         if not r.collided:
                             expanded.append(r)
             if not expanded:

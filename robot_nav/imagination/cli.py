@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 from robot_nav.imagination.cdit import CDiT_models
@@ -97,8 +98,11 @@ def _cmd_collect(a: argparse.Namespace) -> int:
         split=a.split, out=a.out or default_data_dir(a.split), frames=a.frames, resolution=a.resolution,
         seed=a.seed, frames_per_shard=a.frames_per_shard,
     )  # fmt: skip
+    t0 = time.perf_counter()
     man = run_collect(cfg)
-    print(json.dumps({"out": cfg.out, "frames": man.frames, "trajectories": man.trajectories, "bytes": man.bytes}))
+    info = {"out": cfg.out, "frames": man.frames, "trajectories": man.trajectories, "bytes": man.bytes,
+            "seconds": round(time.perf_counter() - t0, 2), "writer_seconds": round(man.write_seconds, 2)}
+    print(json.dumps(info))
     return 0
 
 

@@ -40,7 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--out", type=Path, default=d.out, help="weights file (.safetensors; a .json goes next to it)")
     t.add_argument("--views-per-scene", type=int, default=d.views_per_scene, help="training renders per scene")
     t.add_argument("--eval-views-per-scene", type=int, default=d.eval_views_per_scene, help="held-out renders per scene (0 = none)")
-    t.add_argument("--max-scenes", type=int, default=d.max_scenes, help="scenes per split (0 = all)")
+    t.add_argument("--max-scenes", type=int, default=d.max_scenes, help="training scenes (0 = all)")
+    t.add_argument("--eval-max-scenes", type=int, default=d.eval_max_scenes, help="held-out scenes (0 = all)")
     t.add_argument("--time-limit", type=float, default=d.time_limit, help="optimisation budget [s]")
     t.add_argument("--batch-size", type=int, default=d.batch_size)
     t.add_argument("--lr", type=float, default=d.lr)
@@ -64,6 +65,7 @@ def _run_train(args: argparse.Namespace) -> int:
         views_per_scene=args.views_per_scene,
         eval_views_per_scene=args.eval_views_per_scene,
         max_scenes=args.max_scenes,
+        eval_max_scenes=args.eval_max_scenes,
         time_limit=args.time_limit,
         batch_size=args.batch_size,
         lr=args.lr,

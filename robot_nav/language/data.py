@@ -15,6 +15,7 @@ tests of the model and loss only; it is never used for the shipped weights.
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from collections.abc import Sequence
@@ -27,6 +28,8 @@ import torch
 from robot_nav.errors import ConfigError, RobotNavError
 from robot_nav.language.vision import patch_labels
 from robot_nav.robot.types import Pose2D
+
+DATA_VERSION = 1  # bump when rendering or labelling changes (invalidates the dataset cache)
 
 
 @dataclass(frozen=True, eq=False)
@@ -203,22 +206,77 @@ def _registry():
 def render_split(
     split: str, views_per_scene: int, max_scenes: int = 0, seed: int = 0, grid_size: int = 8, log=print
 ) -> PatchDataset:
-    """Render every scene (or the first `max_scenes`) of a registry split; `train` for training data."""
+    """Render the scenes of a registry split (`max_scenes` > 0: that many, evenly spread over the list so
+    procedural and floor-plan scenes both appear). Cached under `cache_dir()/language/`.
+    """
     list_scenes, load_named_spec, build_scene = _registry()
-    infos = list_scenes(split)
+    infos = [i for i in list_scenes(split) if getattr(i, "available", True)]
     if not infos:
-        raise RobotNavError(f"the scene registry has no scenes in split {split!r}")
-    if max_scenes:
-        infos = infos[:max_scenes]
+        raise RobotNavError(f"the scene registry has no available scenes in split {split!r}")
+    if max_scenes and max_scenes < len(infos):
+        pick = np.linspace(0, len(infos) - 1, max_scenes).round().astype(int)
+        infos = [infos[i] for i in sorted(set(pick.tolist()))]
+    names = [getattr(i, "name", i) for i in infos]
+    cached = _cache_path(split, names, views_per_scene, seed, grid_size)
+    if cached.is_file():
+        try:
+            ds = load_dataset(cached)
+            log(f"  loaded {len(ds)} cached views of split {split!r} from {cached}")
+            return ds
+        except (OSError, ValueError, KeyError) as exc:
+            log(f"  ignoring unreadable dataset cache {cached}: {exc}")
     parts = []
-    for k, info in enumerate(infos):
-        name = getattr(info, "name", info)
-        spec = load_named_spec(name)
-        if spec.split is not None and spec.split != split:
-            raise RobotNavError(f"scene {name!r} is listed in split {split!r} but its spec says {spec.split!r}")
-        parts.append(render_views(spec, build_scene(spec), views_per_scene, seed=seed * 100_003 + k, grid_size=grid_size))
-        log(f"  rendered {name} ({split}): {views_per_scene} views")
-    return PatchDataset.concat(parts)
+    skipped: list[str] = []
+    for k, name in enumerate(names):
+        try:
+            spec = load_named_spec(name)
+            if spec.split is not None and spec.split != split:
+                raise RobotNavError(f"scene {name!r} is listed in split {split!r} but its spec says {spec.split!r}")
+            parts.append(render_views(spec, build_scene(spec), views_per_scene, seed=seed * 100_003 + k, grid_size=grid_size))
+        except RobotNavError as exc:  # one broken scene must not end the run; it is reported
+            skipped.append(name)
+            log(f"  skipped scene {name!r}: {exc}")
+        if (k + 1) % 10 == 0 or k + 1 == len(names):
+            log(f"  rendered {k + 1}/{len(names)} scenes of split {split!r} ({views_per_scene} views each)")
+    if not parts:
+        raise RobotNavError(f"no scene of split {split!r} could be rendered")
+    ds = PatchDataset.concat(parts)
+    if skipped:
+        log(f"  {len(skipped)} of {len(names)} scenes skipped; the dataset is not cached")
+    else:
+        save_dataset(ds, cached)
+    return ds
+
+
+def _cache_path(split: str, names: list[str], views: int, seed: int, grid: int):
+    import hashlib
+
+    from robot_nav.paths import cache_dir
+
+    key = hashlib.sha256(json.dumps([split, names, views, seed, grid, DATA_VERSION]).encode()).hexdigest()[:16]
+    return cache_dir() / "language" / f"{split}-{key}.npz"
+
+
+def save_dataset(ds: PatchDataset, path) -> None:
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez_compressed(
+        tmp,
+        images=ds.images,
+        object_labels=ds.object_labels,
+        room_labels=ds.room_labels,
+        meta=np.array(json.dumps([ds.object_classes, ds.room_classes, ds.scene_names])),
+    )
+    tmp.replace(path)
+
+
+def load_dataset(path) -> PatchDataset:
+    with np.load(path, allow_pickle=False) as z:
+        objs, rooms, scenes = json.loads(str(z["meta"]))
+        return PatchDataset(z["images"], z["object_labels"], z["room_labels"], tuple(objs), tuple(rooms), tuple(scenes))
 
 
 # --------------------------------------------------------------------------------------------------------

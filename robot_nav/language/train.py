@@ -36,13 +36,14 @@ class TrainConfig:
     out: Path = Path("weights/language/reasoner.safetensors")  # weights file (+ .json config next to it)
     train_split: str = "train"  # registry split rendered for training (never val_unseen/test)
     eval_split: str = "val_unseen"  # held-out split rendered for the accuracy report only
-    views_per_scene: int = 60  # [views] training renders per scene
-    eval_views_per_scene: int = 20  # [views] held-out renders per scene
-    max_scenes: int = 0  # [scenes] cap per split (0 = all)
+    views_per_scene: int = 30  # [views] training renders per scene
+    eval_views_per_scene: int = 10  # [views] held-out renders per scene
+    max_scenes: int = 48  # [scenes] training scenes, evenly spread over the split's list (0 = all)
+    eval_max_scenes: int = 12  # [scenes] held-out scenes (0 = all)
     time_limit: float = 480.0  # [s] wall-clock budget of the optimisation loop
     max_steps: int = 100_000  # [steps] upper bound on optimisation steps
     batch_size: int = 32  # [images] per step
-    lr: float = 2e-3  # [-] AdamW peak learning rate (cosine decay over the time budget)
+    lr: float = 3e-3  # [-] AdamW peak learning rate (cosine decay over the time budget)
     weight_decay: float = 0.02  # [-]
     room_weight: float = 0.5  # [-] weight of the room-type InfoNCE term
     threads: int = 2  # [threads] torch intra-op threads
@@ -57,8 +58,10 @@ class TrainConfig:
         for name in ("views_per_scene", "batch_size", "threads", "max_steps"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
-        if self.eval_views_per_scene < 0 or self.max_scenes < 0:
-            raise ConfigError("TrainConfig.eval_views_per_scene and max_scenes must be >= 0")
+        if self.eval_views_per_scene < 0 or self.max_scenes < 0 or self.eval_max_scenes < 0:
+            raise ConfigError("TrainConfig.eval_views_per_scene, max_scenes and eval_max_scenes must be >= 0")
+        if self.image_size % 8 or self.image_size < 32:
+            raise ConfigError(f"TrainConfig.image_size must be a multiple of 8 and >= 32, got {self.image_size}")
         if not (self.time_limit > 0 and math.isfinite(self.time_limit)):
             raise ConfigError(f"TrainConfig.time_limit must be > 0 [s], got {self.time_limit}")
         if not (self.lr > 0 and self.weight_decay >= 0 and self.room_weight >= 0):
@@ -226,7 +229,7 @@ def run_train_language(config: TrainConfig, log: Callable[[str], None] = print) 
     held = None
     if config.eval_views_per_scene:
         log(f"rendering held-out split {config.eval_split!r} (evaluation only) ...")
-        held = render_split(config.eval_split, config.eval_views_per_scene, config.max_scenes, config.seed + 1, grid, log)
+        held = render_split(config.eval_split, config.eval_views_per_scene, config.eval_max_scenes, config.seed + 1, grid, log)
     log(f"rendering took {time.monotonic() - t:.0f}s")
     _, _, result = train_on(train, held, shared_text_encoder(), config, log)
     log(

@@ -162,6 +162,7 @@ def _sim_rollout(spec: RobotSpec, config: LimitsConfig, rng: np.random.Generator
     pos_err: list[float] = []
     head_err: list[float] = []
     violations = 0
+    limits = Limiter(spec, control_dt=config.control_dt).limits
     with SimRobot(spec, build_test_room(), sim_cfg) as robot:
         robot.reset(seed=config.seed)
         prev = robot.ground_truth().pose
@@ -169,7 +170,7 @@ def _sim_rollout(spec: RobotSpec, config: LimitsConfig, rng: np.random.Generator
             action = _feasible_action(rng, spec, config.control_dt)
             action = Action(abs(action.dx) * 0.6, action.dy * 0.3, action.dtheta * 0.5)  # stay mostly forward
             profile = robot.apply(action)
-            violations += int(violation_mask(profile, Limiter(spec).limits).sum())
+            violations += int(violation_mask(profile, limits).sum())
             cur = robot.ground_truth().pose
             achieved = cur.relative_to(prev)
             p_err, h_err = pose_error(_integrate(profile), (achieved.x, achieved.y, achieved.yaw))

@@ -43,7 +43,11 @@ from robot_nav.robot.spec import RobotSpec
 from robot_nav.robot.types import Action
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
-_GRID = np.linspace(-math.pi, math.pi, 49)  # [rad] coarse search grid of the arc's heading change
+_GRID = np.linspace(-math.pi, math.pi, 48)  # [rad] coarse search grid of the arc's heading change (no 0)
+_GRID_UX = np.sin(_GRID) / _GRID  # p(1, phi) on the grid
+_GRID_UY = (1.0 - np.cos(_GRID)) / _GRID
+_GRID_UU = _GRID_UX**2 + _GRID_UY**2
+_MAX_REQUEST = 1e6  # [m] longer requested displacements are shortened (same direction) before the search
 
 
 def wheel_speeds(v: float, omega: float, spec: RobotSpec) -> tuple[float, float]:
@@ -92,6 +96,10 @@ def displacement_to_arc(dx: float, dy: float, dtheta: float, heading_weight: flo
         if not math.isfinite(value):
             raise ValueError(f"{name} must be finite, got {value!r}")
     ell = heading_weight
+    dist = math.hypot(dx, dy)
+    if dist > _MAX_REQUEST:  # keeps the squares below overflow; the limiter clamps the speed anyway
+        dx, dy = dx * (_MAX_REQUEST / dist), dy * (_MAX_REQUEST / dist)
+    dtheta = max(-math.pi, min(math.pi, dtheta))
     # exact solutions first: on-arc requests and pure rotations
     if abs(dx) < 1e-12 and abs(dy) < 1e-12:
         return 0.0, max(-math.pi, min(math.pi, dtheta))
@@ -99,10 +107,8 @@ def displacement_to_arc(dx: float, dy: float, dtheta: float, heading_weight: flo
     phi_arc = math.atan2(math.sin(phi_arc), math.cos(phi_arc))
     candidates = [phi_arc, max(-math.pi, min(math.pi, dtheta)), 0.0]
     grid = _GRID
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ux = np.where(np.abs(grid) < 1e-6, 1.0, np.sin(grid) / grid)
-        uy = np.where(np.abs(grid) < 1e-6, 0.5 * grid, (1.0 - np.cos(grid)) / grid)
-    s_best = (dx * ux + dy * uy) / (ux * ux + uy * uy)
+    ux, uy, uu = _GRID_UX, _GRID_UY, _GRID_UU
+    s_best = (dx * ux + dy * uy) / uu
     costs = (s_best * ux - dx) ** 2 + (s_best * uy - dy) ** 2 + (ell * (grid - dtheta)) ** 2
     k = int(np.argmin(costs))
     lo, hi = float(grid[max(k - 1, 0)]), float(grid[min(k + 1, len(grid) - 1)])

@@ -233,6 +233,9 @@ class Limiter:
         self._inp.target_velocity = [wl_t, wr_t]
 
     def _plan(self, v_cmd: float, w_cmd: float, duration: float, stop: bool) -> VelocityProfile:
+        if not (math.isfinite(v_cmd) and math.isfinite(w_cmd)):  # never pass a non-finite target on
+            self.stats.invalid_inputs += 1
+            v_cmd, w_cmd, stop = 0.0, 0.0, True
         v_t, w_t = self.clamp_twist(v_cmd, w_cmd)
         wl_t, wr_t = self._wheels(v_t, w_t)
         cap = self.wheel_speed_eff

@@ -38,7 +38,7 @@ from robot_nav.scenes.navgrid import wall_solid_segments
 from robot_nav.scenes.spec import RGB, SceneSpec, Wall
 from robot_nav.scenes.types import BuiltScene, SceneBody
 
-BUILD_VERSION = 2  # bump when meshes change for the same spec
+BUILD_VERSION = 3  # bump when meshes change for the same spec
 _BLOCK = 4  # [px] texel block per palette colour
 WHITE_RGBA = (1.0, 1.0, 1.0, 1.0)
 
@@ -49,8 +49,9 @@ class BuildConfig:
     floor_z: float = 0.002  # [m] height of the visual floor (above the sim's ground plane)
 
 
-def scene_cache_dir(spec: SceneSpec) -> Path:
-    key = hashlib.sha256(f"{spec.spec_hash}:{BUILD_VERSION}".encode()).hexdigest()[:16]
+def scene_cache_dir(spec: SceneSpec, config: BuildConfig | None = None) -> Path:
+    cfg = config or BuildConfig()
+    key = hashlib.sha256(f"{spec.spec_hash}:{BUILD_VERSION}:{cfg!r}".encode()).hexdigest()[:16]
     safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in spec.name)
     return cache_dir() / "scenes" / f"{safe}-{key}"
 
@@ -97,7 +98,7 @@ def wall_parts(wall: Wall) -> list[trimesh.Trimesh]:
 
 
 def _flat_polygon(poly, z: float) -> trimesh.Trimesh | None:
-    shp = shapely.geometry.Polygon(poly)
+    shp = poly if isinstance(poly, shapely.geometry.Polygon) else shapely.geometry.Polygon(poly)
     if not shp.is_valid:
         shp = shapely.make_valid(shp)
     geoms = [
@@ -183,12 +184,18 @@ def scene_parts(
         wall_parts_all.extend((m, w.color) for m in wall_parts(w))
     bodies.append(("walls", "wall", wall_parts_all, True, None))
     floor_parts: list[Part] = []
-    base = _flat_polygon(spec.floor.polygon, cfg.floor_z)
-    if base is not None:
-        floor_parts.append((base, spec.floor.color))
+    # base floor only where no room covers it (no overdraw: the renderer's cost is mostly per pixel)
+    rest = shapely.geometry.Polygon(spec.floor.polygon).buffer(0)
+    for r in spec.rooms:
+        rest = rest.difference(shapely.geometry.Polygon(r.polygon).buffer(0))
+    for g in getattr(rest, "geoms", [rest]):
+        if isinstance(g, shapely.geometry.Polygon) and g.area > 1e-3:
+            base = _flat_polygon(g, cfg.floor_z)
+            if base is not None:
+                floor_parts.append((base, spec.floor.color))
     for r in spec.rooms:
         col = r.floor_color or spec.floor.color
-        m = _flat_polygon(r.polygon, cfg.floor_z + 0.001)
+        m = _flat_polygon(r.polygon, cfg.floor_z)
         if m is not None:
             floor_parts.append((m, col))
     if not floor_parts:
@@ -213,7 +220,7 @@ def scene_parts(
 
 def build_scene(spec: SceneSpec, config: BuildConfig | None = None, *, force: bool = False) -> BuiltScene:
     """Meshes of `spec` as a BuiltScene, written under the cache (reused unless the spec changed)."""
-    out_dir = scene_cache_dir(spec)
+    out_dir = scene_cache_dir(spec, config)
     index = out_dir / "bodies.json"
     if index.is_file() and not force:
         try:

@@ -3,13 +3,13 @@
 robot-nav scenes list --split val_unseen --json
 robot-nav scenes build proc_00003
 robot-nav scenes show apt_demo --png /tmp/apt_demo.png
-robot-nav scenes import --floorplan ../shared/floorplans/r2v/00_02_09a30b61b563f93faf6a6466ffab.txt --out /tmp/fp
+robot-nav scenes import --floorplan ../shared/floorplans/r2v/00_02_09a30b61b563f93faf6a6466ffab.txt \
+        --out /tmp/fp
 robot-nav scenes import --floorplans ../shared/floorplans/r2v --out /tmp/fp --json /tmp/fp/report.json
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 from collections import Counter
@@ -82,7 +82,7 @@ def run_list(cfg: ListConfig) -> list[dict[str, Any]]:
             k: v
             for k, v in s.to_dict().items()
             if k in ("name", "source", "split", "area_m2", "rooms", "objects", "available")
-        }  # fmt: skip
+        }
         for s in list_scenes(cfg.split)
     ]
     if cfg.split == "val_seen":
@@ -93,8 +93,10 @@ def run_list(cfg: ListConfig) -> list[dict[str, Any]]:
     else:
         for r in rows:
             flag = "" if r["available"] else "  (unavailable: shared/ missing)"
-            print(f"{r['name']:48s} {r['source']:10s} {r['split']:10s} {r['area_m2']:7.1f} m2 "
-                  f"{r['rooms']:3d} rooms {r['objects']:3d} objects{flag}")  # fmt: skip
+            print(
+                f"{r['name']:48s} {r['source']:10s} {r['split']:10s} {r['area_m2']:7.1f} m2 "
+                f"{r['rooms']:3d} rooms {r['objects']:3d} objects{flag}"
+            )
         print(f"{len(rows)} scenes")
     return rows
 
@@ -108,8 +110,13 @@ def run_build(cfg: BuildConfig) -> dict[str, Any]:
     scene = build_scene(spec, force=cfg.force)
     dt = time.perf_counter() - t
     folder = Path(scene.bodies[0].mesh_path).parent
-    out = {"name": spec.name, "spec_hash": spec.spec_hash, "bodies": len(scene.bodies), "folder": str(folder),
-           "seconds": round(dt, 3)}  # fmt: skip
+    out = {
+        "name": spec.name,
+        "spec_hash": spec.spec_hash,
+        "bodies": len(scene.bodies),
+        "folder": str(folder),
+        "seconds": round(dt, 3),
+    }
     print(json.dumps(out))
     return out
 
@@ -132,8 +139,14 @@ def run_show(cfg: ShowConfig) -> None:
         rec.save(str(cfg.rrd))
         rec.log("scene/topdown", rr.Image(img))
         for o in spec.objects:
-            rec.log(f"scene/objects/{o.id}", rr.Boxes3D(centers=[[o.position[0], o.position[1], o.position[2] + o.size[2] / 2]],
-                                                        sizes=[list(o.size)], labels=[o.category]))  # fmt: skip
+            rec.log(
+                f"scene/objects/{o.id}",
+                rr.Boxes3D(
+                    centers=[[o.position[0], o.position[1], o.position[2] + o.size[2] / 2]],
+                    sizes=[list(o.size)],
+                    labels=[o.category],
+                ),
+            )
         print(f"wrote {cfg.rrd}")
 
 
@@ -163,9 +176,15 @@ def run_import(cfg: ImportConfig) -> dict[str, Any]:
             write_topdown_png(spec, cfg.out / f"{spec.name}.png")
         imported += 1
     dt = time.perf_counter() - t
-    report = {"files": len(files), "imported": imported, "skipped": sum(skips.values()),
-              "skip_reasons": dict(skips.most_common()), "skip_examples": examples, "seconds": round(dt, 1),
-              "seconds_per_plan": round(dt / len(files), 4)}  # fmt: skip
+    report = {
+        "files": len(files),
+        "imported": imported,
+        "skipped": sum(skips.values()),
+        "skip_reasons": dict(skips.most_common()),
+        "skip_examples": examples,
+        "seconds": round(dt, 1),
+        "seconds_per_plan": round(dt / len(files), 4),
+    }
     print(json.dumps(report, indent=1))
     if cfg.json is not None:
         cfg.json.parent.mkdir(parents=True, exist_ok=True)

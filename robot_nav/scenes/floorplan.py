@@ -2,19 +2,24 @@
 
 Each line: `x_min y_min x_max y_max category n1 n2` (tab-separated, image pixels, y down). Pipeline:
 
-1. scale: median door length -> 0.8 m (`DOOR_WIDTH_M`); y is flipped so the map is z-up/right-handed.
+1. scale: median door length -> 0.8 m (`DOOR_WIDTH_M`); if that leaves under `min_m2_per_room` of
+   bounding box per room label (wide double doors/arches inflate the median), the 25th-percentile door is
+   used instead (recorded in `metadata.notes`). y is flipped so the map is z-up and right-handed.
 2. walls: near-axis-aligned segments are snapped to exact horizontals/verticals, collinear overlapping
    segments merged (coordinates clustered within `snap_px`); door segments lying on a wall are cut as
-   openings (overlapping doors merged); doors on no wall are ignored.
+   openings (overlapping doors merged); doors on no wall are ignored; doors with no room space on one
+   side (the entrance, balcony doors onto unenclosed space) are closed, since nothing exists out there.
 3. rooms: on a 5 cm raster of the walls with doors closed (and small gaps closed by a dilation), each room
    label's point is flood-filled (OpenCV connected components); the region's contour is the room polygon.
    Regions connected to the image border are outside. The floor is the inside of the outer outline.
 4. fixtures (cooking_counter, toilet, bathtub, washing_basin, closet, stairs) become objects whose back is
    turned to the nearest wall; furniture is added by room type (the procedural rules).
-5. checks on a NavGrid (robot radius 0.22 m): all rooms >= 2 m^2 (closets excepted) must be reachable from
-   one another; furniture that disconnects them is removed. Failing plans raise `FloorplanSkip(reason)`.
+5. checks on a NavGrid (robot radius 0.22 m): all rooms >= 2 m^2 (closets, balconies excepted) must be
+   reachable from one another; furniture that disconnects them (or shrinks the free space) is removed.
+   Failing plans raise `FloorplanSkip(reason)`.
 
-    robot-nav scenes import --floorplan ../shared/floorplans/r2v/00_02_09a30b61b563f93faf6a6466ffab.txt --out /tmp/fp
+    robot-nav scenes import --floorplan ../shared/floorplans/r2v/00_02_09a30b61b563f93faf6a6466ffab.txt \
+        --out /tmp/fp
 """
 
 from __future__ import annotations
@@ -46,14 +51,28 @@ GENERATOR = "robot_nav.scenes.floorplan v1"
 DOOR_WIDTH_M = 0.8  # [m] the median door of a plan is scaled to this
 
 ROOM_LABELS: dict[str, str] = {  # R2V label -> our room type
-    "bedroom": "bedroom", "kitchen": "kitchen", "living_room": "living_room", "bathroom": "bathroom",
-    "restroom": "bathroom", "washing_room": "washing_room", "corridor": "corridor", "balcony": "balcony",
-    "entrance": "entrance", "dining_room": "dining_room", "office": "office", "storage": "closet",
-}  # fmt: skip
+    "bedroom": "bedroom",
+    "kitchen": "kitchen",
+    "living_room": "living_room",
+    "bathroom": "bathroom",
+    "restroom": "bathroom",
+    "washing_room": "washing_room",
+    "corridor": "corridor",
+    "balcony": "balcony",
+    "entrance": "entrance",
+    "dining_room": "dining_room",
+    "office": "office",
+    "storage": "closet",
+}
 FIXTURES: dict[str, str] = {  # R2V icon -> our object category
-    "cooking_counter": "counter", "toilet": "toilet", "bathtub": "bathtub", "washing_basin": "sink",
-    "closet": "closet", "stairs": "stairs",
-}  # fmt: skip
+    "cooking_counter": "counter",
+    "toilet": "toilet",
+    "bathtub": "bathtub",
+    "washing_basin": "sink",
+    "closet": "closet",
+    "stairs": "stairs",
+}
+EXEMPT_ROOMS = frozenset({"closet", "balcony"})  # may be unreachable (balcony doors are often not drawn)
 FURNISH_TYPES = {
     "bedroom": "bedroom",
     "living_room": "living_room",
@@ -81,6 +100,7 @@ class FloorplanConfig:
     min_room_m2: float = 2.0  # [m^2] rooms at least this large must be reachable
     min_free_m2: float = 8.0  # [m^2] less navigable area than this: skipped as too small
     furnish: bool = True  # add furniture by room type
+    close_exterior_doors: bool = True  # doors with no room space on one side become wall
     min_m2_per_room: float = 7.0  # [m^2] bounding-box area per room label below which the scale is suspect
 
     def __post_init__(self) -> None:
@@ -218,8 +238,13 @@ def _walls_and_doors(walls_px: list[R2VElement], doors_px: list[R2VElement], tol
     return lines, oblique, door_lengths
 
 
-def import_floorplan(path: str | Path, name: str | None = None, config: FloorplanConfig | None = None,
-                     split: str | None = None, seed: int = 0) -> SceneSpec:  # fmt: skip
+def import_floorplan(
+    path: str | Path,
+    name: str | None = None,
+    config: FloorplanConfig | None = None,
+    split: str | None = None,
+    seed: int = 0,
+) -> SceneSpec:
     """SceneSpec of an R2V plan; raises FloorplanSkip(reason) if it cannot be one connected scene."""
     cfg = config or FloorplanConfig()
     p = Path(path)
@@ -295,19 +320,19 @@ def import_floorplan(path: str | Path, name: str | None = None, config: Floorpla
     # ---- rooms on a raster with doors closed
     res = cfg.raster_resolution
     margin = 1.0
-    W = int(math.ceil((ext_w + 2 * margin) / res))
-    H = int(math.ceil((ext_h + 2 * margin) / res))
+    W = math.ceil((ext_w + 2 * margin) / res)
+    H = math.ceil((ext_h + 2 * margin) / res)
 
     def R(xy: tuple[float, float]) -> tuple[int, int]:
-        return (int(round((xy[0] + margin) / res)), int(round((xy[1] + margin) / res)))
+        return (round((xy[0] + margin) / res), round((xy[1] + margin) / res))
 
     closed = np.zeros((H, W), np.uint8)
-    th = max(2, int(round(t / res)))
+    th = max(2, round(t / res))
     for w in walls:
         cv2.line(closed, R(w.start), R(w.end), 1, th)
     thin = closed.copy()
     closed = cv2.dilate(closed, np.ones((3, 3), np.uint8), iterations=2)  # close small gaps at corners
-    n_lab, labels = cv2.connectedComponents((closed == 0).astype(np.uint8), connectivity=4)
+    _n_lab, labels = cv2.connectedComponents((closed == 0).astype(np.uint8), connectivity=4)
     border = set(np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]])).tolist())
     inside = (closed == 0) & ~np.isin(labels, list(border))
     k3 = np.ones((3, 3), np.uint8)
@@ -328,7 +353,8 @@ def import_floorplan(path: str | Path, name: str | None = None, config: Floorpla
     outer_mask = np.zeros((H, W), np.uint8)
     cv2.drawContours(outer_mask, [outer], -1, 1, -1)
     # doors to the outside (entrance, balcony doors onto unlabelled space) stay closed: nothing is out there
-    walls, n_doors = _close_exterior_doors(walls, lambda xy: _mask_at(grown, R(xy))), 0
+    if cfg.close_exterior_doors:
+        walls = _close_exterior_doors(walls, lambda xy: _mask_at(grown, R(xy)))
     n_doors = sum(len(w.doors) for w in walls)
     if n_doors == 0:
         raise FloorplanSkip("no_doors", "no interior door")
@@ -411,9 +437,14 @@ def import_floorplan(path: str | Path, name: str | None = None, config: Floorpla
             length, depth = max(length, depth), min(length, depth)
         room = comp_room.get(int(labels[v, u]))
         obj = SceneObject(
-            id=placer._new_id(cat), category=cat, position=(round(cx, 3), round(cy, 3), 0.0), yaw=round(yaw, 4),
-            size=(round(length, 3), round(depth, 3), round(height, 3)), color=F.sample_color(cat, rng), room=room,
-        )  # fmt: skip
+            id=placer._new_id(cat),
+            category=cat,
+            position=(round(cx, 3), round(cy, 3), 0.0),
+            yaw=round(yaw, 4),
+            size=(round(length, 3), round(depth, 3), round(height, 3)),
+            color=F.sample_color(cat, rng),
+            room=room,
+        )
         placer.add(obj)
     n_fixtures = len(placer.objects)
     if cfg.furnish:
@@ -440,7 +471,7 @@ def import_floorplan(path: str | Path, name: str | None = None, config: Floorpla
             seed=seed,
             generator=GENERATOR,
             notes=f"{n_fixtures} fixtures from the plan; scale from the {scale_rule}",
-        ),  # fmt: skip
+        ),
     )
     objects = list(placer.objects)
     for _ in range(len(objects) + 1):
@@ -449,7 +480,7 @@ def import_floorplan(path: str | Path, name: str | None = None, config: Floorpla
         if ok:
             return replace(cand, start_hint=start)
         blockers = [k for k, o in enumerate(objects) if F.category_blocks(o)]
-        if reason.startswith("too_small") or not blockers:
+        if not blockers:
             raise FloorplanSkip(*reason.split(": ", 1))
         objects.pop(blockers[-1])
     raise FloorplanSkip("room_unreachable", "furniture removal did not help")
@@ -472,11 +503,13 @@ def _close_exterior_doors(walls: list[Wall], inside) -> list[Wall]:
         ux, uy = (x1 - x0) / L, (y1 - y0) / L
         nx, ny = -uy, ux
         keep = []
+        k = w.thickness / 2 + 0.3
         for d in w.doors:
-            cx, cy = x0 + ux * d.offset, y0 + uy * d.offset
-            k = w.thickness / 2 + 0.3
-            if inside((cx + nx * k, cy + ny * k)) and inside((cx - nx * k, cy - ny * k)):
-                keep.append(d)
+            for f in np.linspace(-0.4, 0.4, 9):  # anywhere across its width (walls may meet the door)
+                cx, cy = x0 + ux * (d.offset + f * d.width), y0 + uy * (d.offset + f * d.width)
+                if inside((cx + nx * k, cy + ny * k)) and inside((cx - nx * k, cy - ny * k)):
+                    keep.append(d)
+                    break
         out.append(replace(w, doors=tuple(keep)))
     return out
 
@@ -510,12 +543,12 @@ def _check(spec: SceneSpec, cfg: FloorplanConfig):
     free_m2 = float(comp.sum()) * g.resolution**2
     if free_m2 < cfg.min_free_m2:
         return False, f"too_small: {free_m2:.1f} m^2 navigable", None
-    n, labels = g.components()
+    n, _labels = g.components()
     del n
     big_label = None
     for r in spec.rooms:
         shp = shapely.geometry.Polygon(r.polygon)
-        if shp.area < cfg.min_room_m2 or r.type == "closet":
+        if shp.area < cfg.min_room_m2 or r.type in EXEMPT_ROOMS:
             continue
         mask = np.zeros(g.free.shape, np.uint8)
         pts = ((np.asarray(r.polygon) - np.asarray(g.origin)) / g.resolution - 0.5).round().astype(np.int32)

@@ -15,6 +15,7 @@ print(s.name, len(s.rooms), len(s.objects), round(s.area_m2, 1))"
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, replace
 
@@ -79,16 +80,27 @@ class _Rect:
 
 
 WALL_COLORS: tuple[RGB, ...] = (
-    (0.93, 0.92, 0.88), (0.90, 0.86, 0.78), (0.82, 0.88, 0.92), (0.86, 0.92, 0.84), (0.95, 0.88, 0.82),
-    (0.88, 0.84, 0.90), (0.80, 0.80, 0.78), (0.96, 0.94, 0.80), (0.75, 0.82, 0.86), (0.92, 0.80, 0.76),
-)  # fmt: skip
+    (0.93, 0.92, 0.88),
+    (0.90, 0.86, 0.78),
+    (0.82, 0.88, 0.92),
+    (0.86, 0.92, 0.84),
+    (0.95, 0.88, 0.82),
+    (0.88, 0.84, 0.90),
+    (0.80, 0.80, 0.78),
+    (0.96, 0.94, 0.80),
+    (0.75, 0.82, 0.86),
+    (0.92, 0.80, 0.76),
+)
 WOOD_FLOORS: tuple[RGB, ...] = ((0.62, 0.45, 0.28), (0.72, 0.56, 0.38), (0.48, 0.33, 0.2), (0.8, 0.7, 0.55))
 TILE_FLOORS: tuple[RGB, ...] = ((0.85, 0.85, 0.83), (0.6, 0.62, 0.65), (0.78, 0.72, 0.62), (0.45, 0.5, 0.55))
 CARPET_FLOORS: tuple[RGB, ...] = ((0.55, 0.55, 0.6), (0.65, 0.58, 0.5), (0.45, 0.5, 0.42))
 FLOOR_BY_TYPE = {
-    "kitchen": TILE_FLOORS, "bathroom": TILE_FLOORS, "corridor": WOOD_FLOORS + TILE_FLOORS,
-    "bedroom": WOOD_FLOORS + CARPET_FLOORS, "office": WOOD_FLOORS + CARPET_FLOORS,
-}  # fmt: skip
+    "kitchen": TILE_FLOORS,
+    "bathroom": TILE_FLOORS,
+    "corridor": WOOD_FLOORS + TILE_FLOORS,
+    "bedroom": WOOD_FLOORS + CARPET_FLOORS,
+    "office": WOOD_FLOORS + CARPET_FLOORS,
+}
 
 
 def _jitter(c: RGB, rng: np.random.Generator, s: float = 0.04) -> RGB:
@@ -177,7 +189,7 @@ def _boundaries(
         for c, brk in lines.items():
             bs = sorted(set(round(b, 3) for b in brk))
             cur = None
-            for a, b in zip(bs, bs[1:], strict=False):
+            for a, b in itertools.pairwise(bs):
                 m = (a + b) / 2
                 # "left" of a segment going in +x (horizontal) is +y; going in +y (vertical) it is -x
                 left = right = None
@@ -234,9 +246,11 @@ class _Placer:
             inner = room.poly.buffer(-self.wall_half + 1e-3)
         else:
             inner = shapely.geometry.box(
-                room.x0 + self.wall_half - 1e-3, room.y0 + self.wall_half - 1e-3,
-                room.x1 - self.wall_half + 1e-3, room.y1 - self.wall_half + 1e-3,
-            )  # fmt: skip
+                room.x0 + self.wall_half - 1e-3,
+                room.y0 + self.wall_half - 1e-3,
+                room.x1 - self.wall_half + 1e-3,
+                room.y1 - self.wall_half + 1e-3,
+            )
         if not inner.contains(poly):
             return False
         z0, z1 = obj.position[2], obj.position[2] + obj.size[2]
@@ -265,12 +279,18 @@ class _Placer:
         size = size or F.sample_size(cat, self.rng)
         z = F.category(cat).bottom_z if z is None else z
         return SceneObject(
-            id=self._new_id(cat), category=cat, position=(round(x, 3), round(y, 3), round(z, 3)),
-            yaw=round(yaw, 4), size=size, color=F.sample_color(cat, self.rng), room=room.name,
-        )  # fmt: skip
+            id=self._new_id(cat),
+            category=cat,
+            position=(round(x, 3), round(y, 3), round(z, 3)),
+            yaw=round(yaw, 4),
+            size=size,
+            color=F.sample_color(cat, self.rng),
+            room=room.name,
+        )
 
-    def against_wall(self, cat: str, room: _Rect, tries: int = 30, side: int | None = None, size=None,
-                     gap: float = 0.01) -> SceneObject | None:  # fmt: skip
+    def against_wall(
+        self, cat: str, room: _Rect, tries: int = 30, side: int | None = None, size=None, gap: float = 0.01
+    ) -> SceneObject | None:
         """Place `cat` with its back to one of the room's walls; side 0..3 = south, east, north, west."""
         size = size or F.sample_size(cat, self.rng)
         for _ in range(tries):
@@ -320,16 +340,28 @@ class _Placer:
         for _ in range(tries):
             cx = room.x0 + self.wall_half + size[0] / 2 + 0.05 if self.rng.random() < 0.5 else None
             x = cx if cx is not None else room.x1 - self.wall_half - size[0] / 2 - 0.05
-            y = (room.y0 + self.wall_half + size[1] / 2 + 0.05) if self.rng.random() < 0.5 else (
-                room.y1 - self.wall_half - size[1] / 2 - 0.05)  # fmt: skip
+            y = (
+                (room.y0 + self.wall_half + size[1] / 2 + 0.05)
+                if self.rng.random() < 0.5
+                else (room.y1 - self.wall_half - size[1] / 2 - 0.05)
+            )
             obj = self.make(cat, room, x, y, float(self.rng.uniform(-math.pi, math.pi)), size=size)
             if self.fits(room, obj):
                 self.add(obj)
                 return obj
         return None
 
-    def in_front(self, anchor: SceneObject, cat: str, room: _Rect, dist: float, size=None, facing: bool = True,
-                 lateral: float = 0.0, z: float | None = None):  # fmt: skip
+    def in_front(
+        self,
+        anchor: SceneObject,
+        cat: str,
+        room: _Rect,
+        dist: float,
+        size=None,
+        facing: bool = True,
+        lateral: float = 0.0,
+        z: float | None = None,
+    ):
         """Place `cat` at `dist` [m] in front of `anchor` (along its +y), facing it if `facing`."""
         size = size or F.sample_size(cat, self.rng)
         c, s = math.cos(anchor.yaw), math.sin(anchor.yaw)
@@ -500,7 +532,7 @@ def generate_apartment(
 
 def _try_generate(rng: np.random.Generator, cfg: ProceduralConfig, name: str, seed: int, split: str | None):
     rects = _layout(rng, cfg)
-    by_name = {r.name: r for r in rects}
+    {r.name: r for r in rects}
     t = cfg.wall_thickness
     segs = _boundaries(rects)
     # doors: every room to the corridor if adjacent, else to the living room; kitchen also to living room
@@ -570,11 +602,15 @@ def _try_generate(rng: np.random.Generator, cfg: ProceduralConfig, name: str, se
             cx, cy = p0[0] + ux * d.offset, p0[1] + uy * d.offset
             hw, k = d.width / 2 + 0.05, cfg.door_keepout
             keepouts.append(
-                shapely.geometry.Polygon([
-                    (cx - ux * hw - nx * k, cy - uy * hw - ny * k), (cx + ux * hw - nx * k, cy + uy * hw - ny * k),
-                    (cx + ux * hw + nx * k, cy + uy * hw + ny * k), (cx - ux * hw + nx * k, cy - uy * hw + ny * k),
-                ])
-            )  # fmt: skip
+                shapely.geometry.Polygon(
+                    [
+                        (cx - ux * hw - nx * k, cy - uy * hw - ny * k),
+                        (cx + ux * hw - nx * k, cy + uy * hw - ny * k),
+                        (cx + ux * hw + nx * k, cy + uy * hw + ny * k),
+                        (cx - ux * hw + nx * k, cy - uy * hw + ny * k),
+                    ]
+                )
+            )
         if left and right:
             for side, room in ((1, left), (-1, right)):
                 o = side * t / 4
@@ -586,7 +622,7 @@ def _try_generate(rng: np.random.Generator, cfg: ProceduralConfig, name: str, se
                         height=cfg.wall_height,
                         color=wall_color[room],
                         doors=ds,
-                    )  # fmt: skip
+                    )
                 )
         else:
             room = left or right
@@ -611,8 +647,16 @@ def _try_generate(rng: np.random.Generator, cfg: ProceduralConfig, name: str, se
         _furnish(placer, r, rng)
     meta = SceneMetadata(seed=int(seed), generator=GENERATOR)
     objects = list(placer.objects)
-    base = SceneSpec(name=name, source="procedural", walls=tuple(walls), floor=floor, rooms=tuple(rooms),
-                     objects=(), metadata=meta, split=split)  # fmt: skip
+    base = SceneSpec(
+        name=name,
+        source="procedural",
+        walls=tuple(walls),
+        floor=floor,
+        rooms=tuple(rooms),
+        objects=(),
+        metadata=meta,
+        split=split,
+    )
     # connectivity: every room reachable; drop furniture (last placed first) that breaks it
     for _ in range(len(objects) + 1):
         spec = replace(base, objects=tuple(objects))

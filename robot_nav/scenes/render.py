@@ -17,22 +17,31 @@ from robot_nav.scenes.navgrid import NavGrid, build_navgrid, wall_solid_segments
 from robot_nav.scenes.spec import SceneSpec
 
 ROOM_COLORS: dict[str, tuple[int, int, int]] = {  # RGB
-    "living_room": (250, 220, 160), "kitchen": (170, 220, 250), "bedroom": (200, 180, 240),
-    "bathroom": (160, 235, 220), "restroom": (160, 235, 220), "washing_room": (150, 220, 235),
-    "corridor": (225, 225, 225), "entrance": (215, 215, 200), "dining_room": (250, 190, 170),
-    "office": (205, 235, 170), "balcony": (190, 230, 190), "closet": (230, 210, 190),
-}  # fmt: skip
+    "living_room": (250, 220, 160),
+    "kitchen": (170, 220, 250),
+    "bedroom": (200, 180, 240),
+    "bathroom": (160, 235, 220),
+    "restroom": (160, 235, 220),
+    "washing_room": (150, 220, 235),
+    "corridor": (225, 225, 225),
+    "entrance": (215, 215, 200),
+    "dining_room": (250, 190, 170),
+    "office": (205, 235, 170),
+    "balcony": (190, 230, 190),
+    "closet": (230, 210, 190),
+}
 
 
-def render_topdown(spec: SceneSpec, px_per_m: float = 50.0, robot_radius: float | None = 0.2,
-                   grid: NavGrid | None = None) -> np.ndarray:  # fmt: skip
+def render_topdown(
+    spec: SceneSpec, px_per_m: float = 50.0, robot_radius: float | None = 0.2, grid: NavGrid | None = None
+) -> np.ndarray:
     """(H, W, 3) uint8 RGB top-down image of `spec`; x right, y up (map frame)."""
     if px_per_m <= 0:
         raise SceneError(f"px_per_m: must be positive, got {px_per_m}")
     x0, y0, x1, y1 = spec.bounds
     m = 0.5
-    W = int(math.ceil((x1 - x0 + 2 * m) * px_per_m))
-    H = int(math.ceil((y1 - y0 + 2 * m) * px_per_m))
+    W = math.ceil((x1 - x0 + 2 * m) * px_per_m)
+    H = math.ceil((y1 - y0 + 2 * m) * px_per_m)
     if W * H > 6000 * 6000:
         raise SceneError(f"px_per_m: image of {W}x{H} px is too large")
 
@@ -54,7 +63,7 @@ def render_topdown(spec: SceneSpec, px_per_m: float = 50.0, robot_radius: float 
         ok = (uv[:, 0] >= 0) & (uv[:, 0] < W) & (uv[:, 1] >= 0) & (uv[:, 1] < H)
         uv = uv[ok]
         mask = np.zeros((H, W), np.uint8)
-        half = max(1, int(round(g.resolution * px_per_m / 2)))
+        half = max(1, round(g.resolution * px_per_m / 2))
         for du in range(-half, half + 1):  # cells are larger than pixels: fill each cell's square
             for dv in range(-half, half + 1):
                 mask[np.clip(uv[:, 1] + dv, 0, H - 1), np.clip(uv[:, 0] + du, 0, W - 1)] = 1
@@ -74,21 +83,37 @@ def render_topdown(spec: SceneSpec, px_per_m: float = 50.0, robot_radius: float 
         cv2.circle(img, tuple(int(v) for v in front), 2, (20, 20, 20), -1)
     for w in spec.walls:
         for a, b in wall_solid_segments(w):
-            th = max(2, int(round(w.thickness * px_per_m)))
+            th = max(2, round(w.thickness * px_per_m))
             cv2.line(img, tuple(P(a)), tuple(P(b)), (50, 50, 60), th)
     fs = max(0.3, px_per_m / 140)
     for o in spec.objects:
         if o.category in ("rug", "painting"):
             continue
         u, v = P(o.position[:2])
-        cv2.putText(img, o.category, (int(u) - 12, int(v) + 3), cv2.FONT_HERSHEY_SIMPLEX, fs * 0.7, (0, 0, 0), 1,
-                    cv2.LINE_AA)  # fmt: skip
+        cv2.putText(
+            img,
+            o.category,
+            (int(u) - 12, int(v) + 3),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            fs * 0.7,
+            (0, 0, 0),
+            1,
+            cv2.LINE_AA,
+        )
     for r in spec.rooms:
         c = np.mean(np.asarray(r.polygon, float), axis=0)
         u, v = P(c)
         (tw, th), _ = cv2.getTextSize(r.type, cv2.FONT_HERSHEY_SIMPLEX, fs, 2)
-        cv2.putText(img, r.type, (int(u) - tw // 2, int(v) - 14), cv2.FONT_HERSHEY_SIMPLEX, fs, (120, 20, 20), 2,
-                    cv2.LINE_AA)  # fmt: skip
+        cv2.putText(
+            img,
+            r.type,
+            (int(u) - tw // 2, int(v) - 14),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            fs,
+            (120, 20, 20),
+            2,
+            cv2.LINE_AA,
+        )
     if spec.start_hint is not None:
         cv2.drawMarker(img, tuple(P(spec.start_hint[:2])), (220, 0, 0), cv2.MARKER_STAR, 14, 2)
     # scale bar: 1 m

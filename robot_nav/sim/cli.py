@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from robot_nav.errors import ConfigError, RobotNavError, SceneError
+from robot_nav.robot.spec import RobotConfig
 from robot_nav.robot.types import Action, InvalidActionError, Pose2D, VelocityProfile
 from robot_nav.scenes.types import BuiltScene
 from robot_nav.sim.config import SimConfig
@@ -36,7 +37,7 @@ _LIMIT_TOL = 1e-6  # [-] relative tolerance of the violation count
 @dataclass(frozen=True)
 class DriveConfig:
     robot_urdf: Path | None = None  # URDF of the robot; None = our robot (robots/rn_diffbot)
-    robot: Any = None  # robot_nav.robot.spec.RobotConfig overrides; None = defaults
+    robot: RobotConfig = field(default_factory=RobotConfig)  # overrides of what the URDF gives (units inside)
     scene: str = "test_room"  # "test_room" or a name/path robot_nav.scenes.resolve_scene understands
     actions_path: Path | None = None  # JSONL command stream (exclusive with random_steps)
     random_steps: int | None = None  # [steps] length of a seeded random command stream
@@ -59,6 +60,8 @@ class DriveConfig:
             raise ConfigError(f"--seed must be an int, got {self.seed!r}")
         if self.start is not None and (len(self.start) != 3 or not all(math.isfinite(v) for v in self.start)):
             raise ConfigError(f"--start must be three finite numbers x,y,yaw, got {self.start!r}")
+        if not isinstance(self.robot, RobotConfig):
+            raise ConfigError(f"DriveConfig.robot must be a RobotConfig, got {type(self.robot).__name__}")
         if not isinstance(self.scene, str) or not self.scene:
             raise ConfigError(f"--scene must be a scene name or path, got {self.scene!r}")
 
@@ -215,11 +218,11 @@ def _profile_violations(profile: VelocityProfile, spec: Any) -> int:
 
 def run_drive(config: DriveConfig) -> DriveResult:
     """Load the robot and scene, drive the command stream, optionally record; returns the result."""
-    from robot_nav.robot.spec import RobotConfig, load_robot_spec
+    from robot_nav.robot.spec import load_robot_spec
     from robot_nav.sim.sim_robot import SimRobot
 
     t_wall = time.perf_counter()
-    spec = load_robot_spec(config.robot_urdf, config.robot or RobotConfig())
+    spec = load_robot_spec(config.robot_urdf, config.robot)
     scene = resolve_drive_scene(config.scene)
     if config.actions_path is not None:
         actions = read_actions(config.actions_path)
@@ -242,12 +245,11 @@ def run_drive(config: DriveConfig) -> DriveResult:
     n_events = 0
     try:
         with SimRobot(spec, scene, sim_config) as robot:
-            obs = robot.reset(start, seed=config.seed)
+            robot.reset(start, seed=config.seed)
             if recorder is not None:
                 recorder.log_scene(scene)
                 recorder.log_camera(spec.intrinsics, spec.T_base_camera)
-                recorder.set_time(0, obs.stamp)
-                _log_state(recorder, robot, obs)
+                _log_state(recorder, robot, 0)
                 recorder.log_event(f"reset at {robot.odom_origin}; {len(actions)} actions")
             for k, action in enumerate(actions, start=1):
                 t0 = robot.sim_time
@@ -265,10 +267,7 @@ def run_drive(config: DriveConfig) -> DriveResult:
                     ):
                         peak[key] = max(peak[key], float(np.max(np.abs(arr))))
                 if recorder is not None:
-                    recorder.log_profile(profile, t0)
-                    obs = robot.observe()
-                    recorder.set_time(k, obs.stamp)
-                    _log_state(recorder, robot, obs)
+                    _log_state(recorder, robot, k, profile, t0)
                     for stamp, body in robot.collision_events[n_events:]:
                         recorder.log_event(f"collision with {body} at t={stamp:.2f} s", level="WARN")
                     n_events = len(robot.collision_events)
@@ -317,11 +316,18 @@ def run_drive(config: DriveConfig) -> DriveResult:
     return result
 
 
-def _log_state(recorder: Any, robot: Any, obs: Any) -> None:
-    gt = robot.ground_truth()
-    recorder.log_observation(obs)
-    recorder.log_ground_truth(gt, robot.base_pose_3d())
-    recorder.log_odometry(robot.odometry_in_map())
+def _log_state(
+    recorder: Any, robot: Any, step: int, profile: VelocityProfile | None = None, t0: float | None = None
+) -> None:
+    recorder.log_step(
+        step,
+        robot.observe(),
+        gt=robot.ground_truth(),
+        base_pose_3d=robot.base_pose_3d(),
+        odom_in_map=robot.odometry_in_map(),
+        profile=profile,
+        profile_t0=t0,
+    )
     recorder.log_scalar("metrics/odometry_error_m", robot.odometry_error())
 
 
@@ -349,9 +355,7 @@ def _add_robot_args(parser: argparse.ArgumentParser) -> Any:
     parser.add_argument("--wheel-joints", default=None, help="LEFT,RIGHT wheel joint names")
     parser.add_argument("--camera-frame", default=None, help="URDF frame of the RGB-D camera")
 
-    def from_args(args: argparse.Namespace) -> Any:
-        from robot_nav.robot.spec import RobotConfig
-
+    def from_args(args: argparse.Namespace) -> RobotConfig:
         joints = None
         if args.wheel_joints:
             parts = [s.strip() for s in args.wheel_joints.split(",")]

@@ -3,8 +3,9 @@
 The odometry noise model (see docs/sim.md) has three independent, seeded parts, all zero when the robot
 does not move (a real wheel encoder does not drift at standstill):
 
-- per-step slip: each wheel's encoder-measured rolling distance in one physics step is scaled by
-  `1 + N(0, odom_slip_std)`, so the position error per step is proportional to the distance of that step;
+- slip: each wheel's encoder-measured rolling distance `d` in one physics step gets an error
+  `N(0, odom_slip_std^2 |d|)` -- variance proportional to distance, so each wheel's error is a random walk
+  of std `odom_slip_std * sqrt(distance)` whatever the physics rate;
 - per-episode wheel-radius (scale) error: each wheel's distance is scaled by `1 + b`,
   `b ~ N(0, odom_scale_std)` drawn at `reset` (a systematic error that grows linearly with distance);
 - heading drift: a per-episode heading drift rate `d ~ N(0, odom_yaw_drift_std)` [rad per metre of wheel
@@ -38,7 +39,7 @@ class SimConfig:
     gravity: float = 9.81  # [m/s^2]
     settle_time: float = 0.1  # [s] physics time run at reset (wheels held) so the robot rests on the floor
     # --- odometry noise (see module docstring) ---
-    odom_slip_std: float = 0.02  # [-] std of the per-step relative slip of each wheel's rolling distance
+    odom_slip_std: float = 0.005  # [sqrt(m)] per-wheel slip random walk: std after 1 m of rolling [m]
     odom_scale_std: float = 0.005  # [-] std of the per-episode relative wheel-radius error, per wheel
     odom_yaw_drift_std: float = 0.005  # [rad/m] std of the per-episode heading drift rate per metre of travel
     odom_yaw_walk_std: float = 0.002  # [rad/sqrt(m)] heading random walk per sqrt(metre) of wheel travel

@@ -63,9 +63,9 @@ class WheelOdometry:
         dl = self.wheel_radius * self._scale[0] * dphi_l
         dr = self.wheel_radius * self._scale[1] * dphi_r
         if cfg.odom_slip_std > 0.0 and (dl != 0.0 or dr != 0.0):
-            e = self._rng.normal(0.0, cfg.odom_slip_std, size=2)
-            dl *= 1.0 + float(e[0])
-            dr *= 1.0 + float(e[1])
+            e = self._rng.standard_normal(2)  # slip variance proportional to the distance rolled
+            dl += cfg.odom_slip_std * math.sqrt(abs(dl)) * float(e[0])
+            dr += cfg.odom_slip_std * math.sqrt(abs(dr)) * float(e[1])
         travel = 0.5 * (abs(dl) + abs(dr))
         d = 0.5 * (dl + dr)
         dth = (dr - dl) / self.track_width + self._drift_rate * travel

@@ -155,8 +155,9 @@ class SimRobot(Robot):
             self.body_id = setup.load_robot(cid, self.spec)
         except p.error as exc:
             raise URDFError(f"PyBullet cannot load robot URDF {self.spec.sim_urdf_path}: {exc}") from exc
+        self._dynamics = setup.WheelDynamics()  # built once: set_wheel_speeds runs at every profile sample
         try:
-            self._wheels = setup.apply_wheel_dynamics(cid, self.body_id, self.spec)
+            self._wheels = setup.apply_wheel_dynamics(cid, self.body_id, self.spec, self._dynamics)
         except RuntimeError as exc:
             raise URDFError(str(exc)) from exc
         self._n_joints = p.getNumJoints(self.body_id, physicsClientId=cid)
@@ -194,11 +195,27 @@ class SimRobot(Robot):
         return Pose2D(float(T[0, 3]), float(T[1, 3]), math.atan2(T[1, 0], T[0, 0]))
 
     def _place(self, pose: Pose2D) -> None:
-        from robot_nav.robot.pybullet_setup import reset_base_pose
+        """Put spec.base_frame at `pose`, the URDF root on the floor (z = 0), joints and velocities zeroed.
+
+        PyBullet's base pose is the root's centre-of-mass frame, whose orientation is the principal axes of
+        the URDF inertia (rotated when the inertia has off-diagonal terms), so the full rotation is used.
+        """
+        from scipy.spatial.transform import Rotation
 
         cid, body = self.client_id, self.body_id
-        reset_base_pose(cid, body, self.spec, pose)
-        # the robot room puts the URDF root on the floor; lift a URDF whose root is above its wheels' bottom
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        T_w_base = np.array(
+            [[c, -s, 0, pose.x], [s, c, 0, pose.y], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=np.float64
+        )
+        T_w_root = T_w_base @ np.linalg.inv(np.asarray(self.spec.T_root_base, dtype=np.float64))
+        T_w_root[2, 3] = 0.0
+        T_w_com = T_w_root @ self._T_root_com
+        quat = Rotation.from_matrix(T_w_com[:3, :3]).as_quat()  # (x, y, z, w)
+        p.resetBasePositionAndOrientation(body, T_w_com[:3, 3].tolist(), quat.tolist(), physicsClientId=cid)
+        p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+        for j in range(self._n_joints):
+            p.resetJointState(body, j, 0.0, 0.0, physicsClientId=cid)
+        # a URDF whose root is above the bottom of its wheels would start inside the floor: lift it
         zmin = min(p.getAABB(body, j, physicsClientId=cid)[0][2] for j in range(-1, self._n_joints))
         if zmin < -0.01:
             pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
@@ -248,7 +265,9 @@ class SimRobot(Robot):
         """Velocity targets [rad/s] of forward wheel rolling speed (VELOCITY_CONTROL at the effort limit)."""
         from robot_nav.robot.pybullet_setup import set_wheel_speeds
 
-        set_wheel_speeds(self.client_id, self.body_id, self.spec, self._wheels, w_left, w_right)
+        set_wheel_speeds(
+            self.client_id, self.body_id, self.spec, self._wheels, w_left, w_right, self._dynamics
+        )
 
     def _touching(self) -> set[int]:
         assert self.loaded_scene is not None
@@ -312,6 +331,13 @@ class SimRobot(Robot):
             al, ar, vl, vr = self._wheel_states()
             self._odom.update(al, ar, 1.0 / hz)
             self.max_wheel_measured = max(self.max_wheel_measured, abs(vl), abs(vr))
+        if over.any():  # what was sent: the body twist of the clamped wheel speeds
+            from robot_nav.robot.kinematics import body_twist
+
+            v, omega = body_twist(wl, wr, self.spec)
+            return dataclasses.replace(
+                profile, v=np.asarray(v), omega=np.asarray(omega), wheel_left=wl, wheel_right=wr
+            )
         return dataclasses.replace(profile, wheel_left=wl, wheel_right=wr)
 
     def apply(self, action: Action) -> VelocityProfile:

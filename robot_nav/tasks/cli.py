@@ -20,7 +20,6 @@ from typing import Any
 import numpy as np
 
 from robot_nav.errors import ConfigError, EpisodeError, SceneError
-from robot_nav.paths import scenes_dir
 from robot_nav.scenes.spec import SPLITS, SceneSpec
 from robot_nav.tasks.episodes import Episode, EpisodeSet, load_episodes, save_episodes
 from robot_nav.tasks.generate import GenerationConfig, generate_split
@@ -31,17 +30,14 @@ from robot_nav.tasks.instructions import (
     tokenize,
     vocabulary_overlap,
 )
+from robot_nav.tasks.splits import SPLIT_EPISODES_PER_SCENE, SPLIT_SEED, episode_file, episodes_dir
 
 SOURCES = ("all", "procedural", "floorplan")
 R2R_MEAN_PATH_M = 9.5  # [m] R2R val_unseen mean path length (../shared/instructions/README.md)
 
 
-def episodes_dir() -> Path:
-    return scenes_dir() / "episodes"
-
-
 def default_episode_file(split: str) -> Path:
-    return episodes_dir() / f"{split}.json.gz"
+    return episode_file(split)
 
 
 def _check_split(split: str) -> None:
@@ -87,9 +83,9 @@ def split_scene_specs(split: str, source: str = "all", max_scenes: int | None = 
 class GenerateCommandConfig:
     split: str
     out: Path
-    per_scene: int = 10  # [-] R2R-style episodes per scene
-    objectnav_per_scene: int = 3  # [-] object-goal episodes per scene
-    seed: int = 0  # [-]
+    per_scene: int | None = None  # [-] R2R-style episodes per scene; None: the committed files' count
+    objectnav_per_scene: int | None = None  # [-] object-goal episodes per scene; None: as committed
+    seed: int = SPLIT_SEED  # [-]
     source: str = "all"  # "all" | "procedural" | "floorplan"
     max_scenes: int | None = None  # [-] first N scenes of the split only
 
@@ -97,8 +93,10 @@ class GenerateCommandConfig:
         _check_split(self.split)
         if self.source not in SOURCES:
             raise ConfigError(f"--source must be one of {list(SOURCES)}, got {self.source!r}")
-        if self.per_scene < 0 or self.objectnav_per_scene < 0:
-            raise ConfigError(f"--per-scene/--objectnav-per-scene must be >= 0, got {self.per_scene}")
+        for name in ("per_scene", "objectnav_per_scene"):
+            v = getattr(self, name)
+            if v is not None and v < 0:
+                raise ConfigError(f"--{name.replace('_', '-')} must be >= 0, got {v}")
         if self.max_scenes is not None and self.max_scenes < 1:
             raise ConfigError(f"--max-scenes must be >= 1, got {self.max_scenes}")
         if not (str(self.out).endswith(".json") or str(self.out).endswith(".json.gz")):
@@ -114,8 +112,11 @@ class GenerateResult:
 
 
 def run_generate(config: GenerateCommandConfig) -> GenerateResult:
+    n_r2r, n_obj = SPLIT_EPISODES_PER_SCENE[config.split]
     gen = GenerationConfig(
-        episodes_per_scene=config.per_scene, objectnav_per_scene=config.objectnav_per_scene, seed=config.seed
+        episodes_per_scene=n_r2r if config.per_scene is None else config.per_scene,
+        objectnav_per_scene=n_obj if config.objectnav_per_scene is None else config.objectnav_per_scene,
+        seed=config.seed,
     )
     specs = split_scene_specs(config.split, config.source, config.max_scenes)
     if not specs:
@@ -124,7 +125,9 @@ def run_generate(config: GenerateCommandConfig) -> GenerateResult:
     if not eps.episodes:
         raise EpisodeError(f"no episode could be generated in split {config.split!r}")
     save_episodes(eps, config.out)
-    return GenerateResult(out=config.out, episodes=len(eps.episodes), scenes=len(eps.scene_ids), skipped=skipped)
+    return GenerateResult(
+        out=config.out, episodes=len(eps.episodes), scenes=len(eps.scene_ids), skipped=skipped
+    )
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -317,8 +320,8 @@ def register(subparsers: Any) -> None:
     sub.required = True
     g = sub.add_parser("generate", help="generate the episodes of a split from the scene registry")
     g.add_argument("--split", required=True, choices=SPLITS)
-    g.add_argument("--per-scene", type=int, default=GenerateCommandConfig.per_scene, help="R2R-style episodes per scene")
-    g.add_argument("--objectnav-per-scene", type=int, default=GenerateCommandConfig.objectnav_per_scene)
+    g.add_argument("--per-scene", type=int, default=None, help="R2R-style episodes per scene")
+    g.add_argument("--objectnav-per-scene", type=int, default=None, help="object-goal episodes per scene")
     g.add_argument("--seed", type=int, default=GenerateCommandConfig.seed)
     g.add_argument("--source", choices=SOURCES, default="all")
     g.add_argument("--max-scenes", type=int, default=None)

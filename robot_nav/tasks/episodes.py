@@ -10,11 +10,13 @@ One record (as VLN-CE's R2R_VLNCE files, plus `task` and `object_category`)::
      "info": {"geodesic_distance": 9.4},
      "object_category": null}                                               # "bed" for objectnav
 
-A file is `{"version": 1, "split": "val_unseen", "episodes": [...]}`; `.gz` paths are gzip-compressed
+A file is `{"version": 1, "split": "val_unseen", "scene_hashes": {scene_id: spec_hash}, "episodes": [...]}`;
+`.gz` paths are gzip-compressed
 (written with mtime 0 so the bytes are reproducible). Differences to VLN-CE: `episode_id` is a string,
 z is up (habitat: y up), `instruction_tokens` is optional (no vocabulary is shipped).
 
-    python -c "from robot_nav.tasks.episodes import load_episodes as l; print(len(l('scenes/episodes/val_unseen.json.gz').episodes))"
+    python -c "from robot_nav.tasks.episodes import load_episodes as l; \
+print(len(l('scenes/episodes/val_unseen.json.gz').episodes))"
 """
 
 from __future__ import annotations
@@ -288,8 +290,16 @@ def episode_from_dict(data: Any, where: str = "episode") -> Episode:
 class EpisodeSet:
     split: str | None
     episodes: tuple[Episode, ...]
+    # (scene_id, SceneSpec.spec_hash) of the scenes the episodes were generated in; lets a reader detect
+    # that a scene changed since (then the episodes must be regenerated). Empty: unknown.
+    scene_hashes: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
+        for i, pair in enumerate(self.scene_hashes):
+            if not (isinstance(pair, tuple) and len(pair) == 2 and all(isinstance(x, str) for x in pair)):
+                raise EpisodeError(
+                    f"scene_hashes[{i}]: must be a (scene_id, hash) pair of strings, got {pair!r}"
+                )
         seen: set[str] = set()
         for i, e in enumerate(self.episodes):
             if not isinstance(e, Episode):
@@ -308,10 +318,14 @@ class EpisodeSet:
     def scene_ids(self) -> tuple[str, ...]:
         return tuple(sorted({e.scene_id for e in self.episodes}))
 
+    def scene_hash(self, scene_id: str) -> str | None:
+        return dict(self.scene_hashes).get(scene_id)
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "version": EPISODE_FILE_VERSION,
             "split": self.split,
+            "scene_hashes": dict(self.scene_hashes),
             "episodes": [e.to_dict() for e in self.episodes],
         }
 
@@ -329,8 +343,17 @@ def episode_set_from_dict(data: Any) -> EpisodeSet:
     split = d.get("split")
     if split is not None and not isinstance(split, str):
         raise EpisodeError(f"split: must be a string or null, got {split!r}")
+    hashes = d.get("scene_hashes", {})
+    if not isinstance(hashes, dict) or not all(
+        isinstance(k, str) and isinstance(v, str) for k, v in hashes.items()
+    ):
+        raise EpisodeError(
+            f"scene_hashes: must be an object of scene_id -> hash strings, got {_short(hashes)}"
+        )
     return EpisodeSet(
-        split=split, episodes=tuple(episode_from_dict(e, f"episodes[{i}]") for i, e in enumerate(eps))
+        split=split,
+        episodes=tuple(episode_from_dict(e, f"episodes[{i}]") for i, e in enumerate(eps)),
+        scene_hashes=tuple(sorted(hashes.items())),
     )
 
 

@@ -200,7 +200,9 @@ def generate_scene_episodes(
     for k in range(cfg.episodes_per_scene):
         ep = None
         target = float(
-            np.clip(rng.lognormal(R2R_LOG_DISTANCE_MEAN, R2R_LOG_DISTANCE_STD), cfg.min_geodesic, cfg.max_geodesic)
+            np.clip(
+                rng.lognormal(R2R_LOG_DISTANCE_MEAN, R2R_LOG_DISTANCE_STD), cfg.min_geodesic, cfg.max_geodesic
+            )
         )
         best: tuple[float, tuple[float, float]] | None = None  # (gap to target [m], goal) over the draws
         for attempt in range(cfg.max_tries):
@@ -326,6 +328,7 @@ def generate_split(
     cfg = config or GenerationConfig()
     eps: list[Episode] = []
     skipped: list[str] = []
+    hashes: dict[str, str] = {}
     for spec in specs:
         try:
             got = generate_scene_episodes(spec, split, cfg)
@@ -334,8 +337,12 @@ def generate_split(
             continue
         if not got:
             skipped.append(f"{spec.name}: no episode in range")
+            continue
+        hashes[spec.name] = spec.spec_hash
         eps.extend(got)
-    return EpisodeSet(split=split, episodes=tuple(eps)), tuple(skipped)
+    return EpisodeSet(split=split, episodes=tuple(eps), scene_hashes=tuple(sorted(hashes.items()))), tuple(
+        skipped
+    )
 
 
 def path_length_of(episode: Episode) -> float:

@@ -82,7 +82,7 @@ def point_in_polygon(xy: Sequence[float], polygon: Sequence[Sequence[float]]) ->
 
 
 def distance_to_polyline(xy: np.ndarray, points: np.ndarray) -> tuple[float, float, int]:
-    """(distance [m], arc length [m] of the closest point, index of the closest segment) of `xy` to a polyline."""
+    """(distance [m], arc length [m] of the closest point, index of its segment) of `xy` to a polyline."""
     p = _as_xy(points)
     q = np.asarray(xy, dtype=float)[:2]
     if len(p) == 1:

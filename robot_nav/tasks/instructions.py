@@ -437,49 +437,114 @@ class _Renderer:
     def turn_words(self, t: Turn) -> list[str]:
         d = t.direction
         if t.kind == "around":  # a hairpin in the middle of a path
-            return [f"make a sharp {d}", f"turn sharply {d}", f"take a sharp {d}", f"turn sharply to the {d}",
-                    f"make a hard {d}", f"turn {d} and head back"]  # fmt: skip
+            return [
+                f"make a sharp {d}",
+                f"turn sharply {d}",
+                f"take a sharp {d}",
+                f"turn sharply to the {d}",
+                f"make a hard {d}",
+                f"turn {d} and head back",
+            ]
         if t.kind == "slight":
-            return [f"bear {d}", f"veer {d}", f"turn slightly {d}", f"make a slight {d}", f"go slightly {d}",
-                    f"take a slight {d}", f"veer slightly to the {d}", f"turn slightly to your {d}"]  # fmt: skip
-        return [f"turn {d}", f"take a {d}", f"make a {d}", f"turn to your {d}", f"take a {d} turn", f"go {d}",
-                f"make a {d} turn", f"turn to the {d}", f"hang a {d}"]  # fmt: skip
+            return [
+                f"bear {d}",
+                f"veer {d}",
+                f"turn slightly {d}",
+                f"make a slight {d}",
+                f"go slightly {d}",
+                f"take a slight {d}",
+                f"veer slightly to the {d}",
+                f"turn slightly to your {d}",
+            ]
+        return [
+            f"turn {d}",
+            f"take a {d}",
+            f"make a {d}",
+            f"turn to your {d}",
+            f"take a {d} turn",
+            f"go {d}",
+            f"make a {d} turn",
+            f"turn to the {d}",
+            f"hang a {d}",
+        ]
 
     def initial_turn_words(self, t: Turn) -> list[str]:
         d = t.direction
         if t.kind == "around":
-            return ["turn around", "turn all the way around", "turn to face the other way",
-                    "turn to face the opposite direction", "turn around completely", "turn back"]  # fmt: skip
+            return [
+                "turn around",
+                "turn all the way around",
+                "turn to face the other way",
+                "turn to face the opposite direction",
+                "turn around completely",
+                "turn back",
+            ]
         if t.kind == "slight":
-            return [f"turn slightly {d}", f"face slightly to your {d}", f"turn a bit to the {d}",
-                    f"turn slightly to your {d}", f"veer {d}"]  # fmt: skip
-        return [f"turn {d}", f"turn to your {d}", f"face {d}", f"turn to the {d}", f"turn to face {d}",
-                f"start by turning {d}"]  # fmt: skip
+            return [
+                f"turn slightly {d}",
+                f"face slightly to your {d}",
+                f"turn a bit to the {d}",
+                f"turn slightly to your {d}",
+                f"veer {d}",
+            ]
+        return [
+            f"turn {d}",
+            f"turn to your {d}",
+            f"face {d}",
+            f"turn to the {d}",
+            f"turn to face {d}",
+            f"start by turning {d}",
+        ]
 
     def room_change_clause(self, rc: RoomChange) -> _Clause:
         to = self.room(rc.to_room)
         fr = self.room(rc.from_room) if rc.from_room is not None else None
         v = self.move()
-        short = [f"enter the {to}", f"{v} into the {to}", f"step into the {to}", f"make your way into the {to}"]
-        long = [f"{v} through the doorway into the {to}", f"{v} through the door into the {to}",
-                f"{v} through the open door to the {to}"]  # fmt: skip
+        short = [
+            f"enter the {to}",
+            f"{v} into the {to}",
+            f"step into the {to}",
+            f"make your way into the {to}",
+        ]
+        long = [
+            f"{v} through the doorway into the {to}",
+            f"{v} through the door into the {to}",
+            f"{v} through the open door to the {to}",
+        ]
         if rc.to_room.type in CORRIDOR_TYPES:
             short += [f"{v} out into the {to}", f"step out into the {to}"]
         leaving_start = rc.from_room is not None and rc.from_room is self.d.start_room
         if fr is not None and rc.from_room.type not in CORRIDOR_TYPES and leaving_start:
             short += [f"exit the {fr}", f"leave the {fr}", f"{v} out of the {fr}", f"get out of the {fr}"]
-            long += [f"exit the {fr} and enter the {to}", f"{v} out of the {fr} into the {to}",
-                     f"leave the {fr} through the door", f"exit the {fr} into the {to}",
-                     f"leave the {fr} and {v} into the {to}"]  # fmt: skip
+            long += [
+                f"exit the {fr} and enter the {to}",
+                f"{v} out of the {fr} into the {to}",
+                f"leave the {fr} through the door",
+                f"exit the {fr} into the {to}",
+                f"leave the {fr} and {v} into the {to}",
+            ]
         elif fr is not None and rc.from_room.type not in CORRIDOR_TYPES:
             long += [f"{v} through the {fr} into the {to}", f"{v} across the {fr} and into the {to}"]
         elif fr is not None:
-            long += [f"{v} down the {fr} into the {to}", f"{v} down the {fr} and enter the {to}",
-                     f"{v} to the end of the {fr} and into the {to}", f"{v} along the {fr} into the {to}",
-                     f"{v} straight until you reach the {to}"]  # fmt: skip
-        lead = self.pick([f"once you enter the {to}", f"when you get to the {to}", f"once inside the {to}",
-                          f"when you are in the {to}", f"as you enter the {to}", f"as soon as you enter the {to}",
-                          f"after entering the {to}", f"once you are in the {to}"])  # fmt: skip
+            long += [
+                f"{v} down the {fr} into the {to}",
+                f"{v} down the {fr} and enter the {to}",
+                f"{v} to the end of the {fr} and into the {to}",
+                f"{v} along the {fr} into the {to}",
+                f"{v} straight until you reach the {to}",
+            ]
+        lead = self.pick(
+            [
+                f"once you enter the {to}",
+                f"when you get to the {to}",
+                f"once inside the {to}",
+                f"when you are in the {to}",
+                f"as you enter the {to}",
+                f"as soon as you enter the {to}",
+                f"after entering the {to}",
+                f"once you are in the {to}",
+            ]
+        )
         return _Clause(rc.s, [self.pick(short), self.pick(long)], _KEEP, lead=lead)
 
     def landmark_clause(self, lp: LandmarkPass, priority: int) -> _Clause:
@@ -487,27 +552,61 @@ class _Renderer:
         v = self.move()
         if lp.side == "ahead":
             short = [f"{v} towards the {n}", f"{v} toward the {n}", f"{v} to the {n}", f"{v} up to the {n}"]
-            long = [f"{v} straight towards the {n}", f"{v} straight ahead toward the {n}",
-                    f"{v} forward until you reach the {n}", f"{v} in the direction of the {n}",
-                    f"{v} straight until you get to the {n}"]  # fmt: skip
-            lead = self.pick([f"when you reach the {n}", f"at the {n}", f"once you get to the {n}",
-                              f"when you get to the {n}", f"once you reach the {n}"])  # fmt: skip
+            long = [
+                f"{v} straight towards the {n}",
+                f"{v} straight ahead toward the {n}",
+                f"{v} forward until you reach the {n}",
+                f"{v} in the direction of the {n}",
+                f"{v} straight until you get to the {n}",
+            ]
+            lead = self.pick(
+                [
+                    f"when you reach the {n}",
+                    f"at the {n}",
+                    f"once you get to the {n}",
+                    f"when you get to the {n}",
+                    f"once you reach the {n}",
+                ]
+            )
         else:
             side = lp.side
             short = [f"{v} past the {n}", f"pass the {n}", f"{v} by the {n}", f"{v} straight past the {n}"]
-            long = [f"{v} past the {n} on your {side}", f"keep the {n} on your {side}",
-                    f"pass the {n} on your {side}", f"{v} forward, passing the {n} on your {side}",
-                    f"{v} with the {n} on your {side}", f"{v} past the {n} to your {side}",
-                    f"{v} straight, keeping the {n} to your {side}"]  # fmt: skip
-            lead = self.pick([f"when you reach the {n}", f"after passing the {n}", f"once you pass the {n}",
-                              f"at the {n}", f"just past the {n}", f"after you pass the {n}",
-                              f"when you get to the {n}"])  # fmt: skip
+            long = [
+                f"{v} past the {n} on your {side}",
+                f"keep the {n} on your {side}",
+                f"pass the {n} on your {side}",
+                f"{v} forward, passing the {n} on your {side}",
+                f"{v} with the {n} on your {side}",
+                f"{v} past the {n} to your {side}",
+                f"{v} straight, keeping the {n} to your {side}",
+            ]
+            lead = self.pick(
+                [
+                    f"when you reach the {n}",
+                    f"after passing the {n}",
+                    f"once you pass the {n}",
+                    f"at the {n}",
+                    f"just past the {n}",
+                    f"after you pass the {n}",
+                    f"when you get to the {n}",
+                ]
+            )
         return _Clause(lp.s, [self.pick(short), self.pick(long)], priority, lead=lead)
 
     def straight_clause(self, s: float, room: Room | None) -> _Clause:
         v = self.move()
-        short = [f"{v} straight", f"{v} forward", f"{v} straight ahead", "keep going straight", "keep walking"]
-        long = [f"{v} straight ahead for a few steps", "keep walking straight ahead", f"{v} forward a few steps"]
+        short = [
+            f"{v} straight",
+            f"{v} forward",
+            f"{v} straight ahead",
+            "keep going straight",
+            "keep walking",
+        ]
+        long = [
+            f"{v} straight ahead for a few steps",
+            "keep walking straight ahead",
+            f"{v} forward a few steps",
+        ]
         if room is not None:
             r = self.room(room)
             if room.type in CORRIDOR_TYPES:
@@ -529,19 +628,39 @@ class _Renderer:
             else:
                 rels = ("next to", "by", "beside", "near", "right next to", "next to", "by")
             rel = rels[int(self.rng.integers(len(rels)))]
-            short = [f"{sv} {rel} the {n}", f"stop when you reach the {n}", f"stop once you get to the {n}",
-                     f"{v} to the {n} and stop", f"{v} to the {n} and wait there", f"{sv} {rel} the {n}",
-                     f"stop as soon as you reach the {n}", f"wait once you are {rel} the {n}"]  # fmt: skip
+            short = [
+                f"{sv} {rel} the {n}",
+                f"stop when you reach the {n}",
+                f"stop once you get to the {n}",
+                f"{v} to the {n} and stop",
+                f"{v} to the {n} and wait there",
+                f"{sv} {rel} the {n}",
+                f"stop as soon as you reach the {n}",
+                f"wait once you are {rel} the {n}",
+            ]
             long = [f"{sv} {rel} the {n}"]
             if r is not None:
-                long = [f"{sv} {rel} the {n} in the {r}", f"{sv} in the {r} {rel} the {n}",
-                        f"stop in the {r} once you reach the {n}", f"{v} to the {n} in the {r} and stop there"]  # fmt: skip
+                long = [
+                    f"{sv} {rel} the {n} in the {r}",
+                    f"{sv} in the {r} {rel} the {n}",
+                    f"stop in the {r} once you reach the {n}",
+                    f"{v} to the {n} in the {r} and stop there",
+                ]
             return _Clause(s, [self.pick(short), self.pick(long)], _KEEP)
         if r is not None:
-            short = [f"{sv} in the {r}", f"stop once you are in the {r}", f"stop inside the {r}",
-                     f"wait just inside the {r}", f"stop once inside the {r}"]  # fmt: skip
-            long = [f"stop in the middle of the {r}", f"wait once you are inside the {r}",
-                    f"{v} into the {r} and stop there", f"{sv} when you are inside the {r}"]  # fmt: skip
+            short = [
+                f"{sv} in the {r}",
+                f"stop once you are in the {r}",
+                f"stop inside the {r}",
+                f"wait just inside the {r}",
+                f"stop once inside the {r}",
+            ]
+            long = [
+                f"stop in the middle of the {r}",
+                f"wait once you are inside the {r}",
+                f"{v} into the {r} and stop there",
+                f"{sv} when you are inside the {r}",
+            ]
             return _Clause(s, [self.pick(short), self.pick(long)], _KEEP)
         return _Clause(s, ["stop", "wait there", "stop there"], _KEEP)
 
@@ -575,14 +694,22 @@ class _Renderer:
                     text = f"{pending.lead}, {words}"
                     out.append(_Clause(s, [text, text], _KEEP))
                 elif (
-                    nxt is not None and nxt[1] == 0 and nxt[0] - s < cfg.near_event_dist and self.rng.random() < 0.5
+                    nxt is not None
+                    and nxt[1] == 0
+                    and nxt[0] - s < cfg.near_event_dist
+                    and self.rng.random() < 0.5
                 ):
                     rc = nxt[2]
                     assert isinstance(rc, RoomChange)
                     consumed.add(id(rc))
                     to = self.room(rc.to_room)
-                    text = self.pick([f"{words} into the {to}", f"{words} and enter the {to}",
-                                      f"{words} and {self.move()} into the {to}"])  # fmt: skip
+                    text = self.pick(
+                        [
+                            f"{words} into the {to}",
+                            f"{words} and enter the {to}",
+                            f"{words} and {self.move()} into the {to}",
+                        ]
+                    )
                     out.append(_Clause(s, [text, text], _KEEP))
                 else:
                     lm = self._landmark_near(s, events, consumed)
@@ -593,8 +720,16 @@ class _Renderer:
                         rel = "before" if lm.s > s else self.pick(("at", "after", "just past", "by"))
                         variants.append(f"{words} {rel} the {n}")
                     else:
-                        variants.append(self.pick([f"{words} and {self.move()} straight", f"{words} and go forward",
-                                                   f"{words} and continue", f"{words} and keep going"]))  # fmt: skip
+                        variants.append(
+                            self.pick(
+                                [
+                                    f"{words} and {self.move()} straight",
+                                    f"{words} and go forward",
+                                    f"{words} and continue",
+                                    f"{words} and keep going",
+                                ]
+                            )
+                        )
                     out.append(_Clause(s, variants, _LANDMARK if ev.kind == "slight" else _TURN))
                 pending = None
             elif kind == 0:
@@ -633,7 +768,9 @@ class _Renderer:
         alive = [True] * len(clauses)
 
         def words() -> int:
-            return sum(len(tokenize(c.variants[k])) + 1 for c, k, a in zip(clauses, choice, alive, strict=True) if a)
+            return sum(
+                len(tokenize(c.variants[k])) + 1 for c, k, a in zip(clauses, choice, alive, strict=True) if a
+            )
 
         order = [int(i) for i in self.rng.permutation(len(clauses))]
 
@@ -662,7 +799,11 @@ class _Renderer:
         n = len(phrases)
         # number of sentences: ~ one per 1.3-2.5 phrases (R2R: 2.4 sentences per instruction)
         k = int(np.clip(round(n / self.rng.uniform(1.3, 2.5)), 1, n))
-        cuts = sorted(int(c) for c in self.rng.choice(np.arange(1, n), size=k - 1, replace=False)) if k > 1 else []
+        cuts = (
+            sorted(int(c) for c in self.rng.choice(np.arange(1, n), size=k - 1, replace=False))
+            if k > 1
+            else []
+        )
         groups, prev = [], 0
         for c in [*cuts, n]:
             groups.append(phrases[prev:c])
@@ -674,7 +815,11 @@ class _Renderer:
                 text = self.pick(["then ", "next, ", "from there, ", "after that, ", "now "]) + text
             for j, p in enumerate(g[1:]):
                 last = j == len(g) - 2
-                conns = [" and ", ", then ", " then ", ", and ", " and then "] if last else [", ", " and ", ", then "]
+                conns = (
+                    [" and ", ", then ", " then ", ", and ", " and then "]
+                    if last
+                    else [", ", " and ", ", then "]
+                )
                 text += conns[int(self.rng.integers(len(conns)))] + p
             sentences.append(text[0].upper() + text[1:] + ".")
         return self._outdoor(" ".join(sentences))
@@ -716,7 +861,7 @@ def generate_instruction(
     seed: int | np.random.Generator,
     config: InstructionConfig | None = None,
 ) -> GeneratedInstruction:
-    """R2R-style instruction for following `path_xy` (N, 2) [m] through `spec` from heading `start_yaw` [rad]."""
+    """R2R-style instruction for following `path_xy` (N, 2) [m] through `spec` from heading `start_yaw`."""
     return render_instruction(describe_path(path_xy, spec, start_yaw, config), seed, config)
 
 

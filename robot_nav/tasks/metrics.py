@@ -276,7 +276,9 @@ def evaluate_episode(
     )
 
 
-def goal_distance_fn(navgrid: NavGridLike, goals_xy: Sequence[Sequence[float]] | np.ndarray) -> DistanceToGoal:
+def goal_distance_fn(
+    navgrid: NavGridLike, goals_xy: Sequence[Sequence[float]] | np.ndarray
+) -> DistanceToGoal:
     """A DistanceToGoal over a navigable grid: min over goals of the geodesic field at each position's cell.
 
     The fields are computed once (one `geodesic_field` per goal), so evaluating a trajectory is cheap. A
@@ -286,7 +288,9 @@ def goal_distance_fn(navgrid: NavGridLike, goals_xy: Sequence[Sequence[float]] |
     goals = np.asarray(goals_xy, dtype=float).reshape(-1, 2) if len(goals_xy) else np.zeros((0, 2))
     if len(goals) == 0:
         raise EpisodeError("goals: an episode needs at least one goal")
-    field = np.minimum.reduce([np.asarray(navgrid.geodesic_field((float(x), float(y))), float) for x, y in goals])
+    field = np.minimum.reduce(
+        [np.asarray(navgrid.geodesic_field((float(x), float(y))), float) for x, y in goals]
+    )
     h, w = field.shape
 
     def distance(xy: np.ndarray) -> np.ndarray:

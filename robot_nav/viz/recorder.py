@@ -149,13 +149,22 @@ class RunRecorder:
         return text
 
     def log_scene(self, scene: Any) -> None:
-        """Log every body of a `BuiltScene` as a static mesh under world/scene/<name>."""
+        """Log every body of a `BuiltScene` as a static mesh under world/scene/<name> (with its texture)."""
         import trimesh
 
         rr = self._rr
         for body in scene.bodies:
             mesh = trimesh.load(body.mesh_path, force="mesh", process=False)
             rgba = [round(float(c) * 255) for c in body.rgba]
+            extra: dict[str, Any] = {}
+            uv = getattr(mesh.visual, "uv", None)
+            if body.texture_path is not None and uv is not None and len(uv) == len(mesh.vertices):
+                import cv2
+
+                image = cv2.imread(str(body.texture_path), cv2.IMREAD_COLOR)
+                if image is not None:  # OBJ uv has v up; Rerun's texture origin is the top-left corner
+                    extra["albedo_texture"] = np.ascontiguousarray(image[:, :, ::-1])
+                    extra["vertex_texcoords"] = np.column_stack([uv[:, 0], 1.0 - uv[:, 1]]).astype(np.float32)
             self.stream.log(
                 f"world/scene/{rr.escape_entity_path_part(body.name)}",
                 rr.Mesh3D(
@@ -163,6 +172,7 @@ class RunRecorder:
                     triangle_indices=np.asarray(mesh.faces, dtype=np.uint32),
                     vertex_normals=np.asarray(mesh.vertex_normals, dtype=np.float32),
                     albedo_factor=rgba,
+                    **extra,
                 ),
                 static=True,
             )
@@ -292,6 +302,32 @@ class RunRecorder:
             self.stream.send_columns(
                 path, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values, float))
             )
+
+    def log_step(
+        self,
+        step: int,
+        obs: Observation,
+        *,
+        gt: GroundTruth | None = None,
+        base_pose_3d: np.ndarray | None = None,
+        odom_in_map: Pose2D | None = None,
+        profile: VelocityProfile | None = None,
+        profile_t0: float | None = None,
+    ) -> None:
+        """Everything of one decision step in one call: `profile` (the command sent during the step that ended
+        at `obs.stamp`, starting at `profile_t0` [s]), the observation, ground truth and odometry if given."""
+        if profile is not None:
+            self.log_profile(profile, obs.stamp - profile.duration if profile_t0 is None else profile_t0)
+        self.set_time(step, obs.stamp)
+        self.log_observation(obs)
+        if gt is not None:
+            self.log_ground_truth(gt, base_pose_3d)
+        if odom_in_map is not None:
+            self.log_odometry(odom_in_map)
+
+    def log(self, entity_path: str, archetype: Any, static: bool = False) -> None:
+        """Log any Rerun archetype (maps, candidate paths, value maps...) at the current time."""
+        self.stream.log(entity_path, archetype, static=static)
 
     def log_scalar(self, path: str, value: float) -> None:
         self.stream.log(path, self._rr.Scalars([float(value)]))

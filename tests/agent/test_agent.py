@@ -73,8 +73,8 @@ class SideReasoner:
         return GoalSignal(0.9 if d < 4.0 else 0.0, d, self.goal_xy if d < 4.0 else None)
 
 
-def make_robot(start: Pose2D = Pose2D(0.0, 0.0, 0.0), **kw) -> SegmentWorldRobot:
-    return SegmentWorldRobot(T_WORLD, INTR, CAM, start, radius=0.2, **kw)
+def make_robot(start: Pose2D | None = None, **kw) -> SegmentWorldRobot:
+    return SegmentWorldRobot(T_WORLD, INTR, CAM, start or Pose2D(0.0, 0.0, 0.0), radius=0.2, **kw)
 
 
 def test_registry_and_protocols() -> None:

@@ -16,7 +16,7 @@ from robot_nav.robot.types import CameraIntrinsics, Pose2D
 
 INTR = CameraIntrinsics.from_hfov(128, 128, 79.0)
 CAM = forward_camera(0.5)
-LIMITS = PlannerLimits(v_max=0.5, omega_max=1.5, control_dt=0.1, a_max=1.0, robot_radius=0.18)
+LIMITS = PlannerLimits(v_max=0.5, omega_max=1.5, control_dt=0.1, a_max=1.0, alpha_max=3.0, robot_radius=0.18)
 
 
 def spun_map(world: SegmentWorld, pose: Pose2D, views: int = 8) -> MapState:
@@ -48,13 +48,15 @@ def test_every_action_is_feasible_and_poses_follow_from_actions(state: MapState)
     for cand in result.candidates:
         assert len(cand.actions) == planner.config.horizon * planner.config.beam_layers
         assert cand.poses.shape == (len(cand.actions), 3)
-        p = pose
+        prev = pose.as_array()
         for a, x_tau in zip(cand.actions, cand.poses, strict=True):
             assert math.hypot(a.dx, a.dy) <= LIMITS.v_max * a.kappa * LIMITS.control_dt + 1e-9
             assert abs(a.dtheta) <= LIMITS.omega_max * a.kappa * LIMITS.control_dt + 1e-9
             assert a.kappa == planner.config.kappa and not a.stop
-            p = p.compose(Pose2D(a.dx, a.dy, a.dtheta))
-            assert np.allclose(p.as_array()[:2], x_tau[:2], atol=1e-9)
+            # the predicted motion is feasible too
+            assert math.hypot(*(x_tau[:2] - prev[:2])) <= LIMITS.v_max * T + 1e-9
+            assert abs(math.remainder(x_tau[2] - prev[2], 2 * math.pi)) <= LIMITS.omega_max * T + 1e-9
+            prev = x_tau
         # speeds change at most a_max per step
         arc = [
             math.hypot(a.dx, a.dy)
@@ -62,7 +64,29 @@ def test_every_action_is_feasible_and_poses_follow_from_actions(state: MapState)
             for a in cand.actions
         ]
         v = np.array(arc) / T
-        assert np.all(np.diff(np.concatenate([[0.0], v])) <= LIMITS.a_max * T + 1e-6)
+        assert np.all(np.abs(np.diff(np.concatenate([[0.0], v]))) <= LIMITS.a_max * T + 1e-6)
+        w = np.array([a.dtheta for a in cand.actions]) / T
+        assert np.all(np.abs(np.diff(np.concatenate([[0.0], w]))) <= LIMITS.alpha_max * T + 1e-6)
+
+
+def test_without_ramps_poses_are_the_composed_actions(state: MapState) -> None:
+    limits = PlannerLimits(v_max=0.5, omega_max=1.5, control_dt=0.1)
+    pose = Pose2D(1.0, 1.0, 0.4)
+    for cand in Planner(PlannerConfig(), limits).plan(state, pose).candidates:
+        p = pose
+        for a, x_tau in zip(cand.actions, cand.poses, strict=True):
+            p = p.compose(Pose2D(a.dx, a.dy, a.dtheta))
+            assert np.allclose(p.as_array(), x_tau, atol=1e-9)
+
+
+def test_rollouts_start_from_the_measured_speed_and_brake(state: MapState) -> None:
+    planner = Planner(PlannerConfig(), LIMITS)
+    T = planner.config.kappa * LIMITS.control_dt
+    spinning = planner.plan(state, Pose2D(1.0, 1.0, 0.4), w0=1.5)
+    for cand in spinning.candidates:  # yaw rate can only fall by alpha_max * T from 1.5 rad/s
+        assert cand.actions[0].dtheta / T >= 1.5 - LIMITS.alpha_max * T - 1e-9
+    # heading changes decelerate before the target heading: |w| <= sqrt(2 b alpha |err|) per step
+    assert all(abs(c.actions[-1].dtheta) / T <= LIMITS.omega_max + 1e-9 for c in spinning.candidates)
 
 
 def test_paths_stay_on_navigable_cells_and_end_at_frontiers(state: MapState) -> None:
@@ -125,15 +149,10 @@ def test_start_inside_inflation_is_snapped(state: MapState) -> None:
 
 
 def test_limits_and_config_validation() -> None:
-    spec = SimpleNamespace(v_max=0.26, omega_max=1.82, a_max=0.5, footprint_radius=0.2)
+    spec = SimpleNamespace(v_max=0.26, omega_max=1.82, a_max=0.5, alpha_max=2.0, footprint_radius=0.2)
     lim = PlannerLimits.from_spec(spec, control_dt=0.05)
-    assert (lim.v_max, lim.omega_max, lim.control_dt, lim.a_max, lim.robot_radius) == (
-        0.26,
-        1.82,
-        0.05,
-        0.5,
-        0.2,
-    )
+    got = (lim.v_max, lim.omega_max, lim.control_dt, lim.a_max, lim.alpha_max, lim.robot_radius)
+    assert got == (0.26, 1.82, 0.05, 0.5, 2.0, 0.2)
     with pytest.raises(ConfigError, match="v_max"):
         PlannerLimits.from_spec(SimpleNamespace(omega_max=1.0))
     with pytest.raises(ConfigError, match="omega_max"):

@@ -109,7 +109,7 @@ def test_steady_state_matches_action(spec, kappa):
     v, w = action_to_twist(action, spec, 0.1)
     assert p.v[-1] == pytest.approx(v, abs=1e-9) and p.omega[-1] == pytest.approx(w, abs=1e-9)
     assert p.commanded_v == pytest.approx(v)
-    x, y, th = arc_endpoint(v, w, T)
+    x, _y, th = arc_endpoint(v, w, T)
     assert th == pytest.approx(action.dtheta, abs=0.01) and x == pytest.approx(action.dx, abs=0.005)
 
 
@@ -144,3 +144,20 @@ def test_bad_limiter_config(spec):
         Limiter(spec, sample_dt=1.0)
     with pytest.raises(ConfigError):
         Limiter(spec).reset(v=10.0)
+
+
+def test_fallback_path_is_safe(spec):
+    """If a synchronised plan fails the sample check, the unsynchronised re-plan is used and counted."""
+
+    class Suspicious(Limiter):
+        calls = 0
+
+        def _exact_ok(self, *args):  # reject every first (Phase-synchronised) plan of a step
+            Suspicious.calls += 1
+            return Suspicious.calls % 2 == 0 and super()._exact_ok(*args)
+
+    limiter = Suspicious(spec)
+    for i in range(20):
+        p = limiter.step(Action((-1) ** i * spec.v_max * 0.1, 0.0, spec.omega_max * 0.05))
+        assert not violation_mask(p, limiter.limits).any()
+    assert limiter.stats.fallbacks == 20 and limiter.stats.violations == 0

@@ -1,4 +1,4 @@
-"""Spec extraction on generated diff-drive URDFs: any radius, track, axis convention, root frame, mesh wheels."""
+"""Spec extraction on generated diff-drive URDFs: any radius, track, axis convention, root, mesh wheels."""
 
 from __future__ import annotations
 
@@ -36,10 +36,12 @@ def make_urdf(
             axis = '<axis xyz="0 -1 0"/>' if (style == "neg" and sy < 0) else '<axis xyz="0 1 0"/>'
             col_rpy = "1.5707963 0 0"
         joints.append(
-            f'<joint name="{side}_drive" type="continuous"><parent link="base_link"/><child link="{side}_w"/>'
-            f"{origin}{axis}{lim}</joint>"
-            f'<link name="{side}_w"><collision><origin xyz="0 0 0" rpy="{col_rpy}"/><geometry>{geom}</geometry>'
-            '</collision><inertial><mass value="0.2"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0"'
+            f'<joint name="{side}_drive" type="continuous"><parent link="base_link"/>'
+            f'<child link="{side}_w"/>{origin}{axis}{lim}</joint>'
+            f'<link name="{side}_w"><collision><origin xyz="0 0 0" rpy="{col_rpy}"/>'
+            f"<geometry>{geom}</geometry>"
+            '</collision><inertial><mass value="0.2"/>'
+            '<inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0"'
             ' iyz="0"/></inertial></link>'
         )
     root = ""
@@ -51,8 +53,9 @@ def make_urdf(
     z = -0.01 if footprint else 0.0
     return (
         f'<?xml version="1.0"?><robot name="gen">{root}'
-        '<link name="base_link"><collision><origin xyz="0 0 0.1"/><geometry><box size="0.3 0.2 0.1"/></geometry>'
-        '</collision><inertial><mass value="3"/><inertia ixx="0.02" iyy="0.02" izz="0.02" ixy="0" ixz="0" iyz="0"/>'
+        '<link name="base_link"><collision><origin xyz="0 0 0.1"/>'
+        '<geometry><box size="0.3 0.2 0.1"/></geometry></collision><inertial><mass value="3"/>'
+        '<inertia ixx="0.02" iyy="0.02" izz="0.02" ixy="0" ixz="0" iyz="0"/>'
         "</inertial></link>"
         + "".join(joints).replace(f' {radius}" rpy', f' {radius + z}" rpy')
         + '<joint name="cam" type="fixed"><parent link="base_link"/><child link="cam_optical_frame"/>'
@@ -77,8 +80,7 @@ def test_generated_urdfs(tmp_path_factory, radius, track, style, footprint):
     assert spec.track_width == pytest.approx(track, rel=1e-6)
     assert spec.v_max == pytest.approx(10.0 * radius, rel=1e-4)
     assert spec.camera_frame == "cam_optical_frame"
-    expected_z = 0.5 if not footprint else 0.5  # camera joint is on base_link in both cases
-    assert spec.camera_height == pytest.approx(expected_z, abs=1e-6)
+    assert spec.camera_height == pytest.approx(0.5, abs=1e-6)  # camera joint is on base_link in both cases
     assert spec.wheel_axis_signs == ((1.0, -1.0) if style == "neg" else (1.0, 1.0))
     assert spec.root_link == ("base_footprint" if footprint else "base_link")
     limiter = Limiter(spec)
@@ -99,9 +101,10 @@ def test_mesh_wheel_radius(tmp_path):
         warnings.simplefilter("error")
         spec = load_robot_spec(path)
     assert spec.wheel_radius == pytest.approx(0.05, rel=1e-3)
-    assert str(tmp_path / "tyre.stl") in Path(spec.sim_urdf_path).read_text() or "sphere" in Path(
-        spec.sim_urdf_path
-    ).read_text()
+    assert (
+        str(tmp_path / "tyre.stl") in Path(spec.sim_urdf_path).read_text()
+        or "sphere" in Path(spec.sim_urdf_path).read_text()
+    )
 
 
 def test_generated_urdf_drives_in_pybullet(tmp_path):

@@ -43,5 +43,5 @@ def test_obj_is_loadable_by_trimesh(cache):
     scene = build_scene(generate_apartment(2))
     m = trimesh.load(scene.bodies[0].mesh_path, force="mesh")
     assert len(m.faces) > 0
-    x0, y0, x1, y1 = scene.bounds
+    x0, _y0, x1, _y1 = scene.bounds
     assert m.bounds[0][0] >= x0 - 0.2 and m.bounds[1][0] <= x1 + 0.2

@@ -12,8 +12,12 @@ from robot_nav.scenes.spec import DoorOpening, Floor, SceneObject, SceneSpec, Wa
 SQ = ((0.0, 0.0), (6.0, 0.0), (6.0, 4.0), (0.0, 4.0))
 
 
-def _spec(doors=(DoorOpening(3.2, 0.9),), objects=()) -> SceneSpec:
-    walls = tuple(Wall(SQ[i], SQ[(i + 1) % 4]) for i in range(4)) + (
+DOOR = (DoorOpening(3.2, 0.9),)
+
+
+def _spec(doors=DOOR, objects=()) -> SceneSpec:
+    walls = (
+        *tuple(Wall(SQ[i], SQ[(i + 1) % 4]) for i in range(4)),
         Wall((3.0, 0.0), (3.0, 4.0), doors=doors),
     )
     return SceneSpec(name="g", source="builtin", walls=walls, floor=Floor(SQ), objects=objects)

@@ -23,7 +23,8 @@ SQ = ((0.0, 0.0), (6.0, 0.0), (6.0, 4.0), (0.0, 4.0))
 
 
 def small_spec() -> SceneSpec:
-    walls = tuple(Wall(SQ[i], SQ[(i + 1) % 4]) for i in range(4)) + (
+    walls = (
+        *tuple(Wall(SQ[i], SQ[(i + 1) % 4]) for i in range(4)),
         Wall((3.0, 0.0), (3.0, 4.0), doors=(DoorOpening(2.0, 0.9),)),
     )
     rooms = (
@@ -90,7 +91,7 @@ def test_missing_and_unknown_fields(tmp_path):
     with pytest.raises(SceneError, match="not valid JSON"):
         load_scene_spec(p)
     p.write_text(json.dumps({"version": 1}))
-    with pytest.raises(SceneError, match="bad.json: walls: missing"):
+    with pytest.raises(SceneError, match=r"bad\.json: walls: missing"):
         load_scene_spec(p)
 
 

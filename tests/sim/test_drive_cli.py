@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -12,7 +14,9 @@ from robot_nav.cli import main
 from robot_nav.errors import ConfigError
 from robot_nav.sim.cli import DriveConfig, read_actions, run_drive
 
-RERUN = shutil.which("rerun")
+RERUN = shutil.which("rerun") or next(
+    (str(p) for p in [Path(sys.executable).parent / "rerun"] if p.is_file()), None
+)  # the rerun-sdk CLI, also when the venv is not activated
 
 
 @pytest.fixture(autouse=True)

@@ -49,8 +49,8 @@ def test_forward_1m_noiseless_odometry_is_close(make_robot):
     travelled = math.hypot(gt.x - start.x, gt.y - start.y)
     assert 0.85 < travelled < 1.15, travelled
     assert abs(gt.y - start.y) < 0.05
-    # physics-only error (tyre contact compliance makes the rolling radius ~2 % short of nominal): small
-    assert robot.odometry_error() < 0.03, robot.odometry_error()
+    # physics-only error (the wheels do not slip on the floor): tiny
+    assert robot.odometry_error() < 0.005, robot.odometry_error()
     assert robot.collisions == 0
 
 
@@ -99,6 +99,7 @@ def test_sim_clamps_an_infeasible_profile(make_robot, spec):
     assert robot.wheel_clamps == n
     assert np.abs(sent.wheel_left).max() == pytest.approx(spec.wheel_speed_max)
     assert np.abs(sent.wheel_right).max() == pytest.approx(spec.wheel_speed_max)
+    assert np.abs(sent.v).max() == pytest.approx(spec.wheel_speed_max * spec.wheel_radius)  # twist sent
 
 
 def test_collision_with_wall_is_counted_once_per_contact(make_robot):

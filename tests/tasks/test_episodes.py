@@ -29,7 +29,9 @@ def make_episode(eid: str = "ep_0", task: str = "r2r") -> Episode:
         start_position=(1.0, 2.0, 0.0),
         start_rotation=yaw_to_quaternion(0.5),
         goals=(Goal((4.0, 6.0, 0.0), 3.0),) if task == "r2r" else (Goal((4.0, 6.0, 0.0), 1.0, "bed_0"),),
-        instruction=Instruction("Walk past the sofa and stop next to the bed." if task == "r2r" else "find the bed"),
+        instruction=Instruction(
+            "Walk past the sofa and stop next to the bed." if task == "r2r" else "find the bed"
+        ),
         reference_path=((1.0, 2.0, 0.0), (2.5, 4.0, 0.0), (4.0, 6.0, 0.0)),
         info=EpisodeInfo(5.0),
         task=task,

@@ -1,4 +1,4 @@
-"""Episode generation on a hand-made apartment and on a procedural one: reachable goals, ranges, determinism."""
+"""Episode generation on a hand-made and a procedural apartment: reachable goals, ranges, determinism."""
 
 from __future__ import annotations
 
@@ -30,7 +30,9 @@ def test_r2r_episodes_in_range_and_reachable(apartment, episodes):
         assert e.goals[0].radius == 3.0 and len(e.goals) == 1
         assert check_episode(e, apartment, CFG) == pytest.approx(e.info.geodesic_distance, abs=0.05)
         ref = e.reference_path_array()
-        assert np.allclose(ref[0, :2], e.start_position[:2]) and np.allclose(ref[-1, :2], e.goals[0].position[:2])
+        assert np.allclose(ref[0, :2], e.start_position[:2]) and np.allclose(
+            ref[-1, :2], e.goals[0].position[:2]
+        )
         steps = np.linalg.norm(np.diff(ref, axis=0), axis=1)
         # 0.25 m of arc between samples (a chord across a corner is shorter; coordinates rounded to 0.1 mm)
         assert steps.max() <= CFG.path_step + 1e-3 and steps[:-1].min() >= 0.7 * CFG.path_step
@@ -55,7 +57,9 @@ def test_objectnav_goals_at_every_instance(apartment, episodes):
             assert g.radius == 1.0
             o = by_id[g.object_id]
             assert o.category == e.object_category
-            assert math.dist(g.position[:2], o.position[:2]) < max(o.size[:2]) / 2 + CFG.approach_max_dist + 0.1
+            assert (
+                math.dist(g.position[:2], o.position[:2]) < max(o.size[:2]) / 2 + CFG.approach_max_dist + 0.1
+            )
         assert e.info.geodesic_distance >= CFG.objectnav_min_geodesic
         check_episode(e, apartment, CFG)
 
@@ -66,7 +70,9 @@ def test_deterministic_and_seed_dependent(apartment, episodes):
     other = generate_scene_episodes(apartment, "val_unseen", GenerationConfig(episodes_per_scene=6, seed=8))
     assert [e.start_position for e in other] != [e.start_position for e in episodes]
     seen = generate_scene_episodes(apartment, "val_seen", CFG)  # same scene, new episodes
-    assert {e.start_position for e in seen}.isdisjoint({e.start_position for e in episodes if e.task == "r2r"})
+    assert {e.start_position for e in seen}.isdisjoint(
+        {e.start_position for e in episodes if e.task == "r2r"}
+    )
 
 
 def test_perfect_agent_scores_one(apartment, episodes):
@@ -81,14 +87,18 @@ def test_perfect_agent_scores_one(apartment, episodes):
 
 
 def test_split_round_trip_and_small_scene(tmp_path, apartment):
-    eps, skipped = generate_split("test", [apartment], GenerationConfig(episodes_per_scene=2, objectnav_per_scene=1))
+    eps, skipped = generate_split(
+        "test", [apartment], GenerationConfig(episodes_per_scene=2, objectnav_per_scene=1)
+    )
     assert skipped == () and len(eps.episodes) == 3
     assert load_episodes(save_episodes(eps, tmp_path / "t.json.gz")) == eps
     # a scene too small for the geodesic range yields no r2r episode, and is reported
     none, skipped = generate_split(
         "test",
         [apartment],
-        GenerationConfig(episodes_per_scene=2, objectnav_per_scene=0, min_geodesic=30.0, max_geodesic=40.0, max_tries=3),
+        GenerationConfig(
+            episodes_per_scene=2, objectnav_per_scene=0, min_geodesic=30.0, max_geodesic=40.0, max_tries=3
+        ),
     )
     assert none.episodes == () and skipped and "no episode" in skipped[0]
     assert isinstance(none, EpisodeSet)
@@ -118,7 +128,9 @@ def test_procedural_apartment():
     from robot_nav.scenes.procedural import generate_apartment
 
     spec = generate_apartment(11)
-    eps = generate_scene_episodes(spec, "train", GenerationConfig(episodes_per_scene=4, objectnav_per_scene=2))
+    eps = generate_scene_episodes(
+        spec, "train", GenerationConfig(episodes_per_scene=4, objectnav_per_scene=2)
+    )
     assert sum(e.task == "r2r" for e in eps) == 4 and sum(e.task == "objectnav" for e in eps) == 2
     for e in eps:
         check_episode(e, spec)

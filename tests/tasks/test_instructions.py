@@ -118,7 +118,9 @@ def test_close_to_r2r_when_shared_is_present(apartment):
     while len(texts) < 60:
         a, b = (grid.cell_to_world(cells[rng.integers(len(cells))][::-1]) for _ in range(2))
         if grid.geodesic_distance(a, b) > 4.0:
-            texts.append(generate_instruction(grid.shortest_path(a, b), apartment, rng.uniform(-3, 3), rng).text)
+            texts.append(
+                generate_instruction(grid.shortest_path(a, b), apartment, rng.uniform(-3, 3), rng).text
+            )
     ov = vocabulary_overlap(texts, r2r)
     assert ov.token_coverage > 0.97
     assert abs(instruction_stats(texts).mean_words - 26.1) < 6

@@ -1,4 +1,4 @@
-"""Metrics against the habitat-lab / VLN-CE definitions on hand-made trajectories (numbers computed by hand)."""
+"""Metrics against the habitat-lab / VLN-CE definitions on hand-made trajectories (hand-computed numbers)."""
 
 from __future__ import annotations
 

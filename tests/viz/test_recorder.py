@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +16,9 @@ from robot_nav.errors import RobotNavError
 from robot_nav.robot.types import CameraIntrinsics, GroundTruth, Observation, Pose2D, VelocityProfile
 from robot_nav.viz import RunRecorder, to_jsonable
 
-RERUN = shutil.which("rerun")
+RERUN = shutil.which("rerun") or next(
+    (str(p) for p in [Path(sys.executable).parent / "rerun"] if p.is_file()), None
+)  # the rerun-sdk CLI, also when the venv is not activated
 pytest.importorskip("rerun")
 
 
