@@ -13,6 +13,7 @@ when the scene has no body of category "floor". Instance ids are the indices of 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -73,6 +74,12 @@ class LoadedScene:
 
 
 def _is_convex_mesh(path: Path) -> bool:
+    stat = path.stat()
+    return _is_convex_cached(str(path), stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=4096)
+def _is_convex_cached(path: str, mtime_ns: int, size: int) -> bool:  # keyed by the file's identity
     import trimesh
 
     try:
