@@ -1,7 +1,7 @@
 """World-model latency: K candidates x H steps with the distilled student, teacher vs student, FLOP/s.
 
     python benchmarks/wm_latency.py --threads 2 --json wm_latency.json
-    python benchmarks/wm_latency.py --ckpt weights/wm_student.pt     # a trained checkpoint instead of random weights
+    python benchmarks/wm_latency.py --ckpt weights/wm_student.pt   # a trained checkpoint, not random weights
 
 Latency does not depend on the weights' values, so without --ckpt the registry's tiny/small CDiT (64x64
 frames, 16x16x4 latents) and the default VAE are timed with random weights. Each configuration is timed
@@ -52,6 +52,31 @@ def time_rollout(wm: WorldModel, K: int, H: int, S: int, steps: int, reps: int) 
     return statistics.median(ts), ts
 
 
+def time_parts(wm: WorldModel, K: int, H: int, S: int, steps: int, reps: int) -> dict[str, float]:
+    """Median seconds of the three parts of a rollout: encode context, denoise (CDiT), decode (VAE)."""
+    ctx = torch.rand(wm.m, 4, 64, 64) * 2 - 1
+    acts = torch.zeros(K * S, H, 4)
+    acts[..., 3] = 1.0
+    text = torch.randn(K * S, 384)
+    enc, den, dec = [], [], []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        lat = wm.encode_frames(ctx)
+        t1 = time.perf_counter()
+        z = wm.rollout_latents(lat[None].expand(K * S, *lat.shape), acts, text, steps)
+        t2 = time.perf_counter()
+        wm.decode_latents(z[:, 1::2].flatten(0, 1))
+        t3 = time.perf_counter()
+        enc.append(t1 - t0)
+        den.append(t2 - t1)
+        dec.append(t3 - t2)
+    return {
+        "encode_s": statistics.median(enc),
+        "denoise_s": statistics.median(den),
+        "decode_s": statistics.median(dec),
+    }
+
+
 def rollout_flops(wm: WorldModel, K: int, H: int, S: int, steps: int) -> int:
     ctx = torch.rand(wm.m, 4, 64, 64)
     acts = torch.zeros(K, H, 4)
@@ -62,20 +87,24 @@ def rollout_flops(wm: WorldModel, K: int, H: int, S: int, steps: int) -> int:
 
 
 def train_step_time(size: str, bf16: bool, batch: int = 32, reps: int = 3) -> float:
-    from robot_nav.imagination.diffusion import diffusion_loss
     from robot_nav.imagination.cdit import Conditioning
+    from robot_nav.imagination.diffusion import diffusion_loss
 
     m = CDiT(cdit_config(size))
     opt = torch.optim.AdamW(m.parameters(), 1e-4)
     x, ctx = torch.randn(batch, 4, 16, 16), torch.randn(batch, 4, 4, 16, 16)
-    cond = Conditioning(torch.randn(batch, 5), torch.ones(batch), torch.zeros(batch, dtype=torch.long),
-                        torch.randn(batch, 384))
+    cond = Conditioning(
+        torch.randn(batch, 5),
+        torch.ones(batch),
+        torch.zeros(batch, dtype=torch.long),
+        torch.randn(batch, 384),
+    )
     ts = []
     for i in range(reps + 1):
         t = time.perf_counter()
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             kv = m.encode_context(ctx)
-            loss = diffusion_loss(lambda z, tt: m.forward_kv(z, tt, cond, kv), x)
+            loss = diffusion_loss(lambda z, tt, kv=kv: m.forward_kv(z, tt, cond, kv), x)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -99,8 +128,14 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
-    out: dict = {"threads": a.threads, "K": a.K, "H": a.H, "student_steps": a.student_steps,
-                 "teacher_steps": a.teacher_steps, "torch": torch.__version__}
+    out: dict = {
+        "threads": a.threads,
+        "K": a.K,
+        "H": a.H,
+        "student_steps": a.student_steps,
+        "teacher_steps": a.teacher_steps,
+        "torch": torch.__version__,
+    }
     with torch.no_grad():
         out["peak_flops"] = {"fp32": matmul_peak(torch.float32), "bf16": matmul_peak(torch.bfloat16)}
     results = {}
@@ -121,13 +156,19 @@ def main() -> None:
                 results[f"{size}/{dn}/S{S}"] = {
                     "student_s": med, "all_s": [round(t, 4) for t in ts], "gflop": flops / 1e9,
                     "achieved_flops": flops / med, "fraction_of_matmul_peak": flops / med / peak,
-                    "meets_0.25s": med < 0.25,
+                    "meets_0.25s": med < 0.25, **time_parts(wm, a.K, a.H, S, a.student_steps, max(1, a.reps // 2)),
                 }  # fmt: skip
             t_teacher, _ = time_rollout(wm, a.K, a.H, 1, a.teacher_steps, 1)
             results[f"{size}/{dn}/S1"]["teacher_s"] = t_teacher
-            results[f"{size}/{dn}/S1"]["teacher_over_student"] = t_teacher / results[f"{size}/{dn}/S1"]["student_s"]
-            print(json.dumps({f"{size}/{dn}": {k: v for k, v in results.items() if k.startswith(f"{size}/{dn}")}}),
-                  flush=True)
+            results[f"{size}/{dn}/S1"]["teacher_over_student"] = (
+                t_teacher / results[f"{size}/{dn}/S1"]["student_s"]
+            )
+            print(
+                json.dumps(
+                    {f"{size}/{dn}": {k: v for k, v in results.items() if k.startswith(f"{size}/{dn}")}}
+                ),
+                flush=True,
+            )
     out["rollout"] = results
     if not a.no_train and not a.ckpt:
         out["train_step_s_batch32"] = {

@@ -236,7 +236,7 @@ class CDiT(nn.Module):
         self.initialize_weights()
 
     def initialize_weights(self) -> None:
-        """DiT init: xavier linears, adaLN-Zero (modulation and final layer zero) -> every block is identity."""
+        """DiT init: xavier linears; adaLN-Zero (modulation and final layer zero): every block is identity."""
 
         def _basic(m: nn.Module) -> None:
             if isinstance(m, nn.Linear):
@@ -268,12 +268,14 @@ class CDiT(nn.Module):
     def embed_context(self, context: torch.Tensor) -> torch.Tensor:
         """context (B, m', C, h, w) latents, m' <= m (the most recent frame last) -> tokens (B, m'*N, D)."""
         B, m = context.shape[:2]
-        tok = self.x_embedder(context.flatten(0, 1).to(self.pos_embed.dtype)).view(B, m, -1, self.config.hidden_size)  # (B, m', N, D)
+        tok = self.x_embedder(context.flatten(0, 1).to(self.pos_embed.dtype)).view(
+            B, m, -1, self.config.hidden_size
+        )  # (B, m', N, D)
         tok = tok + self.pos_embed[:, None] + self.frame_embed[:, self.config.context_frames - m :]
         return tok.flatten(1, 2)
 
     def encode_context(self, context: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """Per-block cross-attention keys/values of the context (B, m, C, h, w); reuse across denoising steps."""
+        """Per-block cross-attention keys/values of the context (B, m, C, h, w); reused across denoising."""
         ctx = self.embed_context(context)
         return [blk.context_kv(ctx) for blk in self.blocks]
 

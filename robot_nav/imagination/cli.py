@@ -4,9 +4,11 @@
     robot-nav train vae --data data/wm/train --steps 20000 --out checkpoints/vae.pt
     robot-nav train world-model --data data/wm/train --vae checkpoints/vae.pt --size tiny --steps 100000 \
         --out checkpoints/wm.pt [--resume]
-    robot-nav train distill --data data/wm/train --teacher checkpoints/wm.pt --steps 4000 --out checkpoints/st.pt
+    robot-nav train distill --data data/wm/train --teacher checkpoints/wm.pt --steps 4000 \
+        --out checkpoints/st.pt
     robot-nav train export --ckpt checkpoints/st.pt --out weights/wm_student.pt
-    robot-nav eval-wm --split val_unseen --ckpt weights/wm_student.pt --teacher checkpoints/wm.pt --json eval.json
+    robot-nav eval-wm --split val_unseen --ckpt weights/wm_student.pt --teacher checkpoints/wm.pt \
+        --json eval.json
 """
 
 from __future__ import annotations
@@ -39,7 +41,9 @@ def _optim_args(p: argparse.ArgumentParser, steps_help: str = "total optimizer s
     p.add_argument("--bf16", action="store_true", help="bf16 autocast (see docs/world_model.md)")
     p.add_argument("--resume", action="store_true", help="continue from --out if it exists")
     p.add_argument("--threads", type=int, default=0, help="torch threads (0 = default)")
-    p.add_argument("--stop-at", type=int, default=0, help="stop this run at this step (schedule spans --steps)")
+    p.add_argument(
+        "--stop-at", type=int, default=0, help="stop this run at this step (schedule spans --steps)"
+    )
     p.add_argument("--time-limit", type=float, default=0.0, help="[s] checkpoint and stop after this long")
 
 
@@ -63,7 +67,9 @@ def _cmd_train_vae(a: argparse.Namespace) -> int:
     from robot_nav.imagination.train import VAETrainConfig, train_vae
     from robot_nav.imagination.vae import VAEConfig
 
-    cfg = VAETrainConfig(**_optim_kwargs(a), vae=VAEConfig(base_channels=a.base_channels, kl_weight=a.kl_weight))
+    cfg = VAETrainConfig(
+        **_optim_kwargs(a), vae=VAEConfig(base_channels=a.base_channels, kl_weight=a.kl_weight)
+    )
     return _summary(train_vae(cfg), a.out)
 
 
@@ -100,8 +106,14 @@ def _cmd_collect(a: argparse.Namespace) -> int:
     )  # fmt: skip
     t0 = time.perf_counter()
     man = run_collect(cfg)
-    info = {"out": cfg.out, "frames": man.frames, "trajectories": man.trajectories, "bytes": man.bytes,
-            "seconds": round(time.perf_counter() - t0, 2), "writer_seconds": round(man.write_seconds, 2)}
+    info = {
+        "out": cfg.out,
+        "frames": man.frames,
+        "trajectories": man.trajectories,
+        "bytes": man.bytes,
+        "seconds": round(time.perf_counter() - t0, 2),
+        "writer_seconds": round(man.write_seconds, 2),
+    }
     print(json.dumps(info))
     return 0
 
@@ -111,7 +123,8 @@ def _cmd_eval(a: argparse.Namespace) -> int:
 
     cfg = EvalConfig(
         data=a.data or default_data_dir(a.split), ckpt=a.ckpt, teacher=a.teacher or "", split=a.split,
-        windows=a.windows, samples=a.samples, json_out=a.json or "", seed=a.seed, teacher_steps=a.teacher_steps,
+        windows=a.windows, samples=a.samples, json_out=a.json or "", seed=a.seed,
+        teacher_steps=a.teacher_steps,
     )  # fmt: skip
     res = run_eval_wm(cfg)
     if not a.json:
@@ -162,7 +175,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fp32", action="store_true", help="keep fp32 weights")
     p.set_defaults(func=_cmd_export)
 
-    p = subparsers.add_parser("collect", help="drive the simulated robot and record world-model training data")
+    p = subparsers.add_parser(
+        "collect", help="drive the simulated robot and record world-model training data"
+    )
     p.add_argument("--split", default="train", help="scene split (train, val_seen, val_unseen, test)")
     p.add_argument("--out", default="", help="output data directory (default data/wm/<split>)")
     p.add_argument("--frames", type=int, default=10000)
@@ -182,5 +197,3 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default="", help="write the results JSON here")
     p.set_defaults(func=_cmd_eval)
-
-

@@ -15,14 +15,13 @@ commanded action is stored beside it. A trajectory ends at its length limit or a
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 
 from robot_nav.errors import ConfigError, RobotNavError
 from robot_nav.imagination.data import CameraInfo, Manifest, ShardWriter, Trajectory
-
-SPLIT_SEED_BASE = {"train": 0, "val_seen": 0, "val_unseen": 50_000, "test": 90_000}
 
 
 @dataclass(frozen=True)
@@ -50,25 +49,16 @@ class CollectConfig:
             raise ConfigError(f"bad follow_fraction/speed_range {self.follow_fraction} {self.speed_range}")
 
 
-def _scene_specs(split: str, seed: int, max_scenes: int) -> list:
-    """Scene specs of a split: the scenes room's registry, else (adapter, until the registry exists)
-    procedural apartments with split-specific seeds."""
-    try:
-        from robot_nav.scenes import list_scenes, load_named_spec  # type: ignore[attr-defined]
-    except ImportError:
-        list_scenes = None
-    if list_scenes is not None:
-        infos = list_scenes(split)
-        if not infos:
-            raise RobotNavError(f"no scenes in split {split!r}")
-        infos = infos[:max_scenes] if max_scenes else infos
-        return [load_named_spec(i.name) for i in infos]
-    from robot_nav.scenes.procedural import generate_apartment
+def scene_names(split: str, seed: int, max_scenes: int) -> list[str]:
+    """Available scenes of a split from the scenes room's registry, in a seed-dependent order."""
+    from robot_nav.scenes.registry import list_scenes
 
-    if split not in SPLIT_SEED_BASE:
-        raise ConfigError(f"unknown split {split!r}; choose one of {sorted(SPLIT_SEED_BASE)}")
-    n = max_scenes or 16
-    return [generate_apartment(SPLIT_SEED_BASE[split] + seed * 1000 + i, split=split) for i in range(n)]
+    names = [i.name for i in list_scenes(split) if i.available]
+    if not names:
+        raise RobotNavError(f"no available scenes in split {split!r} (see `robot-nav scenes list`)")
+    order = np.random.default_rng([seed, 99]).permutation(len(names))
+    names = [names[i] for i in order]
+    return names[:max_scenes] if max_scenes else names
 
 
 def _wrap(a: float) -> float:
@@ -78,7 +68,9 @@ def _wrap(a: float) -> float:
 class _Driver:
     """Produces commanded (dx, dy, dtheta, kappa) for one trajectory."""
 
-    def __init__(self, rng: np.random.Generator, spec, grid, dt: float, path: np.ndarray | None, cfg: CollectConfig):
+    def __init__(
+        self, rng: np.random.Generator, spec, grid, dt: float, path: np.ndarray | None, cfg: CollectConfig
+    ):
         self.rng, self.grid, self.dt, self.path = rng, grid, dt, path
         self.v = spec.v_max * rng.uniform(*cfg.speed_range)
         self.w = spec.omega_max * rng.uniform(0.3, 0.9)
@@ -130,10 +122,11 @@ def _text_encoder():
 def run_collect(cfg: CollectConfig) -> Manifest:
     try:
         from robot_nav.robot import RobotConfig, load_robot_spec
+        from robot_nav.robot.types import Action, Pose2D
         from robot_nav.scenes.build import build_scene
         from robot_nav.scenes.navgrid import build_navgrid
+        from robot_nav.scenes.registry import load_named_spec
         from robot_nav.sim import SimConfig, SimRobot
-        from robot_nav.robot.types import Action, Pose2D
     except ImportError as exc:
         raise RobotNavError(f"collect needs the simulator and scene rooms: {exc}") from exc
     try:
@@ -144,16 +137,25 @@ def run_collect(cfg: CollectConfig) -> Manifest:
     rng = np.random.default_rng([cfg.seed, 17])
     spec = load_robot_spec(config=RobotConfig(image_width=cfg.resolution, image_height=cfg.resolution))
     intr = spec.intrinsics
-    camera = CameraInfo(intr.width, intr.height, intr.fx, intr.fy, intr.cx, intr.cy, intr.near, intr.far,
-                        tuple(np.asarray(spec.T_base_camera, float).ravel().tolist()))
+    camera = CameraInfo(
+        intr.width,
+        intr.height,
+        intr.fx,
+        intr.fy,
+        intr.cx,
+        intr.cy,
+        intr.near,
+        intr.far,
+        tuple(np.asarray(spec.T_base_camera, float).ravel().tolist()),
+    )
     sim_cfg = SimConfig(render_segmentation=False, seed=cfg.seed)
     encode = _text_encoder()
-    scenes = _scene_specs(cfg.split, cfg.seed, cfg.max_scenes)
+    scenes = scene_names(cfg.split, cfg.seed, cfg.max_scenes)
     writer = ShardWriter(cfg.out, cfg.resolution, cfg.split, camera, cfg.frames_per_shard, sim_cfg.control_dt)
     explore_emb = encode("explore the apartment")
-    si = 0
+    si, bad_pixels = 0, 0
     while writer.frames < cfg.frames:
-        scene_spec = scenes[si % len(scenes)]
+        scene_spec = load_named_spec(scenes[si % len(scenes)])
         si += 1
         grid = build_navgrid(scene_spec, robot_radius=spec.footprint_radius)
         free = np.argwhere(grid.free & grid.largest_component())  # (F, 2) (iy, ix)
@@ -175,7 +177,9 @@ def run_collect(cfg: CollectConfig) -> Manifest:
                     if len(p) >= 2 and np.hypot(*(p[-1] - p[0])) > 1.5:
                         path = p
                         if generate_instruction is not None:
-                            text = generate_instruction(p, scene_spec, pose0.yaw, int(rng.integers(1 << 31))).text
+                            text = generate_instruction(
+                                p, scene_spec, pose0.yaw, int(rng.integers(1 << 31))
+                            ).text
                         else:
                             text = "walk to the goal"
                         emb = encode(text)
@@ -195,18 +199,33 @@ def run_collect(cfg: CollectConfig) -> Manifest:
                     depths.append(obs.depth)
                     poses.append(robot.ground_truth().pose)
                     cmds.append(a)
-                    if path is not None and np.hypot(path[-1, 0] - poses[-1].x, path[-1, 1] - poses[-1].y) < 0.3:
+                    if (
+                        path is not None
+                        and np.hypot(path[-1, 0] - poses[-1].x, path[-1, 1] - poses[-1].y) < 0.3
+                    ):
                         break
                 if len(rgbs) < 8:
                     continue
+                D = np.stack(depths).astype(np.float32)
+                bad = ~np.isfinite(D)
+                if (
+                    bad.any()
+                ):  # the Observation contract says invalid = 0; seen: non-finite pixels from the sim
+                    bad_pixels += int(bad.sum())
+                    D[bad] = 0.0
                 P = np.array([q.as_array() for q in poses], np.float32)
                 acts = np.array(
-                    [[*poses[i + 1].relative_to(poses[i]).as_array(), cmds[i][3]] for i in range(len(cmds))], np.float32
+                    [[*poses[i + 1].relative_to(poses[i]).as_array(), cmds[i][3]] for i in range(len(cmds))],
+                    np.float32,
                 )
                 writer.append(
                     Trajectory(
-                        np.stack(rgbs).astype(np.uint8), np.stack(depths).astype(np.float32), P, acts, text,
+                        np.stack(rgbs).astype(np.uint8), D, P, acts, text,
                         emb, scene_spec.name, np.array(cmds, np.float32),
                     )
                 )  # fmt: skip
+    if bad_pixels:
+        print(
+            f"collect: warning: {bad_pixels} non-finite depth pixels stored as 0 (invalid)", file=sys.stderr
+        )
     return writer.close()

@@ -10,10 +10,10 @@ Arrays of a shard (loaded with `np.load(..., allow_pickle=False)`; no pickle any
     rgb         (T, R, R, 3) uint8
     depth       (T, R, R)    float16 [m] metric z-depth (0 = no return)
     poses       (T, 3)       float32 (x [m], y [m], yaw [rad]) of base_link in the map frame (ground truth)
-    actions     (T, 4)       float32 (dx [m], dy [m], dtheta [rad], kappa [-]); row i = motion from frame i to
-                             i+1 in frame i's body frame; the last row of every trajectory is 0 (no next frame)
+    actions     (T, 4)       float32 (dx [m], dy [m], dtheta [rad], kappa [-]); row i = motion from frame i
+                             to i+1 in frame i's body frame; each trajectory's last row is 0 (no next frame)
     commanded   (T, 4)       float32 the action the collector asked for (before limiting), same convention
-    traj_start  (N + 1,)     int64 frame offsets of the N trajectories (traj i = frames [start[i], start[i+1]))
+    traj_start  (N + 1,)     int64 offsets of the N trajectories (traj i: frames start[i]..start[i+1]-1)
     traj_text   (N,)         unicode instruction text
     traj_embed  (N, 384)     float16 L2-normalised sentence embedding of the instruction
     traj_scene  (N,)         unicode scene name

@@ -101,7 +101,7 @@ def forward_warp(
     """Reproject an RGB-D frame seen at base pose `pose_src` into the camera at `pose_tgt` (both (x, y, yaw)
     in the map frame) by forward splatting with a z-buffer (nearest pixel, closest point wins).
 
-    rgb (H, W, 3) any dtype, depth (H, W) [m] (0 = invalid) -> warped rgb, warped depth (0 = hole), valid mask.
+    rgb (H, W, 3) any dtype, depth (H, W) [m] (0 = invalid) -> warped rgb, warped depth (0 = hole), valid.
     """
     H, W = depth.shape
     K = camera.matrix()
@@ -176,7 +176,9 @@ class FrameMetrics:
 
 def frame_metrics(rgb_p: np.ndarray, d_p: np.ndarray, rgb_t: np.ndarray, d_t: np.ndarray) -> FrameMetrics:
     """rgb (H, W, 3) in [0, 1], depth (H, W) [m]."""
-    return FrameMetrics(psnr(rgb_p, rgb_t), ssim(rgb_p, rgb_t), depth_abs_rel(d_p, d_t), depth_delta(d_p, d_t))
+    return FrameMetrics(
+        psnr(rgb_p, rgb_t), ssim(rgb_p, rgb_t), depth_abs_rel(d_p, d_t), depth_delta(d_p, d_t)
+    )
 
 
 def _mean_metrics(ms: list[FrameMetrics]) -> dict[str, float]:
@@ -210,7 +212,7 @@ class EvalConfig:
 
 
 def _predict(wm, frames: torch.Tensor, actions: torch.Tensor, text: torch.Tensor, S: int, steps: int, gen):
-    """frames (B, m, 4, R, R), actions (B, H, 4) -> mean rgb (B, H, R, R, 3), depth (B, H, R, R), sigma (B,)."""
+    """frames (B, m, 4, R, R), actions (B, H, 4) -> mean rgb (B, H, R, R, 3), depth (B, H, R, R), sigma."""
     B, H = actions.shape[:2]
     m = wm.m
     ctx = wm.encode_frames(frames[:, :m])  # (B, m, C, h, w)
@@ -248,25 +250,40 @@ def run_eval_wm(cfg: EvalConfig) -> dict:
     rgb_last = ((b.frames[:, m - 1, :3] + 1) * 0.5).permute(0, 2, 3, 1).numpy()
     d_last = b.depth[:, m - 1].numpy()
     poses = b.poses.numpy()
-    result: dict = {"split": cfg.split, "windows": B, "tau": list(range(1, H + 1)), "model": {}, "baselines": {}}
+    result: dict = {
+        "split": cfg.split,
+        "windows": B,
+        "tau": list(range(1, H + 1)),
+        "model": {},
+        "baselines": {},
+    }
     latency = {}
     errs_true = {}
     for name, (wm, steps) in models.items():
         t0 = time.perf_counter()
         rgb_p, d_p, sigma = _predict(wm, b.frames, b.actions, b.text, cfg.samples, steps, gen)
-        latency[name] = {"seconds_per_window": (time.perf_counter() - t0) / B, "steps": steps, "samples": cfg.samples}
+        latency[name] = {
+            "seconds_per_window": (time.perf_counter() - t0) / B,
+            "steps": steps,
+            "samples": cfg.samples,
+        }
         rgb_o, d_o, _ = _predict(wm, b.frames, other, b.text, 1, steps, gen)
-        per_tau = [[frame_metrics(rgb_p[i, k], d_p[i, k], rgb_t[i, k], d_t[i, k]) for i in range(B)] for k in range(H)]
+        per_tau = [
+            [frame_metrics(rgb_p[i, k], d_p[i, k], rgb_t[i, k], d_t[i, k]) for i in range(B)]
+            for k in range(H)
+        ]
         result["model"][name] = [_mean_metrics(ms) for ms in per_tau]
         dn = man.camera.far
 
-        def err(rgb: np.ndarray, d: np.ndarray) -> np.ndarray:
+        def err(rgb: np.ndarray, d: np.ndarray, dn: float = dn) -> np.ndarray:
             return ((rgb - rgb_t) ** 2).mean(axis=(1, 2, 3, 4)) + (((d - d_t) / dn) ** 2).mean(axis=(1, 2, 3))
 
         e_true, e_other = err(rgb_p, d_p), err(rgb_o, d_o)
         errs_true[name] = e_true
         moved = ((b.actions - other).abs().sum(dim=(1, 2)) > 1e-6).numpy()
-        result.setdefault("action_discrimination", {})[name] = action_discrimination(e_true[moved], e_other[moved])
+        result.setdefault("action_discrimination", {})[name] = action_discrimination(
+            e_true[moved], e_other[moved]
+        )
         r, rho = sigma_error_correlation(sigma, e_true)
         result.setdefault("sigma_error_correlation", {})[name] = {"pearson": r, "spearman": rho}
     base: dict[str, list] = {"copy_last": [], "reprojection": []}
@@ -274,7 +291,9 @@ def run_eval_wm(cfg: EvalConfig) -> dict:
         cl, rp = [], []
         for i in range(B):
             cl.append(frame_metrics(rgb_last[i], d_last[i], rgb_t[i, k], d_t[i, k]))
-            wr, wd = reprojection_baseline(rgb_last[i], d_last[i], man.camera, poses[i, m - 1], poses[i, m + k])
+            wr, wd = reprojection_baseline(
+                rgb_last[i], d_last[i], man.camera, poses[i, m - 1], poses[i, m + k]
+            )
             rp.append(frame_metrics(wr, wd, rgb_t[i, k], d_t[i, k]))
         base["copy_last"].append(_mean_metrics(cl))
         base["reprojection"].append(_mean_metrics(rp))

@@ -1,7 +1,7 @@
 """Training of the VAE, the CDiT world model (teacher) and its progressive distillation (student).
 
     robot-nav train vae --data DIR --steps 20000 --out weights/vae.pt
-    robot-nav train world-model --data DIR --vae weights/vae.pt --size tiny --steps 100000 --out wm.pt [--resume]
+    robot-nav train world-model --data DIR --vae vae.pt --size tiny --steps 100000 --out wm.pt [--resume]
     robot-nav train distill --data DIR --teacher wm.pt --steps-per-stage 5000 --out student.pt [--resume]
 
 All three share one loop: AdamW, EMA of the weights, cosine LR with linear warmup, gradient-norm
@@ -68,8 +68,12 @@ class OptimConfig:
     bf16: bool = False  # bf16 autocast for forward/backward (see docs/world_model.md for when it helps)
     resume: bool = False
     threads: int = 0  # torch threads; 0 = leave torch's default
-    stop_at: int = 0  # stop this invocation at this step (0 = at `steps`); the LR schedule still spans `steps`
-    time_limit: float = 0.0  # [s] stop this invocation (after checkpointing) once this much time passed; 0 = none
+    stop_at: int = (
+        0  # stop this invocation at this step (0 = at `steps`); the LR schedule still spans `steps`
+    )
+    time_limit: float = (
+        0.0  # [s] stop this invocation (after checkpointing) once this much time passed; 0 = none
+    )
 
     def __post_init__(self) -> None:
         for name in ("steps", "batch_size", "checkpoint_every", "log_every"):
@@ -190,6 +194,7 @@ def run_loop(
     total_steps: int,
     save: Callable[[LoopState], None],
     log_extra: dict[str, Any] | None = None,
+    append_log: bool = False,
 ) -> list[float]:
     """Train from st.step to total_steps; returns the losses of the steps run."""
     if cfg.threads:
@@ -197,10 +202,11 @@ def run_loop(
     ds = WindowDataset(cfg.data, context, horizon, seed=cfg.seed, position=st.position)
     it = iter(ds)
     log_path = Path(str(cfg.out) + ".jsonl")
+    log_path.parent.mkdir(parents=True, exist_ok=True)
     losses: list[float] = []
     t0 = time.perf_counter()
     st.model.train()
-    with log_path.open("a") as log:
+    with log_path.open("a" if st.step > 0 or append_log else "w") as log:  # a fresh run starts a fresh log
         stop = min(total_steps, cfg.stop_at) if cfg.stop_at > 0 else total_steps
         while st.step < stop:
             batch = collate_windows([next(it) for _ in range(cfg.batch_size)])
@@ -414,7 +420,17 @@ def train_distill(cfg: DistillTrainConfig) -> list[float]:
                 payload["model"] = s.ema.state_dict()
             save_checkpoint(cfg.out, payload)
 
-        losses += run_loop(cfg, cur, loss_fn, cfg.context, cfg.horizon, cfg.steps, save, {"student_steps": n})
+        losses += run_loop(
+            cfg,
+            cur,
+            loss_fn,
+            cfg.context,
+            cfg.horizon,
+            cfg.steps,
+            save,
+            {"student_steps": n},
+            append_log=stage > 0,
+        )
         if cur.step < cfg.steps:  # stopped early (stop_at / time_limit): resume continues this stage
             return losses
         teacher.load_state_dict(cur.ema.state_dict())
@@ -425,8 +441,11 @@ def train_distill(cfg: DistillTrainConfig) -> list[float]:
 def export_checkpoint(src: str | Path, dst: str | Path, half: bool = True) -> int:
     """Slim copy for shipping: EMA weights only (fp16 when `half`), configs, VAE, stats; returns bytes."""
     ck = load_checkpoint(src)
-    keep = {k: v for k, v in ck.items() if k in ("kind", "model_config", "train_config", "vae_config",
-                                                   "action_stats", "sample_steps", "step")}
+    keep = {
+        k: v
+        for k, v in ck.items()
+        if k in ("kind", "model_config", "train_config", "vae_config", "action_stats", "sample_steps", "step")
+    }
 
     def cast(sd: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         return {k: (v.half() if half and v.is_floating_point() else v) for k, v in sd.items()}

@@ -103,13 +103,13 @@ class VAE(nn.Module):
         return mean * self.scale_factor
 
     def decode(self, z: torch.Tensor) -> torch.Tensor:
-        """scaled latent (B, z, h, w) -> reconstruction (B, 4, h*f, w*f) in [-1, 1] (tanh-free; clamp later)."""
+        """scaled latent (B, z, h, w) -> reconstruction (B, 4, h*f, w*f), ~[-1, 1] (no tanh; clamp later)."""
         return self.decoder(z / self.scale_factor)
 
     def loss(
         self, x: torch.Tensor, generator: torch.Generator | None = None
     ) -> tuple[torch.Tensor, dict[str, float]]:
-        """ELBO-style loss: weighted L1 + L2 reconstruction and beta * KL; returns (loss, parts for the log)."""
+        """ELBO-style loss: weighted L1 + L2 reconstruction + beta * KL; returns (loss, parts for the log)."""
         mean, logvar = self.posterior(x)
         z = mean + torch.exp(0.5 * logvar) * torch.randn(mean.shape, generator=generator, dtype=mean.dtype)
         rec = self.decoder(z)  # (B, 4, R, R)

@@ -37,9 +37,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     t = train_subparsers(sub).add_parser(
         "language", help="render training scenes and train the language patch encoder (contrastive)"
     )
-    t.add_argument("--out", type=Path, default=d.out, help="weights file (.safetensors; a .json goes next to it)")
-    t.add_argument("--views-per-scene", type=int, default=d.views_per_scene, help="training renders per scene")
-    t.add_argument("--eval-views-per-scene", type=int, default=d.eval_views_per_scene, help="held-out renders per scene (0 = none)")
+    t.add_argument(
+        "--out", type=Path, default=d.out, help="weights file (.safetensors; a .json goes next to it)"
+    )
+    t.add_argument(
+        "--views-per-scene", type=int, default=d.views_per_scene, help="training renders per scene"
+    )
+    t.add_argument(
+        "--eval-views-per-scene",
+        type=int,
+        default=d.eval_views_per_scene,
+        help="held-out renders per scene (0 = none)",
+    )
     t.add_argument("--max-scenes", type=int, default=d.max_scenes, help="training scenes (0 = all)")
     t.add_argument("--eval-max-scenes", type=int, default=d.eval_max_scenes, help="held-out scenes (0 = all)")
     t.add_argument("--time-limit", type=float, default=d.time_limit, help="optimisation budget [s]")

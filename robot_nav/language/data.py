@@ -46,7 +46,9 @@ class PatchDataset:
     def __post_init__(self) -> None:
         n = len(self.images)
         if self.images.ndim != 4 or self.images.shape[-1] != 3 or self.images.dtype != np.uint8:
-            raise ConfigError(f"PatchDataset.images must be (N, H, W, 3) uint8, got {self.images.dtype} {self.images.shape}")
+            raise ConfigError(
+                f"PatchDataset.images must be (N, H, W, 3) uint8, got {self.images.dtype} {self.images.shape}"
+            )
         if self.object_labels.shape[0] != n or self.room_labels.shape != self.object_labels.shape:
             raise ConfigError("PatchDataset: label arrays must be (N, g, g) and agree with the images")
 
@@ -65,7 +67,12 @@ class PatchDataset:
 
         lo, lr = lut(self.object_classes, object_classes), lut(self.room_classes, room_classes)
         return PatchDataset(
-            self.images, lo[self.object_labels], lr[self.room_labels], object_classes, room_classes, self.scene_names
+            self.images,
+            lo[self.object_labels],
+            lr[self.room_labels],
+            object_classes,
+            room_classes,
+            self.scene_names,
         )
 
     @staticmethod
@@ -94,24 +101,34 @@ def room_index_grid(rooms, resolution: float, bounds: tuple[float, float, float,
     """Rasterise room polygons -> (grid (H, W) int16 room-type index or -1, origin, types)."""
     types = tuple(sorted({r.type for r in rooms}))
     x0, y0, x1, y1 = bounds
-    w = max(1, int(math.ceil((x1 - x0) / resolution)) + 1)
-    h = max(1, int(math.ceil((y1 - y0) / resolution)) + 1)
+    w = max(1, math.ceil((x1 - x0) / resolution) + 1)
+    h = max(1, math.ceil((y1 - y0) / resolution) + 1)
     grid = np.full((h, w), -1, dtype=np.int16)
     for r in sorted(rooms, key=lambda r: -r.area):  # small rooms last: they win overlaps
-        pts = np.array([[(x - x0) / resolution, (y - y0) / resolution] for x, y in r.polygon], dtype=np.float64)
+        pts = np.array(
+            [[(x - x0) / resolution, (y - y0) / resolution] for x, y in r.polygon], dtype=np.float64
+        )
         cv2.fillPoly(grid, [np.round(pts).astype(np.int32)], int(types.index(r.type)))
     return grid, (x0, y0), types
 
 
 def pixel_rooms(
-    depth: np.ndarray, intrinsics, T_map_camera: np.ndarray, grid: np.ndarray, origin, resolution: float, back_off: float = 0.05
+    depth: np.ndarray,
+    intrinsics,
+    T_map_camera: np.ndarray,
+    grid: np.ndarray,
+    origin,
+    resolution: float,
+    back_off: float = 0.05,
 ) -> np.ndarray:
-    """Room-type index (H, W) int16 of each pixel (its hit point moved `back_off` metres back along the ray)."""
+    """Room-type index (H, W) int16 per pixel (its hit point moved `back_off` metres back along the ray)."""
     h, w = depth.shape
     vv, uu = np.mgrid[0:h, 0:w]
     z = depth.astype(np.float64)
     ok = np.isfinite(z) & (z > 0)
-    ray = np.stack([(uu - intrinsics.cx) / intrinsics.fx, (vv - intrinsics.cy) / intrinsics.fy, np.ones_like(z)], -1)
+    ray = np.stack(
+        [(uu - intrinsics.cx) / intrinsics.fx, (vv - intrinsics.cy) / intrinsics.fy, np.ones_like(z)], -1
+    )
     norm = np.linalg.norm(ray, axis=-1)
     dist = np.maximum(z * norm - back_off, 0.0)  # along the ray
     pc = ray / norm[..., None] * dist[..., None]  # (H, W, 3) camera
@@ -146,7 +163,11 @@ def render_views(
         raise RobotNavError(f"scene {spec.name!r} has no navigable cell to render from")
     rng = np.random.default_rng(seed)
     xs = [p for r in spec.rooms for p in r.polygon]
-    bounds = built.bounds if not xs else (min(p[0] for p in xs), min(p[1] for p in xs), max(p[0] for p in xs), max(p[1] for p in xs))
+    bounds = (
+        built.bounds
+        if not xs
+        else (min(p[0] for p in xs), min(p[1] for p in xs), max(p[0] for p in xs), max(p[1] for p in xs))
+    )
     rgrid, rorigin, room_types = room_index_grid(spec.rooms, 0.05, bounds)
     images, obj_px, room_px = [], [], []
     cats: list[str] = []
@@ -172,7 +193,11 @@ def render_views(
                 lab[seg == inst] = cats.index(cat)
             images.append(obs.rgb)
             obj_px.append(lab)
-            room_px.append(pixel_rooms(obs.depth, obs.intrinsics, robot.camera_pose(), rgrid, rorigin, 0.05).astype(np.int64))
+            room_px.append(
+                pixel_rooms(obs.depth, obs.intrinsics, robot.camera_pose(), rgrid, rorigin, 0.05).astype(
+                    np.int64
+                )
+            )
     finally:
         robot.close()
     objs = tuple(cats)
@@ -199,7 +224,9 @@ def _registry():
                 found[name] = getattr(m, name)
     missing = [n for n in ("list_scenes", "load_named_spec", "build_scene") if n not in found]
     if missing:
-        raise RobotNavError(f"the scene registry is not available yet (missing: {', '.join(missing)} in robot_nav.scenes)")
+        raise RobotNavError(
+            f"the scene registry is not available yet (missing: {', '.join(missing)} in robot_nav.scenes)"
+        )
     return found["list_scenes"], found["load_named_spec"], found["build_scene"]
 
 
@@ -231,8 +258,14 @@ def render_split(
         try:
             spec = load_named_spec(name)
             if spec.split is not None and spec.split != split:
-                raise RobotNavError(f"scene {name!r} is listed in split {split!r} but its spec says {spec.split!r}")
-            parts.append(render_views(spec, build_scene(spec), views_per_scene, seed=seed * 100_003 + k, grid_size=grid_size))
+                raise RobotNavError(
+                    f"scene {name!r} is listed in split {split!r} but its spec says {spec.split!r}"
+                )
+            parts.append(
+                render_views(
+                    spec, build_scene(spec), views_per_scene, seed=seed * 100_003 + k, grid_size=grid_size
+                )
+            )
         except RobotNavError as exc:  # one broken scene must not end the run; it is reported
             skipped.append(name)
             log(f"  skipped scene {name!r}: {exc}")
@@ -253,7 +286,9 @@ def _cache_path(split: str, names: list[str], views: int, seed: int, grid: int):
 
     from robot_nav.paths import cache_dir
 
-    key = hashlib.sha256(json.dumps([split, names, views, seed, grid, DATA_VERSION]).encode()).hexdigest()[:16]
+    key = hashlib.sha256(json.dumps([split, names, views, seed, grid, DATA_VERSION]).encode()).hexdigest()[
+        :16
+    ]
     return cache_dir() / "language" / f"{split}-{key}.npz"
 
 
@@ -276,7 +311,9 @@ def save_dataset(ds: PatchDataset, path) -> None:
 def load_dataset(path) -> PatchDataset:
     with np.load(path, allow_pickle=False) as z:
         objs, rooms, scenes = json.loads(str(z["meta"]))
-        return PatchDataset(z["images"], z["object_labels"], z["room_labels"], tuple(objs), tuple(rooms), tuple(scenes))
+        return PatchDataset(
+            z["images"], z["object_labels"], z["room_labels"], tuple(objs), tuple(rooms), tuple(scenes)
+        )
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -284,7 +321,9 @@ def load_dataset(path) -> PatchDataset:
 # --------------------------------------------------------------------------------------------------------
 
 
-def synthetic_dataset(n: int, classes: int = 4, rooms: int = 2, size: int = 64, grid: int = 8, seed: int = 0) -> PatchDataset:
+def synthetic_dataset(
+    n: int, classes: int = 4, rooms: int = 2, size: int = 64, grid: int = 8, seed: int = 0
+) -> PatchDataset:
     """Coloured rectangles on a room-coloured background: object label = rectangle colour class."""
     rng = np.random.default_rng(seed)
     palette = rng.uniform(0.1, 0.9, (classes, 3))
@@ -321,7 +360,12 @@ def _main(argv: list[str]) -> int:
     a = ap.parse_args(argv)
     ds = render_split(a.split, a.views, a.scenes)
     print(len(ds), "views; objects:", ds.object_classes, "rooms:", ds.room_classes)
-    print("labelled object patches:", float((ds.object_labels >= 0).mean()), "room:", float((ds.room_labels >= 0).mean()))
+    print(
+        "labelled object patches:",
+        float((ds.object_labels >= 0).mean()),
+        "room:",
+        float((ds.room_labels >= 0).mean()),
+    )
     return 0
 
 

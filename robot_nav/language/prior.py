@@ -6,7 +6,9 @@ Per frame (`splat_frame`):
   2. each pixel's confidence is VLFM's `cos^2(theta / (hfov / 2) * pi / 2)`, theta = horizontal angle
      from the optical axis;
   3. per cell the frame value is the confidence-weighted Lehmer mean (sum w s^2 / sum w s, which leans
-     to the high values) of s(u, v) over the pixels that land there, after a Gaussian splat of `splat_sigma` metres (numerators and weights blurred alike);
+     to the high values, so a landmark covering part of a wall column is not averaged away) of s(u, v)
+     over the pixels that land there, then smoothed by a confidence-weighted Gaussian of `splat_sigma`;
+     per-cell confidence = mean pixel confidence x coverage (blurred pixel count / `full_coverage`);
      optionally the free space along each ray also receives the pixel's value (`ray_weight`), so that
      paths towards a seen landmark score high, not only the landmark's obstacle cells.
 Fusion across frames (VLFM): v <- (c v + c_f v_f) / (c + c_f), c <- (c^2 + c_f^2) / (c + c_f).
@@ -63,7 +65,8 @@ class PriorConfig:
             raise ConfigError(f"PriorConfig.ray_weight must be in [0, 1], got {self.ray_weight!r}")
         if self.ray_samples < 0 or self.goal_top_k < 1:
             raise ConfigError(
-                f"PriorConfig.ray_samples must be >= 0 and goal_top_k >= 1, got {self.ray_samples}, {self.goal_top_k}"
+                "PriorConfig.ray_samples must be >= 0 and goal_top_k >= 1, got "
+                f"{self.ray_samples}, {self.goal_top_k}"
             )
         if not (self.full_coverage >= self.support_min):
             raise ConfigError(f"PriorConfig.full_coverage must be >= support_min, got {self.full_coverage}")
@@ -88,16 +91,22 @@ class GridGeometry:
 
     @classmethod
     def of(cls, grid_map: object) -> GridGeometry:
-        """Geometry of any map exposing `resolution`, `origin` and `shape` (e.g. mapping.MapState, NavGrid)."""
+        """Geometry of any map with `resolution`, `origin` and `shape` (e.g. mapping.MapState, NavGrid)."""
         if isinstance(grid_map, GridGeometry):
             return grid_map
         try:
             shape = getattr(grid_map, "shape", None)
             if shape is None:
                 shape = grid_map.free.shape  # type: ignore[attr-defined]
-            return cls(float(grid_map.resolution), (float(grid_map.origin[0]), float(grid_map.origin[1])), tuple(int(s) for s in shape[:2]))  # type: ignore[attr-defined]
+            return cls(
+                float(grid_map.resolution),
+                (float(grid_map.origin[0]), float(grid_map.origin[1])),
+                tuple(int(s) for s in shape[:2]),
+            )  # type: ignore[attr-defined]
         except AttributeError as exc:
-            raise ConfigError(f"cannot read grid geometry (resolution, origin, shape) from {type(grid_map).__name__}") from exc
+            raise ConfigError(
+                f"cannot read grid geometry (resolution, origin, shape) from {type(grid_map).__name__}"
+            ) from exc
 
 
 @dataclass(frozen=True)
@@ -245,8 +254,8 @@ def _rewindow(grid: np.ndarray, old: GridGeometry, new: GridGeometry) -> np.ndar
     """Copy a grid onto a new window (same resolution: exact overlap copy; else nearest-cell resample)."""
     out = np.zeros(new.shape, dtype=np.float32)
     if abs(old.resolution - new.resolution) < 1e-9:
-        dx = int(round((old.origin[0] - new.origin[0]) / new.resolution))
-        dy = int(round((old.origin[1] - new.origin[1]) / new.resolution))
+        dx = round((old.origin[0] - new.origin[0]) / new.resolution)
+        dy = round((old.origin[1] - new.origin[1]) / new.resolution)
         y0, x0 = max(0, dy), max(0, dx)
         y1, x1 = min(new.shape[0], dy + old.shape[0]), min(new.shape[1], dx + old.shape[1])
         if y1 > y0 and x1 > x0:
@@ -275,25 +284,39 @@ class PriorMap:
             return
         if self.geometry is None:
             z = np.zeros(geometry.shape, np.float32)
-            self.value, self.confidence, self.goal_value, self.goal_confidence = z, z.copy(), z.copy(), z.copy()
+            self.value, self.confidence, self.goal_value, self.goal_confidence = (
+                z,
+                z.copy(),
+                z.copy(),
+                z.copy(),
+            )
         else:
             old = self.geometry
             self.value, self.confidence, self.goal_value, self.goal_confidence = (
-                _rewindow(g, old, geometry) for g in (self.value, self.confidence, self.goal_value, self.goal_confidence)
+                _rewindow(g, old, geometry)
+                for g in (self.value, self.confidence, self.goal_value, self.goal_confidence)
             )
         self.geometry = geometry
 
     def integrate(
-        self, s: np.ndarray, goal: np.ndarray, depth: np.ndarray, intrinsics: CameraIntrinsics, T_base_camera: np.ndarray, pose: Pose2D
+        self,
+        s: np.ndarray,
+        goal: np.ndarray,
+        depth: np.ndarray,
+        intrinsics: CameraIntrinsics,
+        T_base_camera: np.ndarray,
+        pose: Pose2D,
     ) -> None:
         assert self.geometry is not None, "call ensure(geometry) first"
         fv, fc = splat_frame(s, depth, intrinsics, T_base_camera, pose, self.geometry, self.config, rays=True)
         self.value, self.confidence = fuse(self.value, self.confidence, fv, fc)
-        gv, gc = splat_frame(goal, depth, intrinsics, T_base_camera, pose, self.geometry, self.config, rays=False)
+        gv, gc = splat_frame(
+            goal, depth, intrinsics, T_base_camera, pose, self.geometry, self.config, rays=False
+        )
         self.goal_value, self.goal_confidence = fuse(self.goal_value, self.goal_confidence, gv, gc)
 
     def best_goal(self, pose: Pose2D) -> tuple[float, float, tuple[float, float] | None]:
-        """(fused goal probability, distance [m] from pose, odom xy) of the best goal cell; (0, inf, None) if none.
+        """(fused goal probability, distance [m] from pose, odom xy) of the best goal cell, or (0, inf, None).
 
         The best cell maximises probability x confidence among cells with confidence >= goal_min_confidence.
         """
@@ -370,13 +393,21 @@ class LanguageReasoner:
             self._map.integrate(s, goal, obs.depth, obs.intrinsics, obs.T_base_camera, obs.odom)
             k = min(self.config.goal_top_k, a.goal_patch[0].size)
             flat = np.sort(a.goal_patch[0].ravel())
-            frame_score = float(np.sort(a.s_patch[0].ravel())[-max(1, int(0.05 * a.s_patch[0].size)) :].mean())
+            frame_score = float(
+                np.sort(a.s_patch[0].ravel())[-max(1, int(0.05 * a.s_patch[0].size)) :].mean()
+            )
             self._last_frame = (float(flat[-k:].mean()), _goal_range(goal, obs, self.config))
         conf, dist, xy = self._map.best_goal(obs.odom)
         grounding = GoalGrounding(conf, dist, xy, self._last_frame[0], self._last_frame[1])
         m = self._map
         self._last = LanguagePrior(
-            geometry, m.value.copy(), m.confidence.copy(), m.goal_value.copy(), m.goal_confidence.copy(), grounding, frame_score
+            geometry,
+            m.value.copy(),
+            m.confidence.copy(),
+            m.goal_value.copy(),
+            m.goal_confidence.copy(),
+            grounding,
+            frame_score,
         )
         self._last_key = key
         return self._last
@@ -400,7 +431,9 @@ class LanguageReasoner:
 
     def frame_scores(self, images, instruction: str | None = None) -> np.ndarray:
         """Frame-level alignment (B,) of any images (B, 3, H, W), e.g. imagined frames."""
-        return self.scorer.frame_scores(images, instruction if instruction is not None else (self._instruction or ""))
+        return self.scorer.frame_scores(
+            images, instruction if instruction is not None else (self._instruction or "")
+        )
 
 
 def _goal_range(goal: np.ndarray, obs: Observation, cfg: PriorConfig) -> float:
@@ -413,7 +446,7 @@ def _goal_range(goal: np.ndarray, obs: Observation, cfg: PriorConfig) -> float:
     if peak <= 0:
         return math.inf
     sel = ok & (goal >= 0.8 * peak)
-    v, u = np.nonzero(sel)
+    _, u = np.nonzero(sel)
     z = d[sel].astype(np.float64)
     x = (u - obs.intrinsics.cx) / obs.intrinsics.fx * z
     return float(np.median(np.hypot(x, z)))
@@ -428,7 +461,9 @@ def _demo() -> int:
     geo = GridGeometry(0.05, (-5.0, -5.0), (200, 200))
     v, c = splat_frame(s, depth, intr, T, Pose2D(0, 0, 0), geo, rays=False)
     iy, ix = np.unravel_index(np.argmax(v * c), v.shape)
-    print(f"peak value {v[iy, ix]:.2f} at odom ({-5 + (ix + 0.5) * 0.05:.2f}, {-5 + (iy + 0.5) * 0.05:.2f}) m")
+    print(
+        f"peak value {v[iy, ix]:.2f} at odom ({-5 + (ix + 0.5) * 0.05:.2f}, {-5 + (iy + 0.5) * 0.05:.2f}) m"
+    )
     return 0
 
 

@@ -28,7 +28,7 @@ from robot_nav.language.vision import (
     prepare_images,
     save_weights,
 )
-from robot_nav.language.vocab import PhraseBank, build_phrase_bank
+from robot_nav.language.vocab import BACKGROUND_CATEGORIES, PhraseBank, build_phrase_bank
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,7 @@ class TrainConfig:
     lr: float = 3e-3  # [-] AdamW peak learning rate (cosine decay over the time budget)
     weight_decay: float = 0.02  # [-]
     room_weight: float = 0.5  # [-] weight of the room-type InfoNCE term
+    balance_power: float = 0.5  # [-] class weights freq^-p in the loss (0 = none; wall/floor dominate)
     threads: int = 2  # [threads] torch intra-op threads
     seed: int = 0  # [-] rendering poses, init, batches
     image_size: int = 64  # [px] PatchEncoder input size (8x8 patches at 64 px); renders are 128 px
@@ -54,18 +55,25 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         if self.train_split in ("val_unseen", "test"):
-            raise ConfigError(f"TrainConfig.train_split must not be a held-out split, got {self.train_split!r}")
+            raise ConfigError(
+                f"TrainConfig.train_split must not be a held-out split, got {self.train_split!r}"
+            )
         for name in ("views_per_scene", "batch_size", "threads", "max_steps"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.eval_views_per_scene < 0 or self.max_scenes < 0 or self.eval_max_scenes < 0:
             raise ConfigError("TrainConfig.eval_views_per_scene, max_scenes and eval_max_scenes must be >= 0")
         if self.image_size % 8 or self.image_size < 32:
-            raise ConfigError(f"TrainConfig.image_size must be a multiple of 8 and >= 32, got {self.image_size}")
+            raise ConfigError(
+                f"TrainConfig.image_size must be a multiple of 8 and >= 32, got {self.image_size}"
+            )
         if not (self.time_limit > 0 and math.isfinite(self.time_limit)):
             raise ConfigError(f"TrainConfig.time_limit must be > 0 [s], got {self.time_limit}")
         if not (self.lr > 0 and self.weight_decay >= 0 and self.room_weight >= 0):
-            raise ConfigError(f"TrainConfig: lr > 0, weight_decay >= 0, room_weight >= 0 needed, got {self.lr}, {self.weight_decay}, {self.room_weight}")
+            raise ConfigError(
+                "TrainConfig: lr > 0, weight_decay >= 0, room_weight >= 0 needed, got "
+                f"{self.lr}, {self.weight_decay}, {self.room_weight}"
+            )
 
 
 @dataclass(frozen=True)
@@ -77,6 +85,7 @@ class TrainResult:
     train_object_acc: float  # [-] patch top-1 on the last 20 training batches
     eval_object_acc: float  # [-] patch top-1 on held-out views (nan if none)
     eval_room_acc: float  # [-] room-type patch top-1 on held-out views (nan if none)
+    eval_foreground_acc: float  # [-] object top-1 on held-out patches that are not wall/floor/ceiling
     eval_patches: int  # [patches] labelled held-out object patches
 
 
@@ -90,6 +99,15 @@ def _augment(x: torch.Tensor, yo: torch.Tensor, yr: torch.Tensor, gen: torch.Gen
     c = 0.2 * (torch.rand(x.shape[0], 1, 1, 1, generator=gen) - 0.5)
     mean = x.mean(dim=(1, 2, 3), keepdim=True)
     return ((x - mean) * b + mean + c).clamp(0, 1), yo, yr
+
+
+def _class_weights(labels: np.ndarray, n: int, power: float) -> torch.Tensor:
+    """(n,) loss weights freq^-power, normalised to mean 1 over the labelled patches; unseen classes 0."""
+    y = labels[labels >= 0].astype(np.int64)
+    freq = np.bincount(y, minlength=n).astype(np.float64)
+    w = np.where(freq > 0, np.maximum(freq, 1.0) ** -power, 0.0)
+    w *= len(y) / max(float((w * freq).sum()), 1e-12)
+    return torch.from_numpy(w.astype(np.float32))
 
 
 def _draw_bank(bank: PhraseBank, gen: torch.Generator) -> torch.Tensor:
@@ -114,6 +132,8 @@ def fit(
     images = torch.from_numpy(data.images).permute(0, 3, 1, 2)  # (N, 3, H, W) uint8
     yo_all = torch.from_numpy(data.object_labels.astype(np.int64))
     yr_all = torch.from_numpy(data.room_labels.astype(np.int64))
+    w_obj = _class_weights(data.object_labels, len(data.object_classes), config.balance_power)
+    w_room = _class_weights(data.room_labels, max(len(data.room_classes), 1), config.balance_power)
     losses: list[float] = []
     accs: list[float] = []
     t0 = time.monotonic()
@@ -132,8 +152,8 @@ def fit(
         x, yo, yr = _augment(x, yo_all[idx], yr_all[idx], gen)
         feats = model(x)  # (B, D, g, g)
         scale = model.scale()
-        lo, acc = patch_infonce(feats, yo, _draw_bank(obj_bank, gen), scale)
-        lr_, _ = patch_infonce(feats, yr, _draw_bank(room_bank, gen), scale)
+        lo, acc = patch_infonce(feats, yo, _draw_bank(obj_bank, gen), scale, w_obj)
+        lr_, _ = patch_infonce(feats, yr, _draw_bank(room_bank, gen), scale, w_room)
         loss = lo + config.room_weight * lr_
         opt.zero_grad(set_to_none=True)
         loss.backward()
@@ -143,13 +163,18 @@ def fit(
         accs.append(float(acc))
         step += 1
         if step % 25 == 0:
-            log(f"  step {step:5d}  {time.monotonic() - t0:6.1f}s  loss {np.mean(losses[-25:]):.3f}  obj acc {np.nanmean(accs[-25:]):.3f}  T {1 / scale.item():.3f}")
+            log(
+                f"  step {step:5d}  {time.monotonic() - t0:6.1f}s  loss {np.mean(losses[-25:]):.3f}  "
+                f"obj acc {np.nanmean(accs[-25:]):.3f}  T {1 / scale.item():.3f}"
+            )
     model.eval()
     return step, time.monotonic() - t0, losses, accs
 
 
 @torch.inference_mode()
-def evaluate(model: PatchEncoder, data: PatchDataset, obj_bank: PhraseBank, room_bank: PhraseBank, batch: int = 32) -> tuple[float, float, int]:
+def evaluate(
+    model: PatchEncoder, data: PatchDataset, obj_bank: PhraseBank, room_bank: PhraseBank, batch: int = 32
+) -> tuple[float, float, int]:
     """Patch top-1 against class prototypes: (object accuracy, room accuracy, labelled object patches)."""
     obj = torch.from_numpy(obj_bank.prototypes)
     room = torch.from_numpy(room_bank.prototypes)
@@ -180,20 +205,34 @@ def train_on(
     """Train on a dataset, evaluate on a held-out one (remapped onto the training classes), save."""
     torch.set_num_threads(config.threads)
     obj_bank = build_phrase_bank(train.object_classes, text_encoder)
-    room_bank = build_phrase_bank(train.room_classes, text_encoder, room=True) if train.room_classes else build_phrase_bank(("room",), text_encoder, room=True)
+    room_bank = (
+        build_phrase_bank(train.room_classes, text_encoder, room=True)
+        if train.room_classes
+        else build_phrase_bank(("room",), text_encoder, room=True)
+    )
     vcfg = VisionConfig(image_size=config.image_size, width=config.width, blocks=config.blocks)
     grid = vcfg.grid
     if train.object_labels.shape[1] != grid:
-        raise ConfigError(f"training labels are {train.object_labels.shape[1]}x{train.object_labels.shape[2]} patches, the model makes {grid}x{grid}")
+        raise ConfigError(
+            f"training labels are {train.object_labels.shape[1]}x{train.object_labels.shape[2]} patches, "
+            f"the model makes {grid}x{grid}"
+        )
     torch.manual_seed(config.seed)
     model = PatchEncoder(vcfg)
-    log(f"training on {len(train)} views, {len(train.object_classes)} object classes, {len(train.room_classes)} room types")
+    log(
+        f"training on {len(train)} views, {len(train.object_classes)} object classes, "
+        f"{len(train.room_classes)} room types"
+    )
     steps, secs, losses, accs = fit(model, train, obj_bank, room_bank, config, log)
-    eo = er = math.nan
+    eo = er = efg = math.nan
     n_eval = 0
     if held_out is not None and len(held_out):
         ho = held_out.remap(train.object_classes, train.room_classes)
         eo, er, n_eval = evaluate(model, ho, obj_bank, room_bank)
+        bg = [train.object_classes.index(c) for c in BACKGROUND_CATEGORIES if c in train.object_classes]
+        fg_labels = np.where(np.isin(ho.object_labels, bg), -1, ho.object_labels).astype(np.int16)
+        fg = PatchDataset(ho.images, fg_labels, ho.room_labels, ho.object_classes, ho.room_classes)
+        efg, _, _ = evaluate(model, fg, obj_bank, room_bank)
     k = min(20, len(losses))
     result = TrainResult(
         steps,
@@ -203,11 +242,14 @@ def train_on(
         float(np.nanmean(accs[-k:])) if k else math.nan,
         eo,
         er,
+        efg,
         n_eval,
     )
     summary = (
         f"{steps} steps in {secs:.0f}s on {len(train)} renders of split {config.train_split!r}; "
-        f"held-out {config.eval_split!r}: object patch top-1 {eo:.3f}, room top-1 {er:.3f} over {n_eval} patches; "
+        f"held-out {config.eval_split!r}: object patch top-1 {eo:.3f} (not wall/floor/ceiling: {efg:.3f}), "
+        f"room top-1 {er:.3f} "
+        f"over {n_eval} patches; "
         f"config {asdict(config)}"
     )
     meta = ReasonerWeightsMeta(vcfg, train.object_classes, train.room_classes, summary)
@@ -225,15 +267,20 @@ def run_train_language(config: TrainConfig, log: Callable[[str], None] = print) 
     t = time.monotonic()
     log(f"rendering split {config.train_split!r} ...")
     grid = config.image_size // 8
-    train = render_split(config.train_split, config.views_per_scene, config.max_scenes, config.seed, grid, log)
+    train = render_split(
+        config.train_split, config.views_per_scene, config.max_scenes, config.seed, grid, log
+    )
     held = None
     if config.eval_views_per_scene:
         log(f"rendering held-out split {config.eval_split!r} (evaluation only) ...")
-        held = render_split(config.eval_split, config.eval_views_per_scene, config.eval_max_scenes, config.seed + 1, grid, log)
+        held = render_split(
+            config.eval_split, config.eval_views_per_scene, config.eval_max_scenes, config.seed + 1, grid, log
+        )
     log(f"rendering took {time.monotonic() - t:.0f}s")
     _, _, result = train_on(train, held, shared_text_encoder(), config, log)
     log(
-        f"done: {result.steps} steps, loss {result.first_loss:.3f} -> {result.final_loss:.3f}; held-out object top-1 "
-        f"{result.eval_object_acc:.3f}, room top-1 {result.eval_room_acc:.3f} ({result.eval_patches} patches)"
+        f"done: {result.steps} steps, loss {result.first_loss:.3f} -> {result.final_loss:.3f}; "
+        f"held-out object top-1 {result.eval_object_acc:.3f} (not wall/floor/ceiling "
+        f"{result.eval_foreground_acc:.3f}), room top-1 {result.eval_room_acc:.3f} ({result.eval_patches} patches)"
     )
     return result

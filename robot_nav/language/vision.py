@@ -7,9 +7,10 @@ ground-truth object category and, separately, of its room type, against the whol
 with a learnable temperature (CLIP's logit scale).
 
 `LanguageScorer` turns an instruction into per-pixel alignment s(u, v): a softmax (at the learned
-temperature) over [goal landmark, other landmarks, background phrases, distractor class prototypes];
-s = sum_k w_k p_k over the landmark phrases (goal weight largest), and p_goal separately; both upsampled
-to the image. `frame_scores` gives one score per image (mean of the top fraction of patch scores).
+temperature) over [goal landmark, other landmarks, background phrases, distractor class prototypes],
+taken relative to the patch's best phrase (r_k = p_k / max_j p_j, 1 where phrase k wins);
+s = sum_k w_k r_k over the landmark phrases (goal weight largest), and r_goal separately; both
+upsampled to the image. `frame_scores` gives one score per image (mean of the top fraction of patch scores).
 
     python -m robot_nav.language.vision --weights weights/language/reasoner.safetensors
 """
@@ -44,9 +45,13 @@ class VisionConfig:
 
     def __post_init__(self) -> None:
         if self.patch_size != 8:
-            raise ConfigError(f"VisionConfig.patch_size must be 8 (three stride-2 stages), got {self.patch_size}")
+            raise ConfigError(
+                f"VisionConfig.patch_size must be 8 (three stride-2 stages), got {self.patch_size}"
+            )
         if self.image_size < 32 or self.image_size % self.patch_size:
-            raise ConfigError(f"VisionConfig.image_size must be >= 32 and divisible by 8, got {self.image_size}")
+            raise ConfigError(
+                f"VisionConfig.image_size must be >= 32 and divisible by 8, got {self.image_size}"
+            )
         if self.width < 8:
             raise ConfigError(f"VisionConfig.width must be >= 8, got {self.width}")
         if self.blocks < 0:
@@ -89,7 +94,9 @@ class PatchEncoder(nn.Module):
         super().__init__()
         self.config = c = config or VisionConfig()
         w = c.width
-        self.stem = nn.Sequential(_conv(3, w // 3 or 1, 2), _conv(w // 3 or 1, 2 * w // 3, 2), _conv(2 * w // 3, w, 2))
+        self.stem = nn.Sequential(
+            _conv(3, w // 3 or 1, 2), _conv(w // 3 or 1, 2 * w // 3, 2), _conv(2 * w // 3, w, 2)
+        )
         self.blocks = nn.Sequential(*[_Block(w, 2 ** (i % 3)) for i in range(c.blocks)])
         self.context = nn.Linear(w, w)  # global (room-level) context added to every patch
         self.head = nn.Sequential(nn.Conv2d(2 * w, 2 * w, 1), nn.GELU(), nn.Conv2d(2 * w, c.embed_dim, 1))
@@ -130,12 +137,13 @@ def prepare_images(images: torch.Tensor | np.ndarray, size: int) -> torch.Tensor
     return x.clamp(0.0, 1.0)
 
 
-def patch_labels(pixel_labels: torch.Tensor, grid: int, num_classes: int, min_fraction: float = 0.4) -> torch.Tensor:
-    """Majority label per patch. pixel_labels (B, H, W) long, -1 = ignore -> (B, grid, grid) long (-1 = ignore).
+def patch_labels(
+    pixel_labels: torch.Tensor, grid: int, num_classes: int, min_fraction: float = 0.4
+) -> torch.Tensor:
+    """Majority label per patch: pixel_labels (B, H, W) long (-1 = ignore) -> (B, grid, grid) long.
 
     A patch whose most frequent valid label covers less than `min_fraction` of it is ignored.
     """
-    b, h, w = pixel_labels.shape
     valid = pixel_labels >= 0
     onehot = F.one_hot(pixel_labels.clamp(min=0), num_classes).permute(0, 3, 1, 2).float()  # (B, C, H, W)
     onehot = onehot * valid[:, None].float()
@@ -146,11 +154,16 @@ def patch_labels(pixel_labels: torch.Tensor, grid: int, num_classes: int, min_fr
 
 
 def patch_infonce(
-    features: torch.Tensor, labels: torch.Tensor, bank: torch.Tensor, logit_scale: torch.Tensor
+    features: torch.Tensor,
+    labels: torch.Tensor,
+    bank: torch.Tensor,
+    logit_scale: torch.Tensor,
+    class_weights: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """InfoNCE of patches against a class bank.
 
-    features (B, D, h, w) unit-norm; labels (B, h, w) long in [0, C) or -1 (ignored); bank (C, D) unit-norm.
+    features (B, D, h, w) unit-norm; labels (B, h, w) long in [0, C) or -1 (ignored); bank (C, D) unit-norm;
+    class_weights (C,) optional per-class loss weights (e.g. inverse sqrt frequency against wall/floor dominance).
     Returns (mean loss over labelled patches, top-1 accuracy over them); (0, nan) if none are labelled.
     """
     f = features.permute(0, 2, 3, 1).reshape(-1, features.shape[1])  # (N, D)
@@ -159,7 +172,7 @@ def patch_infonce(
     if not bool(keep.any()):
         return features.sum() * 0.0, torch.tensor(float("nan"))
     logits = logit_scale * f[keep] @ bank.t()  # (N', C)
-    loss = F.cross_entropy(logits, y[keep])
+    loss = F.cross_entropy(logits, y[keep], weight=class_weights)
     acc = (logits.argmax(dim=1) == y[keep]).float().mean()
     return loss, acc.detach()
 
@@ -185,14 +198,18 @@ def save_weights(model: PatchEncoder, meta: ReasonerWeightsMeta, path: Path, hal
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    sd = {k: (v.half() if half and v.is_floating_point() and v.ndim > 0 else v).contiguous() for k, v in model.state_dict().items()}
+    sd = {
+        k: (v.half() if half and v.is_floating_point() and v.ndim > 0 else v).contiguous()
+        for k, v in model.state_dict().items()
+    }
     save_file(sd, str(path), metadata={"format": "robot_nav.language.PatchEncoder"})
+    path.chmod(0o644)
     doc = asdict(meta)
     path.with_suffix(".json").write_text(json.dumps(doc, indent=2) + "\n")
 
 
 def load_weights(path: Path) -> tuple[PatchEncoder, ReasonerWeightsMeta]:
-    """Load a PatchEncoder from `path` (.safetensors + .json). Missing/corrupt/mismatched -> CheckpointError."""
+    """Load a PatchEncoder from `path` (.safetensors + .json); missing/corrupt/mismatched -> CheckpointError."""
     path = Path(path)
     meta_path = path.with_suffix(".json")
     if not path.is_file():
@@ -222,7 +239,9 @@ def load_weights(path: Path) -> tuple[PatchEncoder, ReasonerWeightsMeta]:
         sd = {k: v.to(ref[k].dtype) for k, v in sd.items() if k in ref}
         model.load_state_dict(sd, strict=True)
     except (RuntimeError, KeyError) as exc:
-        raise CheckpointError(f"language weights {path} do not match the config in {meta_path}: {exc}") from exc
+        raise CheckpointError(
+            f"language weights {path} do not match the config in {meta_path}: {exc}"
+        ) from exc
     model.eval()
     return model, meta
 
@@ -240,14 +259,19 @@ def default_weights_path() -> Path:
 
 @dataclass(frozen=True)
 class ScorerConfig:
-    distractor_max_similarity: float = 0.75  # [-] class prototypes closer than this to a landmark are not negatives
+    distractor_max_similarity: float = (
+        0.75  # [-] class prototypes closer than this to a landmark are not negatives
+    )
     use_distractors: bool = True  # add known class prototypes as extra negatives in the softmax
     top_fraction: float = 0.05  # [-] frame score = mean of this top fraction of patch scores
     temperature: float | None = None  # [-] softmax temperature; None = the model's learned one
 
     def __post_init__(self) -> None:
         if not (-1.0 <= self.distractor_max_similarity <= 1.0):
-            raise ConfigError(f"ScorerConfig.distractor_max_similarity must be in [-1, 1], got {self.distractor_max_similarity}")
+            raise ConfigError(
+                "ScorerConfig.distractor_max_similarity must be in [-1, 1], got "
+                f"{self.distractor_max_similarity}"
+            )
         if not (0.0 < self.top_fraction <= 1.0):
             raise ConfigError(f"ScorerConfig.top_fraction must be in (0, 1], got {self.top_fraction}")
         if self.temperature is not None and not (self.temperature > 0.0):
@@ -267,8 +291,13 @@ class InstructionQuery:
 
 @dataclass(frozen=True)
 class Alignment:
+    """r_k = p_k / max_j p_j (softmax probability relative to the patch's best phrase; 1 = phrase k wins).
+
+    s = sum_k w_k r_k over the landmark phrases; goal = r_goal.
+    """
+
     s: np.ndarray  # (B, H, W) float32 in [0, 1]: instruction alignment, weighted over landmarks
-    goal: np.ndarray  # (B, H, W) float32 in [0, 1]: probability that the pixel shows the goal landmark
+    goal: np.ndarray  # (B, H, W) float32 in [0, 1]: relative probability that the pixel shows the goal
     s_patch: np.ndarray  # (B, h, w) patch-level s
     goal_patch: np.ndarray  # (B, h, w) patch-level goal probability
 
@@ -276,7 +305,9 @@ class Alignment:
 class LanguageScorer:
     """Vision encoder + text encoder: per-pixel alignment, goal probability and frame-level scores."""
 
-    def __init__(self, model: PatchEncoder, meta: ReasonerWeightsMeta, text_encoder, config: ScorerConfig | None = None):
+    def __init__(
+        self, model: PatchEncoder, meta: ReasonerWeightsMeta, text_encoder, config: ScorerConfig | None = None
+    ):
         self.model = model.eval()
         self.meta = meta
         self.text = text_encoder
@@ -290,7 +321,9 @@ class LanguageScorer:
         self._queries: dict[str, InstructionQuery] = {}
 
     @classmethod
-    def from_weights(cls, path: Path | None = None, text_encoder=None, config: ScorerConfig | None = None) -> LanguageScorer:
+    def from_weights(
+        cls, path: Path | None = None, text_encoder=None, config: ScorerConfig | None = None
+    ) -> LanguageScorer:
         from robot_nav.language.text import shared_text_encoder
 
         model, meta = load_weights(path or default_weights_path())
@@ -338,18 +371,24 @@ class LanguageScorer:
         scale = 1.0 / self.config.temperature if self.config.temperature else float(self.model.scale())
         logits = scale * torch.einsum("bdhw,kd->bkhw", feats, torch.from_numpy(q.embeddings))  # (B, K, h, w)
         p = logits.softmax(dim=1)
-        s = torch.einsum("bkhw,k->bhw", p, torch.from_numpy(q.weights))  # (B, h, w)
-        goal = p[:, 0]  # (B, h, w)
+        r = p / p.amax(dim=1, keepdim=True)  # (B, K, h, w): 1 for the winning phrase of each patch
+        s = torch.einsum("bkhw,k->bhw", r, torch.from_numpy(q.weights))  # (B, h, w)
+        goal = r[:, 0]  # (B, h, w)
         up = F.interpolate(torch.stack([s, goal], 1), size=out_hw, mode="bilinear", align_corners=False)
         return Alignment(
-            s=up[:, 0].clamp(0, 1).numpy(), goal=up[:, 1].clamp(0, 1).numpy(), s_patch=s.numpy(), goal_patch=goal.numpy()
+            s=up[:, 0].clamp(0, 1).numpy(),
+            goal=up[:, 1].clamp(0, 1).numpy(),
+            s_patch=s.numpy(),
+            goal_patch=goal.numpy(),
         )
 
-    def frame_scores(self, images: torch.Tensor | np.ndarray, instruction: str | ParsedInstruction) -> np.ndarray:
+    def frame_scores(
+        self, images: torch.Tensor | np.ndarray, instruction: str | ParsedInstruction
+    ) -> np.ndarray:
         """One score in [0, 1] per image (B,): mean of the top `top_fraction` of patch alignments."""
         a = self.align(images, instruction)
         flat = a.s_patch.reshape(a.s_patch.shape[0], -1)
-        k = max(1, int(round(self.config.top_fraction * flat.shape[1])))
+        k = max(1, round(self.config.top_fraction * flat.shape[1]))
         return np.sort(flat, axis=1)[:, -k:].mean(axis=1).astype(np.float32)
 
     @torch.inference_mode()
@@ -374,7 +413,12 @@ def _main(argv: list[str]) -> int:
     a = ap.parse_args(argv)
     scorer = LanguageScorer.from_weights(a.weights)
     img = torch.rand(2, 3, 128, 128)
-    print("frame scores:", scorer.frame_scores(img, a.instruction), "phrases:", scorer.query(a.instruction).phrases[:6])
+    print(
+        "frame scores:",
+        scorer.frame_scores(img, a.instruction),
+        "phrases:",
+        scorer.query(a.instruction).phrases[:6],
+    )
     return 0
 
 

@@ -47,6 +47,20 @@ WHITE_RGBA = (1.0, 1.0, 1.0, 1.0)
 class BuildConfig:
     ceiling: bool = True  # add a (non-colliding) ceiling at the wall height
     floor_z: float = 0.002  # [m] height of the visual floor (above the sim's ground plane)
+    max_edge: float = 1.0  # [m] split floor/ceiling/wall triangles to this edge length (0: don't)
+
+    def __post_init__(self) -> None:
+        if not self.max_edge >= 0:
+            raise SceneError(f"max_edge: must be >= 0, got {self.max_edge!r}")
+
+
+def _split_large(mesh: trimesh.Trimesh, max_edge: float) -> trimesh.Trimesh:
+    """Subdivide triangles to edges <= max_edge: TinyRenderer scans each triangle's screen bounding box,
+    so long thin floor/wall triangles cost a full-screen scan each; small ones cost what they cover."""
+    if max_edge <= 0:
+        return mesh
+    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=max_edge)
+    return trimesh.Trimesh(v, f, process=False)
 
 
 def scene_cache_dir(spec: SceneSpec, config: BuildConfig | None = None) -> Path:
@@ -181,7 +195,7 @@ def scene_parts(
     bodies: list[tuple[str, str, list[Part], bool, str | None]] = []
     wall_parts_all: list[Part] = []
     for w in spec.walls:
-        wall_parts_all.extend((m, w.color) for m in wall_parts(w))
+        wall_parts_all.extend((_split_large(m, cfg.max_edge), w.color) for m in wall_parts(w))
     bodies.append(("walls", "wall", wall_parts_all, True, None))
     floor_parts: list[Part] = []
     # base floor only where no room covers it (no overdraw: the renderer's cost is mostly per pixel)
@@ -192,12 +206,12 @@ def scene_parts(
         if isinstance(g, shapely.geometry.Polygon) and g.area > 1e-3:
             base = _flat_polygon(g, cfg.floor_z)
             if base is not None:
-                floor_parts.append((base, spec.floor.color))
+                floor_parts.append((_split_large(base, cfg.max_edge), spec.floor.color))
     for r in spec.rooms:
         col = r.floor_color or spec.floor.color
         m = _flat_polygon(r.polygon, cfg.floor_z)
         if m is not None:
-            floor_parts.append((m, col))
+            floor_parts.append((_split_large(m, cfg.max_edge), col))
     if not floor_parts:
         raise SceneError("floor.polygon: cannot be triangulated")
     bodies.append(("floor", "floor", floor_parts, False, None))
@@ -206,7 +220,9 @@ def scene_parts(
         ceil = _flat_polygon(spec.floor.polygon, h)
         if ceil is not None:
             ceil.invert()  # faces down
-            bodies.append(("ceiling", "ceiling", [(ceil, (0.96, 0.96, 0.95))], False, None))
+            bodies.append(
+                ("ceiling", "ceiling", [(_split_large(ceil, cfg.max_edge), (0.96, 0.96, 0.95))], False, None)
+            )
     for o in spec.objects:
         T = object_transform(o)
         parts = []

@@ -130,22 +130,26 @@ def run_show(cfg: ShowConfig) -> None:
         write_topdown_png(spec, cfg.png, px_per_m=cfg.px_per_m, robot_radius=cfg.robot_radius or None)
         print(f"wrote {cfg.png}")
     if cfg.rrd is not None:
-        try:
-            import rerun as rr
-        except ImportError as exc:
-            raise ConfigError("--rrd needs rerun-sdk (pip install rerun-sdk)") from exc
+        from robot_nav.scenes.build import build_scene
+        from robot_nav.viz.recorder import RunRecorder, import_rerun
+
         img = render_topdown(spec, px_per_m=cfg.px_per_m, robot_radius=cfg.robot_radius or None)
-        rec = rr.RecordingStream(f"robot_nav/scene/{spec.name}")
-        rec.save(str(cfg.rrd))
-        rec.log("scene/topdown", rr.Image(img))
-        for o in spec.objects:
+        with RunRecorder(cfg.rrd, recording_name=f"scene {spec.name}", config=cfg) as rec:
+            rr = import_rerun()
+            rec.log_scene(build_scene(spec))
+            rec.log("topdown", rr.Image(img), static=True)
+            centers = [[o.position[0], o.position[1], o.position[2] + o.size[2] / 2] for o in spec.objects]
             rec.log(
-                f"scene/objects/{o.id}",
+                "world/objects",
                 rr.Boxes3D(
-                    centers=[[o.position[0], o.position[1], o.position[2] + o.size[2] / 2]],
-                    sizes=[list(o.size)],
-                    labels=[o.category],
+                    centers=centers,
+                    half_sizes=[[v / 2 for v in o.size] for o in spec.objects],
+                    rotation_axis_angles=[
+                        rr.RotationAxisAngle(axis=[0, 0, 1], radians=o.yaw) for o in spec.objects
+                    ],
+                    labels=[o.category for o in spec.objects],
                 ),
+                static=True,
             )
         print(f"wrote {cfg.rrd}")
 

@@ -438,15 +438,25 @@ def _furnish(p: _Placer, room: _Rect, rng: np.random.Generator) -> None:
             _dining(p, room, rng)
     elif t == "kitchen":
         counter = p.against_wall("counter", room, tries=40, size=_counter_size(room, p))
-        if counter is not None:
-            p.beside(counter, "fridge", room, right=bool(rng.integers(2)))
-        else:
+        right = bool(rng.integers(2))
+        if counter is None or (
+            p.beside(counter, "fridge", room, right=right) is None
+            and p.beside(counter, "fridge", room, right=not right) is None
+        ):
             p.against_wall("fridge", room)
-        p.against_wall("oven", room)
+        if counter is None or (
+            p.beside(counter, "oven", room, right=not right) is None
+            and p.beside(counter, "oven", room, right=right) is None
+        ):
+            p.against_wall("oven", room)
         if rng.random() < 0.6:
             p.against_wall("washing_machine", room)
-        if room.w * room.h > 9 and rng.random() < 0.8:
-            _dining(p, room, rng, small=True)
+        area = room.w * room.h
+        if area > 9 and rng.random() < 0.85:
+            _dining(p, room, rng, small=area < 16)
+        if area > 16:  # big kitchens: a second counter run and a cabinet
+            p.against_wall("counter", room, size=_counter_size(room, p))
+            p.against_wall("cabinet", room)
         if rng.random() < 0.4:
             p.corner("plant", room)
         if rng.random() < 0.5:
@@ -502,7 +512,7 @@ def _dining(p: _Placer, room: _Rect, rng: np.random.Generator, small: bool = Fal
     size = F.sample_size("dining_table", rng)
     if small:
         size = (round(size[0] * 0.7, 3), round(size[1] * 0.85, 3), size[2])
-    table = p.free_spot("dining_table", room, size=size, margin=0.75)
+    table = p.free_spot("dining_table", room, size=size, margin=0.6 if small else 0.75)
     if table is None:
         return
     n_side = 2 if table.size[0] > 1.3 else 1

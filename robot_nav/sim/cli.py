@@ -25,10 +25,12 @@ from typing import Any
 import numpy as np
 
 from robot_nav.errors import ConfigError, RobotNavError, SceneError
+from robot_nav.robot.guard import GuardConfig
 from robot_nav.robot.spec import RobotConfig
 from robot_nav.robot.types import Action, InvalidActionError, Pose2D, VelocityProfile
 from robot_nav.scenes.types import BuiltScene
 from robot_nav.sim.config import SimConfig
+from robot_nav.sim.faults import FAULT_NAMES, parse_faults
 from robot_nav.viz.jsonable import to_jsonable
 
 _LIMIT_TOL = 1e-6  # [-] relative tolerance of the violation count
@@ -46,6 +48,9 @@ class DriveConfig:
     sim: SimConfig = field(default_factory=SimConfig)
     rrd_path: Path | None = None  # Rerun recording to write
     json_path: Path | None = None  # result JSON to write
+    guard: bool = False  # run the depth safety guard (robot_nav.robot.guard) below the command stream
+    guard_config: GuardConfig = field(default_factory=GuardConfig)  # zones [m], ttc [s], ...
+    log_dir: Path | None = None  # write a replayable run log (robot_nav.robot.replay) here
 
     def __post_init__(self) -> None:
         if (self.actions_path is None) == (self.random_steps is None):
@@ -62,6 +67,10 @@ class DriveConfig:
             raise ConfigError(f"--start must be three finite numbers x,y,yaw, got {self.start!r}")
         if not isinstance(self.robot, RobotConfig):
             raise ConfigError(f"DriveConfig.robot must be a RobotConfig, got {type(self.robot).__name__}")
+        if not isinstance(self.guard, bool):
+            raise ConfigError(f"DriveConfig.guard must be a bool, got {self.guard!r}")
+        if not isinstance(self.guard_config, GuardConfig):
+            raise ConfigError(f"DriveConfig.guard_config must be a GuardConfig, got {self.guard_config!r}")
         if not isinstance(self.scene, str) or not self.scene:
             raise ConfigError(f"--scene must be a scene name or path, got {self.scene!r}")
 
@@ -99,6 +108,10 @@ class DriveResult:
     robot: str
     scene: str
     config: DriveConfig
+    guard_interventions: int | None = None  # [-] actions the safety guard slowed/stopped (None: no guard)
+    guard_stops: int | None = None  # [-] of those, forward motion zeroed
+    faults: tuple[str, ...] = ()  # injected faults, NAME=LEVEL
+    fault_stats: dict[str, Any] | None = None  # what the faults did (robot_nav.sim.faults.FaultStats)
 
     def to_json(self) -> dict[str, Any]:
         out = to_jsonable(self)
@@ -243,16 +256,30 @@ def run_drive(config: DriveConfig) -> DriveResult:
     peak = dict.fromkeys(("v", "omega", "a", "alpha", "jerk", "jerk_omega", "wheel_speed"), 0.0)
     violations = 0
     n_events = 0
+    logger = None
     try:
-        with SimRobot(spec, scene, sim_config) as robot:
+        with SimRobot(spec, scene, sim_config) as sim:
+            robot: Any = sim
+            guarded = None
+            if config.guard:
+                from robot_nav.robot.guard import GuardedRobot
+
+                robot = guarded = GuardedRobot(
+                    sim, spec, config.guard_config, sim_config.control_dt, recorder
+                )
+            if config.log_dir is not None:
+                from robot_nav.robot.replay import LoggedRobot, RunLogger
+
+                logger = RunLogger(config.log_dir, spec, sim_config.control_dt)
+                robot = LoggedRobot(robot, logger)
             robot.reset(start, seed=config.seed)
             if recorder is not None:
                 recorder.log_scene(scene)
                 recorder.log_camera(spec.intrinsics, spec.T_base_camera)
-                _log_state(recorder, robot, 0)
-                recorder.log_event(f"reset at {robot.odom_origin}; {len(actions)} actions")
+                _log_state(recorder, sim, 0)
+                recorder.log_event(f"reset at {sim.odom_origin}; {len(actions)} actions")
             for k, action in enumerate(actions, start=1):
-                t0 = robot.sim_time
+                t0 = sim.sim_time
                 profile = robot.apply(action)
                 violations += _profile_violations(profile, spec)
                 if profile.n:
@@ -267,23 +294,23 @@ def run_drive(config: DriveConfig) -> DriveResult:
                     ):
                         peak[key] = max(peak[key], float(np.max(np.abs(arr))))
                 if recorder is not None:
-                    _log_state(recorder, robot, k, profile, t0)
-                    for stamp, body in robot.collision_events[n_events:]:
+                    _log_state(recorder, sim, k, profile, t0)
+                    for stamp, body in sim.collision_events[n_events:]:
                         recorder.log_event(f"collision with {body} at t={stamp:.2f} s", level="WARN")
-                    n_events = len(robot.collision_events)
-            gt = robot.ground_truth()
-            odom_map = robot.odometry_in_map()
+                    n_events = len(sim.collision_events)
+            gt = sim.ground_truth()
+            odom_map = sim.odometry_in_map()
             dyaw = math.atan2(math.sin(odom_map.yaw - gt.pose.yaw), math.cos(odom_map.yaw - gt.pose.yaw))
             result = DriveResult(
                 steps=len(actions),
-                collisions=robot.collisions,
-                collision_bodies=tuple(b for _, b in robot.collision_events),
-                odometry_error_m=robot.odometry_error(),
+                collisions=sim.collisions,
+                collision_bodies=tuple(b for _, b in sim.collision_events),
+                odometry_error_m=sim.odometry_error(),
                 odometry_yaw_error_rad=abs(dyaw),
-                distance_m=robot._odom.distance,
+                distance_m=sim._odom.distance,
                 final_pose=gt.pose,
                 final_odometry=odom_map,
-                max=MotionStats(**peak, wheel_speed_measured=robot.max_wheel_measured),
+                max=MotionStats(**peak, wheel_speed_measured=sim.max_wheel_measured),
                 limits=MotionStats(
                     spec.v_max,
                     spec.omega_max,
@@ -294,12 +321,16 @@ def run_drive(config: DriveConfig) -> DriveResult:
                     spec.wheel_speed_max,
                 ),
                 violations=violations,
-                wheel_clamps=robot.wheel_clamps,
-                sim_time_s=robot.sim_time,
+                wheel_clamps=sim.wheel_clamps,
+                sim_time_s=sim.sim_time,
                 wall_time_s=time.perf_counter() - t_wall,
                 robot=spec.name,
                 scene=scene.name,
                 config=dataclasses.replace(config, sim=sim_config),
+                guard_interventions=guarded.stats.interventions if guarded is not None else None,
+                guard_stops=guarded.stats.stops if guarded is not None else None,
+                faults=tuple(str(f) for f in sim_config.faults),
+                fault_stats=dataclasses.asdict(sim.faults.stats) if sim_config.faults else None,
             )
             if recorder is not None:
                 recorder.log_event(
@@ -308,6 +339,8 @@ def run_drive(config: DriveConfig) -> DriveResult:
                 )
                 recorder.log_config(result.to_json(), name="result")
     finally:
+        if logger is not None:
+            logger.close()
         if recorder is not None:
             recorder.close()
     if config.json_path is not None:
@@ -383,9 +416,26 @@ def register(subparsers: Any) -> None:
     parser.add_argument("--noiseless", action="store_true", help="turn the odometry noise model off")
     parser.add_argument("--rrd", type=Path, default=None, help="write a Rerun recording here")
     parser.add_argument("--json", type=Path, default=None, help="write the result JSON here")
+    parser.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="NAME[=LEVEL]",
+        help="inject a fault (repeatable; names and level scales: docs/reliability.md): "
+        + ", ".join(FAULT_NAMES),
+    )
+    parser.add_argument(
+        "--guard",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="run the depth safety guard below the command stream (default: off, open loop)",
+    )
+    parser.add_argument("--log", type=Path, default=None, help="write a replayable run log to this directory")
 
     def run(args: argparse.Namespace) -> int:
         robot_cfg = robot_config_from_args(args)
+        sim_cfg = SimConfig.noiseless() if args.noiseless else SimConfig()
+        sim_cfg = dataclasses.replace(sim_cfg, faults=parse_faults(args.fault))
         cfg = DriveConfig(
             robot_urdf=getattr(args, "robot", None),
             robot=robot_cfg,
@@ -394,14 +444,17 @@ def register(subparsers: Any) -> None:
             random_steps=args.random,
             seed=args.seed,
             start=args.start,
-            sim=SimConfig.noiseless() if args.noiseless else SimConfig(),
+            sim=sim_cfg,
             rrd_path=args.rrd,
             json_path=args.json,
+            guard=args.guard,
+            log_dir=args.log,
         )
         result = run_drive(cfg)
         print(
             f"drive: {result.steps} steps, {result.collisions} collisions, odometry error "
             f"{result.odometry_error_m:.3f} m, {result.violations} limit violations"
+            + (f", {result.guard_interventions} guard interventions" if cfg.guard else "")
             + (f"; wrote {cfg.json_path}" if cfg.json_path else "")
             + (f"; wrote {cfg.rrd_path}" if cfg.rrd_path else "")
         )

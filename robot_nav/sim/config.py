@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass
 
 from robot_nav.errors import ConfigError
+from robot_nav.sim.faults import FaultSpec, validate_faults
 
 
 def _check_finite(name: str, value: float, *, lo: float | None = None, lo_open: bool = False) -> None:
@@ -51,6 +52,8 @@ class SimConfig:
     collision_release_time: float = 0.2  # [s] out of contact this long before a new event counts
     contact_distance: float = 0.001  # [m] contact points closer than this count as touching
     seed: int = 0  # [-] seed of the odometry noise (reset(seed=...) overrides it per episode)
+    # --- fault injection (robot_nav.sim.faults; docs/reliability.md) ---
+    faults: tuple[FaultSpec, ...] = ()  # [-] injected faults, at most one per name, seeded with the noise
 
     def __post_init__(self) -> None:
         if isinstance(self.physics_hz, bool) or not isinstance(self.physics_hz, int) or self.physics_hz < 10:
@@ -88,6 +91,7 @@ class SimConfig:
             )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise ConfigError(f"SimConfig.seed must be an int, got {self.seed!r}")
+        validate_faults(self.faults)
 
     @property
     def physics_dt(self) -> float:  # [s]

@@ -30,6 +30,7 @@ from robot_nav.robot.interface import Robot
 from robot_nav.robot.types import Action, GroundTruth, Observation, Pose2D, VelocityProfile
 from robot_nav.scenes.types import BuiltScene
 from robot_nav.sim.config import SimConfig
+from robot_nav.sim.faults import OBSTACLE_AHEAD_M, OBSTACLE_SIZE_M, FaultInjector
 from robot_nav.sim.odometry import WheelOdometry
 from robot_nav.sim.scene_loader import LoadedScene, load_scene
 
@@ -102,6 +103,11 @@ class SimRobot(Robot):
         self.max_wheel_target = 0.0  # [rad/s] largest |wheel velocity target| sent since reset
         self.max_wheel_measured = 0.0  # [rad/s] largest |measured wheel joint velocity| since reset
         self._odom = WheelOdometry(spec.wheel_radius, spec.track_width, self.config)
+        # fault injection (robot_nav.sim.faults): hooks in _execute, _step_physics's encoders, observe, apply
+        self.faults = FaultInjector(self.config.faults, spec, self.config.control_dt, self.config.physics_hz)
+        self._fault_bodies: dict[int, str] = {}  # pybullet body id -> name of bodies spawned by faults
+        self._faulted_step = -1
+        self._faulted: tuple[np.ndarray, np.ndarray, bool] | None = None
 
     # ------------------------------------------------------------------ lifecycle
     @property
@@ -238,6 +244,11 @@ class SimRobot(Robot):
         if seed is None:
             seed = int(np.random.SeedSequence([self.config.seed, self._resets]).generate_state(1)[0])
         self._resets += 1
+        for body in list(self._fault_bodies):  # a fault's obstacle belongs to one episode
+            p.removeBody(body, physicsClientId=self.client_id)
+        self._fault_bodies = {}
+        self.faults.reset(seed, self._wheel_angles())
+        self._faulted_step, self._faulted = -1, None
         self._odom.reset(*self._wheel_angles(), seed=seed)
         self._limiter.reset(0.0, 0.0)
         self.odom_origin = self._gt_pose()
@@ -261,10 +272,25 @@ class SimRobot(Robot):
         al, ar, _, _ = self._wheel_states()
         return al, ar
 
-    def _hold_wheels(self, w_left: float, w_right: float) -> None:
-        """Velocity targets [rad/s] of forward wheel rolling speed (VELOCITY_CONTROL at the effort limit)."""
-        from robot_nav.robot.pybullet_setup import set_wheel_speeds
+    def _hold_wheels(
+        self, w_left: float, w_right: float, effort_scale: tuple[float, float] = (1.0, 1.0)
+    ) -> None:
+        """Velocity targets [rad/s] of forward wheel rolling speed (VELOCITY_CONTROL at the effort limit,
+        times `effort_scale` per wheel: only the weak-wheel fault scales it)."""
+        from robot_nav.robot.pybullet_setup import set_wheel_speeds, wheel_effort
 
+        if effort_scale != (1.0, 1.0):
+            effort = wheel_effort(self.spec, self._dynamics)
+            sl, sr = self.spec.wheel_axis_signs
+            p.setJointMotorControlArray(
+                self.body_id,
+                list(self._wheels),
+                p.VELOCITY_CONTROL,
+                targetVelocities=[sl * float(w_left), sr * float(w_right)],
+                forces=[effort * effort_scale[0], effort * effort_scale[1]],
+                physicsClientId=self.client_id,
+            )
+            return
         set_wheel_speeds(
             self.client_id, self.body_id, self.spec, self._wheels, w_left, w_right, self._dynamics
         )
@@ -292,7 +318,8 @@ class SimRobot(Robot):
                 ):
                     self.collisions += 1
                     inst = self.loaded_scene.instance_of_body(b) if self.loaded_scene else -1
-                    self.collision_events.append((now, self.loaded_scene.instance_names.get(inst, str(b))))
+                    name = self._fault_bodies.get(b) or self.loaded_scene.instance_names.get(inst, str(b))
+                    self.collision_events.append((now, name))
                 self._last_contact[b] = now
 
     def _limit(self, action: Action) -> VelocityProfile:
@@ -318,17 +345,27 @@ class SimRobot(Robot):
                 self.max_wheel_target, float(np.abs(wl).max()), float(np.abs(wr).max())
             )
         hz = self.config.physics_hz
-        self._time_debt += profile.duration * hz
+        faults = self.faults
+        # timing jitter: the step runs longer/shorter than planned (the motors hold the last sample)
+        duration = faults.step_duration(profile.duration) if faults.active else profile.duration
+        self._time_debt += duration * hz
         n_steps = math.floor(self._time_debt + 1e-9)
         self._time_debt -= n_steps
         current = -1
         for k in range(n_steps):
             i = min(int((k + 0.5) / hz / profile.dt), profile.n - 1) if profile.n else -1
-            if i != current:
+            if faults.active:  # latency / dead band / saturation / weak or stuck wheel act on the plant
+                ml, mr, el, er = (
+                    faults.motor(float(wl[i]), float(wr[i])) if i >= 0 else faults.motor(0.0, 0.0)
+                )
+                self._hold_wheels(ml, mr, (el, er))
+            elif i != current:
                 current = i
                 self._hold_wheels(float(wl[i]), float(wr[i])) if i >= 0 else self._hold_wheels(0.0, 0.0)
             self._step_physics()
             al, ar, vl, vr = self._wheel_states()
+            if faults.active:  # odometry drift / slip bursts: what the encoders report
+                al, ar = faults.encoders(al, ar, self.sim_time)
             self._odom.update(al, ar, 1.0 / hz)
             self.max_wheel_measured = max(self.max_wheel_measured, abs(vl), abs(vr))
         if over.any():  # what was sent: the body twist of the clamped wheel speeds
@@ -344,7 +381,27 @@ class SimRobot(Robot):
         """Limit `action`, execute it for kappa * control_dt of sim time, return the profile actually sent."""
         if self._client is None:
             raise RobotNavError("SimRobot.apply before connect()/reset()")
-        return self._execute(self._limit(action))
+        sent = self._execute(self._limit(action))
+        if self.faults.active and self.faults.obstacle_due():
+            self._spawn_obstacle()
+        return sent
+
+    def _spawn_obstacle(self) -> int:
+        """The `late_obstacle` fault: a static chair-sized box OBSTACLE_AHEAD_M ahead of base_link."""
+        cid = self.client_id
+        pose = self._gt_pose()
+        half = [0.5 * e for e in OBSTACLE_SIZE_M]
+        x = pose.x + OBSTACLE_AHEAD_M * math.cos(pose.yaw)
+        y = pose.y + OBSTACLE_AHEAD_M * math.sin(pose.yaw)
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+        vis = p.createVisualShape(
+            p.GEOM_BOX, halfExtents=half, rgbaColor=[0.55, 0.35, 0.2, 1], physicsClientId=cid
+        )
+        quat = p.getQuaternionFromEuler([0.0, 0.0, pose.yaw])
+        body = p.createMultiBody(0.0, col, vis, [x, y, half[2]], quat, physicsClientId=cid)
+        self._fault_bodies[body] = "late_obstacle"
+        self._frame_step = self._faulted_step = -1  # the world changed: render again
+        return body
 
     # ------------------------------------------------------------------ sensing
     def camera_pose(self) -> np.ndarray:
@@ -380,8 +437,20 @@ class SimRobot(Robot):
         self._frame_step = self._steps
         return self._frame
 
-    def observe(self) -> Observation:
+    def _sensor_frame(self) -> tuple[np.ndarray, np.ndarray, bool]:
+        """The rendered frame as the (possibly faulty) camera delivers it, once per physics step."""
         rgb, depth, _ = self._render()
+        if not self.faults.active:
+            return rgb, depth, True
+        if self._faulted_step != self._steps or self._faulted is None:
+            self._faulted = self.faults.camera(rgb, depth)
+            self._faulted_step = self._steps
+        return self._faulted
+
+    def observe(self) -> Observation:
+        if self._client is None:  # never serve a cached frame from a closed client
+            raise RobotNavError("SimRobot.observe before connect() or after close()")
+        rgb, depth, frame_ok = self._sensor_frame()
         v, omega = self._odom.velocity
         return Observation(
             stamp=self.sim_time,
@@ -392,6 +461,7 @@ class SimRobot(Robot):
             odom_omega=omega,
             intrinsics=self.spec.intrinsics,
             T_base_camera=np.asarray(self.spec.T_base_camera, dtype=np.float64),
+            frame_ok=frame_ok,
         )
 
     def ground_truth(self) -> GroundTruth:

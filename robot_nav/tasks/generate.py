@@ -48,6 +48,9 @@ from robot_nav.tasks.instructions import InstructionConfig, generate_instruction
 R2R_LOG_DISTANCE_MEAN = 2.214
 R2R_LOG_DISTANCE_STD = 0.274
 _SPLIT_CODE = {s: i for i, s in enumerate(SPLITS)}
+# [m] footprint radius the episodes are generated (and should be scored) for: covers rn_diffbot (0.265 m,
+# robot_nav.robot.load_robot_spec().footprint_radius) and TurtleBot3 (smaller); tested.
+EPISODE_ROBOT_RADIUS_M = 0.27
 GOAL_DRAWS = 6  # [-] goals tried per R2R-style episode for one whose start can match the target distance
 # Categories that make poor object goals (flat, hung on walls, or structural).
 OBJECTNAV_EXCLUDED: frozenset[str] = frozenset(
@@ -66,7 +69,7 @@ class GenerationConfig:
     goal_radius: float = R2R_GOAL_RADIUS_M  # [m] R2R success radius
     objectnav_radius: float = OBJECTNAV_GOAL_RADIUS_M  # [m] object-goal success radius
     path_step: float = 0.25  # [m] reference path resampling step
-    robot_radius: float = 0.2  # [m] navigable-grid dilation (>= rn_diffbot's and TurtleBot3's footprint)
+    robot_radius: float = EPISODE_ROBOT_RADIUS_M  # [m] navigable-grid dilation (robot footprint radius)
     grid_resolution: float = 0.05  # [m/cell]
     approach_max_dist: float = 0.8  # [m] an instance's goal cell must be this close to its footprint
     max_tries: int = 60  # [-] goal draws per episode before the scene is given up for that episode
@@ -302,6 +305,12 @@ def _objectnav_episodes(
         if ep is not None:
             out.append(ep)
     return out
+
+
+def episode_navgrid(spec: SceneSpec, config: GenerationConfig | None = None) -> NavGrid:
+    """The navigable grid episodes of `spec` were generated on (use it for their metrics)."""
+    cfg = config or GenerationConfig()
+    return build_navgrid(spec, cfg.robot_radius, cfg.grid_resolution)
 
 
 def check_episode(episode: Episode, spec: SceneSpec, config: GenerationConfig | None = None) -> float:

@@ -46,7 +46,7 @@ R2R_MEAN_WORDS = 26.1  # [words] R2R val_unseen (2,349 instructions), tokenised 
 
 @dataclass(frozen=True)
 class InstructionConfig:
-    target_words_mean: float = 20.0  # [words] mean of the sampled target (mandatory clauses add; R2R: 26.1)
+    target_words_mean: float = 19.0  # [words] mean of the sampled target (mandatory clauses add; R2R: 26.1)
     target_words_std: float = 10.0  # [words] spread of the target (R2R: std 11.6, 5-95 %: 12-47)
     min_words: int = 8  # [words] lower clip of the target
     max_words: int = 50  # [words] upper clip of the target
@@ -117,6 +117,8 @@ class PathDescription:
     stop_landmark: SceneObject | None
     stop_relation: str  # "next_to" | "in_front_of" | "room" (no landmark)
     final_heading: float  # [rad]
+    stop_second: SceneObject | None = None  # a second object on the far side of the goal ("between")
+    salient: tuple[tuple[str, SceneObject], ...] = ()  # (room name, its largest named furniture item)
 
 
 def _classify_turn(angle: float, cfg: InstructionConfig, s: float) -> Turn | None:
@@ -245,6 +247,17 @@ def describe_path(
         )
         passes.append(LandmarkPass(s=s_c, obj=o, side=side, distance=d))
     passes.sort(key=lambda p: (p.s, p.obj.id))
+    second = None
+    if stop_obj is not None:  # another object across the goal from the stop landmark: "stop between A and B"
+        a = np.array(stop_obj.position[:2]) - goal
+        for o in spec.objects:
+            if o is stop_obj or o.category == stop_obj.category or footprint_distance(o, goal) > 1.0:
+                continue
+            b = np.array(o.position[:2]) - goal
+            cos = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b) + 1e-12))
+            if cos < -0.6 and (o.room is None or goal_room is None or o.room == goal_room.name):
+                second = o
+                break
     relation = "room"
     if stop_obj is not None:
         rel = np.array(stop_obj.position[:2]) - goal
@@ -263,7 +276,22 @@ def describe_path(
         stop_landmark=stop_obj,
         stop_relation=relation,
         final_heading=final_heading,
+        stop_second=second,
+        salient=_salient_objects(spec, [r for r in (start_room, *(c.to_room for c in changes)) if r]),
     )
+
+
+def _salient_objects(spec: SceneSpec, rooms: Sequence[Room]) -> tuple[tuple[str, SceneObject], ...]:
+    """For each room, the largest furniture item people name a room by (bed, sofa, table...), if any."""
+    out = []
+    for room in {r.name: r for r in rooms}.values():
+        best, area = None, 0.0
+        for o in spec.objects:
+            if o.room == room.name and o.category in SALIENT_CATEGORIES and o.size[0] * o.size[1] > area:
+                best, area = o, o.size[0] * o.size[1]
+        if best is not None:
+            out.append((room.name, best))
+    return tuple(out)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -329,6 +357,10 @@ ROOM_NAMES: dict[str, tuple[str, ...]] = {
     "storage": ("storage room",),
 }
 CORRIDOR_TYPES = frozenset({"corridor", "hallway", "hall", "entrance"})
+SALIENT_CATEGORIES = frozenset(
+    {"bed", "sofa", "tv", "dining_table", "bathtub", "desk", "piano", "bookshelf", "fridge", "wardrobe"}
+    | {"stairs"}
+)
 OUTDOOR_TYPES = frozenset({"balcony", "terrace", "patio", "porch"})  # "on the balcony", not "in"
 
 
@@ -513,6 +545,10 @@ class _Renderer:
         ]
         if rc.to_room.type in CORRIDOR_TYPES:
             short += [f"{v} out into the {to}", f"step out into the {to}"]
+        salient = self._salient(rc.to_room)
+        if salient is not None:
+            n = self.obj(salient)
+            long += [f"enter the {to} with the {n}", f"{v} into the {to} with the {n}"]
         leaving_start = rc.from_room is not None and rc.from_room is self.d.start_room
         if fr is not None and rc.from_room.type not in CORRIDOR_TYPES and leaving_start:
             short += [f"exit the {fr}", f"leave the {fr}", f"{v} out of the {fr}", f"get out of the {fr}"]
@@ -638,6 +674,9 @@ class _Renderer:
                 f"stop as soon as you reach the {n}",
                 f"wait once you are {rel} the {n}",
             ]
+            if d.stop_second is not None:
+                n2 = self.obj(d.stop_second)
+                short += [f"{sv} between the {n} and the {n2}", f"stop between the {n} and the {n2}"]
             long = [f"{sv} {rel} the {n}"]
             if r is not None:
                 long = [
@@ -748,6 +787,9 @@ class _Renderer:
             out.append(self.straight_clause(d.length / 2, d.start_room))
         out.append(self.stop_clause())
         return out
+
+    def _salient(self, room: Room) -> SceneObject | None:
+        return dict(self.d.salient).get(room.name)
 
     def _room_before(self, s: float) -> Room | None:
         room = self.d.start_room

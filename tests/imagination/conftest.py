@@ -26,14 +26,26 @@ def syn_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="session")
 def vae_ckpt(syn_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("ck") / "vae.pt"
-    train_vae(VAETrainConfig(data=str(syn_dir), out=str(out), steps=10, batch_size=8, vae=TINY_VAE, warmup=2,
-                             calib_frames=64))
+    train_vae(
+        VAETrainConfig(
+            data=str(syn_dir), out=str(out), steps=10, batch_size=8, vae=TINY_VAE, warmup=2, calib_frames=64
+        )
+    )
     return out
 
 
 def wm_config(syn_dir: Path, vae_ckpt: Path, out: Path, **kw) -> WorldModelTrainConfig:
-    base = dict(data=str(syn_dir), out=str(out), vae_ckpt=str(vae_ckpt), steps=6, batch_size=4, warmup=2,
-                checkpoint_every=100, log_every=1, lr=1e-3)
+    base = dict(
+        data=str(syn_dir),
+        out=str(out),
+        vae_ckpt=str(vae_ckpt),
+        steps=6,
+        batch_size=4,
+        warmup=2,
+        checkpoint_every=100,
+        log_every=1,
+        lr=1e-3,
+    )
     base.update(kw)
     return WorldModelTrainConfig(**base)
 

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -13,7 +14,9 @@ CFG = CDiTConfig(latent_size=8, patch_size=2, hidden_size=32, depth=2, num_heads
 
 
 def _cond(B: int) -> Conditioning:
-    return Conditioning(torch.randn(B, 5), torch.ones(B), torch.zeros(B, dtype=torch.long), torch.randn(B, 384))
+    return Conditioning(
+        torch.randn(B, 5), torch.ones(B), torch.zeros(B, dtype=torch.long), torch.randn(B, 384)
+    )
 
 
 def test_shapes_and_registry():
@@ -39,7 +42,10 @@ def test_adaln_zero_init_is_identity():
     for blk in m.blocks:
         assert torch.equal(blk(h, c, blk.context_kv(ctx)), h)
     # the zero-initialised final layer makes the whole model output 0
-    assert torch.count_nonzero(m(torch.randn(2, 4, 8, 8), torch.rand(2), torch.randn(2, 4, 4, 8, 8), _cond(2))) == 0
+    assert (
+        torch.count_nonzero(m(torch.randn(2, 4, 8, 8), torch.rand(2), torch.randn(2, 4, 4, 8, 8), _cond(2)))
+        == 0
+    )
     # after perturbing the modulation, a block is no longer the identity (the test can fail)
     torch.nn.init.normal_(m.blocks[0].adaLN_modulation[-1].weight)
     assert not torch.allclose(m.blocks[0](h, c, m.blocks[0].context_kv(ctx)), h)
@@ -56,7 +62,7 @@ def _flops(m: CDiT, n_ctx: int) -> int:
 def test_cross_attention_cost_linear_in_m():
     m = CDiT(CFG)
     f = [_flops(m, k) for k in (1, 2, 3, 4)]
-    d = [b - a for a, b in zip(f, f[1:], strict=False)]
+    d = [b - a for a, b in itertools.pairwise(f)]
     assert d[0] > 0
     assert d[0] == d[1] == d[2]  # constant increment per context frame: linear, no m^2 term
 
@@ -65,7 +71,10 @@ def test_action_tokens():
     a = torch.tensor([[0.02, -0.01, 0.3, 2.0], [0.0, 0.0, -0.01, 1.0]])
     tok, mode = action_tokens(a, (0.01, 0.005, 1.5), turn_threshold=0.05)
     expect = torch.tensor(
-        [[2.0, -2.0, math.sin(0.3), math.cos(0.3), 2.0 / 1.5], [0.0, 0.0, math.sin(-0.01), math.cos(-0.01), 1 / 1.5]]
+        [
+            [2.0, -2.0, math.sin(0.3), math.cos(0.3), 2.0 / 1.5],
+            [0.0, 0.0, math.sin(-0.01), math.cos(-0.01), 1 / 1.5],
+        ]
     )
     torch.testing.assert_close(tok, expect)
     assert mode.tolist() == [1, 0]

@@ -77,7 +77,7 @@ def test_stream_resume_position(syn_dir):
 
 
 def test_bad_inputs(tmp_path):
-    with pytest.raises(DataFormatError, match="manifest.json"):
+    with pytest.raises(DataFormatError, match=r"manifest\.json"):
         load_manifest(tmp_path)
     (tmp_path / "manifest.json").write_text("{not json")
     with pytest.raises(DataFormatError, match="not valid JSON"):

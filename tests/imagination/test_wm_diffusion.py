@@ -27,7 +27,9 @@ def test_ddim_with_oracle_reaches_point_mass():
         return a[:, None] * eps - s[:, None] * x0
 
     for steps in (1, 4, 50):
-        torch.testing.assert_close(ddim_sample(oracle, torch.randn(4, 2), steps), x0.expand(4, 2), atol=1e-4, rtol=0)
+        torch.testing.assert_close(
+            ddim_sample(oracle, torch.randn(4, 2), steps), x0.expand(4, 2), atol=1e-4, rtol=0
+        )
 
 
 def test_distill_schedule():

@@ -16,7 +16,9 @@ from robot_nav.imagination.distill import distill_schedule, progressive_distilla
 class ToyDenoiser(nn.Module):
     def __init__(self) -> None:
         super().__init__()
-        self.net = nn.Sequential(nn.Linear(2 + 16, 128), nn.SiLU(), nn.Linear(128, 128), nn.SiLU(), nn.Linear(128, 2))
+        self.net = nn.Sequential(
+            nn.Linear(2 + 16, 128), nn.SiLU(), nn.Linear(128, 128), nn.SiLU(), nn.Linear(128, 2)
+        )
 
     def forward(self, z: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         f = torch.arange(1, 9, dtype=torch.float32)[None] * t[:, None] * 3.14159

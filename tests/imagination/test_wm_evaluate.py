@@ -37,7 +37,9 @@ def test_ssim_properties():
     assert ssim(x, x + 0.2 * n) == pytest.approx(2 / 12 / (2 / 12 + 0.04), abs=0.05)
     # constant images differing by a luminance offset: hand-computed (2ab + c1) / (a^2 + b^2 + c1)
     a, b, c1 = 0.5, 0.6, 0.01**2
-    assert ssim(np.full((16, 16), a), np.full((16, 16), b)) == pytest.approx((2 * a * b + c1) / (a * a + b * b + c1))
+    assert ssim(np.full((16, 16), a), np.full((16, 16), b)) == pytest.approx(
+        (2 * a * b + c1) / (a * a + b * b + c1)
+    )
 
 
 def test_depth_metrics_hand_computed():
@@ -81,8 +83,18 @@ def test_discrimination_and_correlation():
 
 def test_eval_wm_end_to_end(wm_ckpt, syn_dir, tmp_path):
     out = tmp_path / "eval.json"
-    res = run_eval_wm(EvalConfig(data=str(syn_dir), ckpt=str(wm_ckpt), teacher=str(wm_ckpt), teacher_steps=2,
-                                 windows=4, samples=2, json_out=str(out), bf16=False))
+    res = run_eval_wm(
+        EvalConfig(
+            data=str(syn_dir),
+            ckpt=str(wm_ckpt),
+            teacher=str(wm_ckpt),
+            teacher_steps=2,
+            windows=4,
+            samples=2,
+            json_out=str(out),
+            bf16=False,
+        )
+    )
     assert out.exists()
     for key in ("tau", "model", "baselines", "action_discrimination", "sigma_error_correlation", "latency"):
         assert key in res

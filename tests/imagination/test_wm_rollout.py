@@ -29,7 +29,9 @@ def test_rollout_shapes_and_sparse_decoding():
     assert res.sigma.shape == (K,) and bool((res.sigma > 0).all())
     assert res.rgb_spread.shape == (K, 2, 16, 16) and res.depth_spread.shape == (K, 2, 16, 16)
     assert float(res.rgb.min()) >= 0 and float(res.rgb.max()) <= 1
-    one = wm.rollout(torch.randn(4, 4, 4, 4), acts, torch.randn(384), samples=1, decode_every=1)  # latent context
+    one = wm.rollout(
+        torch.randn(4, 4, 4, 4), acts, torch.randn(384), samples=1, decode_every=1
+    )  # latent context
     assert one.decoded_steps == (1, 2, 3, 4) and torch.count_nonzero(one.sigma) == 0
 
 
@@ -65,7 +67,9 @@ def test_candidates_batched_equal_individual():
     acts = torch.rand(3, 4, 4)
     text = torch.randn(384)
     noise = torch.randn(3, 4, 4, 4, 4)
-    batched = wm.rollout_latents(ctx[None].expand(3, -1, -1, -1, -1), acts, text[None].expand(3, -1), noise=noise)
+    batched = wm.rollout_latents(
+        ctx[None].expand(3, -1, -1, -1, -1), acts, text[None].expand(3, -1), noise=noise
+    )
     for k in range(3):
         single = wm.rollout_latents(ctx[None], acts[k : k + 1], text[None], noise=noise[k : k + 1])
         torch.testing.assert_close(batched[k : k + 1], single, atol=1e-5, rtol=1e-4)

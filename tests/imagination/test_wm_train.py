@@ -22,9 +22,7 @@ def _fixed_loss(wm_path, syn_dir) -> float:
     b = collate_windows([w for _, w in zip(range(16), WindowDataset(syn_dir, 4, 4, seed=9), strict=False)])
     g = torch.Generator().manual_seed(123)
     with torch.no_grad():
-        return float(
-            sum(cdit_loss(wm.cdit, wm.vae, wm.action_stats, b, g, 4) for _ in range(4)) / 4
-        )
+        return float(sum(cdit_loss(wm.cdit, wm.vae, wm.action_stats, b, g, 4) for _ in range(4)) / 4)
 
 
 def test_training_reduces_loss(syn_dir, vae_ckpt, tmp_path, make_wm_config):
@@ -71,8 +69,10 @@ def test_checkpoint_errors(wm_ckpt, vae_ckpt, tmp_path):
     save_checkpoint(tmp_path / "shape.pt", {k: v for k, v in ck.items() if k != "format"})
     with pytest.raises(CheckpointError, match="do not fit"):
         load_world_model(tmp_path / "shape.pt")
-    torch.save({"format": 1, "kind": "vae", "model": {}, "model_config": "{}", "step": 0, "obj": object()},
-               tmp_path / "pickle.pt")
+    torch.save(
+        {"format": 1, "kind": "vae", "model": {}, "model_config": "{}", "step": 0, "obj": object()},
+        tmp_path / "pickle.pt",
+    )
     with pytest.raises(CheckpointError, match="weights-only"):
         load_vae(tmp_path / "pickle.pt")
 
@@ -90,13 +90,23 @@ def test_vae_scale_and_export(vae_ckpt, wm_ckpt, syn_dir, tmp_path):
 
 
 def test_distill_runs_and_resumes(wm_ckpt, syn_dir, tmp_path):
-    base = dict(data=str(syn_dir), teacher=str(wm_ckpt), steps=2, batch_size=2, warmup=1, teacher_steps=8,
-                final_steps=2, checkpoint_every=1)
+    base = dict(
+        data=str(syn_dir),
+        teacher=str(wm_ckpt),
+        steps=2,
+        batch_size=2,
+        warmup=1,
+        teacher_steps=8,
+        final_steps=2,
+        checkpoint_every=1,
+    )
     out = tmp_path / "st.pt"
     losses = train_distill(DistillTrainConfig(out=str(out), **base))
     assert len(losses) == 4 and all(torch.isfinite(torch.tensor(losses)))  # 2 stages (8 -> 4 -> 2) x 2 steps
     wm = load_world_model(out)
     assert wm.sample_steps == 2
+    log = [json.loads(line) for line in (tmp_path / "st.pt.jsonl").read_text().splitlines()]
+    assert [r["student_steps"] for r in log] == [4, 4, 2, 2]  # both stages logged
     part = tmp_path / "st2.pt"
     first = train_distill(DistillTrainConfig(out=str(part), stop_at=1, **base))
     rest = train_distill(DistillTrainConfig(out=str(part), resume=True, **base))

@@ -32,7 +32,7 @@ def _cell_xy(geo, iy, ix):
 def test_backproject_known_pixel():
     depth = np.zeros((64, 64), np.float32)
     depth[32, 40] = 2.0
-    pts, u, v, cam = backproject(depth, INTR, T_BC, Pose2D(1.0, 2.0, math.pi / 2))
+    pts, _, _, cam = backproject(depth, INTR, T_BC, Pose2D(1.0, 2.0, math.pi / 2))
     assert len(pts) == 1
     lateral = (40 - INTR.cx) / INTR.fx * 2.0  # right of the optical axis
     # robot faces +y: forward 2.1 m -> +y, right -> +x
@@ -55,7 +55,9 @@ def test_splat_puts_high_alignment_pixel_on_the_right_cell():
     assert math.dist(got, expect) < 0.12
     assert v[iy, ix] > 0.8
     # cells far from the blob (but seen) are low
-    far = backproject(np.where(np.arange(64)[None, :] < 10, depth, 0), INTR, T_BC, pose)[0][:, :2].mean(axis=0)
+    far = backproject(np.where(np.arange(64)[None, :] < 10, depth, 0), INTR, T_BC, pose)[0][:, :2].mean(
+        axis=0
+    )
     fy = int((far[1] - GEO.origin[1]) / GEO.resolution)
     fx = int((far[0] - GEO.origin[0]) / GEO.resolution)
     assert c[fy, fx] > 0 and v[fy, fx] < 0.1
@@ -67,7 +69,7 @@ def test_rays_fill_free_space_towards_the_landmark():
     v, c = splat_frame(s, depth, INTR, T_BC, Pose2D(0, 0, 0), GEO, PriorConfig(), rays=True)
     iy, ix = int((0 - GEO.origin[1]) / 0.05), int((1.5 - GEO.origin[0]) / 0.05)  # 1.5 m ahead, free space
     assert c[iy, ix] > 0 and v[iy, ix] > 0.9
-    v2, c2 = splat_frame(s, depth, INTR, T_BC, Pose2D(0, 0, 0), GEO, PriorConfig(), rays=False)
+    _, c2 = splat_frame(s, depth, INTR, T_BC, Pose2D(0, 0, 0), GEO, PriorConfig(), rays=False)
     assert c2[iy, ix] == 0
 
 
@@ -82,7 +84,9 @@ def test_confidence_weighting_across_two_views():
     cfg = PriorConfig(pixel_stride=1, ray_weight=0.0, splat_sigma=0.0)
     target = (2.1, 0.0)
     depth = np.full((64, 64), 2.0, np.float32)
-    v1, c1 = splat_frame(np.ones((64, 64), np.float32), depth, INTR, T_BC, Pose2D(0, 0, 0), GEO, cfg, rays=False)
+    v1, c1 = splat_frame(
+        np.ones((64, 64), np.float32), depth, INTR, T_BC, Pose2D(0, 0, 0), GEO, cfg, rays=False
+    )
     # second view: rotated so the target is near the edge of the image, and it says 0
     yaw = math.radians(33.0)
     pose2 = Pose2D(0.0, 0.0, yaw)
@@ -95,7 +99,9 @@ def test_confidence_weighting_across_two_views():
     expect = c1[iy, ix] / (c1[iy, ix] + c2[iy, ix])
     assert v[iy, ix] == pytest.approx(expect, rel=1e-5) and v[iy, ix] > 0.6
     # VLFM confidence update
-    assert c[iy, ix] == pytest.approx((c1[iy, ix] ** 2 + c2[iy, ix] ** 2) / (c1[iy, ix] + c2[iy, ix]), rel=1e-5)
+    assert c[iy, ix] == pytest.approx(
+        (c1[iy, ix] ** 2 + c2[iy, ix] ** 2) / (c1[iy, ix] + c2[iy, ix]), rel=1e-5
+    )
 
 
 def test_fuse_keeps_unseen_cells():

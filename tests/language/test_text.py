@@ -86,7 +86,9 @@ def test_parse_examples(text, landmarks, goal):
 
 
 def test_sub_instructions_split_on_then_and_verbs():
-    subs = split_sub_instructions("walk past the sofa, then turn left into the kitchen and stop by the fridge")
+    subs = split_sub_instructions(
+        "walk past the sofa, then turn left into the kitchen and stop by the fridge"
+    )
     assert subs == ["walk past the sofa", "turn left into the kitchen", "stop by the fridge"]
 
 

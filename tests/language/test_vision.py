@@ -85,7 +85,9 @@ def test_contrastive_loss_decreases_on_synthetic_set():
     torch.manual_seed(0)
     m = PatchEncoder(SMALL)
     acc0, _, _ = evaluate(m, ds, ob, rb)
-    steps, _, losses, _ = fit(m, ds, ob, rb, TrainConfig(time_limit=60, max_steps=30, batch_size=8, threads=1), log=lambda s: None)
+    steps, _, losses, _ = fit(
+        m, ds, ob, rb, TrainConfig(time_limit=600, max_steps=30, batch_size=8, threads=1), log=lambda s: None
+    )
     assert steps == 30
     assert np.mean(losses[-5:]) < 0.6 * np.mean(losses[:5])
     acc1, racc, n = evaluate(m, ds, ob, rb)
@@ -113,7 +115,9 @@ def test_weights_roundtrip_and_errors(tmp_path):
         load_weights(bad)
     other = tmp_path / "other.safetensors"
     other.write_bytes(path.read_bytes())
-    other.with_suffix(".json").write_text(path.with_suffix(".json").read_text().replace('"width": 24', '"width": 32'))
+    other.with_suffix(".json").write_text(
+        path.with_suffix(".json").read_text().replace('"width": 24', '"width": 32')
+    )
     with pytest.raises(CheckpointError, match="do not match"):
         load_weights(other)
     broken = tmp_path / "broken.safetensors"

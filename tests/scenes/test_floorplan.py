@@ -35,6 +35,7 @@ def test_tiny_plan(tmp_path):
         assert 13.0 < r.area < 16.5  # 4 x 4 m minus the walls
     assert abs(s.area_m2 - 32.0) < 2.5
     assert any(o.category == "counter" for o in s.objects)
+    assert sum(len(w.doors) for w in s.walls) == 1  # the door to the outside (y = 0 px) is closed
     assert any(o.category == "bed" for o in s.objects)  # furniture by room type
     bare = import_floorplan(f, config=FloorplanConfig(furnish=False))
     g = build_navgrid(bare, 0.2)
@@ -47,7 +48,7 @@ def test_tiny_plan_without_the_inner_door_is_skipped(tmp_path):
     f.write_text("\n".join(ln for ln in TINY.splitlines() if not ln.startswith("200\t80")))
     with pytest.raises(FloorplanSkip) as e:
         import_floorplan(f, config=None)
-    assert e.value.reason in ("room_unreachable", "too_small")
+    assert e.value.reason in ("room_unreachable", "no_doors")  # its only door leads outside: closed
 
 
 def test_malformed_files(tmp_path):

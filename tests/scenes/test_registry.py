@@ -62,6 +62,9 @@ def test_cli_list_and_show(tmp_path, capsys):
 
     img = cv2.imread(str(png))
     assert img is not None and img.shape[0] > 200
+    rrd = tmp_path / "a.rrd"
+    run_show(ShowConfig("apt_demo", rrd=rrd))
+    assert rrd.stat().st_size > 10_000
     with pytest.raises(ConfigError):
         ShowConfig("apt_demo")
     assert resolve_spec("apt_demo").name == "apt_demo"

@@ -134,3 +134,12 @@ def test_procedural_apartment():
     assert sum(e.task == "r2r" for e in eps) == 4 and sum(e.task == "objectnav" for e in eps) == 2
     for e in eps:
         check_episode(e, spec)
+
+
+def test_episode_grid_covers_the_robot_footprint():
+    """Reference paths must be drivable by our robot: the grid's dilation is at least its footprint."""
+    from robot_nav.robot.spec import load_robot_spec
+    from robot_nav.tasks.generate import EPISODE_ROBOT_RADIUS_M
+
+    assert load_robot_spec().footprint_radius <= EPISODE_ROBOT_RADIUS_M
+    assert GenerationConfig().robot_radius == EPISODE_ROBOT_RADIUS_M

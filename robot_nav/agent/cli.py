@@ -1,0 +1,158 @@
+"""`robot-nav run` (one closed-loop episode) and `robot-nav eval` (many, resumable, with CIs).
+
+    robot-nav run --rrd run.rrd --json run.json
+    robot-nav run --episode val_unseen_proc_00200_r2r_000 --variant frontier --max-steps 300 --json run.json
+    robot-nav run --scene test_room --instruction "walk to the bed" --max-steps 200
+    robot-nav eval --split val_unseen --variants frontier,vlfm --episodes 20 --workers 2 --out runs/val20
+
+`run` builds a `RunConfig` and calls `robot_nav.agent.runner.run_episode_cli`; `eval` builds an
+`EvalConfig` and calls `robot_nav.agent.evaluate.run_eval`. Bad input exits 2 with a one-line reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from robot_nav.sim.config import SimConfig
+
+
+def _sim_config(args: argparse.Namespace) -> SimConfig:
+    return (
+        SimConfig.noiseless(render_segmentation=False)
+        if args.noiseless
+        else SimConfig(render_segmentation=False)
+    )
+
+
+def _run(args: argparse.Namespace) -> int:
+    from robot_nav.agent.runner import RunConfig, run_episode_cli
+    from robot_nav.robot.cli import robot_config_from_args
+
+    cfg = RunConfig(
+        robot_urdf=args.robot,
+        robot=robot_config_from_args(args),
+        scene=args.scene,
+        episode_id=args.episode,
+        instruction=args.instruction,
+        split=args.split,
+        variant=args.variant,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        sim=_sim_config(args),
+        rrd_path=args.rrd,
+        json_path=args.json,
+        record_every=args.record_every,
+    )
+    r = run_episode_cli(cfg)
+    head = f"run: {r.variant} on {r.episode_id or r.scene} ({r.steps} steps, stop: {r.stop_reason}"
+    head += f", {r.collisions} collisions, median step {1000 * r.latency.median_s:.0f} ms)"
+    if r.metrics is not None:
+        m = r.metrics
+        head += f"; success {m.success:.0f}, SPL {m.spl:.2f}, NE {m.ne:.2f} m, TL {m.tl:.2f} m"
+    print(head)
+    for note in r.notes:
+        print(f"  note: {note}")
+    for path in (cfg.json_path, cfg.rrd_path):
+        if path is not None:
+            print(f"  wrote {path}")
+    return 0
+
+
+def _variants(text: str) -> tuple[str, ...]:
+    parts = tuple(p.strip() for p in text.split(",") if p.strip())
+    if not parts:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of variants, got {text!r}")
+    return parts
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from robot_nav.agent.evaluate import EvalConfig, run_eval
+    from robot_nav.robot.cli import robot_config_from_args
+
+    cfg = EvalConfig(
+        split=args.split,
+        variants=args.variants,
+        episodes=args.episodes,
+        out_dir=args.out,
+        workers=args.workers,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        task=args.task,
+        robot_urdf=args.robot,
+        robot=robot_config_from_args(args),
+        sim=_sim_config(args),
+        retry_failed=args.retry_failed,
+        progress=not args.no_progress,
+    )
+    res = run_eval(cfg)
+    print(
+        f"eval: {res.n_pairs} (episode, variant) pairs: {res.n_run} run now, {res.n_skipped} resumed, "
+        f"{res.n_failed} failed; {res.wall_time_s:.0f} s; wrote {res.out_dir}/summary.json and results.md"
+    )
+    for task, block in res.summary["tasks"].items():
+        for v, e in block["variants"].items():
+            sr = e["metrics"].get("success", {}).get("mean")
+            spl = e["metrics"].get("spl", {}).get("mean")
+            sr_s = f"{sr:.3f}" if sr is not None else "-"
+            spl_s = f"{spl:.3f}" if spl is not None else "-"
+            print(f"  {task:9s} {v:10s} n={e['n_ok']:4d} SR {sr_s} SPL {spl_s} failed {e['n_failed']}")
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
+    return v
+
+
+def register(subparsers: Any) -> None:
+    from robot_nav.agent.runner import DEFAULT_SPLIT
+    from robot_nav.robot.cli import add_robot_args
+
+    p = subparsers.add_parser(
+        "run", help="run one closed-loop episode in the simulator", description=__doc__.split("\n\n")[0]
+    )
+    add_robot_args(p)
+    p.add_argument("--scene", default=None, help="scene name or spec path (default: the episode's scene)")
+    src = p.add_mutually_exclusive_group()
+    src.add_argument(
+        "--episode", default=None, metavar="ID", help="episode id of --split (default: a shipped one)"
+    )
+    src.add_argument("--instruction", default=None, metavar="TEXT", help="free-text instruction (no metrics)")
+    p.add_argument("--split", default=DEFAULT_SPLIT, help=f"episode split (default: {DEFAULT_SPLIT})")
+    p.add_argument("--variant", default=None, help="agent variant (default: best available here)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the odometry noise")
+    p.add_argument("--max-steps", type=_positive_int, default=500, help="decision step limit (default 500)")
+    p.add_argument("--noiseless", action="store_true", help="turn the odometry noise model off")
+    p.add_argument("--rrd", type=Path, default=None, help="write a Rerun recording here")
+    p.add_argument("--record-every", type=_positive_int, default=1, help="log maps every n-th decision")
+    p.add_argument("--json", type=Path, default=None, help="write the result JSON here")
+    p.set_defaults(func=_run)
+
+    e = subparsers.add_parser(
+        "eval", help="evaluate variants on a split (resumable JSONL, summary with CIs, Markdown table)"
+    )
+    add_robot_args(e)
+    e.add_argument("--split", default=DEFAULT_SPLIT, help=f"episode split (default: {DEFAULT_SPLIT})")
+    e.add_argument("--variants", type=_variants, required=True, help="comma-separated, first = baseline")
+    e.add_argument("--episodes", type=_positive_int, required=True, metavar="N", help="number of episodes")
+    e.add_argument(
+        "--task", choices=("r2r", "objectnav"), default=None, help="only this task (default: both)"
+    )
+    e.add_argument("--workers", type=int, default=1, help="worker processes (default 1; 0 = in process)")
+    e.add_argument("--seed", type=int, default=0, help="base seed of the per-episode seeds")
+    e.add_argument("--max-steps", type=_positive_int, default=500, help="decision step limit (default 500)")
+    e.add_argument("--noiseless", action="store_true", help="turn the odometry noise model off")
+    e.add_argument("--retry-failed", action="store_true", help="rerun pairs recorded with an error")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.add_argument("--out", type=Path, required=True, help="results directory (resumed if it exists)")
+    e.set_defaults(func=_eval)
+
+
+__all__ = ["register"]

@@ -1,0 +1,599 @@
+"""`robot-nav eval`: many closed-loop episodes x variants, crash-safe and resumable, with a summary and table.
+
+    robot-nav eval --split val_unseen --variants frontier,vlfm --episodes 40 --workers 2 --out runs/val40
+
+Files in `--out`:
+- `eval_config.json`: the resolved config of the first run. A rerun must agree on everything that changes
+  results (split, base seed, step limit, robot, simulator); it may add variants or episodes.
+- `results.jsonl`: one JSON object per (episode, variant), appended, flushed and fsync'ed as each finishes.
+  A rerun skips the pairs already there (also failed ones, unless `--retry-failed`) and drops a truncated
+  last line (a run killed mid-write), so no episode is lost or duplicated.
+- `summary.json`: per task (r2r / objectnav) and variant, the mean of SR, SPL, NE, TL, OSR, nDTW, SDTW, SR@1m,
+  collisions with 95% percentile-bootstrap CIs (`robot_nav.tasks.metrics.aggregate`), paired differences of
+  every variant against the first one on the episodes both finished (`compare_paired`), pooled per-step
+  agent latency (median / p95), counts of failed episodes, and the resolved config.
+- `results.md`: the same as Markdown tables.
+
+Per-episode seeds are `episode_seed(split, episode_id, variant, base_seed)` (SHA-256), so results do not
+depend on the worker count or the order episodes finish in. Episodes are chosen deterministically: per task,
+the split's episodes interleaved across scenes (first episode of every scene, then the second, ...), and N
+split between tasks in proportion to the split (r2r first). Workers are a local `ProcessPoolExecutor`
+(spawn context, one torch thread each); `--workers 0` runs in this process (debugging). A failing episode is
+recorded with its error type and message and the run goes on.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import multiprocessing
+import os
+import sys
+import time
+import traceback
+from collections import defaultdict
+from collections.abc import Iterable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robot_nav.agent.agent import VARIANTS, variant_config
+from robot_nav.agent.runner import (
+    DEFAULT_SPLIT,
+    LatencySummary,
+    RunConfig,
+    episode_seed,
+    execute_run,
+    load_split_episodes,
+)
+from robot_nav.errors import ConfigError, EpisodeError, RobotNavError
+from robot_nav.robot.spec import RobotConfig
+from robot_nav.sim.config import SimConfig
+from robot_nav.tasks.episodes import Episode
+from robot_nav.tasks.metrics import EpisodeMetrics, aggregate, compare_paired
+
+RESULTS_FILE = "results.jsonl"
+SUMMARY_FILE = "summary.json"
+TABLE_FILE = "results.md"
+CONFIG_FILE = "eval_config.json"
+RECORD_VERSION = 1
+
+# (column title, EpisodeMetrics field) of the summary tables
+TABLE_METRICS: tuple[tuple[str, str], ...] = (
+    ("SR", "success"),
+    ("SPL", "spl"),
+    ("NE [m]", "ne"),
+    ("TL [m]", "tl"),
+    ("OSR", "osr"),
+    ("nDTW", "ndtw"),
+    ("SDTW", "sdtw"),
+    ("SR@1m", "success_1m"),
+    ("collisions", "collisions"),
+)
+# fields of the resolved config that must match between a run and its resumption
+_RESUME_KEYS: tuple[str, ...] = ("split", "seed", "max_steps", "robot_urdf", "robot", "sim", "record_version")
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    split: str = DEFAULT_SPLIT  # [-] committed episode split
+    variants: tuple[str, ...] = ("frontier", "vlfm")  # agent variants; the first is the paired baseline
+    episodes: int = 20  # [-] number of episodes (all variants run the same ones)
+    out_dir: Path = Path("eval")  # results directory (created; resumed when it has results)
+    workers: int = 1  # [-] worker processes; 0 = run in this process
+    seed: int = 0  # [-] base seed of the per-episode seeds
+    max_steps: int = 500  # [decisions] per episode
+    task: str | None = None  # "r2r" | "objectnav" | None (both, in proportion to the split)
+    robot_urdf: Path | None = None  # None = our robot
+    robot: RobotConfig = field(default_factory=RobotConfig)  # overrides of the URDF's values
+    sim: SimConfig = field(default_factory=lambda: SimConfig(render_segmentation=False))
+    retry_failed: bool = False  # rerun pairs whose recorded status is "error"
+    progress: bool = True  # progress bar on stderr
+    episode_list: tuple[Episode, ...] | None = None  # explicit episodes (tests); None = from the split
+
+    def __post_init__(self) -> None:
+        if not self.variants:
+            raise ConfigError("--variants needs at least one variant")
+        for v in self.variants:
+            if v not in VARIANTS:
+                variant_config(v)  # ConfigError naming the known variants
+        if len(set(self.variants)) != len(self.variants):
+            raise ConfigError(f"--variants has duplicates: {','.join(self.variants)}")
+        for name in ("episodes", "workers", "seed", "max_steps"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"EvalConfig.{name} must be an int, got {value!r}")
+        if self.episodes < 1:
+            raise ConfigError(f"--episodes must be >= 1, got {self.episodes}")
+        if self.workers < 0:
+            raise ConfigError(f"--workers must be >= 0, got {self.workers}")
+        if self.seed < 0:
+            raise ConfigError(f"--seed must be >= 0, got {self.seed}")
+        if self.max_steps < 1:
+            raise ConfigError(f"--max-steps must be >= 1, got {self.max_steps}")
+        if self.task not in (None, "r2r", "objectnav"):
+            raise ConfigError(f"--task must be r2r or objectnav, got {self.task!r}")
+
+
+@dataclass(frozen=True)
+class EvalJob:
+    """One (episode, variant) pair, everything a worker needs (picklable)."""
+
+    episode: Episode
+    variant: str
+    seed: int  # [-] derived per-episode seed
+    run: RunConfig
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    out_dir: Path
+    n_pairs: int  # [-] (episode, variant) pairs requested
+    n_run: int  # [-] pairs run now
+    n_skipped: int  # [-] pairs already in results.jsonl
+    n_failed: int  # [-] pairs recorded with an error (all, including earlier runs)
+    summary: dict[str, Any]
+    wall_time_s: float  # [s]
+
+
+# ================================================================================================ selection
+def select_episodes(episodes: Sequence[Episode], n: int, task: str | None = None) -> tuple[Episode, ...]:
+    """N episodes, deterministic: per task interleaved across scenes; N split by task share (r2r first)."""
+    by_task: dict[str, list[Episode]] = defaultdict(list)
+    for e in episodes:
+        if task is None or e.task == task:
+            by_task[e.task].append(e)
+    if not by_task:
+        raise EpisodeError(f"no {task or ''} episodes to evaluate".replace("  ", " "))
+
+    def interleave(eps: list[Episode]) -> list[Episode]:
+        per_scene: dict[str, list[Episode]] = defaultdict(list)
+        for e in eps:
+            per_scene[e.scene_id].append(e)
+        out: list[Episode] = []
+        rank = 0
+        while len(out) < len(eps):
+            for scene in per_scene:  # insertion order = file order
+                if rank < len(per_scene[scene]):
+                    out.append(per_scene[scene][rank])
+            rank += 1
+        return out
+
+    order = [t for t in ("r2r", "objectnav") if t in by_task] + sorted(set(by_task) - {"r2r", "objectnav"})
+    total = sum(len(v) for v in by_task.values())
+    n = min(n, total)
+    quota: dict[str, int] = {}
+    left = n
+    for i, t in enumerate(order):
+        q = left if i == len(order) - 1 else min(len(by_task[t]), round(n * len(by_task[t]) / total))
+        quota[t] = min(q, len(by_task[t]))
+        left -= quota[t]
+    for t in order:  # hand out what rounding/caps left over
+        extra = min(left, len(by_task[t]) - quota[t])
+        quota[t] += extra
+        left -= extra
+    chosen: list[Episode] = []
+    for t in order:
+        chosen.extend(interleave(by_task[t])[: quota[t]])
+    return tuple(chosen)
+
+
+# ================================================================================================ JSONL store
+def _key(record: dict[str, Any]) -> tuple[str, str]:
+    return str(record["episode_id"]), str(record["variant"])
+
+
+def read_results(path: Path, repair: bool = False) -> list[dict[str, Any]]:
+    """Records of a results.jsonl. A truncated last line (no newline, or not JSON) is dropped; with
+    `repair` the file is cut back to its last complete line so appends stay line-aligned. A malformed line
+    elsewhere is an error naming its line number."""
+    path = Path(path)
+    if not path.is_file():
+        return []
+    data = path.read_bytes()
+    end = data.rfind(b"\n") + 1  # bytes up to and including the last newline
+    if repair and end < len(data):
+        with open(path, "r+b") as fh:
+            fh.truncate(end)
+            fh.flush()
+            os.fsync(fh.fileno())
+    lines = data[:end].decode("utf-8", errors="replace").split("\n")[:-1]
+    out = []
+    for n, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+            _key(rec)
+        except (json.JSONDecodeError, KeyError, TypeError) as exc:
+            if n == len(lines):  # a torn final write that happened to end in a newline byte
+                if repair:
+                    with open(path, "r+b") as fh:
+                        fh.truncate(end - len(line.encode()) - 1)
+                continue
+            raise EpisodeError(f"{path} line {n}: not a result record ({exc})") from None
+        out.append(rec)
+    return out
+
+
+def latest_by_key(records: Iterable[dict[str, Any]]) -> dict[tuple[str, str], dict[str, Any]]:
+    """The last record of every (episode_id, variant) pair (a retried pair supersedes its failure)."""
+    out: dict[tuple[str, str], dict[str, Any]] = {}
+    for r in records:
+        out[_key(r)] = r
+    return out
+
+
+class ResultWriter:
+    """Appends one JSON line per record: write, flush, fsync (a crash loses at most the line in flight)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh = open(self.path, "a", encoding="utf-8")  # closed in close()
+
+    def write(self, record: dict[str, Any]) -> None:
+        self._fh.write(json.dumps(record, separators=(",", ":"), allow_nan=True) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+# ================================================================================================ worker
+def _worker_init() -> None:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def run_job(job: EvalJob) -> dict[str, Any]:
+    """Run one pair; never raises for a failing episode: the error (type + message) is the record."""
+    t0 = time.perf_counter()
+    base = {
+        "version": RECORD_VERSION,
+        "split": job.run.split,
+        "episode_id": job.episode.episode_id,
+        "variant": job.variant,
+        "task": job.episode.task,
+        "scene_id": job.episode.scene_id,
+        "seed": job.seed,
+    }
+    try:
+        result = execute_run(job.run, job.episode)
+    except Exception as exc:  # recorded, the eval goes on
+        tb = traceback.extract_tb(exc.__traceback__)
+        where = f"{Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
+        return {
+            **base,
+            "status": "error",
+            "error": {"type": type(exc).__name__, "message": str(exc), "where": where},
+            "wall_time_s": time.perf_counter() - t0,
+        }
+    out = result.to_json()
+    out.pop("config", None)
+    return {
+        **base,
+        "status": "ok",
+        "error": None,
+        "metrics": out.pop("metrics"),
+        "steps": result.steps,
+        "stopped": result.stopped,
+        "stop_reason": result.stop_reason,
+        "grounding": result.grounding,
+        "collisions": result.collisions,
+        "odometry_error_m": result.odometry_error_m,
+        "latency": out["latency"],
+        "step_times": out["step_times"],
+        "sim_time_s": result.sim_time_s,
+        "wall_time_s": result.wall_time_s,
+        "notes": list(result.notes),
+    }
+
+
+# ================================================================================================ eval
+def _resolved_config(config: EvalConfig, episodes: Sequence[Episode]) -> dict[str, Any]:
+    from robot_nav.viz.jsonable import to_jsonable
+
+    d = to_jsonable(dataclasses.replace(config, episode_list=None))
+    d.pop("episode_list", None)
+    d["record_version"] = RECORD_VERSION
+    d["episode_ids"] = [e.episode_id for e in episodes]
+    return d
+
+
+def _check_resume(out: Path, resolved: dict[str, Any]) -> None:
+    path = out / CONFIG_FILE
+    if not path.is_file():
+        path.write_text(json.dumps(resolved, indent=2) + "\n")
+        return
+    try:
+        old = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"{path}: unreadable ({exc}); use a fresh --out") from None
+    diff = [k for k in _RESUME_KEYS if old.get(k) != resolved.get(k)]
+    if diff:
+        raise ConfigError(
+            f"{out} holds results of a different eval config ({', '.join(diff)} differ); use a fresh --out"
+        )
+    merged = dict(resolved)
+    merged["variants"] = list(dict.fromkeys([*old.get("variants", []), *resolved["variants"]]))
+    merged["episode_ids"] = list(dict.fromkeys([*old.get("episode_ids", []), *resolved["episode_ids"]]))
+    path.write_text(json.dumps(merged, indent=2) + "\n")
+
+
+def _progress(total: int, enabled: bool) -> Any:
+    try:
+        from tqdm import tqdm
+
+        return tqdm(total=total, file=sys.stderr, disable=not enabled, unit="ep", dynamic_ncols=True)
+    except ImportError:  # pragma: no cover - tqdm is a dependency
+        return _SimpleBar(total, enabled)
+
+
+class _SimpleBar:
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.n, self.enabled = total, 0, enabled
+
+    def update(self, k: int = 1) -> None:
+        self.n += k
+        if self.enabled:
+            print(f"\r[{self.n}/{self.total}]", end="", file=sys.stderr, flush=True)
+
+    def set_postfix_str(self, text: str) -> None:
+        pass
+
+    def close(self) -> None:
+        if self.enabled:
+            print(file=sys.stderr)
+
+
+def run_eval(config: EvalConfig) -> EvalResult:
+    """Run every pending (episode, variant) pair, then write summary.json and results.md."""
+    t0 = time.perf_counter()
+    out = Path(config.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    pool_eps = config.episode_list if config.episode_list is not None else load_split_episodes(config.split)
+    episodes = select_episodes(pool_eps, config.episodes, config.task)
+    resolved = _resolved_config(config, episodes)
+    _check_resume(out, resolved)
+    results_path = out / RESULTS_FILE
+    done = latest_by_key(read_results(results_path, repair=True))
+    jobs: list[EvalJob] = []
+    n_skipped = 0
+    for ep in episodes:
+        for v in config.variants:
+            rec = done.get((ep.episode_id, v))
+            if rec is not None and not (config.retry_failed and rec.get("status") != "ok"):
+                n_skipped += 1
+                continue
+            seed = episode_seed(config.split, ep.episode_id, v, config.seed)
+            run = RunConfig(
+                robot_urdf=config.robot_urdf,
+                robot=config.robot,
+                episode_id=ep.episode_id,
+                split=config.split,
+                variant=v,
+                seed=seed,
+                max_steps=config.max_steps,
+                sim=config.sim,
+            )
+            jobs.append(EvalJob(ep, v, seed, run))
+    _check_variants_runnable(config.variants, jobs)
+
+    writer = ResultWriter(results_path)
+    bar = _progress(len(jobs), config.progress)
+    n_run = 0
+    try:
+        if config.workers == 0:
+            for job in jobs:
+                rec = run_job(job)
+                writer.write(rec)
+                n_run += 1
+                _tick(bar, rec)
+        elif jobs:
+            ctx = multiprocessing.get_context("spawn")
+            with ProcessPoolExecutor(
+                max_workers=min(config.workers, len(jobs)), mp_context=ctx, initializer=_worker_init
+            ) as pool:
+                pending: set[Future] = {pool.submit(run_job, job) for job in jobs}
+                while pending:
+                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for fut in finished:
+                        try:
+                            rec = fut.result()
+                        except BrokenProcessPool as exc:
+                            raise RobotNavError(
+                                f"a worker process died ({exc}); results so far are in {results_path}, "
+                                "rerun the same command to resume"
+                            ) from None
+                        writer.write(rec)
+                        n_run += 1
+                        _tick(bar, rec)
+    finally:
+        bar.close()
+        writer.close()
+
+    records = latest_by_key(read_results(results_path))
+    wanted = {(e.episode_id, v) for e in episodes for v in config.variants}
+    selected = [records[k] for k in sorted(wanted) if k in records]
+    summary = summarize(selected, config.variants, resolved)
+    (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
+    (out / TABLE_FILE).write_text(markdown_table(summary))
+    n_failed = sum(1 for r in selected if r.get("status") != "ok")
+    return EvalResult(out, len(wanted), n_run, n_skipped, n_failed, summary, time.perf_counter() - t0)
+
+
+def _tick(bar: Any, rec: dict[str, Any]) -> None:
+    bar.update(1)
+    m = rec.get("metrics") or {}
+    status = "ERR " + rec["error"]["type"] if rec.get("status") != "ok" else f"S={m.get('success', 0):.0f}"
+    bar.set_postfix_str(f"{rec['variant']} {rec['episode_id']} {status}")
+
+
+def _check_variants_runnable(variants: Sequence[str], jobs: Sequence[EvalJob]) -> None:
+    """Fail before any episode when a variant's required components are missing here (clear message)."""
+    from robot_nav.agent.runner import load_component, variant_requirements
+
+    needed = {j.variant for j in jobs}
+    for v in variants:
+        if v not in needed:
+            continue
+        for comp in variant_requirements(variant_config(v)):
+            try:
+                load_component(comp, v)
+            except RobotNavError as exc:
+                raise ConfigError(f"variant {v!r} cannot run here: {exc}") from None
+
+
+# ================================================================================================ summary
+def _metrics_of(rec: dict[str, Any]) -> EpisodeMetrics:
+    return EpisodeMetrics(**rec["metrics"])
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
+
+
+def summarize(
+    records: Sequence[dict[str, Any]], variants: Sequence[str], config: dict[str, Any]
+) -> dict[str, Any]:
+    """Per task and variant: metric means with 95% bootstrap CIs, paired differences vs `variants[0]`,
+    pooled per-step latency, failure counts; plus the resolved config."""
+    tasks = sorted({r["task"] for r in records}, key=lambda t: (t != "r2r", t))
+    out: dict[str, Any] = {"config": config, "variants": list(variants), "tasks": {}}
+    for task in tasks:
+        recs = [r for r in records if r["task"] == task]
+        per_variant: dict[str, Any] = {}
+        ok_metrics: dict[str, list[EpisodeMetrics]] = {}
+        for v in variants:
+            vr = [r for r in recs if r["variant"] == v]
+            ok = [r for r in vr if r.get("status") == "ok"]
+            failed = [r for r in vr if r.get("status") != "ok"]
+            ms = [_metrics_of(r) for r in ok]
+            ok_metrics[v] = ms
+            times = np.concatenate(
+                [np.asarray(r.get("step_times") or [], float) for r in ok] or [np.zeros(0)]
+            )
+            lat = LatencySummary.of(times)
+            entry: dict[str, Any] = {
+                "n_episodes": len(vr),
+                "n_ok": len(ok),
+                "n_failed": len(failed),
+                "errors": sorted({f"{r['error']['type']}: {r['error']['message']}"[:200] for r in failed}),
+                "metrics": aggregate(ms).to_dict()["metrics"] if ms else {},
+                "step_latency_s": {"n": lat.n, "median": _finite(lat.median_s), "p95": _finite(lat.p95_s)},
+                "episode_wall_time_s": _finite(float(np.mean([r["wall_time_s"] for r in ok])))
+                if ok
+                else None,
+                "stop_reasons": _counts(r.get("stop_reason") for r in ok),
+                "grounding": sorted({str(r.get("grounding")) for r in ok}),
+            }
+            per_variant[v] = entry
+        paired: dict[str, Any] = {}
+        base = variants[0]
+        for v in variants[1:]:
+            a_ids = {m.episode_id for m in ok_metrics[base]}
+            b_ids = {m.episode_id for m in ok_metrics[v]}
+            common = a_ids & b_ids
+            if not common:
+                continue
+            a = [m for m in ok_metrics[base] if m.episode_id in common]
+            b = [m for m in ok_metrics[v] if m.episode_id in common]
+            names = [f for _, f in TABLE_METRICS]
+            diffs = compare_paired(a, b, names=names)
+            paired[v] = {
+                "vs": base,
+                "n": len(common),
+                "diff": {
+                    d.name: {"mean_diff": d.mean_diff, "ci_low": d.ci_low, "ci_high": d.ci_high, "n": d.n}
+                    for d in diffs
+                },
+            }
+        out["tasks"][task] = {"variants": per_variant, "paired_vs_first": paired}
+    return out
+
+
+def _counts(values: Iterable[Any]) -> dict[str, int]:
+    c: dict[str, int] = defaultdict(int)
+    for v in values:
+        c[str(v)] += 1
+    return dict(sorted(c.items()))
+
+
+def _fmt(stat: dict[str, Any] | None, digits: int = 2) -> str:
+    if not stat or stat.get("n", 0) == 0 or stat.get("mean") is None or not math.isfinite(stat["mean"]):
+        return "–"
+    return f"{stat['mean']:.{digits}f} [{stat['ci_low']:.{digits}f}, {stat['ci_high']:.{digits}f}]"
+
+
+def markdown_table(summary: dict[str, Any]) -> str:
+    """results.md: one table per task (mean [95% CI]) and one of paired differences vs the first variant."""
+    cfg = summary.get("config", {})
+    lines = [
+        f"# Eval: split `{cfg.get('split')}`, {len(cfg.get('episode_ids', []))} episodes, "
+        f"variants {', '.join(summary['variants'])}",
+        "",
+        f"Base seed {cfg.get('seed')}, max {cfg.get('max_steps')} steps; mean [95% bootstrap CI]; "
+        "latency = agent compute per decision, pooled over steps.",
+        "",
+    ]
+    for task, block in summary["tasks"].items():
+        lines.append(f"## {task}")
+        lines.append("")
+        head = ["variant", "n", *[t for t, _ in TABLE_METRICS], "failed", "step ms (median / p95)"]
+        lines.append("| " + " | ".join(head) + " |")
+        lines.append("|" + "---|" * len(head))
+        for v, e in block["variants"].items():
+            lat = e["step_latency_s"]
+            lat_s = (
+                f"{1000 * lat['median']:.0f} / {1000 * lat['p95']:.0f}" if lat["median"] is not None else "–"
+            )
+            cells = [v, str(e["n_ok"])]
+            for _, f in TABLE_METRICS:
+                cells.append(_fmt(e["metrics"].get(f)))
+            cells += [str(e["n_failed"]), lat_s]
+            lines.append("| " + " | ".join(cells) + " |")
+        if block["paired_vs_first"]:
+            lines.append("")
+            lines.append(f"Paired difference (variant − {summary['variants'][0]}) on episodes both finished:")
+            lines.append("")
+            head = ["variant", "n", *[t for t, _ in TABLE_METRICS]]
+            lines.append("| " + " | ".join(head) + " |")
+            lines.append("|" + "---|" * len(head))
+            for v, p in block["paired_vs_first"].items():
+                cells = [v, str(p["n"])]
+                for _, f in TABLE_METRICS:
+                    d = p["diff"].get(f)
+                    if d is None or d["n"] == 0 or not math.isfinite(d["mean_diff"]):
+                        cells.append("–")
+                    else:
+                        cells.append(f"{d['mean_diff']:+.2f} [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]")
+                lines.append("| " + " | ".join(cells) + " |")
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+__all__ = [
+    "EvalConfig",
+    "EvalJob",
+    "EvalResult",
+    "ResultWriter",
+    "latest_by_key",
+    "markdown_table",
+    "read_results",
+    "run_eval",
+    "run_job",
+    "select_episodes",
+    "summarize",
+]

@@ -1,0 +1,809 @@
+"""`robot-nav run`: one closed-loop episode of the agent in the PyBullet sim, with metrics and a recording.
+
+    robot-nav run                                           # a shipped episode, best available variant
+    robot-nav run --episode val_unseen_proc_00200_r2r_000 --variant frontier --rrd run.rrd --json run.json
+    robot-nav run --scene test_room --instruction "go to the bed" --max-steps 200 --rrd run.rrd
+
+The agent sees only `Observation` (RGB-D + noisy odometry). Ground truth (`SimRobot.ground_truth_pose()` /
+`ground_truth()`) is read only for the metrics and the recording. Typed API: `RunConfig` ->
+`run_episode_cli(config) -> RunResult`; `execute_run(config, episode)` is the same with the episode given
+(the eval harness, `robot_nav.agent.evaluate`, calls it once per (episode, variant)).
+
+Variants come from a registry (`VARIANT_PREFERENCE` over `robot_nav.agent.VARIANTS`): "best available" is
+the most preferred registered variant whose components (language reasoner, imagination term) load here,
+never an if-chain. The language reasoner, when it loads, is given to *every* variant for goal grounding
+(the shared stop rule); only `vlfm`+ also score with V_prior (see docs/agent.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robot_nav.agent.agent import VARIANTS, Agent, AgentConfig, StepInfo, variant_config
+from robot_nav.agent.loop import run_episode
+from robot_nav.agent.planner import PlannerLimits
+from robot_nav.agent.stop import StopReason
+from robot_nav.errors import ConfigError, EpisodeError, RobotNavError, SceneError
+from robot_nav.robot.interface import Robot
+from robot_nav.robot.spec import RobotConfig
+from robot_nav.robot.types import Action, GroundTruth, Observation, Pose2D, VelocityProfile
+from robot_nav.sim.config import SimConfig
+from robot_nav.tasks.episodes import Episode
+from robot_nav.tasks.metrics import EpisodeMetrics
+
+DEFAULT_SPLIT = "val_unseen"
+# Preference order of "best available" (most preferred first). Names not registered in agent.VARIANTS are
+# skipped; registered variants missing here come last, in name order.
+VARIANT_PREFERENCE: tuple[str, ...] = ("vistav2", "vista", "vlfm", "frontier")
+
+
+# ================================================================================================ config
+@dataclass(frozen=True)
+class RunConfig:
+    robot_urdf: Path | None = None  # robot URDF; None = our robot (robots/rn_diffbot)
+    robot: RobotConfig = field(default_factory=RobotConfig)  # overrides of the URDF's values (units inside)
+    scene: str | None = None  # scene name/path; None = the episode's scene
+    episode_id: str | None = None  # episode of `split`; None (and no instruction) = a default shipped episode
+    instruction: str | None = None  # free-text instruction (no goal: no metrics); exclusive with episode_id
+    split: str = DEFAULT_SPLIT  # [-] split the episode is looked up in
+    variant: str | None = None  # agent variant; None = best available here
+    seed: int = 0  # [-] seed of the odometry noise (the only randomness of a run)
+    max_steps: int = 500  # [decisions] step limit (the stop rule's limit is min(this, its own))
+    sim: SimConfig = field(default_factory=lambda: SimConfig(render_segmentation=False))
+    rrd_path: Path | None = None  # Rerun recording to write
+    json_path: Path | None = None  # result JSON to write
+    record_every: int = 1  # [decisions] log maps/candidates every n-th decision (control series always)
+
+    def __post_init__(self) -> None:
+        if self.episode_id is not None and self.instruction is not None:
+            raise ConfigError("give at most one of --episode ID and --instruction TEXT")
+        if self.instruction is not None and (
+            not isinstance(self.instruction, str) or not self.instruction.strip()
+        ):
+            raise ConfigError(f"--instruction must be non-empty text, got {self.instruction!r}")
+        for name in ("seed", "max_steps", "record_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"RunConfig.{name} must be an int, got {value!r}")
+        if self.max_steps < 1:
+            raise ConfigError(f"--max-steps must be >= 1, got {self.max_steps}")
+        if self.record_every < 1:
+            raise ConfigError(f"RunConfig.record_every must be >= 1, got {self.record_every}")
+        if self.seed < 0:
+            raise ConfigError(f"--seed must be >= 0, got {self.seed}")
+        if not isinstance(self.robot, RobotConfig):
+            raise ConfigError(f"RunConfig.robot must be a RobotConfig, got {type(self.robot).__name__}")
+        if not isinstance(self.sim, SimConfig):
+            raise ConfigError(f"RunConfig.sim must be a SimConfig, got {type(self.sim).__name__}")
+        if self.variant is not None and self.variant not in VARIANTS:
+            variant_config(self.variant)  # ConfigError naming the known variants
+
+
+# ================================================================================================ results
+@dataclass(frozen=True)
+class LatencySummary:
+    """Agent compute per decision [s] (mapping + reasoner + planning incl. scoring), over one or more runs."""
+
+    n: int  # [decisions]
+    median_s: float  # [s]
+    p95_s: float  # [s]
+    max_s: float  # [s]
+    mean_s: float  # [s]
+
+    @classmethod
+    def of(cls, times: np.ndarray | list[float]) -> LatencySummary:
+        t = np.asarray(times, dtype=np.float64).reshape(-1)
+        if t.size == 0:
+            return cls(0, math.nan, math.nan, math.nan, math.nan)
+        return cls(
+            int(t.size), float(np.median(t)), float(np.percentile(t, 95)), float(t.max()), float(t.mean())
+        )
+
+
+@dataclass(frozen=True)
+class RunResult:
+    episode_id: str | None  # None for a free-text instruction
+    scene: str
+    task: str | None  # "r2r" | "objectnav" | None (free text)
+    instruction: str
+    variant: str
+    grounding: str  # "language" (reasoner loaded, used by the stop rule) | "none"
+    seed: int  # [-]
+    metrics: EpisodeMetrics | None  # None without an episode (no goal)
+    stopped: bool  # the agent called STOP
+    stop_reason: str
+    steps: int  # [decisions] incl. STOP
+    collisions: int  # [-] collision events (simulator)
+    odometry_error_m: float  # [m] final |odometry - ground truth|
+    latency: LatencySummary  # agent compute per decision
+    latency_parts: dict[str, LatencySummary]  # mapping / reasoner / planning / scoring medians etc.
+    step_times: tuple[float, ...]  # [s] agent compute of every decision (for eval's pooled latency)
+    sim_time_s: float  # [s]
+    wall_time_s: float  # [s] whole run incl. scene loading
+    notes: tuple[str, ...]  # why variants were skipped, what was unavailable
+    config: RunConfig
+
+    def to_json(self) -> dict[str, Any]:
+        from robot_nav.viz.jsonable import to_jsonable
+
+        out = to_jsonable(self)
+        out["step_times"] = [round(float(t), 6) for t in self.step_times]
+        return out
+
+
+# ================================================================================================ variants
+def _load_reasoner() -> Any:
+    """The language room's reasoner with its shipped weights (CheckpointError / RobotNavError if missing)."""
+    try:
+        from robot_nav.language.prior import LanguageReasoner
+    except ImportError as exc:
+        raise RobotNavError(f"language reasoner unavailable: {exc}") from exc
+    return LanguageReasoner.from_weights()
+
+
+def _load_imagination(variant: str) -> Any:
+    """The world-model room's imagination ScoreTerm for `variant` (`robot_nav.imagination.agent_term`)."""
+    try:
+        from robot_nav.imagination import agent_term  # type: ignore[attr-defined]
+    except ImportError as exc:
+        raise RobotNavError(
+            f"imagination term unavailable (robot_nav.imagination.agent_term: {exc})"
+        ) from exc
+    return agent_term.build_score_term(variant)
+
+
+# Component loaders by name; each returns the component or raises RobotNavError saying why it is missing.
+COMPONENT_LOADERS: dict[str, Callable[[str], Any]] = {
+    "reasoner": lambda variant: _load_reasoner(),
+    "imagination": _load_imagination,
+}
+
+
+def variant_requirements(config: AgentConfig) -> tuple[str, ...]:
+    """Components a variant cannot run without (keys of COMPONENT_LOADERS)."""
+    req = []
+    if config.prior is not None:
+        req.append("reasoner")
+    if config.use_imagination:
+        req.append("imagination")
+    return tuple(req)
+
+
+_component_cache: dict[tuple[str, str], Any] = {}  # (component, variant) -> loaded object or the error
+
+
+def load_component(name: str, variant: str) -> Any:
+    """Load (once per process) component `name` for `variant`; raises RobotNavError if unavailable."""
+    key = (name, "" if name == "reasoner" else variant)
+    if key not in _component_cache:
+        try:
+            _component_cache[key] = COMPONENT_LOADERS[name](variant)
+        except (RobotNavError, ImportError, OSError) as exc:
+            _component_cache[key] = RobotNavError(f"{type(exc).__name__}: {exc}")
+    value = _component_cache[key]
+    if isinstance(value, RobotNavError):
+        raise value
+    return value
+
+
+def preferred_variants() -> tuple[str, ...]:
+    """Registered variants, most preferred first."""
+    known = [v for v in VARIANT_PREFERENCE if v in VARIANTS]
+    return tuple(known + sorted(v for v in VARIANTS if v not in known))
+
+
+def best_available_variant() -> tuple[str, tuple[str, ...]]:
+    """(the most preferred variant whose components load here, notes on the ones skipped)."""
+    notes = []
+    for name in preferred_variants():
+        try:
+            for comp in variant_requirements(VARIANTS[name]):
+                load_component(comp, name)
+        except RobotNavError as exc:
+            notes.append(f"variant {name!r} skipped: {exc}")
+            continue
+        return name, tuple(notes)
+    raise ConfigError("no agent variant can run here: " + "; ".join(notes))
+
+
+def build_agent(variant: str, limits: PlannerLimits) -> tuple[Agent, str, tuple[str, ...]]:
+    """(Agent of `variant`, grounding mode, notes). Required components must load (else RobotNavError); the
+    reasoner is also given to variants that do not score with it, for the shared stop rule."""
+    config = variant_config(variant)
+    notes: list[str] = []
+    required = variant_requirements(config)
+    for comp in required:
+        try:
+            load_component(comp, variant)
+        except RobotNavError as exc:
+            raise RobotNavError(f"variant {variant!r} cannot run here: {exc}") from None
+    reasoner = None
+    try:
+        reasoner = load_component("reasoner", variant)
+    except RobotNavError as exc:
+        notes.append(f"no goal grounding (the stop rule only has its step/frontier limits): {exc}")
+    imagination = load_component("imagination", variant) if config.use_imagination else None
+    agent = Agent(config, limits, reasoner=reasoner, imagination=imagination)
+    return agent, ("language" if reasoner is not None else "none"), tuple(notes)
+
+
+# ================================================================================================ episodes
+@lru_cache(maxsize=4)
+def load_split_episodes(split: str) -> tuple[Episode, ...]:
+    """Episodes of a committed split whose scenes are available here (cached per process)."""
+    from robot_nav.tasks.splits import load_split
+
+    return load_split(split).episodes
+
+
+@lru_cache(maxsize=1)
+def _scene_sources() -> dict[str, str]:
+    from robot_nav.scenes.registry import list_scenes
+
+    return {s.name: s.source for s in list_scenes(None)}
+
+
+def default_episode(split: str, scene: str | None = None) -> Episode:
+    """The first R2R-style episode of `split` on a procedural scene (works without ../shared); with `scene`,
+    the first episode on that scene."""
+    episodes = load_split_episodes(split)
+    if scene is not None:
+        for e in episodes:
+            if e.scene_id == scene:
+                return e
+        raise EpisodeError(
+            f"split {split!r} has no episode on scene {scene!r}; give --instruction TEXT for a free run"
+        )
+    sources = _scene_sources()
+    for task in ("r2r", "objectnav"):
+        for e in episodes:
+            if e.task == task and sources.get(e.scene_id) == "procedural":
+                return e
+    raise EpisodeError(f"split {split!r} has no episode on a procedural scene")
+
+
+def find_episode(split: str, episode_id: str) -> Episode:
+    for e in load_split_episodes(split):
+        if e.episode_id == episode_id:
+            return e
+    from robot_nav.tasks.splits import load_split
+
+    if any(e.episode_id == episode_id for e in load_split(split, available_only=False).episodes):
+        raise EpisodeError(
+            f"episode {episode_id!r} of split {split!r} needs a scene that is not available here"
+        )
+    raise EpisodeError(f"no episode {episode_id!r} in split {split!r} (see `robot-nav episodes show`)")
+
+
+def resolve_scene_and_spec(name: str) -> tuple[Any, Any]:
+    """(BuiltScene, SceneSpec or None) of a scene name/path; SceneError naming it otherwise."""
+    from robot_nav.scenes.registry import resolve_scene, resolve_spec
+
+    if name == "test_room":
+        return resolve_scene(name), None
+    try:
+        spec = resolve_spec(name)
+    except SceneError:
+        raise
+    except (OSError, ValueError) as exc:
+        raise SceneError(f"cannot load scene {name!r}: {exc}") from exc
+    from robot_nav.scenes.build import build_scene
+
+    return build_scene(spec), spec
+
+
+@lru_cache(maxsize=8)
+def _metric_grid(scene: str) -> Any:
+    """The navigable grid the episodes' geodesics were generated on (same radius and resolution)."""
+    from robot_nav.scenes.navgrid import build_navgrid
+    from robot_nav.scenes.registry import resolve_spec
+    from robot_nav.tasks.generate import GenerationConfig
+
+    gen = GenerationConfig()
+    return build_navgrid(resolve_spec(scene), gen.robot_radius, gen.grid_resolution)
+
+
+def episode_metrics(episode: Episode, positions: np.ndarray, stopped: bool, collisions: int, steps: int):
+    """habitat-lab / VLN-CE metrics of ground-truth positions (N, 2) [m] on `episode`."""
+    from robot_nav.tasks.metrics import Trajectory, evaluate_episode, goal_distance_fn
+
+    dist = goal_distance_fn(_metric_grid(episode.scene_id), episode.goals_xy())
+    traj = Trajectory(positions=positions, stop_called=stopped, collisions=collisions, steps=steps)
+    return evaluate_episode(episode, traj, dist)
+
+
+def episode_seed(split: str, episode_id: str, variant: str, base_seed: int) -> int:
+    """Per-episode seed from (split, episode, variant, base seed): independent of worker count and order."""
+    digest = hashlib.sha256(f"{split}\x1f{episode_id}\x1f{variant}\x1f{int(base_seed)}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
+# ================================================================================================ robot proxy
+class _WatchedRobot(Robot):
+    """Delegates to a SimRobot and remembers, per observation, the ground truth the metrics/recording need.
+
+    The agent only ever receives what `observe()` returns (an Observation)."""
+
+    def __init__(self, sim: Any, record: bool) -> None:
+        self.sim = sim
+        self.record = record
+        self.last_obs: Observation | None = None
+        self.last_gt: GroundTruth | None = None
+        self.last_pose3d: np.ndarray | None = None
+        self.last_odom_map: Pose2D | None = None
+        self.gt_positions: list[tuple[float, float]] = []
+
+    def connect(self) -> None:
+        self.sim.connect()
+
+    def reset(self, pose: Pose2D | None = None, seed: int | None = None) -> Observation:
+        self.gt_positions = []
+        return self.sim.reset(pose, seed=seed)
+
+    def observe(self) -> Observation:
+        obs = self.sim.observe()
+        self.last_obs = obs
+        pose = self.sim.ground_truth_pose()
+        self.gt_positions.append((pose.x, pose.y))
+        if self.record:
+            self.last_gt = self.sim.ground_truth()
+            self.last_pose3d = self.sim.base_pose_3d()
+            self.last_odom_map = self.sim.odometry_in_map()
+        return obs
+
+    def apply(self, action: Action) -> VelocityProfile:
+        return self.sim.apply(action)
+
+    def close(self) -> None:
+        self.sim.close()
+
+    @property
+    def is_connected(self) -> bool:
+        return self.sim.is_connected
+
+    @property
+    def collisions(self) -> int:
+        return int(self.sim.collisions)
+
+
+# ================================================================================================ recording
+def _colormap(values01: np.ndarray, cmap: int) -> np.ndarray:
+    """(...,) values in [0, 1] -> (..., 3) uint8 RGB through an OpenCV colormap."""
+    import cv2
+
+    v = np.clip(np.nan_to_num(np.asarray(values01, dtype=np.float64)), 0.0, 1.0)
+    u8 = (v * 255).round().astype(np.uint8).reshape(-1, 1)
+    bgr = cv2.applyColorMap(u8, cmap).reshape(*v.shape, 3)
+    return np.ascontiguousarray(bgr[..., ::-1])
+
+
+def _yaw_quat(yaw: float) -> list[float]:  # xyzw
+    return [0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)]
+
+
+def agent_blueprint() -> Any:
+    """Viewer layout of a run: 3D world | map, V_prior, camera | control, latency, scores, events."""
+    from robot_nav.viz import import_rerun
+
+    rrb = import_rerun().blueprint
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial3DView(name="world", origin="world"),
+            rrb.Vertical(
+                rrb.Spatial2DView(name="map (odom) + candidates", origin="agent/map"),
+                rrb.Spatial2DView(name="V_prior + candidates", origin="agent/v_prior"),
+                rrb.Spatial2DView(name="rgb", origin="world/robot/camera", contents=["$origin/rgb"]),
+                rrb.Spatial2DView(name="depth", origin="world/robot/camera", contents=["$origin/depth"]),
+            ),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="v [m/s] commanded vs limited", origin="control/v"),
+                rrb.TimeSeriesView(name="omega [rad/s] commanded vs limited", origin="control/omega"),
+                rrb.TimeSeriesView(name="agent latency [s]", origin="agent/latency"),
+                rrb.TimeSeriesView(name="scores / goal", origin="agent/score"),
+                rrb.TextLogView(name="events", origin="events"),
+            ),
+            column_shares=[2, 1, 1],
+        ),
+        collapse_panels=True,
+    )
+
+
+class AgentRecorder:
+    """A `robot_nav.viz.RunRecorder` (composition) plus the agent's view of each decision.
+
+    Entities added to RunRecorder's layout:
+        world/odom                        static T_map_odom (ground-truth pose at reset): the agent's frame
+        world/odom/frontiers              frontier targets (points, radius ~ gain)
+        world/odom/plan/candidates        final beam candidates' x_tau (LineStrips3D, colour = total score)
+        world/odom/plan/chosen            the executed candidate; world/odom/plan/path its grid path
+        world/odom/goal                   grounded goal (when the reasoner has one)
+        world/task/{goals,reference_path} the episode's goals (with radius circles) and reference path
+        agent/map                         explored/free/navigable/obstacle/frontier composite (image, +y up)
+        agent/map/{candidates,chosen,robot,frontiers}   the same overlays in map pixels
+        agent/v_prior (+ overlays)        V_prior as an inferno image (vlfm and later)
+        agent/action/{dx,dy,dtheta}       chosen action; agent/mode changes as events
+        agent/latency/{mapping,reasoner,planning,scoring,total} [s]; agent/score/*; agent/goal/*
+    Control series (commanded vs limited v, omega; wheels) come from RunRecorder.log_profile.
+    """
+
+    def __init__(self, path: Path, *, config: object, name: str, instruction: str, every: int = 1) -> None:
+        from robot_nav.viz import RunRecorder, import_rerun
+
+        self.rr = import_rerun()
+        self.rec = RunRecorder(path, recording_name=name, config=config)
+        self.rec.stream.send_blueprint(agent_blueprint())
+        self.every = max(1, int(every))
+        self._mode: str | None = None
+        self.rec.log(
+            "task/instruction",
+            self.rr.TextDocument(instruction, media_type=self.rr.MediaType.TEXT),
+            static=True,
+        )
+
+    # ------------------------------------------------------------------ static
+    def log_static(self, scene: Any, spec: Any, odom_origin: Pose2D, episode: Episode | None) -> None:
+        rr, rec = self.rr, self.rec
+        rec.log_scene(scene)
+        rec.log_camera(spec.intrinsics, spec.T_base_camera)
+        rec.log_config(spec, name="robot_spec")
+        rec.log(
+            "world/odom",
+            rr.Transform3D(
+                translation=[odom_origin.x, odom_origin.y, 0.0], quaternion=_yaw_quat(odom_origin.yaw)
+            ),
+            static=True,
+        )
+        if episode is not None:
+            goals = episode.goals_xy()
+            circles = []
+            for gx, gy in goals:
+                a = np.linspace(0, 2 * math.pi, 48)
+                r = episode.success_radius
+                circles.append(np.column_stack([gx + r * np.cos(a), gy + r * np.sin(a), np.full(48, 0.02)]))
+            rec.log(
+                "world/task/goals",
+                rr.Points3D(
+                    np.column_stack([goals, np.full(len(goals), 0.05)]), radii=0.08, colors=[(230, 40, 40)]
+                ),
+                static=True,
+            )
+            rec.log(
+                "world/task/goal_radius",
+                rr.LineStrips3D(circles, colors=[(230, 40, 40)], radii=0.01),
+                static=True,
+            )
+            ref = episode.reference_path_array()
+            rec.log(
+                "world/task/reference_path",
+                rr.LineStrips3D(
+                    [np.column_stack([ref[:, :2], np.full(len(ref), 0.03)])],
+                    colors=[(240, 200, 40)],
+                    radii=0.015,
+                ),
+                static=True,
+            )
+        rec.log_event(f"reset at {odom_origin}; episode {episode.episode_id if episode else '(free text)'}")
+
+    # ------------------------------------------------------------------ per decision
+    def log_decision(self, robot: _WatchedRobot, info: StepInfo, profile: VelocityProfile | None) -> None:
+        rec = self.rec
+        obs = robot.last_obs
+        assert obs is not None
+        rec.log_step(
+            info.step, obs, gt=robot.last_gt, base_pose_3d=robot.last_pose3d, odom_in_map=robot.last_odom_map
+        )
+        if profile is not None:
+            rec.log_profile(profile, obs.stamp)
+        t = info.timings
+        for key, value in (
+            ("mapping", t.mapping_s),
+            ("reasoner", t.reasoner_s),
+            ("planning", t.planning_s),
+            ("scoring", t.scoring_s),
+            ("total", t.total_s),
+        ):
+            rec.log_scalar(f"agent/latency/{key}", value)
+        a = info.action
+        rec.log_scalar("agent/action/dx", a.dx)
+        rec.log_scalar("agent/action/dy", a.dy)
+        rec.log_scalar("agent/action/dtheta", a.dtheta)
+        rec.log_scalar("agent/goal/confidence", info.goal.confidence)
+        if math.isfinite(info.goal.distance):
+            rec.log_scalar("agent/goal/distance", info.goal.distance)
+        mode = info.mode.value
+        if mode != self._mode:
+            extra = f" ({info.stop.reason.value})" if info.action.stop else ""
+            rec.log_event(f"step {info.step}: mode {mode}{extra}")
+            self._mode = mode
+        plan = info.plan
+        if plan is not None and plan.candidates:
+            rec.log_scalar("agent/score/best_total", float(plan.total_scores[0]))
+            rec.log_scalar("agent/score/best_base", float(plan.base_scores[0]))
+            for k, name in enumerate(info.term_names):
+                if info.term_scores.shape[1]:
+                    rec.log_scalar(f"agent/score/{name}", float(info.term_scores[k, 0]))
+        if info.step % self.every == 0 or info.action.stop:
+            self._log_maps(info)
+
+    def _log_maps(self, info: StepInfo) -> None:
+        rr, rec = self.rr, self.rec
+        m = info.map_state
+        h, w = m.shape
+        img = np.full((h, w, 3), 70, dtype=np.uint8)  # unexplored
+        img[m.explored] = (170, 170, 170)  # explored, inflated zone
+        img[m.navigable] = (225, 235, 225)
+        img[m.obstacle] = (20, 20, 20)
+        for f in m.frontiers:
+            img[f.cells[:, 0], f.cells[:, 1]] = (40, 120, 240)
+        rec.log("agent/map", rr.Image(np.ascontiguousarray(img[::-1])).compress(jpeg_quality=90))
+
+        def px(xy: np.ndarray) -> np.ndarray:  # odom (x, y) -> image (u, v) of the flipped map
+            xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+            return np.column_stack(
+                [(xy[:, 0] - m.origin[0]) / m.resolution, h - (xy[:, 1] - m.origin[1]) / m.resolution]
+            )
+
+        pose = np.array([[m.pose.x, m.pose.y]])
+        overlays: dict[str, Any] = {"robot": rr.Points2D(px(pose), radii=3.0, colors=[(230, 40, 40)])}
+        if m.frontiers:
+            targets = np.array([f.target for f in m.frontiers])
+            gains = np.array([f.gain for f in m.frontiers])
+            overlays["frontiers"] = rr.Points2D(
+                px(targets), radii=2.5, colors=[(250, 160, 20)], labels=[f"gain {g:.1f} m²" for g in gains]
+            )
+            rec.log(
+                "world/odom/frontiers",
+                rr.Points3D(
+                    np.column_stack([targets, np.full(len(targets), 0.05)]),
+                    radii=np.clip(0.03 + 0.01 * gains, 0.03, 0.2),
+                    colors=[(250, 160, 20)],
+                    labels=[f"frontier {f.id}: gain {f.gain:.1f} m²" for f in m.frontiers],
+                ),
+            )
+        else:
+            rec.log("world/odom/frontiers", rr.Clear(recursive=False))
+        plan = info.plan
+        if plan is not None and plan.candidates:
+            total = np.asarray(plan.total_scores, dtype=np.float64)
+            span = float(total.max() - total.min())
+            norm = (total - total.min()) / span if span > 0 else np.ones_like(total)
+            colors = _colormap(norm, _cv2_const("COLORMAP_VIRIDIS"))
+            strips = [np.vstack([pose, c.poses[:, :2]]) for c in plan.candidates]
+            labels = []
+            for k in range(len(plan.candidates)):
+                terms = ", ".join(
+                    f"{n} {info.term_scores[i, k]:+.2f}"
+                    for i, n in enumerate(info.term_names)
+                    if info.term_scores.shape[1]
+                )
+                labels.append(
+                    f"#{k} S={total[k]:.2f} (S_base {plan.base_scores[k]:.2f}{', ' + terms if terms else ''})"
+                )
+            rec.log(
+                "world/odom/plan/candidates",
+                rr.LineStrips3D(
+                    [np.column_stack([s, np.full(len(s), 0.04)]) for s in strips],
+                    colors=colors,
+                    radii=0.012,
+                    labels=labels,
+                ),
+            )
+            best = plan.candidates[0]
+            chosen3 = np.column_stack([strips[0], np.full(len(strips[0]), 0.06)])
+            rec.log(
+                "world/odom/plan/chosen",
+                rr.LineStrips3D([chosen3], colors=[(230, 40, 40)], radii=0.025, labels=[labels[0]]),
+            )
+            if len(best.path) > 1:
+                rec.log(
+                    "world/odom/plan/path",
+                    rr.LineStrips3D(
+                        [np.column_stack([best.path, np.full(len(best.path), 0.02)])],
+                        colors=[(240, 120, 200)],
+                        radii=0.01,
+                    ),
+                )
+            overlays["candidates"] = rr.LineStrips2D(
+                [px(s) for s in strips], colors=colors, radii=0.8, labels=labels
+            )
+            overlays["chosen"] = rr.LineStrips2D([px(strips[0])], colors=[(230, 40, 40)], radii=1.5)
+        else:
+            rec.log("world/odom/plan", rr.Clear(recursive=True))
+            for key in ("candidates", "chosen"):
+                overlays[key] = rr.Clear(recursive=False)
+        if info.goal.xy is not None:
+            rec.log(
+                "world/odom/goal",
+                rr.Points3D(
+                    [[info.goal.xy[0], info.goal.xy[1], 0.1]],
+                    radii=0.1,
+                    colors=[(200, 40, 200)],
+                    labels=[f"goal conf {info.goal.confidence:.2f}"],
+                ),
+            )
+        for key, arch in overlays.items():
+            rec.log(f"agent/map/{key}", arch)
+        if info.v_prior is not None and info.v_prior.shape == (h, w):
+            vp = _colormap(info.v_prior[::-1], _cv2_const("COLORMAP_INFERNO"))
+            rec.log("agent/v_prior", rr.Image(vp).compress(jpeg_quality=90))
+            for key, arch in overlays.items():
+                rec.log(f"agent/v_prior/{key}", arch)
+
+    # ------------------------------------------------------------------ end
+    def log_result(self, result: RunResult) -> None:
+        out = result.to_json()
+        out.pop("step_times", None)
+        self.rec.log_config(out, name="result")
+        m = result.metrics
+        text = f"done: {result.steps} steps, stop={result.stop_reason}, collisions {result.collisions}"
+        if m is not None:
+            text += f", success {m.success:.0f}, SPL {m.spl:.2f}, NE {m.ne:.2f} m"
+        self.rec.log_event(text)
+
+    def close(self) -> None:
+        self.rec.close()
+
+
+def _cv2_const(name: str) -> int:
+    import cv2
+
+    return int(getattr(cv2, name))
+
+
+# ================================================================================================ running
+def run_episode_cli(config: RunConfig) -> RunResult:
+    """Resolve the episode / scene / variant of `config`, run it closed loop, write the JSON if asked."""
+    episode: Episode | None = None
+    if config.instruction is None:
+        if config.episode_id is not None:
+            episode = find_episode(config.split, config.episode_id)
+            if config.scene is not None and config.scene != episode.scene_id:
+                raise ConfigError(
+                    f"episode {episode.episode_id!r} is on scene {episode.scene_id!r}, "
+                    f"not --scene {config.scene!r}"
+                )
+        else:
+            episode = default_episode(config.split, config.scene)
+    elif config.scene is None:
+        config = dataclasses.replace(config, scene="test_room")
+    return execute_run(config, episode)
+
+
+def execute_run(config: RunConfig, episode: Episode | None) -> RunResult:
+    """Run `episode` (or `config.instruction` in `config.scene`) closed loop with `config.variant`."""
+    from robot_nav.robot.spec import load_robot_spec
+    from robot_nav.sim.sim_robot import SimRobot
+
+    t_wall = time.perf_counter()
+    notes: list[str] = []
+    variant = config.variant
+    if variant is None:
+        variant, skipped = best_available_variant()
+        notes.extend(skipped)
+    scene_name = episode.scene_id if episode is not None else (config.scene or "test_room")
+    instruction = episode.instruction.instruction_text if episode is not None else str(config.instruction)
+    resolved = dataclasses.replace(
+        config,
+        variant=variant,
+        scene=scene_name,
+        episode_id=episode.episode_id if episode is not None else None,
+        sim=dataclasses.replace(config.sim, seed=config.seed),
+    )
+    spec = load_robot_spec(config.robot_urdf, config.robot)
+    scene, _ = resolve_scene_and_spec(scene_name)
+    limits = PlannerLimits.from_spec(spec, resolved.sim.control_dt)
+    agent, grounding, agent_notes = build_agent(variant, limits)
+    notes.extend(agent_notes)
+    if episode is not None:
+        start: Pose2D | None = Pose2D(episode.start_position[0], episode.start_position[1], episode.start_yaw)
+    else:
+        start = None  # the scene's start hint
+
+    recorder = None
+    if config.rrd_path is not None:
+        recorder = AgentRecorder(
+            config.rrd_path,
+            config=resolved,
+            name=f"run {variant} {episode.episode_id if episode else scene_name}",
+            instruction=instruction,
+            every=config.record_every,
+        )
+    sim = SimRobot(spec, scene, resolved.sim)
+    robot = _WatchedRobot(sim, record=recorder is not None)
+    try:
+        robot.connect()
+        robot.reset(start, seed=config.seed)
+        if recorder is not None:
+            recorder.log_static(scene, spec, sim.odom_origin, episode)
+        agent.reset(instruction)
+        parts: dict[str, list[float]] = {"mapping": [], "reasoner": [], "planning": [], "scoring": []}
+
+        def on_step(info: StepInfo, profile: VelocityProfile | None) -> None:
+            t = info.timings
+            for key, value in zip(parts, (t.mapping_s, t.reasoner_s, t.planning_s, t.scoring_s), strict=True):
+                parts[key].append(value)
+            if recorder is not None:
+                recorder.log_decision(robot, info, profile)
+
+        trace = run_episode(robot, agent, config.max_steps, on_step=on_step)
+        if not trace.stopped:  # the last action was executed: record where it ended
+            pose = sim.ground_truth_pose()
+            robot.gt_positions.append((pose.x, pose.y))
+        positions = np.asarray(robot.gt_positions, dtype=np.float64).reshape(-1, 2)
+        collisions = int(sim.collisions)
+        odom_err = float(sim.odometry_error())
+        sim_time = float(sim.sim_time)
+        metrics = None
+        if episode is not None:
+            # success needs the agent's own STOP (habitat-lab `is_stop_called`): the stop rule's step-limit
+            # stop ends the episode like a timeout and does not count as one
+            called = trace.stopped and trace.stop_reason is not StopReason.STEP_LIMIT
+            metrics = episode_metrics(episode, positions, called, collisions, trace.n_steps)
+        result = RunResult(
+            episode_id=episode.episode_id if episode is not None else None,
+            scene=scene_name,
+            task=episode.task if episode is not None else None,
+            instruction=instruction,
+            variant=variant,
+            grounding=grounding,
+            seed=config.seed,
+            metrics=metrics,
+            stopped=trace.stopped,
+            stop_reason=trace.stop_reason.value
+            if hasattr(trace.stop_reason, "value")
+            else str(trace.stop_reason),
+            steps=trace.n_steps,
+            collisions=collisions,
+            odometry_error_m=odom_err,
+            latency=LatencySummary.of(trace.step_time),
+            latency_parts={k: LatencySummary.of(v) for k, v in parts.items()},
+            step_times=tuple(float(t) for t in trace.step_time),
+            sim_time_s=sim_time,
+            wall_time_s=time.perf_counter() - t_wall,
+            notes=tuple(notes),
+            config=resolved,
+        )
+        if recorder is not None:
+            recorder.log_result(result)
+    finally:
+        robot.close()
+        if recorder is not None:
+            recorder.close()
+    if config.json_path is not None:
+        import json
+
+        path = Path(config.json_path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result.to_json(), indent=2) + "\n")
+    return result
+
+
+__all__ = [
+    "COMPONENT_LOADERS",
+    "DEFAULT_SPLIT",
+    "VARIANT_PREFERENCE",
+    "LatencySummary",
+    "RunConfig",
+    "RunResult",
+    "best_available_variant",
+    "build_agent",
+    "default_episode",
+    "episode_metrics",
+    "episode_seed",
+    "execute_run",
+    "find_episode",
+    "load_split_episodes",
+    "preferred_variants",
+    "run_episode_cli",
+    "variant_requirements",
+]

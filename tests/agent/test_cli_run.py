@@ -1,0 +1,108 @@
+"""`robot-nav run`: one closed-loop episode end to end (JSON + readable .rrd), and bad input -> exit 2.
+
+    python -m pytest tests/agent/test_cli_run.py -q
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from robot_nav.agent.runner import (
+    RunConfig,
+    best_available_variant,
+    episode_seed,
+    preferred_variants,
+    run_episode_cli,
+)
+from robot_nav.cli import main
+from robot_nav.errors import ConfigError
+
+RERUN = shutil.which("rerun") or next(
+    (str(p) for p in [Path(sys.executable).parent / "rerun"] if p.is_file()), None
+)
+
+
+def test_run_free_instruction_writes_json_and_readable_rrd(tmp_path: Path) -> None:
+    pytest.importorskip("rerun")
+    cfg = RunConfig(
+        scene="test_room",
+        instruction="walk to the bed",
+        variant="frontier",
+        max_steps=4,
+        rrd_path=tmp_path / "run.rrd",
+        json_path=tmp_path / "run.json",
+    )
+    res = run_episode_cli(cfg)
+    assert res.steps == 4 and len(res.step_times) == 4
+    assert res.metrics is None and res.episode_id is None  # no goal, no metrics
+    data = json.loads((tmp_path / "run.json").read_text())
+    assert data["variant"] == "frontier" and data["scene"] == "test_room"
+    assert data["config"]["max_steps"] == 4 and data["config"]["variant"] == "frontier"
+    assert data["latency"]["n"] == 4 and data["latency"]["median_s"] > 0
+    assert set(data["latency_parts"]) == {"mapping", "reasoner", "planning", "scoring"}
+    if RERUN is None:
+        pytest.skip("rerun CLI not available")
+    out = subprocess.run([RERUN, "rrd", "print", str(tmp_path / "run.rrd")], capture_output=True, text=True, timeout=120)
+    text = out.stdout + out.stderr
+    for entity in ("agent/map", "agent/latency/total", "control/v/limited", "control/v/commanded", "world/odom"):
+        assert entity in text, entity
+
+
+def test_run_shipped_episode_has_metrics(tmp_path: Path) -> None:
+    res = run_episode_cli(RunConfig(variant="frontier", max_steps=3, json_path=tmp_path / "r.json"))
+    assert res.episode_id is not None and res.task in ("r2r", "objectnav")
+    m = res.metrics
+    assert m is not None and m.steps == 3 and m.success == 0.0  # the step limit is not a STOP call
+    assert m.ne > 0 and m.geodesic_start > 0
+    data = json.loads((tmp_path / "r.json").read_text())
+    for key in ("success", "spl", "ne", "tl", "osr", "ndtw", "sdtw", "success_1m", "collisions", "steps"):
+        assert key in data["metrics"], key
+
+
+def test_best_available_is_a_registry_lookup() -> None:
+    name, notes = best_available_variant()
+    order = preferred_variants()
+    assert name in order
+    # every more-preferred variant was skipped with a reason
+    assert len(notes) == order.index(name)
+
+
+def test_episode_seed_depends_on_all_parts() -> None:
+    s = episode_seed("val_unseen", "ep1", "frontier", 0)
+    assert s == episode_seed("val_unseen", "ep1", "frontier", 0)
+    others = {
+        episode_seed("test", "ep1", "frontier", 0),
+        episode_seed("val_unseen", "ep2", "frontier", 0),
+        episode_seed("val_unseen", "ep1", "vlfm", 0),
+        episode_seed("val_unseen", "ep1", "frontier", 1),
+    }
+    assert s not in others and len(others) == 4
+
+
+@pytest.mark.parametrize(
+    "argv, needle",
+    [
+        (["run", "--variant", "no_such_variant", "--max-steps", "1"], "no_such_variant"),
+        (["run", "--scene", "no_such_scene", "--instruction", "go", "--max-steps", "1"], "no_such_scene"),
+        (["run", "--episode", "no_such_episode", "--max-steps", "1"], "no_such_episode"),
+        (["eval", "--variants", "frontier,nope", "--episodes", "1", "--out", "x"], "nope"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    err = [line for line in err if not line.startswith(("Loading weights", "pybullet"))]
+    assert len(err) == 1 and needle in err[0]
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ConfigError, match="at most one"):
+        RunConfig(episode_id="a", instruction="b")
+    with pytest.raises(ConfigError, match="max-steps"):
+        RunConfig(max_steps=0)

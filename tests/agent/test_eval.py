@@ -1,0 +1,148 @@
+"""`robot-nav eval`: JSONL + summary + table, resume after a torn write, recorded failures, seeds that do not
+depend on the worker count.
+
+    python -m pytest tests/agent/test_eval.py -q            # fast ones
+    python -m pytest tests/agent/test_eval.py -q -m slow    # worker-count independence (process pools)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from robot_nav.agent.evaluate import (
+    RESULTS_FILE,
+    SUMMARY_FILE,
+    TABLE_FILE,
+    EvalConfig,
+    read_results,
+    run_eval,
+    select_episodes,
+)
+from robot_nav.agent.runner import load_split_episodes
+from robot_nav.errors import ConfigError
+
+STEPS = 3  # [decisions] per episode: enough to exercise the loop, fast
+
+
+@pytest.fixture(scope="module")
+def episodes():
+    """Two R2R-style and one object-goal episode on procedural scenes (no ../shared needed)."""
+    eps = [e for e in load_split_episodes("val_unseen") if e.scene_id.startswith("proc_")]
+    r2r = [e for e in eps if e.task == "r2r"][:2]
+    obj = [e for e in eps if e.task == "objectnav"][:1]
+    assert len(r2r) == 2 and len(obj) == 1
+    return (*r2r, *obj)
+
+
+def _cfg(out: Path, episodes, **kw) -> EvalConfig:
+    base = dict(
+        split="val_unseen",
+        variants=("frontier",),
+        episodes=len(episodes),
+        out_dir=out,
+        workers=0,
+        max_steps=STEPS,
+        progress=False,
+        episode_list=tuple(episodes),
+    )
+    base.update(kw)
+    return EvalConfig(**base)
+
+
+def _lines(out: Path) -> list[dict]:
+    return [json.loads(x) for x in (out / RESULTS_FILE).read_text().splitlines()]
+
+
+def _strip(rec: dict) -> dict:
+    """A record without its timing fields (those differ run to run)."""
+    drop = {"step_times", "latency", "wall_time_s", "notes"}
+    return {k: v for k, v in rec.items() if k not in drop}
+
+
+def test_eval_writes_jsonl_summary_table_and_resumes_after_torn_write(tmp_path: Path, episodes) -> None:
+    out = tmp_path / "ev"
+    res = run_eval(_cfg(out, episodes))
+    assert (res.n_pairs, res.n_run, res.n_skipped, res.n_failed) == (3, 3, 0, 0)
+    recs = _lines(out)
+    assert len(recs) == 3 and {r["status"] for r in recs} == {"ok"}
+    assert all(r["metrics"]["steps"] == STEPS and len(r["step_times"]) == STEPS for r in recs)
+    summary = json.loads((out / SUMMARY_FILE).read_text())
+    assert set(summary["tasks"]) == {"r2r", "objectnav"}  # tasks reported separately
+    r2r = summary["tasks"]["r2r"]["variants"]["frontier"]
+    assert r2r["n_ok"] == 2 and r2r["n_failed"] == 0
+    for name in ("success", "spl", "ne", "tl", "osr", "ndtw", "sdtw", "success_1m", "collisions"):
+        stat = r2r["metrics"][name]
+        assert stat["ci_low"] <= stat["mean"] <= stat["ci_high"], name
+    assert r2r["step_latency_s"]["n"] == 2 * STEPS and r2r["step_latency_s"]["median"] > 0
+    assert summary["config"]["episode_ids"] == [e.episode_id for e in episodes]
+    table = (out / TABLE_FILE).read_text()
+    assert "## r2r" in table and "## objectnav" in table and "| frontier | 2 |" in table
+
+    # kill simulation: the process died while writing the last line
+    path = out / RESULTS_FILE
+    raw = path.read_bytes()
+    cut = raw.rstrip(b"\n").rfind(b"\n") + 1 + 25  # 25 bytes into the last record
+    path.write_bytes(raw[:cut])
+    assert len(read_results(path)) == 2  # the torn line is ignored on read
+    res2 = run_eval(_cfg(out, episodes))
+    assert (res2.n_run, res2.n_skipped) == (1, 2)
+    recs2 = _lines(out)  # every line parses, no duplicates
+    assert len(recs2) == 3 and len({(r["episode_id"], r["variant"]) for r in recs2}) == 3
+    assert [_strip(r) for r in recs2] == [_strip(r) for r in recs]  # rerun reproduces the lost episode
+
+    # a third run has nothing left to do
+    res3 = run_eval(_cfg(out, episodes))
+    assert (res3.n_run, res3.n_skipped) == (0, 3)
+    # a different result-changing config in the same directory is refused
+    with pytest.raises(ConfigError, match="max_steps"):
+        run_eval(_cfg(out, episodes, max_steps=STEPS + 1))
+
+
+def test_failing_episode_is_recorded_and_the_run_goes_on(tmp_path: Path, episodes) -> None:
+    bogus = dataclasses.replace(episodes[0], episode_id="bogus_episode", scene_id="no_such_scene")
+    eps = (bogus, episodes[1])
+    out = tmp_path / "ev"
+    res = run_eval(_cfg(out, eps))
+    assert res.n_failed == 1 and res.n_run == 2
+    by_id = {r["episode_id"]: r for r in _lines(out)}
+    err = by_id["bogus_episode"]
+    assert err["status"] == "error" and err["error"]["type"] == "SceneError"
+    assert "no_such_scene" in err["error"]["message"]
+    assert by_id[episodes[1].episode_id]["status"] == "ok"
+    summary = json.loads((out / SUMMARY_FILE).read_text())
+    block = summary["tasks"]["r2r"]["variants"]["frontier"]
+    assert block["n_failed"] == 1 and block["n_ok"] == 1 and "SceneError" in block["errors"][0]
+    # a rerun skips the recorded failure; --retry-failed runs it again (and it fails again)
+    assert run_eval(_cfg(out, eps)).n_run == 0
+    assert run_eval(_cfg(out, eps, retry_failed=True)).n_run == 1
+    assert len(_lines(out)) == 3 and run_eval(_cfg(out, eps)).n_failed == 1  # the retry superseded it
+
+
+def test_select_episodes_is_deterministic_and_task_balanced() -> None:
+    eps = load_split_episodes("val_unseen")
+    a = select_episodes(eps, 14)
+    assert a == select_episodes(eps, 14) and len(a) == 14
+    tasks = [e.task for e in a]
+    share = sum(e.task == "objectnav" for e in eps) / len(eps)
+    assert tasks.count("objectnav") == round(14 * share)
+    assert len({e.scene_id for e in a if e.task == "r2r"}) == tasks.count("r2r")  # one per scene first
+    assert all(e.task == "objectnav" for e in select_episodes(eps, 5, task="objectnav"))
+
+
+@pytest.mark.slow
+def test_results_do_not_depend_on_worker_count(tmp_path: Path, episodes) -> None:
+    eps = episodes[:2]
+    kw = dict(variants=("frontier",), max_steps=8)
+    run_eval(_cfg(tmp_path / "w1", eps, workers=1, **kw))
+    run_eval(_cfg(tmp_path / "w2", eps, workers=2, **kw))
+    run_eval(_cfg(tmp_path / "w0", eps, workers=0, **kw))
+    key = lambda r: (r["episode_id"], r["variant"])  # noqa: E731
+    one = sorted((_strip(r) for r in _lines(tmp_path / "w1")), key=key)
+    two = sorted((_strip(r) for r in _lines(tmp_path / "w2")), key=key)
+    zero = sorted((_strip(r) for r in _lines(tmp_path / "w0")), key=key)
+    assert one == two == zero
+    assert all(r["status"] == "ok" for r in one)
