@@ -156,7 +156,8 @@ def main() -> None:
                 results[f"{size}/{dn}/S{S}"] = {
                     "student_s": med, "all_s": [round(t, 4) for t in ts], "gflop": flops / 1e9,
                     "achieved_flops": flops / med, "fraction_of_matmul_peak": flops / med / peak,
-                    "meets_0.25s": med < 0.25, **time_parts(wm, a.K, a.H, S, a.student_steps, max(1, a.reps // 2)),
+                    "meets_0.25s": med < 0.25,
+                    **time_parts(wm, a.K, a.H, S, a.student_steps, max(1, a.reps // 2)),
                 }  # fmt: skip
             t_teacher, _ = time_rollout(wm, a.K, a.H, 1, a.teacher_steps, 1)
             results[f"{size}/{dn}/S1"]["teacher_s"] = t_teacher

@@ -44,6 +44,7 @@ def _run(args: argparse.Namespace) -> int:
         rrd_path=args.rrd,
         json_path=args.json,
         record_every=args.record_every,
+        grounding=not args.no_grounding,
     )
     r = run_episode_cli(cfg)
     head = f"run: {r.variant} on {r.episode_id or r.scene} ({r.steps} steps, stop: {r.stop_reason}"
@@ -83,6 +84,7 @@ def _eval(args: argparse.Namespace) -> int:
         robot_urdf=args.robot,
         robot=robot_config_from_args(args),
         sim=_sim_config(args),
+        grounding=not args.no_grounding,
         retry_failed=args.retry_failed,
         progress=not args.no_progress,
     )
@@ -99,6 +101,9 @@ def _eval(args: argparse.Namespace) -> int:
             spl_s = f"{spl:.3f}" if spl is not None else "-"
             print(f"  {task:9s} {v:10s} n={e['n_ok']:4d} SR {sr_s} SPL {spl_s} failed {e['n_failed']}")
     return 0
+
+
+_NO_GROUNDING = "do not give the language reasoner to variants that do not score with it (frontier)"
 
 
 def _positive_int(text: str) -> int:
@@ -133,6 +138,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--rrd", type=Path, default=None, help="write a Rerun recording here")
     p.add_argument("--record-every", type=_positive_int, default=1, help="log maps every n-th decision")
     p.add_argument("--json", type=Path, default=None, help="write the result JSON here")
+    p.add_argument("--no-grounding", action="store_true", help=_NO_GROUNDING)
     p.set_defaults(func=_run)
 
     e = subparsers.add_parser(
@@ -149,6 +155,7 @@ def register(subparsers: Any) -> None:
     e.add_argument("--seed", type=int, default=0, help="base seed of the per-episode seeds")
     e.add_argument("--max-steps", type=_positive_int, default=500, help="decision step limit (default 500)")
     e.add_argument("--noiseless", action="store_true", help="turn the odometry noise model off")
+    e.add_argument("--no-grounding", action="store_true", help=_NO_GROUNDING)
     e.add_argument("--retry-failed", action="store_true", help="rerun pairs recorded with an error")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.add_argument("--out", type=Path, required=True, help="results directory (resumed if it exists)")

@@ -50,6 +50,7 @@ from robot_nav.agent.runner import (
     episode_seed,
     execute_run,
     load_split_episodes,
+    split_scene_hash,
 )
 from robot_nav.errors import ConfigError, EpisodeError, RobotNavError
 from robot_nav.robot.spec import RobotConfig
@@ -76,7 +77,16 @@ TABLE_METRICS: tuple[tuple[str, str], ...] = (
     ("collisions", "collisions"),
 )
 # fields of the resolved config that must match between a run and its resumption
-_RESUME_KEYS: tuple[str, ...] = ("split", "seed", "max_steps", "robot_urdf", "robot", "sim", "record_version")
+_RESUME_KEYS: tuple[str, ...] = (
+    "split",
+    "seed",
+    "max_steps",
+    "robot_urdf",
+    "robot",
+    "sim",
+    "grounding",
+    "record_version",
+)
 
 
 @dataclass(frozen=True)
@@ -92,6 +102,7 @@ class EvalConfig:
     robot_urdf: Path | None = None  # None = our robot
     robot: RobotConfig = field(default_factory=RobotConfig)  # overrides of the URDF's values
     sim: SimConfig = field(default_factory=lambda: SimConfig(render_segmentation=False))
+    grounding: bool = True  # language reasoner for every variant's stop rule (when it loads)
     retry_failed: bool = False  # rerun pairs whose recorded status is "error"
     progress: bool = True  # progress bar on stderr
     episode_list: tuple[Episode, ...] | None = None  # explicit episodes (tests); None = from the split
@@ -128,6 +139,7 @@ class EvalJob:
     variant: str
     seed: int  # [-] derived per-episode seed
     run: RunConfig
+    scene_hash: str | None = None  # spec hash the episode was generated in (None: not checked)
 
 
 @dataclass(frozen=True)
@@ -270,7 +282,7 @@ def run_job(job: EvalJob) -> dict[str, Any]:
         "seed": job.seed,
     }
     try:
-        result = execute_run(job.run, job.episode)
+        result = execute_run(job.run, job.episode, job.scene_hash)
     except Exception as exc:  # recorded, the eval goes on
         tb = traceback.extract_tb(exc.__traceback__)
         where = f"{Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
@@ -371,6 +383,10 @@ def run_eval(config: EvalConfig) -> EvalResult:
     done = latest_by_key(read_results(results_path, repair=True))
     jobs: list[EvalJob] = []
     n_skipped = 0
+
+    def hashes(scene_id: str) -> str | None:
+        return None if config.episode_list is not None else split_scene_hash(config.split, scene_id)
+
     for ep in episodes:
         for v in config.variants:
             rec = done.get((ep.episode_id, v))
@@ -387,8 +403,9 @@ def run_eval(config: EvalConfig) -> EvalResult:
                 seed=seed,
                 max_steps=config.max_steps,
                 sim=config.sim,
+                grounding=config.grounding,
             )
-            jobs.append(EvalJob(ep, v, seed, run))
+            jobs.append(EvalJob(ep, v, seed, run, hashes(ep.scene_id)))
     _check_variants_runnable(config.variants, jobs)
 
     writer = ResultWriter(results_path)

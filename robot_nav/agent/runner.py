@@ -63,6 +63,9 @@ class RunConfig:
     rrd_path: Path | None = None  # Rerun recording to write
     json_path: Path | None = None  # result JSON to write
     record_every: int = 1  # [decisions] log maps/candidates every n-th decision (control series always)
+    grounding: bool = (
+        True  # give the language reasoner (if it loads) to variants not scoring with it (stop rule)
+    )
 
     def __post_init__(self) -> None:
         if self.episode_id is not None and self.instruction is not None:
@@ -216,7 +219,9 @@ def best_available_variant() -> tuple[str, tuple[str, ...]]:
     raise ConfigError("no agent variant can run here: " + "; ".join(notes))
 
 
-def build_agent(variant: str, limits: PlannerLimits) -> tuple[Agent, str, tuple[str, ...]]:
+def build_agent(
+    variant: str, limits: PlannerLimits, grounding: bool = True
+) -> tuple[Agent, str, tuple[str, ...]]:
     """(Agent of `variant`, grounding mode, notes). Required components must load (else RobotNavError); the
     reasoner is also given to variants that do not score with it, for the shared stop rule."""
     config = variant_config(variant)
@@ -228,10 +233,15 @@ def build_agent(variant: str, limits: PlannerLimits) -> tuple[Agent, str, tuple[
         except RobotNavError as exc:
             raise RobotNavError(f"variant {variant!r} cannot run here: {exc}") from None
     reasoner = None
-    try:
-        reasoner = load_component("reasoner", variant)
-    except RobotNavError as exc:
-        notes.append(f"no goal grounding (the stop rule only has its step/frontier limits): {exc}")
+    if grounding or "reasoner" in required:
+        try:
+            reasoner = load_component("reasoner", variant)
+        except RobotNavError as exc:
+            notes.append(f"no goal grounding (the stop rule only has its step/frontier limits): {exc}")
+    else:
+        notes.append(
+            "goal grounding turned off (--no-grounding): the stop rule only has its step/frontier limits"
+        )
     imagination = load_component("imagination", variant) if config.use_imagination else None
     agent = Agent(config, limits, reasoner=reasoner, imagination=imagination)
     return agent, ("language" if reasoner is not None else "none"), tuple(notes)
@@ -239,11 +249,20 @@ def build_agent(variant: str, limits: PlannerLimits) -> tuple[Agent, str, tuple[
 
 # ================================================================================================ episodes
 @lru_cache(maxsize=4)
-def load_split_episodes(split: str) -> tuple[Episode, ...]:
-    """Episodes of a committed split whose scenes are available here (cached per process)."""
+def _split_set(split: str) -> Any:
     from robot_nav.tasks.splits import load_split
 
-    return load_split(split).episodes
+    return load_split(split)
+
+
+def load_split_episodes(split: str) -> tuple[Episode, ...]:
+    """Episodes of a committed split whose scenes are available here (cached per process)."""
+    return _split_set(split).episodes
+
+
+def split_scene_hash(split: str, scene_id: str) -> str | None:
+    """The spec hash the split's episodes on `scene_id` were generated in (None: not recorded)."""
+    return _split_set(split).scene_hash(scene_id)
 
 
 @lru_cache(maxsize=1)
@@ -676,11 +695,15 @@ def run_episode_cli(config: RunConfig) -> RunResult:
             episode = default_episode(config.split, config.scene)
     elif config.scene is None:
         config = dataclasses.replace(config, scene="test_room")
-    return execute_run(config, episode)
+    scene_hash = split_scene_hash(config.split, episode.scene_id) if episode is not None else None
+    return execute_run(config, episode, scene_hash)
 
 
-def execute_run(config: RunConfig, episode: Episode | None) -> RunResult:
-    """Run `episode` (or `config.instruction` in `config.scene`) closed loop with `config.variant`."""
+def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | None = None) -> RunResult:
+    """Run `episode` (or `config.instruction` in `config.scene`) closed loop with `config.variant`.
+
+    `scene_hash`: the spec hash the episode was generated in; a scene that changed since is an EpisodeError
+    (its start, goals and geodesics no longer hold) raised before anything runs."""
     from robot_nav.robot.spec import load_robot_spec
     from robot_nav.sim.sim_robot import SimRobot
 
@@ -700,9 +723,14 @@ def execute_run(config: RunConfig, episode: Episode | None) -> RunResult:
         sim=dataclasses.replace(config.sim, seed=config.seed),
     )
     spec = load_robot_spec(config.robot_urdf, config.robot)
-    scene, _ = resolve_scene_and_spec(scene_name)
+    scene, scene_spec = resolve_scene_and_spec(scene_name)
+    if scene_hash is not None and scene_spec is not None and scene_spec.spec_hash != scene_hash:
+        raise EpisodeError(
+            f"scene {scene_name!r} changed since episode {config.episode_id or ''} was generated (spec hash "
+            f"{scene_spec.spec_hash} != {scene_hash}); regenerate the split: robot-nav episodes generate"
+        )
     limits = PlannerLimits.from_spec(spec, resolved.sim.control_dt)
-    agent, grounding, agent_notes = build_agent(variant, limits)
+    agent, grounding, agent_notes = build_agent(variant, limits, config.grounding)
     notes.extend(agent_notes)
     if episode is not None:
         start: Pose2D | None = Pose2D(episode.start_position[0], episode.start_position[1], episode.start_yaw)
@@ -805,5 +833,6 @@ __all__ = [
     "load_split_episodes",
     "preferred_variants",
     "run_episode_cli",
+    "split_scene_hash",
     "variant_requirements",
 ]

@@ -76,7 +76,7 @@ def vae_from_checkpoint(ck: dict[str, Any], path: str | Path, embedded: bool = F
     try:
         cfg = VAEConfig(**json.loads(ck[cfg_key]))
         state = ck[state_key]
-    except (KeyError, TypeError, json.JSONDecodeError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:  # ValueError: JSON and ConfigError
         raise CheckpointError(f"checkpoint {path}: bad or missing VAE config/weights: {exc}") from exc
     vae = VAE(cfg)
     load_state(vae, state, path, "VAE")
@@ -94,7 +94,7 @@ def load_vae(path: str | Path) -> VAE:
 def cdit_from_checkpoint(ck: dict[str, Any], path: str | Path, ema: bool = True) -> CDiT:
     try:
         cfg = CDiTConfig(**json.loads(ck["model_config"]))
-    except (TypeError, json.JSONDecodeError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:  # ValueError: JSON and ConfigError
         raise CheckpointError(f"checkpoint {path}: bad CDiT config: {exc}") from exc
     model = CDiT(cfg)
     load_state(model, ck["ema"] if ema and "ema" in ck else ck["model"], path, "CDiT")

@@ -76,7 +76,7 @@ def _cmd_train_vae(a: argparse.Namespace) -> int:
 def _cmd_train_wm(a: argparse.Namespace) -> int:
     from robot_nav.imagination.train import WorldModelTrainConfig, train_world_model
 
-    cfg = WorldModelTrainConfig(**_optim_kwargs(a), vae_ckpt=a.vae, size=a.size)
+    cfg = WorldModelTrainConfig(**_optim_kwargs(a), vae_ckpt=a.vae, size=a.size, latents=a.latents)
     return _summary(train_world_model(cfg), a.out)
 
 
@@ -84,9 +84,21 @@ def _cmd_train_distill(a: argparse.Namespace) -> int:
     from robot_nav.imagination.train import DistillTrainConfig, train_distill
 
     cfg = DistillTrainConfig(
-        **_optim_kwargs(a), teacher=a.teacher, teacher_steps=a.teacher_steps, final_steps=a.final_steps
+        **_optim_kwargs(a),
+        teacher=a.teacher,
+        teacher_steps=a.teacher_steps,
+        final_steps=a.final_steps,
+        latents=a.latents,
     )
     return _summary(train_distill(cfg), a.out)
+
+
+def _cmd_cache(a: argparse.Namespace) -> int:
+    from robot_nav.imagination.train import cache_latents
+
+    n = cache_latents(a.data, a.vae, a.out)
+    print(json.dumps({"out": a.out, "frames": n}))
+    return 0
 
 
 def _cmd_export(a: argparse.Namespace) -> int:
@@ -160,6 +172,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _optim_args(p)
     p.add_argument("--vae", required=True, help="VAE checkpoint (from `train vae`)")
     p.add_argument("--size", choices=sorted(CDiT_models), default="tiny")
+    p.add_argument("--latents", default="", help="latent cache from `train cache-latents` (much faster)")
     p.set_defaults(func=_cmd_train_wm)
 
     p = tsub.add_parser("distill", help="progressive distillation of a teacher into a <= 4-step student")
@@ -167,7 +180,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--teacher", required=True, help="world-model checkpoint")
     p.add_argument("--teacher-steps", type=int, default=64)
     p.add_argument("--final-steps", type=int, default=4)
+    p.add_argument("--latents", default="", help="latent cache made with the teacher's VAE")
     p.set_defaults(func=_cmd_train_distill)
+
+    p = tsub.add_parser("cache-latents", help="encode a data directory once with a VAE (speeds up training)")
+    p.add_argument("--data", required=True)
+    p.add_argument("--vae", required=True, help="VAE checkpoint")
+    p.add_argument("--out", required=True, help="latent cache directory")
+    p.set_defaults(func=_cmd_cache)
 
     p = tsub.add_parser("export", help="slim a checkpoint for shipping (EMA weights, fp16)")
     p.add_argument("--ckpt", required=True)

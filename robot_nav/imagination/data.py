@@ -412,6 +412,7 @@ class Window:
     poses: torch.Tensor  # (m + H, 3) float32 map-frame poses
     actions: torch.Tensor  # (H, 4) float32 executed (dx, dy, dtheta, kappa) from frame m-1+i to m+i
     text: torch.Tensor  # (384,) float32 instruction embedding
+    latents: torch.Tensor | None = None  # (m + H, C, h, w) cached scaled VAE latents (with a latent cache)
 
 
 @dataclass(frozen=True)
@@ -421,10 +422,15 @@ class WindowBatch:
     poses: torch.Tensor  # (B, m + H, 3)
     actions: torch.Tensor  # (B, H, 4)
     text: torch.Tensor  # (B, 384)
+    latents: torch.Tensor | None = None  # (B, m + H, C, h, w)
 
 
 def collate_windows(ws: list[Window]) -> WindowBatch:
-    return WindowBatch(*(torch.stack([getattr(w, f) for w in ws]) for f in Window.__dataclass_fields__))
+    def stack(f: str) -> torch.Tensor | None:
+        vals = [getattr(w, f) for w in ws]
+        return None if any(v is None for v in vals) else torch.stack(vals)
+
+    return WindowBatch(*(stack(f) for f in Window.__dataclass_fields__))
 
 
 DEPTH_MAX = 6.0  # [m] depth mapped to the channel value +1 (indoor scenes; farther is clipped)
@@ -471,6 +477,7 @@ class WindowDataset(IterableDataset):
         shards_in_memory: int = 2,
         position: StreamPosition = StreamPosition(),
         epochs: int | None = None,
+        latent_dir: str | Path | None = None,
     ) -> None:
         super().__init__()
         self.data_dir = Path(data_dir)
@@ -483,6 +490,7 @@ class WindowDataset(IterableDataset):
         if self.manifest.windows(self.length) == 0:
             raise DataFormatError(f"{data_dir}: no trajectory has {self.length} frames (context + horizon)")
         self.yielded = position  # updated while iterating (the position of the next window)
+        self.latent_dir = Path(latent_dir) if latent_dir else None  # per-shard (T, C, h, w) float16 .npy
 
     def _groups(self, epoch: int) -> list[list[int]]:
         order = np.random.default_rng([self.seed, epoch]).permutation(len(self.manifest.shards))
@@ -499,6 +507,7 @@ class WindowDataset(IterableDataset):
                     index += n_group
                     continue
                 shards = [load_shard(self.data_dir / self.manifest.shards[i].file) for i in group]
+                lats = [self._latents(i, shards[k]) for k, i in enumerate(group)]
                 starts = [(si, r) for si, sh in enumerate(shards) for r in sh.window_starts(self.length)]
                 perm = np.random.default_rng([self.seed, epoch, gi, 7]).permutation(len(starts))
                 for p in perm:
@@ -508,11 +517,23 @@ class WindowDataset(IterableDataset):
                     si, (f0, ti) = starts[p]
                     index += 1
                     self.yielded = StreamPosition(epoch, index)
-                    yield self._window(shards[si], int(f0), int(ti))
+                    yield self._window(shards[si], int(f0), int(ti), lats[si])
             epoch, skip = epoch + 1, 0
             self.yielded = StreamPosition(epoch, 0)
 
-    def _window(self, sh: Shard, f0: int, ti: int) -> Window:
+    def _latents(self, i: int, sh: Shard) -> np.ndarray | None:
+        if self.latent_dir is None:
+            return None
+        path = self.latent_dir / (Path(self.manifest.shards[i].file).stem + ".npy")
+        try:
+            z = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise DataFormatError(f"latent cache {path} is missing or unreadable: {exc}") from exc
+        if z.shape[0] != sh.rgb.shape[0]:
+            raise DataFormatError(f"latent cache {path} has {z.shape[0]} frames, the shard {sh.rgb.shape[0]}")
+        return z
+
+    def _window(self, sh: Shard, f0: int, ti: int, lat: np.ndarray | None = None) -> Window:
         f1 = f0 + self.length
         return Window(
             frames=frames_to_tensor(sh.rgb[f0:f1], sh.depth[f0:f1]),
@@ -520,6 +541,7 @@ class WindowDataset(IterableDataset):
             poses=torch.from_numpy(sh.poses[f0:f1].astype(np.float32)),
             actions=torch.from_numpy(sh.actions[f0 + self.context - 1 : f1 - 1].astype(np.float32)),
             text=torch.from_numpy(sh.traj_embed[ti].astype(np.float32)),
+            latents=None if lat is None else torch.from_numpy(lat[f0:f1].astype(np.float32)),
         )
 
 

@@ -14,6 +14,7 @@ losses an uninterrupted one would have had.
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import math
 import time
@@ -22,6 +23,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -43,7 +45,9 @@ from robot_nav.imagination.data import (
     WindowBatch,
     WindowDataset,
     collate_windows,
+    frames_to_tensor,
     load_manifest,
+    load_shard,
 )
 from robot_nav.imagination.diffusion import diffusion_loss
 from robot_nav.imagination.distill import distill_schedule, progressive_distillation_loss
@@ -99,6 +103,7 @@ class WorldModelTrainConfig(OptimConfig):
     size: str = "tiny"  # key of CDiT_models
     context: int = 4  # m
     horizon: int = 4  # H
+    latents: str = ""  # latent cache directory from `train cache-latents` ("" = encode frames on the fly)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -112,6 +117,7 @@ class DistillTrainConfig(OptimConfig):
     final_steps: int = 4  # student steps after the last stage
     context: int = 4
     horizon: int = 4
+    latents: str = ""  # latent cache directory (must come from the teacher's embedded VAE)
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -199,7 +205,8 @@ def run_loop(
     """Train from st.step to total_steps; returns the losses of the steps run."""
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    ds = WindowDataset(cfg.data, context, horizon, seed=cfg.seed, position=st.position)
+    lat = getattr(cfg, "latents", "") or None
+    ds = WindowDataset(cfg.data, context, horizon, seed=cfg.seed, position=st.position, latent_dir=lat)
     it = iter(ds)
     log_path = Path(str(cfg.out) + ".jsonl")
     log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -273,14 +280,60 @@ def train_vae(cfg: VAETrainConfig) -> list[float]:
     return run_loop(cfg, st, loss_fn, 1, 0, cfg.steps, save)
 
 
+# ---------------------------------------------------------------------------------------- latent cache
+
+LATENT_META = "latents.json"
+
+
+def vae_digest(vae: VAE) -> str:
+    """sha256 over the VAE's weights and scale factor: ties a latent cache to the exact VAE."""
+    h = hashlib.sha256()
+    for k, v in sorted(vae.state_dict().items()):
+        h.update(k.encode())
+        h.update(v.detach().float().contiguous().numpy().tobytes())
+    return h.hexdigest()[:16]
+
+
+@torch.no_grad()
+def cache_latents(data_dir: str | Path, vae_ckpt: str | Path, out_dir: str | Path, batch: int = 256) -> int:
+    """Encode every frame of a data directory once: <out_dir>/shard_NNNNN.npy (T, C, h, w) float16 scaled
+    latents + latents.json (VAE digest). World-model training then skips the VAE (most of its cost).
+    Returns the number of frames encoded."""
+    vae = load_vae(vae_ckpt)
+    man = load_manifest(data_dir)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    n = 0
+    for info in man.shards:
+        sh = load_shard(Path(data_dir) / info.file)
+        zs = []
+        for s in range(0, len(sh.rgb), batch):
+            x = frames_to_tensor(sh.rgb[s : s + batch], sh.depth[s : s + batch])
+            zs.append(vae.encode(x).half().numpy())
+        np.save(out / (Path(info.file).stem + ".npy"), np.concatenate(zs, 0))
+        n += len(sh.rgb)
+    meta = {"vae_ckpt": str(vae_ckpt), "vae_digest": vae_digest(vae), "frames": n, "data": str(data_dir)}
+    (out / LATENT_META).write_text(json.dumps(meta, indent=1))
+    return n
+
+
+def check_latent_cache(latent_dir: str | Path, vae: VAE) -> None:
+    path = Path(latent_dir) / LATENT_META
+    if not path.is_file():
+        raise ConfigError(f"{latent_dir} is not a latent cache (no {LATENT_META}; run `train cache-latents`)")
+    meta = json.loads(path.read_text())
+    if meta.get("vae_digest") != vae_digest(vae):
+        raise ConfigError(f"latent cache {latent_dir} was made with a different VAE ({meta.get('vae_ckpt')})")
+
+
 # ---------------------------------------------------------------------------------------- world model
 
 
 def select_targets(
     latents: torch.Tensor, actions: torch.Tensor, context: int, gen: torch.Generator
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """latents (B, m+H, C, h, w), actions (B, H, 4) -> per sample a random step tau in 1..H:
-    context (B, m, C, h, w) = frames tau-1 .. tau+m-2, target (B, C, h, w) = frame m-1+tau,
+    """latents or frames (B, m+H, ...), actions (B, H, 4) -> per sample a random step tau in 1..H:
+    context (B, m, ...) = frames tau-1 .. tau+m-2, target (B, ...) = frame m-1+tau,
     action (B, 4) = action tau, tau (B,) float."""
     B, L = latents.shape[:2]
     H = L - context
@@ -292,14 +345,25 @@ def select_targets(
     return ctx, target, actions[ar, tau - 1], tau.float()
 
 
+def encode_targets(
+    vae: VAE, b: WindowBatch, context: int, gen: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Pick tau per sample on the frames, then VAE-encode only the m + 1 frames used (not all m + H):
+    -> context latents (B, m, C, h, w), target latent (B, C, h, w), action (B, 4), tau (B,)."""
+    if b.latents is not None:  # latent cache: nothing to encode
+        return select_targets(b.latents, b.actions, context, gen)
+    ctx_f, tgt_f, act, tau = select_targets(b.frames, b.actions, context, gen)
+    B = ctx_f.shape[0]
+    with torch.no_grad(), torch.autocast("cpu", enabled=False):
+        z = vae.encode(torch.cat([ctx_f, tgt_f[:, None]], 1).flatten(0, 1).float())  # (B*(m+1), C, h, w)
+    z = z.view(B, context + 1, *z.shape[1:])
+    return z[:, :context], z[:, context], act, tau
+
+
 def cdit_loss(
     model: CDiT, vae: VAE, stats: ActionStats, b: WindowBatch, gen: torch.Generator, context: int
 ) -> torch.Tensor:
-    with torch.no_grad(), torch.autocast("cpu", enabled=False):
-        B, L = b.frames.shape[:2]
-        z = vae.encode(b.frames.flatten(0, 1).float())  # (B*L, C, h, w)
-        lat = z.view(B, L, *z.shape[1:])
-    ctx, target, act, tau = select_targets(lat, b.actions, context, gen)
+    ctx, target, act, tau = encode_targets(vae, b, context, gen)
     tok, mode = action_tokens(act, stats.scales, model.config.turn_threshold)
     cond = Conditioning(tok, tau, mode, b.text)
     kvs = model.encode_context(ctx)
@@ -324,6 +388,8 @@ def train_world_model(cfg: WorldModelTrainConfig) -> list[float]:
     torch.manual_seed(cfg.seed)
     man = load_manifest(cfg.data)
     vae = load_vae(cfg.vae_ckpt).requires_grad_(False)
+    if cfg.latents:
+        check_latent_cache(cfg.latents, vae)
     latent_size = man.resolution // vae.config.factor
     mcfg = cdit_config(
         cfg.size,
@@ -363,11 +429,7 @@ def distill_loss(
     context: int,
     student_steps: int,
 ) -> torch.Tensor:
-    with torch.no_grad(), torch.autocast("cpu", enabled=False):
-        B, L = b.frames.shape[:2]
-        z = vae.encode(b.frames.flatten(0, 1).float())
-        lat = z.view(B, L, *z.shape[1:])
-    ctx, target, act, tau = select_targets(lat, b.actions, context, gen)
+    ctx, target, act, tau = encode_targets(vae, b, context, gen)
     tok, mode = action_tokens(act, stats.scales, student.config.turn_threshold)
     cond = Conditioning(tok, tau, mode, b.text)
     kv_s = student.encode_context(ctx)
@@ -390,6 +452,8 @@ def train_distill(cfg: DistillTrainConfig) -> list[float]:
     vae = vae_from_checkpoint(tck, cfg.teacher, embedded=True).requires_grad_(False)
     stats = action_stats_from_checkpoint(tck, cfg.teacher)
     teacher = cdit_from_checkpoint(tck, cfg.teacher, ema=True).requires_grad_(False)
+    if cfg.latents:
+        check_latent_cache(cfg.latents, vae)
     mcfg = teacher.config
     stage, st = 0, None
     if cfg.resume and Path(cfg.out).exists():

@@ -19,7 +19,7 @@ What is checked (each a public `check_*` function, usable on its own):
   optical convention: the camera z axis (forward) points roughly along base_link +x, y (down) along -z;
 - timestamps: finite and non-decreasing over reset/observe/apply, strictly increasing across an apply;
 - `apply` returns a `VelocityProfile` within the robot's limits (`violation_mask` of the spec's limits) for
-  feasible and adversarial actions (50x over the limits, reversing, sideways, sign flips, tiny and huge kappa);
+  feasible and adversarial actions (50x over the limits, reversing, sideways, sign flips, tiny/huge kappa);
 - STOP decelerates: after full forward speed, STOP profiles do not speed up and reach standstill;
 - `close()` is clean and idempotent, the context manager connects and closes, and `observe` / `apply` after
   close raise a `RobotNavError` (a clear message, not a segfault or a silent reconnect).
@@ -27,6 +27,7 @@ What is checked (each a public `check_*` function, usable on its own):
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -114,7 +115,9 @@ def check_observation(obs: object, spec: Any | None = None) -> None:
     _require(isinstance(obs.odom, Pose2D), "odom", f"not a Pose2D: {type(obs.odom).__name__}")
     for name, v in (("x", obs.odom.x), ("y", obs.odom.y), ("yaw", obs.odom.yaw)):
         _require(math.isfinite(v), "odom", f"{name} = {v!r} is not finite")
-    _require(-math.pi - 1e-9 <= obs.odom.yaw <= math.pi + 1e-9, "odom", f"yaw {obs.odom.yaw} not in [-pi, pi]")
+    _require(
+        -math.pi - 1e-9 <= obs.odom.yaw <= math.pi + 1e-9, "odom", f"yaw {obs.odom.yaw} not in [-pi, pi]"
+    )
     for name in ("odom_v", "odom_omega", "stamp"):
         v = getattr(obs, name)
         _require(isinstance(v, (int, float)) and math.isfinite(v), name, f"{v!r} is not a finite number")
@@ -130,7 +133,9 @@ def check_observation(obs: object, spec: Any | None = None) -> None:
 def check_profile(profile: object, spec: Any, action: Action | None = None) -> None:
     """`apply`'s return: a VelocityProfile, consistent arrays, every sample inside the spec's limits."""
     _require(
-        isinstance(profile, VelocityProfile), "apply", f"returned {type(profile).__name__}, not VelocityProfile"
+        isinstance(profile, VelocityProfile),
+        "apply",
+        f"returned {type(profile).__name__}, not VelocityProfile",
     )
     assert isinstance(profile, VelocityProfile)
     _require(profile.n >= 1 and profile.dt > 0, "apply", f"empty profile (n={profile.n}, dt={profile.dt})")
@@ -149,7 +154,7 @@ def check_profile(profile: object, spec: Any, action: Action | None = None) -> N
 
 
 def check_stamps(stamps: list[float]) -> None:
-    for a, b in zip(stamps, stamps[1:], strict=False):
+    for a, b in itertools.pairwise(stamps):
         _require(math.isfinite(b) and b >= a, "timestamps", f"not monotonic: {a} then {b}")
 
 
@@ -230,7 +235,7 @@ def run_contract(
         check_observation(obs, spec)
         stamps = [obs.stamp, robot.observe().stamp]
         rep.observations += 2
-        for action in adversarial_actions(spec, control_dt)[:steps] + [Action(0.0, 0.0, 0.0)]:
+        for action in [*adversarial_actions(spec, control_dt)[:steps], Action(0.0, 0.0, 0.0)]:
             before = robot.observe().stamp
             profile = robot.apply(action)
             check_profile(profile, spec, action)
@@ -240,7 +245,9 @@ def run_contract(
             check_observation(obs, spec)
             rep.observations += 1
             if action.kappa * control_dt >= 0.05:  # shorter steps may fall inside one physics step
-                _require(obs.stamp > before, "timestamps", f"no progress across apply: {before} -> {obs.stamp}")
+                _require(
+                    obs.stamp > before, "timestamps", f"no progress across apply: {before} -> {obs.stamp}"
+                )
             stamps += [before, obs.stamp]
         check_stamps(stamps)
         rep.checks += ["context manager", "observation", "frames", "timestamps", "apply within limits"]

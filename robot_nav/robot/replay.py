@@ -53,7 +53,7 @@ class RunLogger:
         self.dir = Path(log_dir)
         (self.dir / "obs").mkdir(parents=True, exist_ok=True)
         (self.dir / "cmd").mkdir(parents=True, exist_ok=True)
-        self._fh: TextIO | None = open(self.dir / "run.jsonl", "w", encoding="utf-8")  # noqa: SIM115
+        self._fh: TextIO | None = open(self.dir / "run.jsonl", "w", encoding="utf-8")
         self._n_obs = 0
         self._n_cmd = 0
         urdf = getattr(spec, "urdf_path", None)
@@ -299,7 +299,9 @@ class ReplayRobot(Robot):
                 depth = np.asarray(data["depth"], dtype=np.float32)
             odom = Pose2D(*(float(v) for v in rec["odom"]))
         except (OSError, KeyError, ValueError, TypeError) as exc:
-            raise ConfigError(f"replay log {self.log_dir}: observation {self._index} unreadable: {exc}") from None
+            raise ConfigError(
+                f"replay log {self.log_dir}: observation {self._index} unreadable: {exc}"
+            ) from None
         return Observation(
             stamp=float(rec["stamp"]),
             rgb=rgb,

@@ -38,7 +38,7 @@ from robot_nav.scenes.navgrid import wall_solid_segments
 from robot_nav.scenes.spec import RGB, SceneSpec, Wall
 from robot_nav.scenes.types import BuiltScene, SceneBody
 
-BUILD_VERSION = 3  # bump when meshes change for the same spec
+BUILD_VERSION = 5  # bump when meshes change for the same spec
 _BLOCK = 4  # [px] texel block per palette colour
 WHITE_RGBA = (1.0, 1.0, 1.0, 1.0)
 
@@ -47,20 +47,6 @@ WHITE_RGBA = (1.0, 1.0, 1.0, 1.0)
 class BuildConfig:
     ceiling: bool = True  # add a (non-colliding) ceiling at the wall height
     floor_z: float = 0.002  # [m] height of the visual floor (above the sim's ground plane)
-    max_edge: float = 1.0  # [m] split floor/ceiling/wall triangles to this edge length (0: don't)
-
-    def __post_init__(self) -> None:
-        if not self.max_edge >= 0:
-            raise SceneError(f"max_edge: must be >= 0, got {self.max_edge!r}")
-
-
-def _split_large(mesh: trimesh.Trimesh, max_edge: float) -> trimesh.Trimesh:
-    """Subdivide triangles to edges <= max_edge: TinyRenderer scans each triangle's screen bounding box,
-    so long thin floor/wall triangles cost a full-screen scan each; small ones cost what they cover."""
-    if max_edge <= 0:
-        return mesh
-    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=max_edge)
-    return trimesh.Trimesh(v, f, process=False)
 
 
 def scene_cache_dir(spec: SceneSpec, config: BuildConfig | None = None) -> Path:
@@ -68,6 +54,22 @@ def scene_cache_dir(spec: SceneSpec, config: BuildConfig | None = None) -> Path:
     key = hashlib.sha256(f"{spec.spec_hash}:{BUILD_VERSION}:{cfg!r}".encode()).hexdigest()[:16]
     safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in spec.name)
     return cache_dir() / "scenes" / f"{safe}-{key}"
+
+
+def _drop_hidden(mesh: trimesh.Trimesh, ceiling_z: float | None) -> trimesh.Trimesh:
+    """Remove faces nobody can see: downward faces lying on the floor, upward faces at the ceiling.
+    (TinyRenderer's cost grows with the triangle count; ~15 % of a box's faces are such.)"""
+    n = mesh.face_normals
+    z = mesh.triangles[:, :, 2]
+    hidden = (n[:, 2] < -0.999) & (np.abs(z).max(axis=1) < 1e-4)
+    if ceiling_z is not None:
+        hidden |= (n[:, 2] > 0.999) & (np.abs(z - ceiling_z).max(axis=1) < 1e-4)
+    if not hidden.any() or hidden.all():
+        return mesh
+    out = mesh.copy()
+    out.update_faces(~hidden)
+    out.remove_unreferenced_vertices()
+    return out
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -194,24 +196,30 @@ def scene_parts(
     cfg = config or BuildConfig()
     bodies: list[tuple[str, str, list[Part], bool, str | None]] = []
     wall_parts_all: list[Part] = []
+    ceiling_z = max(w.height for w in spec.walls) if cfg.ceiling else None
     for w in spec.walls:
-        wall_parts_all.extend((_split_large(m, cfg.max_edge), w.color) for m in wall_parts(w))
+        wall_parts_all.extend((_drop_hidden(m, ceiling_z), w.color) for m in wall_parts(w))
     bodies.append(("walls", "wall", wall_parts_all, True, None))
     floor_parts: list[Part] = []
-    # base floor only where no room covers it (no overdraw: the renderer's cost is mostly per pixel)
-    rest = shapely.geometry.Polygon(spec.floor.polygon).buffer(0)
+    # A base floor under the rooms only where rooms leave some floor uncovered (imported plans: the wall
+    # bands and unlabelled spaces). It is the whole outline (few triangles) with the rooms 1 mm above it:
+    # the floor minus the rooms would be a polygon with holes whose long sliver triangles each cost a
+    # full-screen scan in TinyRenderer, more than the overdraw.
+    outline = shapely.geometry.Polygon(spec.floor.polygon).buffer(0)
+    rest = outline
     for r in spec.rooms:
         rest = rest.difference(shapely.geometry.Polygon(r.polygon).buffer(0))
-    for g in getattr(rest, "geoms", [rest]):
-        if isinstance(g, shapely.geometry.Polygon) and g.area > 1e-3:
-            base = _flat_polygon(g, cfg.floor_z)
-            if base is not None:
-                floor_parts.append((_split_large(base, cfg.max_edge), spec.floor.color))
+    room_z = cfg.floor_z
+    if rest.area > 1e-3:
+        base = _flat_polygon(outline, cfg.floor_z)
+        if base is not None:
+            floor_parts.append((base, spec.floor.color))
+            room_z = cfg.floor_z + 0.001
     for r in spec.rooms:
         col = r.floor_color or spec.floor.color
-        m = _flat_polygon(r.polygon, cfg.floor_z)
+        m = _flat_polygon(r.polygon, room_z)
         if m is not None:
-            floor_parts.append((_split_large(m, cfg.max_edge), col))
+            floor_parts.append((m, col))
     if not floor_parts:
         raise SceneError("floor.polygon: cannot be triangulated")
     bodies.append(("floor", "floor", floor_parts, False, None))
@@ -220,14 +228,13 @@ def scene_parts(
         ceil = _flat_polygon(spec.floor.polygon, h)
         if ceil is not None:
             ceil.invert()  # faces down
-            bodies.append(
-                ("ceiling", "ceiling", [(_split_large(ceil, cfg.max_edge), (0.96, 0.96, 0.95))], False, None)
-            )
+            bodies.append(("ceiling", "ceiling", [(ceil, (0.96, 0.96, 0.95))], False, None))
     for o in spec.objects:
         T = object_transform(o)
         parts = []
         for m, c in object_parts(o):
-            m = m.copy()
+            if o.position[2] < 1e-6:  # standing on the floor: its downward faces at z = 0 are hidden
+                m = _drop_hidden(m, None)
             m.apply_transform(T)
             parts.append((m, c))
         bodies.append((o.id, o.category, parts, category_collides(o.category), o.room))

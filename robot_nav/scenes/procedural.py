@@ -310,12 +310,10 @@ class _Placer:
                 continue
             t = float(self.rng.uniform(lo + half, hi - half))
             x, y = {0: (t, room.y0 + d), 1: (room.x1 - d, t), 2: (t, room.y1 - d), 3: (room.x0 + d, t)}[s]
-            # swap x/y roles for vertical sides handled by the dict above; (t, ...) along the wall
             obj = self.make(cat, room, x, y, yaw, size=size)
             if self.fits(room, obj):
                 self.add(obj)
                 return obj
-            side = side  # keep side if fixed
         return None
 
     def free_spot(self, cat: str, room: _Rect, tries: int = 30, size=None, margin: float = 0.45):
@@ -414,9 +412,8 @@ def _furnish(p: _Placer, room: _Rect, rng: np.random.Generator) -> None:
     elif t == "living_room":
         sofa = p.against_wall("sofa", room, tries=40)
         if sofa is not None:
-            rug = p.in_front(sofa, "rug", room, dist=0.05, facing=False)
-            table = p.in_front(sofa, "table", room, dist=0.45, facing=False, z=0.0)
-            del rug, table
+            p.in_front(sofa, "rug", room, dist=0.05, facing=False)
+            p.in_front(sofa, "table", room, dist=0.45, facing=False, z=0.0)
             side = {0.0: 2, round(math.pi / 2, 4): 3, round(math.pi, 4): 0, round(-math.pi / 2, 4): 1}.get(
                 sofa.yaw
             )

@@ -1,6 +1,6 @@
 """`robot-nav run`: one closed-loop episode end to end (JSON + readable .rrd), and bad input -> exit 2.
 
-    python -m pytest tests/agent/test_cli_run.py -q
+python -m pytest tests/agent/test_cli_run.py -q
 """
 
 from __future__ import annotations
@@ -14,9 +14,13 @@ from pathlib import Path
 import pytest
 
 from robot_nav.agent.runner import (
+    DEFAULT_SPLIT,
     RunConfig,
     best_available_variant,
+    default_episode,
     episode_seed,
+    execute_run,
+    find_episode,
     preferred_variants,
     run_episode_cli,
 )
@@ -35,6 +39,7 @@ def test_run_free_instruction_writes_json_and_readable_rrd(tmp_path: Path) -> No
         instruction="walk to the bed",
         variant="frontier",
         max_steps=4,
+        grounding=False,  # no language model: fast
         rrd_path=tmp_path / "run.rrd",
         json_path=tmp_path / "run.json",
     )
@@ -48,15 +53,45 @@ def test_run_free_instruction_writes_json_and_readable_rrd(tmp_path: Path) -> No
     assert set(data["latency_parts"]) == {"mapping", "reasoner", "planning", "scoring"}
     if RERUN is None:
         pytest.skip("rerun CLI not available")
-    out = subprocess.run([RERUN, "rrd", "print", str(tmp_path / "run.rrd")], capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [RERUN, "rrd", "print", str(tmp_path / "run.rrd")], capture_output=True, text=True, timeout=120
+    )
     text = out.stdout + out.stderr
-    for entity in ("agent/map", "agent/latency/total", "control/v/limited", "control/v/commanded", "world/odom"):
+    for entity in (
+        "agent/map",
+        "agent/latency/total",
+        "control/v/limited",
+        "control/v/commanded",
+        "world/odom",
+    ):
         assert entity in text, entity
 
 
-def test_run_shipped_episode_has_metrics(tmp_path: Path) -> None:
-    res = run_episode_cli(RunConfig(variant="frontier", max_steps=3, json_path=tmp_path / "r.json"))
-    assert res.episode_id is not None and res.task in ("r2r", "objectnav")
+def test_default_episode_is_a_shipped_procedural_one() -> None:
+    ep = default_episode(DEFAULT_SPLIT)
+    assert ep.task == "r2r" and ep.scene_id.startswith("proc_")
+    assert find_episode(DEFAULT_SPLIT, ep.episode_id) == ep
+
+
+def test_run_episode_has_metrics(tmp_path: Path) -> None:
+    from robot_nav.scenes.registry import list_scenes, load_named_spec
+    from robot_nav.tasks.generate import GenerationConfig, generate_scene_episodes
+
+    # generated now (never stale), on the smallest procedural val_unseen scene
+    scenes = sorted(
+        (s for s in list_scenes("val_unseen") if s.source == "procedural"), key=lambda s: s.area_m2
+    )
+    cfg = GenerationConfig(episodes_per_scene=1, objectnav_per_scene=0)
+    ep = generate_scene_episodes(load_named_spec(scenes[0].name), "val_unseen", cfg)[0]
+    run = RunConfig(
+        episode_id=ep.episode_id,
+        variant="frontier",
+        max_steps=3,
+        grounding=False,
+        json_path=tmp_path / "r.json",
+    )
+    res = execute_run(run, ep)
+    assert res.episode_id == ep.episode_id and res.task == "r2r"
     m = res.metrics
     assert m is not None and m.steps == 3 and m.success == 0.0  # the step limit is not a STOP call
     assert m.ne > 0 and m.geodesic_start > 0
@@ -94,7 +129,9 @@ def test_episode_seed_depends_on_all_parts() -> None:
         (["eval", "--variants", "frontier,nope", "--episodes", "1", "--out", "x"], "nope"),
     ],
 )
-def test_bad_input_exits_2_with_one_line(argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_input_exits_2_with_one_line(
+    argv: list[str], needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     err = [line for line in err if not line.startswith(("Loading weights", "pybullet"))]

@@ -28,14 +28,25 @@ from robot_nav.errors import ConfigError
 STEPS = 3  # [decisions] per episode: enough to exercise the loop, fast
 
 
+def fresh_episodes(n_r2r: int = 2, n_obj: int = 1):
+    """Episodes generated now on the smallest procedural val_unseen scene (no ../shared needed, and never
+    stale when the procedural generator changes before the committed splits are regenerated)."""
+    from robot_nav.scenes.registry import list_scenes, load_named_spec
+    from robot_nav.tasks.generate import GenerationConfig, generate_scene_episodes
+
+    scenes = sorted(
+        (s for s in list_scenes("val_unseen") if s.source == "procedural"), key=lambda s: s.area_m2
+    )
+    cfg = GenerationConfig(episodes_per_scene=n_r2r, objectnav_per_scene=n_obj)
+    eps = generate_scene_episodes(load_named_spec(scenes[0].name), "val_unseen", cfg)
+    assert sum(e.task == "r2r" for e in eps) == n_r2r and sum(e.task == "objectnav" for e in eps) == n_obj
+    return tuple(eps)
+
+
 @pytest.fixture(scope="module")
 def episodes():
-    """Two R2R-style and one object-goal episode on procedural scenes (no ../shared needed)."""
-    eps = [e for e in load_split_episodes("val_unseen") if e.scene_id.startswith("proc_")]
-    r2r = [e for e in eps if e.task == "r2r"][:2]
-    obj = [e for e in eps if e.task == "objectnav"][:1]
-    assert len(r2r) == 2 and len(obj) == 1
-    return (*r2r, *obj)
+    """Two R2R-style and one object-goal episode."""
+    return fresh_episodes()
 
 
 def _cfg(out: Path, episodes, **kw) -> EvalConfig:
@@ -47,6 +58,7 @@ def _cfg(out: Path, episodes, **kw) -> EvalConfig:
         workers=0,
         max_steps=STEPS,
         progress=False,
+        grounding=False,  # frontier without the language model: fast (loading it costs 10-40 s here)
         episode_list=tuple(episodes),
     )
     base.update(kw)

@@ -49,7 +49,9 @@ def test_replay_returns_the_logged_run(run_log, spec):
         assert replay.logged_action(k) == action
         profile = replay.apply(action)  # the same commands re-limited: the same profile as logged
         logged = replay.logged_profile(k)
-        assert np.allclose(profile.v, logged.v, atol=1e-9) and np.allclose(profile.omega, logged.omega, atol=1e-9)
+        assert np.allclose(profile.v, logged.v, atol=1e-9) and np.allclose(
+            profile.omega, logged.omega, atol=1e-9
+        )
         assert np.allclose(limiter.step(action).wheel_left, logged.wheel_left, atol=1e-9)
         drops += not replay.observe().frame_ok
     assert drops > 0  # frame_ok survives the round trip
@@ -65,7 +67,7 @@ def test_replay_relimits_new_commands(run_log, spec):
 
 
 def test_bad_logs_are_config_errors(tmp_path, run_log):
-    with pytest.raises(ConfigError, match="no run.jsonl"):
+    with pytest.raises(ConfigError, match=r"no run\.jsonl"):
         ReplayRobot(tmp_path)
     (tmp_path / "run.jsonl").write_text('{"type": "obs"}\n')
     with pytest.raises(ConfigError, match="header"):
@@ -78,3 +80,24 @@ def test_bad_logs_are_config_errors(tmp_path, run_log):
     shutil.copytree(run_log[0], torn)
     (torn / "run.jsonl").write_text(good + '{"type": "obs", "i": 7')
     assert len(ReplayRobot(torn)) == len(ReplayRobot(run_log[0]))
+
+
+def test_drive_log_replays(tmp_path):
+    """`robot-nav drive --log DIR` writes a log ReplayRobot plays back (with the guard and a fault on)."""
+    from robot_nav.sim.cli import DriveConfig, run_drive
+
+    log = tmp_path / "log"
+    cfg = DriveConfig(
+        random_steps=8,
+        seed=2,
+        guard=True,
+        log_dir=log,
+        sim=SimConfig(faults=parse_faults("depth_holes=0.2")),
+    )
+    result = run_drive(cfg)
+    replay = ReplayRobot(log)
+    assert len(replay) == result.steps + 1
+    obs = replay.reset()
+    assert float(np.mean(obs.depth == 0)) > 0.15  # the faulty sensor's frames were logged
+    for k in range(result.steps):
+        replay.apply(replay.logged_action(k))

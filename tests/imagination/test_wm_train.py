@@ -99,6 +99,7 @@ def test_distill_runs_and_resumes(wm_ckpt, syn_dir, tmp_path):
         teacher_steps=8,
         final_steps=2,
         checkpoint_every=1,
+        log_every=1,
     )
     out = tmp_path / "st.pt"
     losses = train_distill(DistillTrainConfig(out=str(out), **base))
@@ -118,3 +119,21 @@ def test_distill_runs_and_resumes(wm_ckpt, syn_dir, tmp_path):
 def test_manifest_stats_used(wm_ckpt, syn_dir):
     wm = load_world_model(wm_ckpt)
     assert wm.action_stats == load_manifest(syn_dir).action_stats
+
+
+def test_latent_cache_matches_on_the_fly(syn_dir, vae_ckpt, wm_ckpt, tmp_path, make_wm_config):
+    from robot_nav.imagination.train import cache_latents
+
+    n = cache_latents(syn_dir, vae_ckpt, tmp_path / "lat")
+    assert n == load_manifest(syn_dir).frames
+    plain = train_world_model(make_wm_config(syn_dir, vae_ckpt, tmp_path / "a.pt", steps=3))
+    cached = train_world_model(
+        make_wm_config(syn_dir, vae_ckpt, tmp_path / "b.pt", steps=3, latents=str(tmp_path / "lat"))
+    )
+    assert cached == pytest.approx(plain, rel=2e-2)  # same windows, same noise; latents rounded to fp16
+    other = tmp_path / "vae2.pt"
+    ck = load_checkpoint(vae_ckpt)
+    ck["ema"] = {k: v + 0.01 if v.is_floating_point() else v for k, v in ck["ema"].items()}
+    save_checkpoint(other, {k: v for k, v in ck.items() if k != "format"})
+    with pytest.raises(ConfigError, match="different VAE"):
+        train_world_model(make_wm_config(syn_dir, other, tmp_path / "c.pt", latents=str(tmp_path / "lat")))

@@ -1,4 +1,4 @@
-"""Safety guard: zones and rules on synthetic depth, braking-distance soundness, and closed loop in the sim."""
+"""Safety guard: zones and rules on synthetic depth, braking-distance soundness, closed loop in the sim."""
 
 from __future__ import annotations
 
@@ -20,7 +20,10 @@ def spec():
     return load_robot_spec()
 
 
-def wall_obs(spec, wall_x: float | None, odom: Pose2D = Pose2D(0, 0, 0), frame_ok: bool = True) -> Observation:
+ORIGIN = Pose2D(0.0, 0.0, 0.0)
+
+
+def wall_obs(spec, wall_x: float | None, odom: Pose2D = ORIGIN, frame_ok: bool = True) -> Observation:
     """Exact depth of a vertical wall at base x = wall_x (None: no wall) above a floor at z = 0."""
     intr = spec.intrinsics
     T = np.asarray(spec.T_base_camera, dtype=np.float64)
@@ -29,7 +32,11 @@ def wall_obs(spec, wall_x: float | None, odom: Pose2D = Pose2D(0, 0, 0), frame_o
     d = d_cam @ T[:3, :3].T  # (H, W, 3) ray directions in base_link, optical z = 1
     t = T[:3, 3]
     s_floor = np.where(d[..., 2] < 0, -t[2] / np.minimum(d[..., 2], -1e-12), np.inf)
-    s_wall = np.inf if wall_x is None else np.where(d[..., 0] > 0, (wall_x - t[0]) / np.maximum(d[..., 0], 1e-12), np.inf)
+    s_wall = (
+        np.inf
+        if wall_x is None
+        else np.where(d[..., 0] > 0, (wall_x - t[0]) / np.maximum(d[..., 0], 1e-12), np.inf)
+    )
     s = np.minimum(s_floor, s_wall)
     depth = np.where(np.isfinite(s) & (s <= intr.far), s, 0.0).astype(np.float32)
     rgb = np.zeros((intr.height, intr.width, 3), np.uint8)
@@ -43,7 +50,9 @@ def make_guard(spec, **cfg) -> SafetyGuard:
 def test_clearance_of_a_wall(spec):
     guard = make_guard(spec)
     for x in (0.6, 1.0, 2.5):
-        assert guard.measure_clearance(wall_obs(spec, x)) == pytest.approx(x - spec.footprint_radius, abs=0.01)
+        assert guard.measure_clearance(wall_obs(spec, x)) == pytest.approx(
+            x - spec.footprint_radius, abs=0.01
+        )
     assert guard.measure_clearance(wall_obs(spec, None)) == math.inf  # the floor is not an obstacle
 
 

@@ -45,3 +45,29 @@ def test_obj_is_loadable_by_trimesh(cache):
     assert len(m.faces) > 0
     x0, _y0, x1, _y1 = scene.bounds
     assert m.bounds[0][0] >= x0 - 0.2 and m.bounds[1][0] <= x1 + 0.2
+
+
+def test_loads_into_pybullet_with_categories(cache):
+    p = pytest.importorskip("pybullet")
+    loader = pytest.importorskip("robot_nav.sim.scene_loader")
+    spec = generate_apartment(3)
+    scene = build_scene(spec)
+    cid = p.connect(p.DIRECT)
+    try:
+        loaded = loader.load_scene(cid, scene)
+        assert len(loaded.body_ids) == len(scene.bodies)
+        cats = set(loaded.instance_categories.values())
+        assert {"wall", "floor", "sofa", "bed"} <= cats
+        # a ray down through the start pose hits the floor body; one along +z from below the ceiling hits it
+        x, y, _ = spec.start_hint
+        hit = p.rayTest([x, y, 1.0], [x, y, -0.5], physicsClientId=cid)[0]
+        assert hit[0] == loaded.ground_body_id or loaded.instance_categories.get(
+            loaded.instance_of_body(hit[0])
+        ) in (
+            "floor",
+            "rug",
+        )
+        wall = p.rayTest([x, y, 1.0], [x + 100.0, y, 1.0], physicsClientId=cid)[0]
+        assert loaded.instance_categories.get(loaded.instance_of_body(wall[0])) is not None
+    finally:
+        p.disconnect(cid)

@@ -12,7 +12,14 @@ from robot_nav.robot.limiter import LimiterLimits, violation_mask
 from robot_nav.robot.types import Action
 from robot_nav.sim import SimConfig
 from robot_nav.sim.cli import random_actions
-from robot_nav.sim.faults import FAULT_NAMES, FAULTS, FaultSpec, fault_table_markdown, parse_fault, parse_faults
+from robot_nav.sim.faults import (
+    FAULT_NAMES,
+    FAULTS,
+    FaultSpec,
+    fault_table_markdown,
+    parse_fault,
+    parse_faults,
+)
 
 FWD = Action(0.04, 0.0, 0.0)  # 0.4 m/s for one control period
 
@@ -166,7 +173,9 @@ def test_late_obstacle_appears_ahead_and_is_seen(make_robot):
     assert robot.faults.stats.obstacles_spawned == 1
     after = robot.observe().depth
     lower = slice(before.shape[0] // 2 + 10, None)  # the box (0.8 m) is below the camera (0.9 m)
-    assert float(np.median(after[lower][after[lower] > 0])) < float(np.median(before[lower][before[lower] > 0]))
+    assert float(np.median(after[lower][after[lower] > 0])) < float(
+        np.median(before[lower][before[lower] > 0])
+    )
     _drive(robot, 25)  # drive into it: it is a real collision body
     assert "late_obstacle" in [name for _, name in robot.collision_events]
     robot.reset(seed=3)  # the obstacle belongs to one episode
