@@ -803,6 +803,10 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
         )
         if recorder is not None:
             recorder.log_result(result)
+    except BaseException as exc:
+        if recorder is not None:  # the .rrd stays readable up to the last flushed step
+            recorder.rec.log_event(f"run aborted: {type(exc).__name__}: {exc}", level="ERROR")
+        raise
     finally:
         robot.close()
         if recorder is not None:

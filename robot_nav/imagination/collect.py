@@ -35,7 +35,7 @@ class CollectConfig:
     traj_frames: tuple[int, int] = (40, 160)  # [frames] min/max trajectory length
     follow_fraction: float = 0.5  # share of episode-following trajectories (rest: exploration)
     speed_range: tuple[float, float] = (0.3, 1.0)  # [-] speed factor range as a fraction of v_max
-    kappa_choices: tuple[float, ...] = (1.0, 1.0, 1.5, 2.0)  # [-] step lengths sampled per trajectory
+    kappa_choices: tuple[float, ...] = (1.0, 2.0, 2.0, 3.0)  # [-] step lengths per trajectory (planner: 2.0)
     trajectories_per_scene: int = 8  # then the next scene is loaded
     max_scenes: int = 0  # 0 = all scenes of the split (cycled)
 

@@ -9,6 +9,7 @@ scaled by the encoder's learnable logit scale. Augmentation: horizontal flips an
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable
@@ -250,7 +251,7 @@ def train_on(
         f"held-out {config.eval_split!r}: object patch top-1 {eo:.3f} (not wall/floor/ceiling: {efg:.3f}), "
         f"room top-1 {er:.3f} "
         f"over {n_eval} patches; "
-        f"config {asdict(config)}"
+        f"config {json.dumps(asdict(config), default=str)}"
     )
     meta = ReasonerWeightsMeta(vcfg, train.object_classes, train.room_classes, summary)
     if save:

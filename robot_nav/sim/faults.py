@@ -123,8 +123,8 @@ FAULTS: tuple[FaultInfo, ...] = (
     ),
     FaultInfo(
         "dead_band",
-        "motor dead-band (static friction, driver threshold): a wheel whose rim speed |w| r is below the "
-        "threshold does not turn",
+        "motor dead-band (static friction, driver threshold): a wheel whose rim speed abs(w) * r is below "
+        "the threshold does not turn",
         "rim-speed threshold [m/s]",
         0.05,
         0.0,

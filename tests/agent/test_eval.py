@@ -156,5 +156,16 @@ def test_results_do_not_depend_on_worker_count(tmp_path: Path, episodes) -> None
     one = sorted((_strip(r) for r in _lines(tmp_path / "w1")), key=key)
     two = sorted((_strip(r) for r in _lines(tmp_path / "w2")), key=key)
     zero = sorted((_strip(r) for r in _lines(tmp_path / "w0")), key=key)
-    assert one == two == zero
+    assert one == two  # bit-identical across worker counts (each worker: one torch/OpenMP thread)
+    # in this process (other thread settings) geodesics may differ in the last bits (~1e-12 m)
+    assert len(zero) == len(one)
+    for a, b in zip(one, zero, strict=True):
+        assert {k: v for k, v in a.items() if k != "metrics"} == {
+            k: v for k, v in b.items() if k != "metrics"
+        }
+        num = {k: v for k, v in a["metrics"].items() if isinstance(v, float)}
+        assert {k: b["metrics"][k] for k in num} == pytest.approx(num, rel=1e-9, abs=1e-9)
+        assert {k: v for k, v in a["metrics"].items() if k not in num} == {
+            k: v for k, v in b["metrics"].items() if k not in num
+        }
     assert all(r["status"] == "ok" for r in one)

@@ -80,15 +80,14 @@ def _random_bank(names, seed=0):
 def test_contrastive_loss_decreases_on_synthetic_set():
     from robot_nav.language.train import TrainConfig, evaluate, fit
 
-    ds = synthetic_dataset(24, size=64, grid=8, seed=1)
+    ds = synthetic_dataset(24, size=32, grid=4, seed=1)
     ob, rb = _random_bank(ds.object_classes), _random_bank(ds.room_classes, 1)
     torch.manual_seed(0)
-    m = PatchEncoder(SMALL)
+    m = PatchEncoder(VisionConfig(image_size=32, width=16, blocks=1))
     acc0, _, _ = evaluate(m, ds, ob, rb)
-    steps, _, losses, _ = fit(
-        m, ds, ob, rb, TrainConfig(time_limit=600, max_steps=30, batch_size=8, threads=1), log=lambda s: None
-    )
-    assert steps == 30
+    cfg = TrainConfig(time_limit=600, max_steps=40, batch_size=8, threads=1)
+    steps, _, losses, _ = fit(m, ds, ob, rb, cfg, log=lambda s: None)
+    assert steps == 40
     assert np.mean(losses[-5:]) < 0.6 * np.mean(losses[:5])
     acc1, racc, n = evaluate(m, ds, ob, rb)
     assert n > 0 and acc1 > max(acc0, 0.7) and racc > 0.7

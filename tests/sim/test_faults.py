@@ -220,3 +220,12 @@ def test_no_command_leaves_the_limiter_outside_the_limits(make_robot, spec, name
         if robot.faults.has("frame_drop"):
             robot.observe()
     assert n > 0 and robot.wheel_clamps == 0
+
+
+def test_docs_table_matches_the_registry():
+    from robot_nav.paths import repo_root
+
+    doc = repo_root() / "docs" / "reliability.md"
+    if not doc.is_file():
+        pytest.skip("docs/reliability.md missing")
+    assert fault_table_markdown() in doc.read_text(), "regenerate the table: fault_table_markdown()"
