@@ -127,6 +127,15 @@ def fit(
     log: Callable[[str], None] = print,
 ) -> tuple[int, float, list[float], list[float]]:
     """Optimise `model` in place on `data`. Returns (steps, seconds, losses, object accuracies)."""
+    prev_threads = torch.get_num_threads()
+    torch.set_num_threads(config.threads)
+    try:
+        return _fit(model, data, obj_bank, room_bank, config, log)
+    finally:
+        torch.set_num_threads(prev_threads)
+
+
+def _fit(model, data, obj_bank, room_bank, config, log):
     torch.manual_seed(config.seed)
     gen = torch.Generator().manual_seed(config.seed)
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)

@@ -56,7 +56,10 @@ RGB = tuple[float, float, float]
 def _num(value: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise SceneError(f"{where}: must be a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError as exc:
+        raise SceneError(f"{where}: must be finite, got an integer of {len(str(value))} digits") from exc
     if not math.isfinite(v):
         raise SceneError(f"{where}: must be finite, got {value!r}")
     if positive and v <= 0:
@@ -517,9 +520,11 @@ def load_scene_spec(path: str | Path) -> SceneSpec:
     """Read a scene spec JSON file; SceneError names the file and the bad field."""
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise SceneError(f"{p}: cannot read scene spec ({exc.strerror or exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise SceneError(f"{p}: not UTF-8 text (byte {exc.start})") from exc
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:

@@ -46,7 +46,7 @@ def test_mutated_scene_spec_gives_scene_error_naming_the_field(case):
 
 @given(st.text(max_size=200), st.integers(0, 4000))
 def test_corrupt_scene_files_are_scene_errors(tmp_path_factory, garbage, cut):
-    """Truncated files with UTF-8 garbage appended (non-UTF-8 bytes: see the xfail below)."""
+    """Truncated files with UTF-8 garbage appended (non-UTF-8 bytes: see the test below)."""
     tried("scene")
     text = SPEC_FILE.read_bytes()
     path = tmp_path_factory.mktemp("scene") / "s.json"
@@ -69,15 +69,8 @@ def test_non_finite_numbers_in_json_text(tmp_path, value):
         load_scene_spec(path)
 
 
-XFAIL_SCENES = "robot_nav/scenes is another room's (not editable from here): reported to the lead"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=UnicodeDecodeError,
-    reason="load_scene_spec catches OSError but not UnicodeDecodeError (Path.read_text on non-UTF-8 "
-    "bytes); one-line fix: add UnicodeDecodeError to its except clause. " + XFAIL_SCENES,
-)
 def test_non_utf8_scene_file_is_a_scene_error(tmp_path):
     tried("scene")
     path = tmp_path / "s.json"
@@ -86,12 +79,6 @@ def test_non_utf8_scene_file_is_a_scene_error(tmp_path):
         load_scene_spec(path)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OverflowError,
-    reason="scenes.spec._num calls float(v) on a JSON int > 1e308 -> OverflowError; fix: catch "
-    "OverflowError in _num. " + XFAIL_SCENES,
-)
 def test_huge_integer_literal_is_a_scene_error():
     """A 400-digit integer literal (valid JSON) must be refused like any other bad number."""
     tried("scene")

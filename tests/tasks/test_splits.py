@@ -63,8 +63,9 @@ def test_unseen_scenes_never_in_training_episodes():
     assert set(_committed("val_unseen").scene_ids).isdisjoint(_committed("test").scene_ids)
     # val_seen: the train scenes, new episodes
     assert set(seen.scene_ids) <= {s.name for s in list_scenes("train")}
-    train_starts = {(e.scene_id, e.start_position) for e in train.episodes}
-    assert all((e.scene_id, e.start_position) not in train_starts for e in seen.episodes)
+    # new paths (as R2R val_seen: a start or goal may coincide with a training path's, the pair does not)
+    train_paths = {(e.scene_id, e.start_position, e.goals[0].position) for e in train.episodes}
+    assert all((e.scene_id, e.start_position, e.goals[0].position) not in train_paths for e in seen.episodes)
 
 
 def test_load_split_without_shared_keeps_procedural(monkeypatch, tmp_path):
