@@ -69,8 +69,6 @@ def test_non_finite_numbers_in_json_text(tmp_path, value):
         load_scene_spec(path)
 
 
-
-
 def test_non_utf8_scene_file_is_a_scene_error(tmp_path):
     tried("scene")
     path = tmp_path / "s.json"
