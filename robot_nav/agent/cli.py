@@ -87,6 +87,7 @@ def _eval(args: argparse.Namespace) -> int:
         grounding=not args.no_grounding,
         retry_failed=args.retry_failed,
         progress=not args.no_progress,
+        summary_only=args.summary_only,
     )
     res = run_eval(cfg)
     print(
@@ -158,6 +159,9 @@ def register(subparsers: Any) -> None:
     e.add_argument("--no-grounding", action="store_true", help=_NO_GROUNDING)
     e.add_argument("--retry-failed", action="store_true", help="rerun pairs recorded with an error")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.add_argument(
+        "--summary-only", action="store_true", help="run nothing; summarise the pairs already in --out"
+    )
     e.add_argument("--out", type=Path, required=True, help="results directory (resumed if it exists)")
     e.set_defaults(func=_eval)
 

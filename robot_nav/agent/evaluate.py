@@ -105,6 +105,7 @@ class EvalConfig:
     grounding: bool = True  # language reasoner for every variant's stop rule (when it loads)
     retry_failed: bool = False  # rerun pairs whose recorded status is "error"
     progress: bool = True  # progress bar on stderr
+    summary_only: bool = False  # run nothing: summarise the pairs already in results.jsonl
     episode_list: tuple[Episode, ...] | None = None  # explicit episodes (tests); None = from the split
 
     def __post_init__(self) -> None:
@@ -324,7 +325,7 @@ def _resolved_config(config: EvalConfig, episodes: Sequence[Episode]) -> dict[st
     return d
 
 
-def _check_resume(out: Path, resolved: dict[str, Any]) -> None:
+def _check_resume(out: Path, resolved: dict[str, Any], write: bool = True) -> None:
     path = out / CONFIG_FILE
     if not path.is_file():
         path.write_text(json.dumps(resolved, indent=2) + "\n")
@@ -338,6 +339,8 @@ def _check_resume(out: Path, resolved: dict[str, Any]) -> None:
         raise ConfigError(
             f"{out} holds results of a different eval config ({', '.join(diff)} differ); use a fresh --out"
         )
+    if not write:
+        return
     merged = dict(resolved)
     merged["variants"] = list(dict.fromkeys([*old.get("variants", []), *resolved["variants"]]))
     merged["episode_ids"] = list(dict.fromkeys([*old.get("episode_ids", []), *resolved["episode_ids"]]))
@@ -378,7 +381,9 @@ def run_eval(config: EvalConfig) -> EvalResult:
     pool_eps = config.episode_list if config.episode_list is not None else load_split_episodes(config.split)
     episodes = select_episodes(pool_eps, config.episodes, config.task)
     resolved = _resolved_config(config, episodes)
-    _check_resume(out, resolved)
+    if config.summary_only and not (out / CONFIG_FILE).is_file():
+        raise ConfigError(f"{out} has no eval results to summarise")
+    _check_resume(out, resolved, write=not config.summary_only)
     results_path = out / RESULTS_FILE
     done = latest_by_key(read_results(results_path, repair=True))
     jobs: list[EvalJob] = []
@@ -390,8 +395,10 @@ def run_eval(config: EvalConfig) -> EvalResult:
     for ep in episodes:
         for v in config.variants:
             rec = done.get((ep.episode_id, v))
-            if rec is not None and not (config.retry_failed and rec.get("status") != "ok"):
-                n_skipped += 1
+            if config.summary_only or (
+                rec is not None and not (config.retry_failed and rec.get("status") != "ok")
+            ):
+                n_skipped += rec is not None
                 continue
             seed = episode_seed(config.split, ep.episode_id, v, config.seed)
             run = RunConfig(

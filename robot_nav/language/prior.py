@@ -49,6 +49,7 @@ class PriorConfig:
     ray_samples: int = 4  # [-] free-space samples per ray, evenly spaced before the hit point
     goal_top_k: int = 3  # [patches] frame goal confidence = mean of the top-k patch goal probabilities
     goal_min_confidence: float = 0.1  # [-] fused confidence a cell needs to be a goal candidate
+    goal_near_fraction: float = 0.8  # [-] goal distance = nearest cell with >= this x the best probability
 
     def __post_init__(self) -> None:
         if self.pixel_stride < 1:
@@ -67,6 +68,10 @@ class PriorConfig:
             raise ConfigError(
                 "PriorConfig.ray_samples must be >= 0 and goal_top_k >= 1, got "
                 f"{self.ray_samples}, {self.goal_top_k}"
+            )
+        if not (0.0 < self.goal_near_fraction <= 1.0):
+            raise ConfigError(
+                f"PriorConfig.goal_near_fraction must be in (0, 1], got {self.goal_near_fraction}"
             )
         if not (self.full_coverage >= self.support_min):
             raise ConfigError(f"PriorConfig.full_coverage must be >= support_min, got {self.full_coverage}")
@@ -316,9 +321,12 @@ class PriorMap:
         self.goal_value, self.goal_confidence = fuse(self.goal_value, self.goal_confidence, gv, gc)
 
     def best_goal(self, pose: Pose2D) -> tuple[float, float, tuple[float, float] | None]:
-        """(fused goal probability, distance [m] from pose, odom xy) of the best goal cell, or (0, inf, None).
+        """(fused goal probability, distance [m] from pose, odom xy) of the goal, or (0, inf, None).
 
-        The best cell maximises probability x confidence among cells with confidence >= goal_min_confidence.
+        The confidence is the goal probability of the cell maximising probability x confidence (among
+        cells with confidence >= goal_min_confidence). Distance and position are those of the nearest
+        cell whose probability is within `goal_near_fraction` of that best one: the near surface of the
+        goal, not a cell on the wall behind it that caught the upsampled alignment of its top edge.
         """
         if self.geometry is None or self.goal_value.size == 0:
             return 0.0, math.inf, None
@@ -328,10 +336,13 @@ class PriorMap:
         if score.flat[idx] <= 0:
             return 0.0, math.inf, None
         value = float(self.goal_value.flat[idx])
-        iy, ix = divmod(idx, self.geometry.shape[1])
         g = self.geometry
-        xy = (g.origin[0] + (ix + 0.5) * g.resolution, g.origin[1] + (iy + 0.5) * g.resolution)
-        return value, float(math.hypot(xy[0] - pose.x, xy[1] - pose.y)), xy
+        iy, ix = np.nonzero(ok & (self.goal_value >= self.config.goal_near_fraction * value))
+        x = g.origin[0] + (ix + 0.5) * g.resolution
+        y = g.origin[1] + (iy + 0.5) * g.resolution
+        d = np.hypot(x - pose.x, y - pose.y)
+        k = int(np.argmin(d))
+        return value, float(d[k]), (float(x[k]), float(y[k]))
 
 
 class LanguageReasoner:

@@ -6,7 +6,7 @@ landmark noun phrases with a rule-based shallow chunker (closed-class word lists
 the goal landmark (the last landmark of the last sub-instruction that has one) and weights landmarks so the
 goal counts most.
 
-    python -m robot_nav.language.text "walk past the sofa, then turn left into the kitchen, stop by the fridge"
+    python -m robot_nav.language.text "walk past the sofa, then turn left into the kitchen; stop by the tv"
     python -m robot_nav.language.text --r2r   # goal-landmark coverage on the shared R2R instructions
 """
 

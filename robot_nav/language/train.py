@@ -291,6 +291,7 @@ def run_train_language(config: TrainConfig, log: Callable[[str], None] = print) 
     log(
         f"done: {result.steps} steps, loss {result.first_loss:.3f} -> {result.final_loss:.3f}; "
         f"held-out object top-1 {result.eval_object_acc:.3f} (not wall/floor/ceiling "
-        f"{result.eval_foreground_acc:.3f}), room top-1 {result.eval_room_acc:.3f} ({result.eval_patches} patches)"
+        f"{result.eval_foreground_acc:.3f}), room top-1 {result.eval_room_acc:.3f} "
+        f"({result.eval_patches} patches)"
     )
     return result

@@ -163,7 +163,7 @@ def patch_infonce(
     """InfoNCE of patches against a class bank.
 
     features (B, D, h, w) unit-norm; labels (B, h, w) long in [0, C) or -1 (ignored); bank (C, D) unit-norm;
-    class_weights (C,) optional per-class loss weights (e.g. inverse sqrt frequency against wall/floor dominance).
+    class_weights (C,) optional per-class loss weights (e.g. inverse sqrt frequency: walls/floors dominate).
     Returns (mean loss over labelled patches, top-1 accuracy over them); (0, nan) if none are labelled.
     """
     f = features.permute(0, 2, 3, 1).reshape(-1, features.shape[1])  # (N, D)
@@ -209,7 +209,7 @@ def save_weights(model: PatchEncoder, meta: ReasonerWeightsMeta, path: Path, hal
 
 
 def load_weights(path: Path) -> tuple[PatchEncoder, ReasonerWeightsMeta]:
-    """Load a PatchEncoder from `path` (.safetensors + .json); missing/corrupt/mismatched -> CheckpointError."""
+    """Load a PatchEncoder from `path` (.safetensors + .json); missing/corrupt/mismatched: CheckpointError."""
     path = Path(path)
     meta_path = path.with_suffix(".json")
     if not path.is_file():

@@ -231,7 +231,8 @@ def generate_scene_episodes(
             if corners is None or not math.isfinite(geo):
                 continue
             yaw = round(float(rng.uniform(-math.pi, math.pi)), 4)
-            text = generate_instruction(corners, spec, yaw, rng, cfg.instruction).text
+            # own seed: changing the phrasing never changes the sampled geometry of later episodes
+            text = generate_instruction(corners, spec, yaw, int(rng.integers(2**62)), cfg.instruction).text
             ep = Episode(
                 episode_id=f"{split}_{sid}_r2r_{k:03d}",
                 scene_id=sid,

@@ -224,6 +224,7 @@ def describe_path(
         if d_goal <= cfg.stop_landmark_max_dist and same_room and d_goal < stop_d:
             stop_obj, stop_d = o, d_goal
     passes: list[LandmarkPass] = []
+    visited = {r.name for r in rooms_at if r is not None}
     for o in spec.objects:
         if o is stop_obj:
             continue
@@ -233,6 +234,11 @@ def describe_path(
         d = min(edge, d_c)
         if d > cfg.landmark_max_dist or s_c > length - 0.5:
             continue  # far from the path, or only at the very goal (the stop landmark covers that)
+        here = rooms_at[min(k, len(rooms_at) - 1)]
+        if o.room is not None and here is not None and o.room != here.name:
+            continue  # behind a wall: in another room than the one the path is in there
+        if o.room is not None and o.room not in visited:
+            continue
         kk = min(k, len(dense) - 2)
         t = dense[kk + 1] - dense[kk]
         v = centre - dense[kk]
@@ -686,6 +692,11 @@ class _Renderer:
                     f"{v} to the {n} in the {r} and stop there",
                 ]
             return _Clause(s, [self.pick(short), self.pick(long)], _KEEP)
+        entered = any(rc.to_room is d.goal_room for rc in d.room_changes)
+        if r is not None and entered:  # the instruction already takes the robot into the goal room
+            short = ["stop there", "wait there", f"{sv} just inside", "stop after a few steps", "stop"]
+            long = [f"stop in the middle of the {r}", f"{v} a few steps into the {r} and stop"]
+            return _Clause(s, [self.pick(short), self.pick(long)], _KEEP)
         if r is not None:
             short = [
                 f"{sv} in the {r}",
@@ -872,6 +883,7 @@ class _Renderer:
         for n in names:
             text = re.sub(rf"\b(?:just )?inside the {n}\b", f"on the {n}", text)
             text = re.sub(rf"\binto the {n}\b", f"onto the {n}", text)
+            text = re.sub(rf"\bout of the {n}\b", f"off the {n}", text)
             text = re.sub(rf"\bin the {n}\b", f"on the {n}", text)
         return text
 

@@ -106,9 +106,11 @@ def test_eval_writes_jsonl_summary_table_and_resumes_after_torn_write(tmp_path: 
     assert len(recs2) == 3 and len({(r["episode_id"], r["variant"]) for r in recs2}) == 3
     assert [_strip(r) for r in recs2] == [_strip(r) for r in recs]  # rerun reproduces the lost episode
 
-    # a third run has nothing left to do
+    # a third run has nothing left to do; --summary-only never runs anything
     res3 = run_eval(_cfg(out, episodes))
     assert (res3.n_run, res3.n_skipped) == (0, 3)
+    res4 = run_eval(_cfg(out, episodes[:2], summary_only=True))
+    assert res4.n_run == 0 and set(res4.summary["tasks"]) == {"r2r"}
     # a different result-changing config in the same directory is refused
     with pytest.raises(ConfigError, match="max_steps"):
         run_eval(_cfg(out, episodes, max_steps=STEPS + 1))
