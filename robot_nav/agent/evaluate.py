@@ -311,6 +311,7 @@ def run_job(job: EvalJob) -> dict[str, Any]:
         "sim_time_s": result.sim_time_s,
         "wall_time_s": result.wall_time_s,
         "notes": list(result.notes),
+        "weights": dict(result.weights),
     }
 
 

@@ -135,6 +135,7 @@ class RunResult:
     wall_time_s: float  # [s] whole run incl. scene loading
     notes: tuple[str, ...]  # why variants were skipped, what was unavailable
     config: RunConfig
+    weights: dict[str, str] = field(default_factory=dict)  # component -> SHA-256 (12 hex) of its weights file
 
     def to_json(self) -> dict[str, Any]:
         from robot_nav.viz.jsonable import to_jsonable
@@ -151,7 +152,15 @@ def _load_reasoner() -> Any:
         from robot_nav.language.prior import LanguageReasoner
     except ImportError as exc:
         raise RobotNavError(f"language reasoner unavailable: {exc}") from exc
-    return LanguageReasoner.from_weights()
+    reasoner = LanguageReasoner.from_weights()
+    try:  # fingerprint of the weights just loaded (results name the weights they came from)
+        from robot_nav.language.vision import default_weights_path
+
+        p = default_weights_path()
+        _loaded_weights["language"] = _file_sha(str(p), p.stat().st_mtime_ns)
+    except (ImportError, OSError):
+        pass
+    return reasoner
 
 
 def _load_imagination(variant: str) -> Any:
@@ -165,11 +174,26 @@ def _load_imagination(variant: str) -> Any:
     return agent_term.build_score_term(variant)
 
 
+# component -> SHA-256 (12 hex) of the weights file loaded in this process
+_loaded_weights: dict[str, str] = {}
+
+
 # Component loaders by name; each returns the component or raises RobotNavError saying why it is missing.
 COMPONENT_LOADERS: dict[str, Callable[[str], Any]] = {
     "reasoner": lambda variant: _load_reasoner(),
     "imagination": _load_imagination,
 }
+
+
+@lru_cache(maxsize=8)
+def _file_sha(path: str, mtime_ns: int) -> str:
+    del mtime_ns  # cache key only
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:12]
+
+
+def weights_fingerprint(reasoner: Any) -> dict[str, str]:
+    """{"language": sha} of the weights the loaded reasoner came from ({} without a reasoner)."""
+    return dict(_loaded_weights) if reasoner is not None else {}
 
 
 def variant_requirements(config: AgentConfig) -> tuple[str, ...]:
@@ -800,6 +824,7 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             wall_time_s=time.perf_counter() - t_wall,
             notes=tuple(notes),
             config=resolved,
+            weights=weights_fingerprint(agent.reasoner),
         )
         if recorder is not None:
             recorder.log_result(result)
