@@ -25,7 +25,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,9 +39,8 @@ from robot_nav.robot.spec import RobotConfig
 from robot_nav.robot.types import Action, GroundTruth, Observation, Pose2D, VelocityProfile
 from robot_nav.sim.config import SimConfig
 from robot_nav.tasks.episodes import Episode
-from robot_nav.tasks.metrics import EpisodeMetrics
+from robot_nav.agent.cli import DEFAULT_SPLIT
 
-DEFAULT_SPLIT = "val_unseen"
 # Preference order of "best available" (most preferred first). Names not registered in agent.VARIANTS are
 # skipped; registered variants missing here come last, in name order.
 VARIANT_PREFERENCE: tuple[str, ...] = ("vistav2", "vista", "vlfm", "frontier")

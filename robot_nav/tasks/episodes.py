@@ -43,8 +43,14 @@ Quat = tuple[float, float, float, float]
 
 
 def _num(v: Any, where: str, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-        raise EpisodeError(f"{where}: must be a finite number, got {v!r}")
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise EpisodeError(f"{where}: must be a finite number, got {_short(v)}")
+    try:
+        finite = math.isfinite(float(v))
+    except OverflowError:  # a JSON integer literal beyond float range
+        finite = False
+    if not finite:
+        raise EpisodeError(f"{where}: must be a finite number, got {_short(v)}")
     if positive and v <= 0:
         raise EpisodeError(f"{where}: must be > 0, got {v!r}")
     if nonneg and v < 0:

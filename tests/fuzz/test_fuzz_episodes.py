@@ -60,12 +60,6 @@ def test_corrupt_episode_files_are_episode_errors(tmp_path_factory, garbage, cut
         assert str(path) in str(exc)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=OverflowError,
-    reason="tasks.episodes._num calls float(v) on a JSON int > 1e308 -> OverflowError; fix: catch "
-    "OverflowError in _num. robot_nav/tasks is another room's (not editable from here): reported to the lead",
-)
 def test_huge_integer_literal_is_an_episode_error():
     tried("episodes")
     doc = json.loads(json.dumps(BASE))
