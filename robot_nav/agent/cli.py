@@ -17,6 +17,8 @@ from typing import Any
 
 from robot_nav.sim.config import SimConfig
 
+DEFAULT_SPLIT = "val_unseen"  # [-] split of `run --episode` and `eval` unless --split is given
+
 
 def _sim_config(args: argparse.Namespace) -> SimConfig:
     return (
@@ -118,7 +120,6 @@ def _positive_int(text: str) -> int:
 
 
 def register(subparsers: Any) -> None:
-    from robot_nav.agent.runner import DEFAULT_SPLIT
     from robot_nav.robot.cli import add_robot_args
 
     p = subparsers.add_parser(
@@ -166,4 +167,4 @@ def register(subparsers: Any) -> None:
     e.set_defaults(func=_eval)
 
 
-__all__ = ["register"]
+__all__ = ["DEFAULT_SPLIT", "register"]

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from robot_nav.agent.agent import VARIANTS, Agent, AgentConfig, StepInfo, variant_config
+from robot_nav.agent.cli import DEFAULT_SPLIT
 from robot_nav.agent.loop import run_episode
 from robot_nav.agent.planner import PlannerLimits
 from robot_nav.agent.stop import StopReason
@@ -39,7 +40,9 @@ from robot_nav.robot.spec import RobotConfig
 from robot_nav.robot.types import Action, GroundTruth, Observation, Pose2D, VelocityProfile
 from robot_nav.sim.config import SimConfig
 from robot_nav.tasks.episodes import Episode
-from robot_nav.agent.cli import DEFAULT_SPLIT
+
+if TYPE_CHECKING:
+    from robot_nav.tasks.metrics import EpisodeMetrics
 
 # Preference order of "best available" (most preferred first). Names not registered in agent.VARIANTS are
 # skipped; registered variants missing here come last, in name order.
