@@ -32,6 +32,10 @@ class VAEConfig:
     def __post_init__(self) -> None:
         if self.in_channels < 1 or self.latent_channels < 1 or self.base_channels < 4:
             raise ConfigError(f"VAEConfig channels must be positive, got {self}")
+        if self.base_channels % 8:
+            raise ConfigError(
+                f"VAEConfig.base_channels must be a multiple of 8 (GroupNorm), got {self.base_channels}"
+            )
         if not 0 <= self.downsample <= 4:
             raise ConfigError(f"VAEConfig.downsample must be in 0..4, got {self.downsample}")
         if self.kl_weight < 0 or self.scale_factor <= 0:

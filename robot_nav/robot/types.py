@@ -66,7 +66,7 @@ class Action:
             if not math.isfinite(float(value)):
                 raise InvalidActionError(f"Action.{name} must be finite, got {value!r}")
         if float(self.kappa) <= 0.0:
-            raise InvalidActionError(f"Action.kappa must be > 0 (step length in control periods), got {self.kappa!r}")
+            raise InvalidActionError(f"Action.kappa must be > 0 (control periods), got {self.kappa!r}")
 
     @classmethod
     def make_stop(cls, kappa: float = 1.0) -> Action:

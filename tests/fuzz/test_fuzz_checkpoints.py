@@ -212,13 +212,6 @@ def test_safetensors_header_lies_and_wrong_shapes(tmp_path, language_weights):
         load_weights(path)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="VAEConfig accepts base_channels not divisible by 8, then nn.GroupNorm(8, ch) in VAE() raises "
-    "a raw ValueError outside vae_from_checkpoint's try; fix belongs in VAEConfig.__post_init__ "
-    "(imagination room, being edited by its engineer): reported to the lead",
-)
 def test_checkpoint_config_the_model_cannot_build(tmp_path):
     tried("checkpoint")
     path = tmp_path / "c.pt"
