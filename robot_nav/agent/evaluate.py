@@ -25,6 +25,7 @@ recorded with its error type and message and the run goes on.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import multiprocessing
@@ -259,8 +260,31 @@ class ResultWriter:
         self._fh.close()
 
 
+# =============================================================================================== fingerprints
+def episode_fingerprint(episode: Episode) -> str:
+    """SHA-256 (12 hex) of an episode's record: a regenerated split with the same ids is detected."""
+    text = json.dumps(episode.to_dict(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+_CODE_SHA: list[str] = []
+
+
+def code_fingerprint() -> str:
+    """SHA-256 (12 hex) of the robot_nav package's Python sources as imported by this process."""
+    if not _CODE_SHA:
+        root = Path(__file__).resolve().parent.parent
+        h = hashlib.sha256()
+        for f in sorted(root.rglob("*.py")):
+            h.update(str(f.relative_to(root)).encode())
+            h.update(f.read_bytes())
+        _CODE_SHA.append(h.hexdigest()[:12])
+    return _CODE_SHA[0]
+
+
 # ================================================================================================ worker
 def _worker_init() -> None:
+    code_fingerprint()  # the sources this worker imported
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     try:
         import torch
@@ -281,6 +305,8 @@ def run_job(job: EvalJob) -> dict[str, Any]:
         "task": job.episode.task,
         "scene_id": job.episode.scene_id,
         "seed": job.seed,
+        "episode_sha": episode_fingerprint(job.episode),
+        "code_sha": code_fingerprint(),
     }
     try:
         result = execute_run(job.run, job.episode, job.scene_hash)
@@ -393,9 +419,12 @@ def run_eval(config: EvalConfig) -> EvalResult:
     def hashes(scene_id: str) -> str | None:
         return None if config.episode_list is not None else split_scene_hash(config.split, scene_id)
 
+    current = {e.episode_id: episode_fingerprint(e) for e in episodes}
     for ep in episodes:
         for v in config.variants:
             rec = done.get((ep.episode_id, v))
+            if rec is not None and rec.get("episode_sha") != current[ep.episode_id]:
+                rec = None  # recorded on another version of this episode (split regenerated): run again
             if config.summary_only or (
                 rec is not None and not (config.retry_failed and rec.get("status") != "ok")
             ):
@@ -451,7 +480,9 @@ def run_eval(config: EvalConfig) -> EvalResult:
 
     records = latest_by_key(read_results(results_path))
     wanted = {(e.episode_id, v) for e in episodes for v in config.variants}
-    selected = [records[k] for k in sorted(wanted) if k in records]
+    selected = [
+        records[k] for k in sorted(wanted) if k in records and records[k].get("episode_sha") == current[k[0]]
+    ]
     summary = summarize(selected, config.variants, resolved)
     (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
     (out / TABLE_FILE).write_text(markdown_table(summary))
@@ -496,7 +527,13 @@ def summarize(
     """Per task and variant: metric means with 95% bootstrap CIs, paired differences vs `variants[0]`,
     pooled per-step latency, failure counts; plus the resolved config."""
     tasks = sorted({r["task"] for r in records}, key=lambda t: (t != "r2r", t))
-    out: dict[str, Any] = {"config": config, "variants": list(variants), "tasks": {}}
+    out: dict[str, Any] = {
+        "config": config,
+        "variants": list(variants),
+        "code_sha": sorted({str(r.get("code_sha")) for r in records}),  # > 1 entry: code changed mid-eval
+        "weights": sorted({json.dumps(r.get("weights", {}), sort_keys=True) for r in records}),
+        "tasks": {},
+    }
     for task in tasks:
         recs = [r for r in records if r["task"] == task]
         per_variant: dict[str, Any] = {}
@@ -614,6 +651,8 @@ __all__ = [
     "EvalJob",
     "EvalResult",
     "ResultWriter",
+    "code_fingerprint",
+    "episode_fingerprint",
     "latest_by_key",
     "markdown_table",
     "read_results",

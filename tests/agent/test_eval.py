@@ -171,3 +171,17 @@ def test_results_do_not_depend_on_worker_count(tmp_path: Path, episodes) -> None
             k: v for k, v in b["metrics"].items() if k not in num
         }
     assert all(r["status"] == "ok" for r in one)
+
+
+def test_regenerated_episode_is_run_again(tmp_path: Path, episodes) -> None:
+    out = tmp_path / "ev"
+    ep = episodes[0]
+    assert run_eval(_cfg(out, (ep,))).n_run == 1
+    assert run_eval(_cfg(out, (ep,))).n_run == 0
+    # the split was regenerated: same id, other instruction -> the old record no longer counts
+    changed = dataclasses.replace(ep, instruction=dataclasses.replace(ep.instruction, instruction_text="go"))
+    res = run_eval(_cfg(out, (changed,)))
+    assert res.n_run == 1 and res.summary["tasks"]["r2r"]["variants"]["frontier"]["n_episodes"] == 1
+    recs = _lines(out)
+    assert len(recs) == 2 and recs[0]["episode_sha"] != recs[1]["episode_sha"]
+    assert res.summary["code_sha"] == [recs[1]["code_sha"]]
