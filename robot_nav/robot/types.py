@@ -118,7 +118,7 @@ class CameraIntrinsics:
     cx: float  # [px]
     cy: float  # [px]
     near: float = 0.05  # [m] near clip of the depth sensor
-    far: float = 10.0  # [m] far clip / max range; depth beyond is reported as `far`
+    far: float = 10.0  # [m] far clip / max range; no return within it is reported as depth 0
 
     @classmethod
     def from_hfov(cls, width: int, height: int, hfov_deg: float, near: float = 0.05, far: float = 10.0):
