@@ -163,9 +163,14 @@ class Agent:
     def reset(self, instruction: str) -> None:
         self.instruction = instruction
         self.mapper.reset()
-        self.stop_rule.reset()
+        clauses = 1
         if self.reasoner is not None:
             self.reasoner.reset(instruction)
+            parsed = getattr(self.reasoner, "parsed", None)  # LanguageReasoner: the parsed instruction
+            clauses = max(1, len(getattr(parsed, "sub_instructions", ()) or ()))
+        self.stop_rule.reset(clauses=clauses)
+        self._travelled = 0.0  # [m] odometry path length this episode
+        self._last_xy: tuple[float, float] | None = None
         for term in self.terms:
             term.reset(instruction)
         self._step = 0
@@ -194,6 +199,10 @@ class Agent:
         cfg = self.config
         state = self.mapper.update(obs)
         t_map = time.perf_counter()
+        xy = (float(obs.odom.x), float(obs.odom.y))
+        if self._last_xy is not None:
+            self._travelled += math.dist(xy, self._last_xy)
+        self._last_xy = xy
 
         goal = GoalSignal.none()
         v_prior: np.ndarray | None = None
@@ -245,7 +254,7 @@ class Agent:
         for term in self.terms:
             if isinstance(term, ValueConcentrationSource):
                 value = term.concentration(context)
-        decision = self.stop_rule.check(self._step, goal, has_candidates, value)
+        decision = self.stop_rule.check(self._step, goal, has_candidates, value, travelled=self._travelled)
         kappa = cfg.planner.kappa
         if decision.stop:
             action, mode = Action.make_stop(kappa), StepMode.STOP

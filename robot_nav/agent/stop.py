@@ -1,8 +1,14 @@
 """The one stop rule shared by every variant (DESIGN.md: fair comparisons need one stop rule).
 
 `StopRule.check(...)` stops, in priority order, when
-1. the goal is grounded: the reasoner's `GoalSignal.confidence >= confidence_threshold` and its
-   `distance <= stop_distance`, for `confirm_steps` consecutive decisions;
+1. the goal is grounded: the reasoner's `GoalSignal.confidence >= confidence_threshold`, its
+   `distance <= stop_distance`, seen from at least `min_views` distinct viewpoints (when the reasoner
+   reports views), for `confirm_steps` consecutive decisions whose grounded xy stay within
+   `consistency_radius` of each other (a goal that jumps around the map is not grounded), and only
+   once the robot has travelled `travel_per_clause` metres (odometry path) per instruction clause before
+   the goal's clause: a crude progress proxy through the sub-instructions, since a robot cannot have
+   followed "enter the corridor, pass the picture, ..." without moving (the goal landmark's category
+   is often also right next to the start: "the green painting" vs a painting beside the start pose);
 2. the value concentrates near the agent (imagination variants; off unless `value_mass_threshold` is set):
    `ValueConcentration.mass_near >= value_mass_threshold` together with a grounding confidence of at
    least `value_confidence_floor`;
@@ -36,12 +42,15 @@ class GoalSignal:
     confidence: float  # [-] in [0, 1]
     distance: float  # [m] from base_link to the grounded goal; inf when unknown
     xy: tuple[float, float] | None = None  # [m] odom position of the grounded goal, if localised
+    views: int | None = None  # [-] distinct viewpoints that saw the grounded goal; None = not reported
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.confidence) and 0.0 <= self.confidence <= 1.0):
             raise ValueError(f"GoalSignal.confidence must be in [0, 1], got {self.confidence!r}")
         if math.isnan(self.distance) or self.distance < 0:
             raise ValueError(f"GoalSignal.distance must be >= 0 (inf allowed), got {self.distance!r}")
+        if self.views is not None and not (isinstance(self.views, int) and self.views >= 0):
+            raise ValueError(f"GoalSignal.views must be None or an int >= 0, got {self.views!r}")
 
     @classmethod
     def none(cls) -> GoalSignal:
@@ -61,12 +70,15 @@ class StopConfig:
     confidence_threshold: float = 0.6  # [-] goal grounding confidence needed to stop
     stop_distance: float = 1.0  # [m] the grounded goal must be at most this far
     confirm_steps: int = 2  # [decisions] consecutive grounded decisions before stopping
+    min_views: int = 2  # [-] distinct viewpoints the grounded goal needs (if the reasoner reports views)
+    consistency_radius: float = 0.5  # [m] grounded xy of consecutive confirming decisions stay this close
+    travel_per_clause: float = 0.75  # [m] path length needed per clause before the goal's; 0 = no gate
     no_frontier_patience: int = 8  # [decisions] without any candidate before stopping
     value_mass_threshold: float | None = None  # [-] value-concentration cue; None disables it
     value_confidence_floor: float = 0.3  # [-] grounding confidence needed with the value cue
 
     def __post_init__(self) -> None:
-        for name in ("max_steps", "confirm_steps", "no_frontier_patience"):
+        for name in ("max_steps", "confirm_steps", "no_frontier_patience", "min_views"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"StopConfig.{name} must be an int >= 1, got {value!r}")
@@ -76,6 +88,14 @@ class StopConfig:
                 raise ConfigError(f"StopConfig.{name} must be in [0, 1], got {value!r}")
         if not (math.isfinite(self.stop_distance) and self.stop_distance > 0):
             raise ConfigError(f"StopConfig.stop_distance must be finite and > 0, got {self.stop_distance!r}")
+        if not (math.isfinite(self.consistency_radius) and self.consistency_radius > 0):
+            raise ConfigError(
+                f"StopConfig.consistency_radius must be finite and > 0, got {self.consistency_radius!r}"
+            )
+        if not (math.isfinite(self.travel_per_clause) and self.travel_per_clause >= 0):
+            raise ConfigError(
+                f"StopConfig.travel_per_clause must be finite and >= 0, got {self.travel_per_clause!r}"
+            )
         if self.value_mass_threshold is not None and not (0.0 < self.value_mass_threshold <= 1.0):
             raise ConfigError(
                 "StopConfig.value_mass_threshold must be None or in (0, 1], "
@@ -96,8 +116,13 @@ class StopRule:
         self.config = config or StopConfig()
         self.reset()
 
-    def reset(self) -> None:
+    def reset(self, clauses: int = 1) -> None:
+        """New episode; `clauses` = number of sub-instructions of its instruction (1 = a bare goal)."""
+        if not (isinstance(clauses, int) and clauses >= 1):
+            raise ValueError(f"StopRule.reset: clauses must be an int >= 1, got {clauses!r}")
+        self._required_travel = self.config.travel_per_clause * (clauses - 1)  # [m]
         self._grounded = 0
+        self._grounded_xy: tuple[float, float] | None = None
         self._no_candidates = 0
 
     @property
@@ -110,11 +135,29 @@ class StopRule:
         goal: GoalSignal,
         has_candidates: bool,
         value: ValueConcentration | None = None,
+        travelled: float | None = None,
     ) -> StopDecision:
-        """Decide at decision `step` (0-based count of decisions already taken)."""
+        """Decide at decision `step` (0-based count of decisions already taken).
+
+        `travelled` [m]: odometry path length so far; None = not tracked (no progress gate)."""
         cfg = self.config
-        grounded = goal.confidence >= cfg.confidence_threshold and goal.distance <= cfg.stop_distance
-        self._grounded = self._grounded + 1 if grounded else 0
+        grounded = (
+            goal.confidence >= cfg.confidence_threshold
+            and goal.distance <= cfg.stop_distance
+            and (goal.views is None or goal.views >= cfg.min_views)
+            and (travelled is None or travelled >= self._required_travel)
+        )
+        if not grounded:
+            self._grounded, self._grounded_xy = 0, None
+        else:
+            consistent = (
+                self._grounded_xy is None
+                or goal.xy is None
+                or math.dist(goal.xy, self._grounded_xy) <= cfg.consistency_radius
+            )
+            self._grounded = self._grounded + 1 if consistent else 1
+            if self._grounded_xy is None or not consistent:
+                self._grounded_xy = goal.xy  # the first decision of a streak anchors it
         self._no_candidates = 0 if has_candidates else self._no_candidates + 1
         if self._grounded >= cfg.confirm_steps:
             return StopDecision(True, StopReason.GOAL_GROUNDED)

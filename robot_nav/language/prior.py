@@ -49,7 +49,10 @@ class PriorConfig:
     ray_samples: int = 4  # [-] free-space samples per ray, evenly spaced before the hit point
     goal_top_k: int = 3  # [patches] frame goal confidence = mean of the top-k patch goal probabilities
     goal_min_confidence: float = 0.1  # [-] fused confidence a cell needs to be a goal candidate
-    goal_near_fraction: float = 0.8  # [-] goal distance = nearest cell with >= this x the best probability
+    goal_near_fraction: float = 0.8  # [-] goal distance = nearest cell of the best cell's blob with >= this x
+    goal_signal: str = "margin"  # goal channel: "margin" (p_goal vs best rival) or "ratio" (p_goal / max p)
+    view_min_value: float = 0.55  # [-] frame goal value a cell needs for the frame to count as a view of it
+    view_baseline: float = 0.3  # [m] camera displacement between two views of a cell to count as distinct
 
     def __post_init__(self) -> None:
         if self.pixel_stride < 1:
@@ -72,6 +75,16 @@ class PriorConfig:
         if not (0.0 < self.goal_near_fraction <= 1.0):
             raise ConfigError(
                 f"PriorConfig.goal_near_fraction must be in (0, 1], got {self.goal_near_fraction}"
+            )
+        if self.goal_signal not in ("margin", "ratio"):
+            raise ConfigError(
+                f"PriorConfig.goal_signal must be 'margin' or 'ratio', got {self.goal_signal!r}"
+            )
+        if not (0.0 <= self.view_min_value <= 1.0):
+            raise ConfigError(f"PriorConfig.view_min_value must be in [0, 1], got {self.view_min_value!r}")
+        if not (math.isfinite(self.view_baseline) and self.view_baseline >= 0):
+            raise ConfigError(
+                f"PriorConfig.view_baseline must be finite and >= 0, got {self.view_baseline!r}"
             )
         if not (self.full_coverage >= self.support_min):
             raise ConfigError(f"PriorConfig.full_coverage must be >= support_min, got {self.full_coverage}")
@@ -123,6 +136,7 @@ class GoalGrounding:
     position: tuple[float, float] | None  # [m] odom (x, y) of the best goal cell
     frame_confidence: float  # [-] goal probability in the latest frame (mean of the top-k patches)
     frame_distance: float  # [m] median range of the latest frame's goal pixels (inf if none)
+    views: int = 0  # [-] distinct viewpoints (>= view_baseline apart) that saw the grounded goal blob
 
 
 @dataclass(frozen=True, eq=False)
@@ -283,6 +297,9 @@ class PriorMap:
         self.config = config or PriorConfig()
         self.geometry: GridGeometry | None = None
         self.value = self.confidence = self.goal_value = self.goal_confidence = np.zeros((0, 0), np.float32)
+        # per cell: number of distinct viewpoints whose frame showed the goal there, and the camera (x, y)
+        # of the last counted view (meaningful where views > 0)
+        self.goal_views = self.view_x = self.view_y = np.zeros((0, 0), np.float32)
 
     def ensure(self, geometry: GridGeometry) -> None:
         if self.geometry == geometry:
@@ -295,12 +312,20 @@ class PriorMap:
                 z.copy(),
                 z.copy(),
             )
+            self.goal_views, self.view_x, self.view_y = z.copy(), z.copy(), z.copy()
         else:
             old = self.geometry
-            self.value, self.confidence, self.goal_value, self.goal_confidence = (
-                _rewindow(g, old, geometry)
-                for g in (self.value, self.confidence, self.goal_value, self.goal_confidence)
-            )
+            grids = (self.value, self.confidence, self.goal_value, self.goal_confidence)
+            grids += (self.goal_views, self.view_x, self.view_y)
+            (
+                self.value,
+                self.confidence,
+                self.goal_value,
+                self.goal_confidence,
+                self.goal_views,
+                self.view_x,
+                self.view_y,
+            ) = (_rewindow(g, old, geometry) for g in grids)
         self.geometry = geometry
 
     def integrate(
@@ -319,30 +344,46 @@ class PriorMap:
             goal, depth, intrinsics, T_base_camera, pose, self.geometry, self.config, rays=False
         )
         self.goal_value, self.goal_confidence = fuse(self.goal_value, self.goal_confidence, gv, gc)
+        # multi-view evidence: a frame is a new view of a cell when it shows the goal there and its camera
+        # is >= view_baseline from the camera of the cell's last counted view (turning in place is one view)
+        T = np.asarray(T_base_camera, dtype=np.float64)
+        c, s_ = math.cos(pose.yaw), math.sin(pose.yaw)
+        cx, cy = pose.x + c * T[0, 3] - s_ * T[1, 3], pose.y + s_ * T[0, 3] + c * T[1, 3]
+        seen = (gv >= self.config.view_min_value) & (gc >= self.config.goal_min_confidence)
+        far = np.hypot(self.view_x - cx, self.view_y - cy) >= self.config.view_baseline
+        new = seen & ((self.goal_views < 0.5) | far)
+        self.goal_views = np.where(new, self.goal_views + 1.0, self.goal_views).astype(np.float32)
+        self.view_x = np.where(new, np.float32(cx), self.view_x).astype(np.float32)
+        self.view_y = np.where(new, np.float32(cy), self.view_y).astype(np.float32)
 
-    def best_goal(self, pose: Pose2D) -> tuple[float, float, tuple[float, float] | None]:
-        """(fused goal probability, distance [m] from pose, odom xy) of the goal, or (0, inf, None).
+    def best_goal(self, pose: Pose2D) -> tuple[float, float, tuple[float, float] | None, int]:
+        """(fused goal probability, distance [m] from pose, odom xy, views) of the goal, or (0, inf, None, 0).
 
         The confidence is the goal probability of the cell maximising probability x confidence (among
-        cells with confidence >= goal_min_confidence). Distance and position are those of the nearest
-        cell whose probability is within `goal_near_fraction` of that best one: the near surface of the
-        goal, not a cell on the wall behind it that caught the upsampled alignment of its top edge.
+        cells with confidence >= goal_min_confidence). The grounded object is that cell's blob: the
+        8-connected cells whose probability is within `goal_near_fraction` of the best one. Distance and
+        position are those of the blob cell nearest the robot (the goal's near surface, not the wall
+        behind it, and never a high cell of some other, unconnected blob); `views` is the largest number
+        of distinct viewpoints that saw any blob cell.
         """
         if self.geometry is None or self.goal_value.size == 0:
-            return 0.0, math.inf, None
+            return 0.0, math.inf, None, 0
         ok = self.goal_confidence >= self.config.goal_min_confidence
         score = np.where(ok, self.goal_value * self.goal_confidence, -1.0)
         idx = int(np.argmax(score))
         if score.flat[idx] <= 0:
-            return 0.0, math.inf, None
+            return 0.0, math.inf, None, 0
         value = float(self.goal_value.flat[idx])
         g = self.geometry
-        iy, ix = np.nonzero(ok & (self.goal_value >= self.config.goal_near_fraction * value))
+        mask = (ok & (self.goal_value >= self.config.goal_near_fraction * value)).astype(np.uint8)
+        _, labels = cv2.connectedComponents(mask, connectivity=8)
+        iy, ix = np.nonzero(labels == labels.flat[idx])
         x = g.origin[0] + (ix + 0.5) * g.resolution
         y = g.origin[1] + (iy + 0.5) * g.resolution
         d = np.hypot(x - pose.x, y - pose.y)
         k = int(np.argmin(d))
-        return value, float(d[k]), (float(x[k]), float(y[k]))
+        views = round(float(self.goal_views[iy, ix].max())) if len(iy) else 0
+        return value, float(d[k]), (float(x[k]), float(y[k])), views
 
 
 class LanguageReasoner:
@@ -397,19 +438,22 @@ class LanguageReasoner:
         frame_score = 0.0
         if obs.frame_ok:
             a = self.scorer.align(obs.rgb[None], instruction)
-            s, goal = a.s[0], a.goal[0]
+            s = a.s[0]
+            use_margin = self.config.goal_signal == "margin" and a.goal_margin is not None
+            goal = a.goal_margin[0] if use_margin else a.goal[0]
+            goal_patch = a.goal_margin_patch[0] if use_margin else a.goal_patch[0]
             if s.shape != obs.depth.shape:
                 s = cv2.resize(s, obs.depth.shape[::-1], interpolation=cv2.INTER_LINEAR)
                 goal = cv2.resize(goal, obs.depth.shape[::-1], interpolation=cv2.INTER_LINEAR)
             self._map.integrate(s, goal, obs.depth, obs.intrinsics, obs.T_base_camera, obs.odom)
-            k = min(self.config.goal_top_k, a.goal_patch[0].size)
-            flat = np.sort(a.goal_patch[0].ravel())
+            k = min(self.config.goal_top_k, goal_patch.size)
+            flat = np.sort(goal_patch.ravel())
             frame_score = float(
                 np.sort(a.s_patch[0].ravel())[-max(1, int(0.05 * a.s_patch[0].size)) :].mean()
             )
             self._last_frame = (float(flat[-k:].mean()), _goal_range(goal, obs, self.config))
-        conf, dist, xy = self._map.best_goal(obs.odom)
-        grounding = GoalGrounding(conf, dist, xy, self._last_frame[0], self._last_frame[1])
+        conf, dist, xy, views = self._map.best_goal(obs.odom)
+        grounding = GoalGrounding(conf, dist, xy, self._last_frame[0], self._last_frame[1], views)
         m = self._map
         self._last = LanguagePrior(
             geometry,
@@ -438,7 +482,7 @@ class LanguageReasoner:
 
         g = self.update(instruction, obs, map_state).grounding
         conf = float(np.clip(g.confidence, 0.0, 1.0)) if math.isfinite(g.confidence) else 0.0
-        return GoalSignal(conf, g.distance, g.position)
+        return GoalSignal(conf, g.distance, g.position, views=g.views)
 
     def frame_scores(self, images, instruction: str | None = None) -> np.ndarray:
         """Frame-level alignment (B,) of any images (B, 3, H, W), e.g. imagined frames."""

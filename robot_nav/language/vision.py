@@ -300,6 +300,8 @@ class Alignment:
     goal: np.ndarray  # (B, H, W) float32 in [0, 1]: relative probability that the pixel shows the goal
     s_patch: np.ndarray  # (B, h, w) patch-level s
     goal_patch: np.ndarray  # (B, h, w) patch-level goal probability
+    goal_margin: np.ndarray | None = None  # (B, H, W) p_goal / (p_goal + max_{k != goal} p_k) in [0, 1]
+    goal_margin_patch: np.ndarray | None = None  # (B, h, w) patch-level goal margin
 
 
 class LanguageScorer:
@@ -374,12 +376,20 @@ class LanguageScorer:
         r = p / p.amax(dim=1, keepdim=True)  # (B, K, h, w): 1 for the winning phrase of each patch
         s = torch.einsum("bkhw,k->bhw", r, torch.from_numpy(q.weights))  # (B, h, w)
         goal = r[:, 0]  # (B, h, w)
-        up = F.interpolate(torch.stack([s, goal], 1), size=out_hw, mode="bilinear", align_corners=False)
+        # calibrated goal evidence: the goal's probability against its strongest competitor (0.5 = a tie,
+        # > 0.5 only where the goal phrase clearly beats every other phrase; r_goal is 1 for any win)
+        rival = p[:, 1:].amax(dim=1) if p.shape[1] > 1 else torch.zeros_like(p[:, 0])  # (B, h, w)
+        margin = p[:, 0] / (p[:, 0] + rival).clamp_min(1e-12)  # (B, h, w)
+        up = F.interpolate(
+            torch.stack([s, goal, margin], 1), size=out_hw, mode="bilinear", align_corners=False
+        )
         return Alignment(
             s=up[:, 0].clamp(0, 1).numpy(),
             goal=up[:, 1].clamp(0, 1).numpy(),
             s_patch=s.numpy(),
             goal_patch=goal.numpy(),
+            goal_margin=up[:, 2].clamp(0, 1).numpy(),
+            goal_margin_patch=margin.numpy(),
         )
 
     def frame_scores(

@@ -202,3 +202,28 @@ def test_agent_gives_up_a_target_it_makes_no_progress_to() -> None:
     assert math.dist(blocked, first) < 0.5
     later = [i.chosen.target for i in infos[12:] if i.chosen is not None]
     assert all(math.dist(t, blocked) > config.planner.blocked_radius for t in later)
+
+
+def test_goal_stop_waits_for_progress_through_the_instruction() -> None:
+    """A goal grounded at the start of a multi-clause instruction does not stop the robot there."""
+
+    class _Parsed:
+        sub_instructions = ("veer right", "enter the corridor", "stop at the painting")
+
+    class AtStart(SideReasoner):
+        parsed = _Parsed()
+
+        def goal_confidence(self, instruction, obs, map_state):
+            d = math.dist((obs.odom.x, obs.odom.y), (0.5, 0.0))
+            return GoalSignal(0.9, d, (0.5, 0.0))  # always grounded next to the start pose
+
+    stop = dataclasses.replace(VARIANTS["frontier"].stop, travel_per_clause=1.0, stop_distance=20.0)
+    config = dataclasses.replace(VARIANTS["frontier"], initial_spin=False, stop=stop)
+    agent = Agent(config, LIMITS, reasoner=AtStart(1.0))
+    agent.reset("veer right, enter the corridor, and stop at the painting")
+    robot = make_robot()
+    trace = run_episode(robot, agent, 150)
+    assert trace.stopped and trace.stop_reason is StopReason.GOAL_GROUNDED
+    path = float(np.hypot(*np.diff(trace.odom[:, :2], axis=0).T).sum())
+    assert path >= 2.0 - 1e-9  # 2 clauses before the goal's x 1 m
+    assert trace.n_steps > 2

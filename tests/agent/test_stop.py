@@ -62,3 +62,53 @@ def test_validation() -> None:
         StopConfig(max_steps=0)
     with pytest.raises(ConfigError, match="value_mass_threshold"):
         StopConfig(value_mass_threshold=1.5)
+
+
+def test_grounding_needs_distinct_views_when_reported() -> None:
+    rule = StopRule(StopConfig(confirm_steps=2, min_views=2))
+    one = GoalSignal(0.9, 0.5, (1.0, 0.0), views=1)
+    two = GoalSignal(0.9, 0.5, (1.0, 0.0), views=2)
+    assert not rule.check(0, one, True).stop
+    assert not rule.check(1, one, True).stop  # one viewpoint (e.g. turning in place) never stops
+    assert not rule.check(2, two, True).stop
+    d = rule.check(3, two, True)
+    assert d.stop and d.reason is StopReason.GOAL_GROUNDED
+    # a reasoner that does not report views is not gated
+    rule = StopRule(StopConfig(confirm_steps=1, min_views=5))
+    assert rule.check(0, NEAR, True).stop
+
+
+def test_grounded_xy_must_stay_consistent() -> None:
+    rule = StopRule(StopConfig(confirm_steps=2, consistency_radius=0.5))
+    a = GoalSignal(0.9, 0.5, (1.0, 0.0))
+    b = GoalSignal(0.9, 0.5, (-1.0, 2.0))  # a different place: restarts the streak
+    assert not rule.check(0, a, True).stop
+    assert not rule.check(1, b, True).stop
+    d = rule.check(2, GoalSignal(0.9, 0.4, (-1.2, 2.1)), True)
+    assert d.stop and d.reason is StopReason.GOAL_GROUNDED
+
+
+def test_new_fields_validation() -> None:
+    with pytest.raises(ValueError, match="views"):
+        GoalSignal(0.5, 1.0, None, views=-1)
+    with pytest.raises(ConfigError, match="min_views"):
+        StopConfig(min_views=0)
+    with pytest.raises(ConfigError, match="consistency_radius"):
+        StopConfig(consistency_radius=0.0)
+
+
+def test_goal_stop_needs_progress_through_earlier_clauses() -> None:
+    rule = StopRule(StopConfig(confirm_steps=1, travel_per_clause=1.0))
+    rule.reset(clauses=3)  # two clauses before the goal's: 2 m of travel first
+    assert not rule.check(0, NEAR, True, travelled=0.3).stop  # the goal's category right by the start
+    assert not rule.check(1, NEAR, True, travelled=1.9).stop
+    d = rule.check(2, NEAR, True, travelled=2.1)
+    assert d.stop and d.reason is StopReason.GOAL_GROUNDED
+    rule.reset()  # a bare goal ("find a chair"): no travel needed
+    assert rule.check(0, NEAR, True, travelled=0.0).stop
+    rule.reset(clauses=3)
+    assert rule.check(0, NEAR, True).stop  # travel not tracked: no gate
+    with pytest.raises(ValueError, match="clauses"):
+        rule.reset(clauses=0)
+    with pytest.raises(ConfigError, match="travel_per_clause"):
+        StopConfig(travel_per_clause=-1.0)

@@ -196,4 +196,41 @@ def test_reasoner_matches_agent_protocol():
 
 def test_prior_map_no_goal():
     m = PriorMap()
-    assert m.best_goal(Pose2D(0, 0, 0)) == (0.0, math.inf, None)
+    assert m.best_goal(Pose2D(0, 0, 0)) == (0.0, math.inf, None, 0)
+
+
+def test_goal_distance_is_to_the_grounded_blob_not_any_high_cell():
+    m = PriorMap()
+    geo = GridGeometry(0.05, (-5.0, -5.0), (200, 200))
+    m.ensure(geo)
+    m.goal_confidence[:] = 0.5
+    m.goal_value[100:104, 160:164] = 0.9  # the grounded blob, x ~ 3.0 m
+    m.goal_value[100, 110] = 0.8  # an unconnected speck 0.5 m ahead: >= 0.8 x best, but not the goal
+    conf, dist, xy, views = m.best_goal(Pose2D(0, 0, 0))
+    assert conf == pytest.approx(0.9)
+    assert 2.9 < dist < 3.1 and xy[0] > 2.9
+    assert views == 0
+
+
+def test_goal_views_count_distinct_viewpoints_only():
+    cfg = PriorConfig(view_baseline=0.3, view_min_value=0.5)
+    m = PriorMap(cfg)
+    m.ensure(GEO)
+    goal = np.zeros((64, 64), np.float32)
+    goal[24:40, 24:40] = 1.0
+    depth = np.full((64, 64), 1.5, np.float32)
+    s = np.zeros_like(goal)
+    for yaw in (0.0, 0.02, -0.02):  # turning in place: one viewpoint
+        m.integrate(s, goal, depth, INTR, T_BC, Pose2D(0, 0, yaw))
+    assert m.best_goal(Pose2D(0, 0, 0))[3] == 1
+    # 0.4 m back, the same wall (z-depth 0.4 m larger) and goal still in view: a second viewpoint
+    m.integrate(s, goal, depth + 0.4, INTR, T_BC, Pose2D(-0.4, 0, 0))
+    assert m.best_goal(Pose2D(0, 0, 0))[3] >= 2
+
+
+def test_margin_goal_signal_config():
+    assert PriorConfig().goal_signal == "margin"
+    with pytest.raises(ConfigError, match="goal_signal"):
+        PriorConfig(goal_signal="softmax")
+    with pytest.raises(ConfigError, match="view_baseline"):
+        PriorConfig(view_baseline=-1.0)

@@ -164,3 +164,18 @@ def test_phrase_bank_with_real_encoder(minilm):
     bank = build_phrase_bank(("bed", "sofa", "wine_rack"), minilm)
     assert bank.embeddings.shape[:2] == (3, max(len(phrases_for(n)) for n in ("bed", "sofa", "wine_rack")))
     np.testing.assert_allclose(np.linalg.norm(bank.prototypes, axis=1), 1.0, atol=1e-5)
+
+
+def test_goal_margin_is_calibrated_against_the_best_rival(hash_encoder):
+    goal, other = hash_encoder.encode(["fridge", "sofa"])
+    meta = ReasonerWeightsMeta(SMALL, ("bed", "wall"), ("kitchen",))
+    a = LanguageScorer(_FixedFeatures(other, goal), meta, hash_encoder).align(
+        torch.rand(1, 3, 64, 64), "walk past the sofa and stop by the fridge"
+    )
+    assert a.goal_margin is not None and a.goal_margin.shape == (1, 64, 64)
+    assert a.goal_margin_patch is not None and a.goal_margin_patch.shape == (1, 8, 8)
+    assert 0.0 <= a.goal_margin.min() and a.goal_margin.max() <= 1.0
+    # where the goal phrase wins the margin is > 0.5, where another phrase wins it is < 0.5, and the
+    # margin never exceeds the winner-take-all ratio r_goal (which is 1 for any win, however narrow)
+    assert a.goal_margin_patch[0, :, 4:].min() > 0.5 and a.goal_margin_patch[0, :, :4].max() < 0.5
+    assert np.all(a.goal_margin_patch <= a.goal_patch + 1e-6)
