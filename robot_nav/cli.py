@@ -29,6 +29,22 @@ _COMMAND_MODULES: tuple[str, ...] = (
 )
 
 
+_TRAIN_ATTR = "_robot_nav_train_targets"
+
+
+def train_subparsers(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
+    """The sub-parsers of the shared `robot-nav train TARGET` group; every room that trains a shipped
+    model adds its TARGET here (the group is created by whichever room registers first)."""
+    parser = sub.choices.get("train")
+    if parser is None:
+        parser = sub.add_parser("train", help="train a model shipped in weights/")
+    targets = getattr(parser, _TRAIN_ATTR, None)
+    if targets is None:
+        targets = parser.add_subparsers(dest="target", metavar="TARGET", parser_class=type(parser))
+        setattr(parser, _TRAIN_ATTR, targets)
+    return targets
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one-line reason, exit 2 (argparse's convention)
         self.exit(2, f"{self.prog}: error: {message}\n")

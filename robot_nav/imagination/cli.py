@@ -18,6 +18,7 @@ import json
 import time
 from pathlib import Path
 
+from robot_nav.cli import train_subparsers
 from robot_nav.imagination.cdit import CDiT_models
 from robot_nav.paths import repo_root
 
@@ -144,19 +145,6 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     return 0
 
 
-_TRAIN_ATTR = "_robot_nav_train_targets"  # the shared `train` group protocol (same as robot_nav.language.cli)
-
-
-def train_subparsers(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
-    """The sub-parsers of the shared `train` command (created on first use by whichever room comes first)."""
-    parser = sub.choices.get("train")
-    if parser is None:
-        parser = sub.add_parser("train", help="train a model shipped in weights/")
-    targets = getattr(parser, _TRAIN_ATTR, None)
-    if targets is None:
-        targets = parser.add_subparsers(dest="target", metavar="TARGET", parser_class=type(parser))
-        setattr(parser, _TRAIN_ATTR, targets)
-    return targets
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -4,8 +4,8 @@
     robot-nav language parse "walk past the sofa, then turn left into the kitchen and stop by the fridge"
     robot-nav language parse --r2r      # goal-landmark coverage on the shared R2R val_unseen instructions
 
-`train` is a command group other rooms may also add targets to: `train_subparsers(sub)` returns its
-sub-parsers, creating the group if no room has yet.
+`train` is a command group other rooms also add targets to: `robot_nav.cli.train_subparsers(sub)`
+returns its sub-parsers, creating the group if no room has yet.
 """
 
 from __future__ import annotations
@@ -13,21 +13,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from robot_nav.cli import train_subparsers
 from robot_nav.errors import ConfigError
-
-_TRAIN_ATTR = "_robot_nav_train_targets"
-
-
-def train_subparsers(sub: argparse._SubParsersAction) -> argparse._SubParsersAction:
-    """The sub-parsers of the shared `train` command (created on first use)."""
-    parser = sub.choices.get("train")
-    if parser is None:
-        parser = sub.add_parser("train", help="train a model shipped in weights/")
-    targets = getattr(parser, _TRAIN_ATTR, None)
-    if targets is None:
-        targets = parser.add_subparsers(dest="target", metavar="TARGET", parser_class=type(parser))
-        setattr(parser, _TRAIN_ATTR, targets)
-    return targets
 
 
 def register(sub: argparse._SubParsersAction) -> None:
