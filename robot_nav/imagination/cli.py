@@ -145,8 +145,6 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     return 0
 
 
-
-
 def register(subparsers: argparse._SubParsersAction) -> None:
     tsub = train_subparsers(subparsers)
 
