@@ -34,53 +34,25 @@ def single_views(scenes: int, goals: tuple[str, ...]) -> int:
     threshold can be read off."""
     import dataclasses as dc
 
+    from robot_nav.language.grounding_check import single_views as held_views
     from robot_nav.language.prior import LanguageReasoner, PriorConfig
-    from robot_nav.mapping.mapper import Mapper
-    from robot_nav.robot.spec import load_robot_spec
-    from robot_nav.robot.types import Pose2D
-    from robot_nav.scenes.build import build_scene
-    from robot_nav.scenes.navgrid import build_navgrid
-    from robot_nav.scenes.registry import list_scenes, load_named_spec
-    from robot_nav.sim.sim_robot import SimRobot
+    from robot_nav.scenes.registry import list_scenes
 
     base = LanguageReasoner.from_weights()
     reasoners = {
         m: LanguageReasoner(base.scorer, dc.replace(PriorConfig(), goal_signal=m))
         for m in ("ratio", "margin")
     }
-    rs = load_robot_spec()
     rows = []
     infos = list_scenes("train")
-    for info in infos[:: max(1, len(infos) // scenes)][:scenes]:
-        spec = load_named_spec(info.name)
-        nav = build_navgrid(spec, rs.footprint_radius)
-        free = np.argwhere(nav.free)
-        xy = np.asarray(nav.origin) + (free[:, ::-1] + 0.5) * nav.resolution
-        robot = SimRobot(rs, build_scene(spec))
-        try:
-            for goal in goals:
-                objs = [o for o in spec.objects if o.category == goal]
-                if not objs:
-                    continue
-                o = objs[0]
-                d = np.hypot(xy[:, 0] - o.position[0], xy[:, 1] - o.position[1])
-                k = np.where((d > 0.9) & (d < 1.5))[0]
-                if not len(k):
-                    continue
-                p = xy[k[len(k) // 2]]
-                yaw = math.atan2(o.position[1] - p[1], o.position[0] - p[0])
-                text = f"walk down the hallway and stop next to the {goal.replace('_', ' ')}"
-                for face in (0.0, math.pi):
-                    obs = robot.reset(Pose2D(float(p[0]), float(p[1]), yaw + face))
-                    state = Mapper().update(obs)
-                    row = {"goal": goal, "facing": face == 0.0}
-                    for m, r in reasoners.items():
-                        r.reset(text)
-                        sig = r.goal_confidence(text, obs, state)
-                        row[m] = (sig.confidence, sig.distance)
-                    rows.append(row)
-        finally:
-            robot.close()
+    names = [info.name for info in infos[:: max(1, len(infos) // scenes)][:scenes]]
+    for view in held_views(names, goals):
+        row = {"goal": view.goal, "facing": view.facing}
+        for m, r in reasoners.items():
+            r.reset(view.text)
+            sig = r.goal_confidence(view.text, view.obs, view.map_state)
+            row[m] = (sig.confidence, sig.distance)
+        rows.append(row)
     for m in ("ratio", "margin"):
         print(f"goal signal {m!r}: one frame, distance <= 1.5 m")
         for thr in (0.5, 0.55, 0.6, 0.65, 0.7, 0.8):

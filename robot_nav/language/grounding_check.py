@@ -13,31 +13,40 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 
-def run(
-    scenes: int, threshold: float, distance: float, goals: tuple[str, ...]
-) -> dict[str, tuple[int, int, int, int]]:
-    """Per goal: (facing passes, facing poses, away passes, away poses)."""
-    from robot_nav.language.prior import LanguageReasoner
+@dataclass(frozen=True)
+class SingleView:
+    """One held-out observation near a goal instance, for single-frame grounding checks."""
+
+    goal: str  # goal category
+    facing: bool  # True: the camera faces the instance; False: facing away
+    text: str  # instruction naming the goal
+    obs: Any  # robot_nav.robot.types.Observation
+    map_state: Any  # robot_nav.mapping.MapState after this one frame
+
+
+def single_views(scene_names: list[str], goals: tuple[str, ...]) -> Iterator[SingleView]:
+    """For each scene and goal category present: one observation at a navigable cell 0.9-1.5 m from the
+    first instance's centre, facing it and facing away (robot and scene built once per scene)."""
     from robot_nav.mapping.mapper import Mapper
     from robot_nav.robot.spec import load_robot_spec
     from robot_nav.robot.types import Pose2D
     from robot_nav.scenes.build import build_scene
     from robot_nav.scenes.navgrid import build_navgrid
-    from robot_nav.scenes.registry import list_scenes, load_named_spec
+    from robot_nav.scenes.registry import load_named_spec
     from robot_nav.sim.sim_robot import SimRobot
 
-    reasoner = LanguageReasoner.from_weights()
     rs = load_robot_spec()
-    out = {g: [0, 0, 0, 0] for g in goals}
-    for info in list_scenes("val_unseen")[:scenes]:
-        spec = load_named_spec(info.name)
+    for name in scene_names:
+        spec = load_named_spec(name)
         nav = build_navgrid(spec, rs.footprint_radius)
-        free = np.argwhere(nav.free)
-        xy = np.asarray(nav.origin) + (free[:, ::-1] + 0.5) * nav.resolution
+        xy = nav.cell_to_world(np.argwhere(nav.free)[:, ::-1])
         robot = SimRobot(rs, build_scene(spec))
         try:
             for goal in goals:
@@ -52,15 +61,29 @@ def run(
                 p = xy[k[len(k) // 2]]
                 yaw = math.atan2(o.position[1] - p[1], o.position[0] - p[0])
                 text = f"walk down the hallway and stop next to the {goal.replace('_', ' ')}"
-                for j, face in enumerate((0.0, math.pi)):
+                for face in (0.0, math.pi):
                     obs = robot.reset(Pose2D(float(p[0]), float(p[1]), yaw + face))
-                    state = Mapper().update(obs)
-                    reasoner.reset(text)
-                    sig = reasoner.goal_confidence(text, obs, state)
-                    out[goal][2 * j] += int(sig.confidence >= threshold and sig.distance <= distance)
-                    out[goal][2 * j + 1] += 1
+                    yield SingleView(goal, face == 0.0, text, obs, Mapper().update(obs))
         finally:
             robot.close()
+
+
+def run(
+    scenes: int, threshold: float, distance: float, goals: tuple[str, ...]
+) -> dict[str, tuple[int, int, int, int]]:
+    """Per goal: (facing passes, facing poses, away passes, away poses)."""
+    from robot_nav.language.prior import LanguageReasoner
+    from robot_nav.scenes.registry import list_scenes
+
+    reasoner = LanguageReasoner.from_weights()
+    out = {g: [0, 0, 0, 0] for g in goals}
+    names = [info.name for info in list_scenes("val_unseen")[:scenes]]
+    for view in single_views(names, goals):
+        reasoner.reset(view.text)
+        sig = reasoner.goal_confidence(view.text, view.obs, view.map_state)
+        j = 0 if view.facing else 1
+        out[view.goal][2 * j] += int(sig.confidence >= threshold and sig.distance <= distance)
+        out[view.goal][2 * j + 1] += 1
     return {g: tuple(v) for g, v in out.items()}  # type: ignore[misc]
 
 
