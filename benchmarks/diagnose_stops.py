@@ -8,6 +8,15 @@ grounded point to the goals. A stop is a FALSE stop when the robot is outside th
     python benchmarks/diagnose_stops.py --split val_seen --episodes 5 --variant vlfm
     python benchmarks/diagnose_stops.py --split val_seen --episodes 5 --variant vlfm --no-stop --max-steps 150
     python benchmarks/diagnose_stops.py --single-views --scenes 10   # one-frame goal signal, train scenes
+    python benchmarks/diagnose_stops.py --split val_seen --episodes 30 --variant frontier --quiet \
+        --maps /tmp/maps --only-episodes ID1,ID2     # why "no_frontier" stops: final-map analysis + PNGs
+
+`--maps DIR` analyses the final map of every episode that ends with a "no_frontier" stop (frontier
+components dropped as small, frontiers unreachable with the planner's inflation but reachable when squeezed
+to the bare footprint, targets blocked by give-ups, seeds whose rollouts all collide, the ground-truth goal's
+state in the agent's map, ground-truth free area never explored) and renders it to DIR/<episode>.png
+(white navigable, light grey explored-not-navigable, black obstacle, dark grey unexplored, green frontiers,
+magenta ground-truth free but unexplored, red goal, blue robot, orange blocked targets).
 
 `--no-stop` disables the grounding stop (distance threshold ~0) so the whole signal trace can be used to
 pick a stop threshold by precision: it prints, per candidate threshold, how many decisions would be
@@ -69,6 +78,134 @@ def single_views(scenes: int, goals: tuple[str, ...]) -> int:
     return 0
 
 
+def _squeeze_navigable(state, radius: float):
+    """explored, not obstacle, farther than `radius` from obstacles (navigable at another radius)."""
+    import cv2
+
+    r = max(math.ceil(radius / state.resolution - 1e-9), 0)
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    inflated = cv2.dilate(state.obstacle.astype(np.uint8), disk).astype(bool)
+    return state.explored & ~state.obstacle & ~inflated
+
+
+def _reach(nav: np.ndarray, start_cell: tuple[int, int]) -> np.ndarray:
+    """8-connected component of `nav` containing the navigable cell nearest `start_cell` (bool grid)."""
+    import cv2
+
+    ys, xs = np.nonzero(nav)
+    if len(ys) == 0:
+        return np.zeros_like(nav)
+    k = int(np.argmin((ys - start_cell[0]) ** 2 + (xs - start_cell[1]) ** 2))
+    _, labels = cv2.connectedComponents(nav.astype(np.uint8), connectivity=8)
+    return labels == labels[ys[k], xs[k]]
+
+
+def no_frontier_analysis(agent, info, goal_odom: np.ndarray, gt_free_odom: np.ndarray, history: list) -> dict:
+    """Why the map ran out of targets: counts on the final MapState (see the module docstring)."""
+    import cv2
+
+    state = info.map_state
+    mcfg = agent.mapper.config
+    res = state.resolution
+    pose = state.pose
+    start = tuple(int(v) for v in state.world_to_cell(np.array([pose.x, pose.y])))
+    unknown = (~state.explored).astype(np.uint8)
+    near_unknown = cv2.dilate(unknown, np.ones((3, 3), np.uint8)).astype(bool)
+
+    def frontier_stats(nav: np.ndarray) -> tuple[int, int, int]:
+        """(components >= min size, of them reachable from the robot, components dropped as small)."""
+        mask = nav & near_unknown
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+        reach = _reach(nav, start)
+        big = [i for i in range(1, n) if stats[i, cv2.CC_STAT_AREA] >= mcfg.min_frontier_cells]
+        small = n - 1 - len(big)
+        reachable = sum(bool(np.any(reach[labels == i])) for i in big)
+        return len(big), reachable, small
+
+    nav_default = state.navigable
+    big, reachable, small = frontier_stats(nav_default)
+    sq_big, sq_reachable, _ = frontier_stats(_squeeze_navigable(state, mcfg.robot_radius))
+    found = agent.planner.shortest_paths(state, (pose.x, pose.y))
+    blocked = list(info.blocked)
+    n_blocked_frontiers = 0
+    for f in state.frontiers:
+        if blocked and min(math.dist(f.target, b) for b in blocked) <= agent.planner.config.blocked_radius:
+            n_blocked_frontiers += 1
+    # ground truth: free cells (of the episode's metric grid) in the odom frame
+    gt_cells = state.world_to_cell(gt_free_odom)
+    inside = state.in_bounds(gt_cells)
+    gt_in = gt_cells[inside]
+    gt_unexplored = ~state.explored[gt_in[:, 0], gt_in[:, 1]]
+    gt_obstacle = state.obstacle[gt_in[:, 0], gt_in[:, 1]]
+    gcell = state.world_to_cell(goal_odom)
+    g_in = bool(state.in_bounds(gcell))
+    reach = _reach(nav_default, start)
+    goal_state = "outside_window"
+    if g_in:
+        gy, gx = int(gcell[0]), int(gcell[1])
+        y0, y1, x0, x1 = max(gy - 6, 0), gy + 7, max(gx - 6, 0), gx + 7  # ~0.3 m around the goal
+        if not state.explored[gy, gx]:
+            goal_state = "unexplored"
+        elif reach[y0:y1, x0:x1].any():
+            goal_state = "explored_reachable"
+        elif nav_default[y0:y1, x0:x1].any():
+            goal_state = "explored_navigable_unreachable"
+        else:
+            goal_state = "explored_not_navigable"
+    last = history[-12:]
+    return {
+        "frontiers_kept": big,
+        "frontiers_reachable": reachable,
+        "frontiers_dropped_small": small,
+        "squeeze_frontiers": sq_big,
+        "squeeze_frontiers_reachable": sq_reachable,
+        "start_snap_failed": found is None,
+        "blocked_targets": len(blocked),
+        "frontiers_blocked": n_blocked_frontiers,
+        "seeds_but_all_collided": sum(1 for n_seeds, n_cand in last if n_seeds > 0 and n_cand == 0),
+        "goal_state": goal_state,
+        "gt_free_m2": float(inside.sum()) * res * res,
+        "gt_free_unexplored_m2": float(gt_unexplored.sum()) * res * res,
+        "gt_free_marked_obstacle_m2": float(gt_obstacle.sum()) * res * res,
+        "explored_m2": state.explored_area,
+    }
+
+
+def render_map(path: Path, agent, info, goal_odom: np.ndarray, gt_free_odom: np.ndarray) -> None:
+    """The final map as a PNG (colours in the module docstring), north up (+y up), 4 px per cell."""
+    import cv2
+
+    state = info.map_state
+    img = np.full((*state.shape, 3), 60, np.uint8)  # unexplored
+    img[state.explored] = (200, 200, 200)
+    img[state.navigable] = (255, 255, 255)
+    gt_cells = state.world_to_cell(gt_free_odom)
+    gt_cells = gt_cells[state.in_bounds(gt_cells)]
+    un = ~state.explored[gt_cells[:, 0], gt_cells[:, 1]]
+    img[gt_cells[un, 0], gt_cells[un, 1]] = (150, 60, 150)
+    img[state.obstacle] = (0, 0, 0)
+    for f in state.frontiers:
+        img[f.cells[:, 0], f.cells[:, 1]] = (0, 180, 0)
+    ys, xs = np.nonzero(state.explored | state.obstacle)
+    pad = 20
+    y0, y1 = max(ys.min() - pad, 0), min(ys.max() + pad, state.shape[0])
+    x0, x1 = max(xs.min() - pad, 0), min(xs.max() + pad, state.shape[1])
+    crop = np.ascontiguousarray(img[y0:y1, x0:x1])
+    scale = 4
+    crop = cv2.resize(crop, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+
+    def px(xy) -> tuple[int, int]:
+        c = state.world_to_cell(np.asarray(xy, dtype=float))
+        return (int((c[1] - x0) * scale + scale // 2), int((c[0] - y0) * scale + scale // 2))
+
+    for b in info.blocked:
+        cv2.circle(crop, px(b), 3 * scale, (255, 140, 0), 2)
+    cv2.circle(crop, px(goal_odom), 3 * scale, (255, 0, 0), -1)
+    cv2.circle(crop, px((state.pose.x, state.pose.y)), 3 * scale, (0, 0, 255), -1)
+    crop = np.ascontiguousarray(crop[::-1])  # +y up
+    cv2.imwrite(str(path), cv2.cvtColor(crop, cv2.COLOR_RGB2BGR))
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--split", default="val_seen")
@@ -83,6 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--single-views", action="store_true", help="one-frame check on train scenes instead")
     ap.add_argument("--scenes", type=int, default=10)
     ap.add_argument("--goals", default="bed,sofa,toilet,fridge,sink,chair,tv")
+    ap.add_argument("--maps", type=Path, default=None, help="analyse no_frontier stops, write PNGs here")
+    ap.add_argument("--only-episodes", default="", help="comma-separated episode ids (of the selection)")
     args = ap.parse_args(argv)
     if args.single_views:
         return single_views(args.scenes, tuple(args.goals.split(",")))
@@ -95,6 +234,12 @@ def main(argv: list[str] | None = None) -> int:
 
     episodes = select_episodes(runner.load_split_episodes(args.split), args.episodes + args.skip, args.task)
     episodes = episodes[args.skip :]
+    if args.only_episodes:
+        wanted = set(args.only_episodes.split(","))
+        episodes = [ep for ep in episodes if ep.episode_id in wanted]
+    if args.maps is not None:
+        args.maps.mkdir(parents=True, exist_ok=True)
+    analyses: list[dict] = []
     orig_variant_config = runner.variant_config
     if args.no_stop:
 
@@ -111,10 +256,14 @@ def main(argv: list[str] | None = None) -> int:
         goals = ep.goals_xy()
         radius = ep.success_radius
         ep_rows: list[dict] = []
+        final: dict = {"history": []}
 
-        def run_episode(robot, agent, max_steps, on_step=None, _rows=ep_rows, _goals=goals):
+        def run_episode(robot, agent, max_steps, on_step=None, _rows=ep_rows, _goals=goals, _final=final):
             def hook(info, profile):
                 sim = robot.sim
+                _final.update(agent=agent, info=info, origin=sim.odom_origin)
+                if info.plan is not None:
+                    _final["history"].append((info.plan.n_seeds, len(info.plan.candidates)))
                 gt = robot.gt_positions[-1]
                 g = info.goal
                 origin = sim.odom_origin
@@ -152,6 +301,7 @@ def main(argv: list[str] | None = None) -> int:
                         "conf": g.confidence,
                         "dist": g.distance,
                         "robot_goal_dist": float(np.min(np.hypot(*(_goals - np.array(gt)).T))),
+                        "robot_xy": [float(gt[0]), float(gt[1])],
                         "grounded_goal_dist": gdist,
                         "stop": info.stop.reason.value,
                         **extra,
@@ -185,6 +335,27 @@ def main(argv: list[str] | None = None) -> int:
                         f"views={r['views']} raw={r['raw']} robot->goal={r['robot_goal_dist']:.2f} "
                         f"grounded->goal={r['grounded_goal_dist']:.2f} frame={r['frame_conf']:.2f}"
                     )
+        if args.maps is not None and res.stop_reason == "no_frontier" and "info" in final:
+            from robot_nav.robot.types import Pose2D
+
+            origin = final["origin"]
+            gt_xy = np.asarray(final.get("gt", (0.0, 0.0)))
+            grid = runner._metric_grid(ep.scene_id)
+            fy, fx = np.nonzero(grid.free)
+            free_world = grid.cell_to_world(np.stack([fx, fy], axis=-1))  # (N, 2)
+            c, s_ = math.cos(origin.yaw), math.sin(origin.yaw)
+            d = free_world - np.array([origin.x, origin.y])
+            free_odom = np.stack([c * d[:, 0] + s_ * d[:, 1], -s_ * d[:, 0] + c * d[:, 1]], axis=-1)
+            robot_xy = np.array(ep_rows[-1]["robot_xy"]) if ep_rows else gt_xy
+            g = goals[int(np.argmin(np.hypot(*(goals - robot_xy).T)))]
+            gp = Pose2D(float(g[0]), float(g[1]), 0.0).relative_to(origin)
+            goal_odom = np.array([gp.x, gp.y])
+            a = no_frontier_analysis(final["agent"], final["info"], goal_odom, free_odom, final["history"])
+            a.update(episode=ep.episode_id, ne=m.ne if m else float("nan"))
+            analyses.append(a)
+            png = args.maps / f"{ep.episode_id}.png"
+            render_map(png, final["agent"], final["info"], goal_odom, free_odom)
+            print("   no_frontier:", json.dumps({k: v for k, v in a.items() if k != "episode"}))
         for r in ep_rows:
             r.update(episode=ep.episode_id, radius=radius)
         rows.extend(ep_rows)
@@ -209,6 +380,16 @@ def main(argv: list[str] | None = None) -> int:
             f"{np.median([r['term_spread'] for r in spread]):.2f}, terms overruled S_base's best in "
             f"{sum(r['term_flips'] for r in spread)}"
         )
+    if analyses:
+        print(f"{len(analyses)} no_frontier stops:")
+        keys = [k for k in analyses[0] if k not in ("episode", "goal_state", "ne")]
+        for k in keys:
+            vals = [a[k] for a in analyses]
+            print(f"  {k:32s} episodes>0: {sum(bool(v) for v in vals):3d}  median {np.median(vals):.2f}")
+        states = [a["goal_state"] for a in analyses]
+        print("  goal state:", {s_: states.count(s_) for s_ in sorted(set(states))})
+        if args.maps is not None:
+            (args.maps / "no_frontier.jsonl").write_text("".join(json.dumps(a) + "\n" for a in analyses))
     if args.out is not None:
         args.out.write_text("".join(json.dumps(r) + "\n" for r in rows))
     return 0

@@ -68,6 +68,8 @@ class RunConfig:
     grounding: bool = (
         True  # give the language reasoner (if it loads) to variants not scoring with it (stop rule)
     )
+    realtime: bool = False  # wall-clock loop: planner in its own thread (robot_nav.agent.realtime)
+    guard: bool = False  # depth-based safety guard below the planner (robot_nav.robot.guard)
 
     def __post_init__(self) -> None:
         if self.episode_id is not None and self.instruction is not None:
@@ -138,6 +140,8 @@ class RunResult:
     notes: tuple[str, ...]  # why variants were skipped, what was unavailable
     config: RunConfig
     weights: dict[str, str] = field(default_factory=dict)  # component -> SHA-256 (12 hex) of its weights file
+    realtime: Any = None  # RealtimeStats of a --realtime run (deadline misses, planning latency), else None
+    guard: Any = None  # GuardStats with --guard (interventions, stops), else None
 
     def to_json(self) -> dict[str, Any]:
         from robot_nav.viz.jsonable import to_jsonable
@@ -789,7 +793,19 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             if recorder is not None:
                 recorder.log_decision(robot, info, profile)
 
-        trace = run_episode(robot, agent, config.max_steps, on_step=on_step)
+        driver: Robot = robot
+        if config.guard:  # the guard sits below the planner, above the robot's own limiter
+            from robot_nav.robot.guard import GuardedRobot
+
+            driver = GuardedRobot(
+                robot, spec, control_dt=resolved.sim.control_dt, recorder=recorder.rec if recorder else None
+            )
+        if config.realtime:
+            from robot_nav.agent.realtime import run_recorded
+
+            trace = run_recorded(driver, agent, resolved.sim.control_dt, config.max_steps, recorder, on_step)
+        else:
+            trace = run_episode(driver, agent, config.max_steps, on_step=on_step)
         if not trace.stopped:  # the last action was executed: record where it ended
             pose = sim.ground_truth_pose()
             robot.gt_positions.append((pose.x, pose.y))
@@ -827,6 +843,8 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             notes=tuple(notes),
             config=resolved,
             weights=weights_fingerprint(agent.reasoner),
+            realtime=getattr(trace, "stats", None),
+            guard=getattr(driver, "stats", None) if config.guard else None,
         )
         if recorder is not None:
             recorder.log_result(result)

@@ -44,6 +44,7 @@ class CDiTConfig:
     text_dim: int = 384  # instruction embedding size
     action_dim: int = 5  # [dx/sx, dy/sy, sin dtheta, cos dtheta, kappa/sk]
     turn_threshold: float = 0.05  # [rad] |dtheta| above this is a "turn" step (mode bit)
+    frame_stride: int = 1  # [stored frames] between model frames (its actions compose that many steps)
 
     def __post_init__(self) -> None:
         if self.latent_size % self.patch_size:
@@ -52,7 +53,7 @@ class CDiTConfig:
             raise ConfigError(
                 f"hidden_size {self.hidden_size} must divide by num_heads {self.num_heads} and 4"
             )
-        if min(self.depth, self.context_frames, self.horizon, self.num_heads) < 1:
+        if min(self.depth, self.context_frames, self.horizon, self.num_heads, self.frame_stride) < 1:
             raise ConfigError(f"depth, context_frames, horizon, num_heads must be >= 1, got {self}")
 
     @property

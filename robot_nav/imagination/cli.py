@@ -77,7 +77,9 @@ def _cmd_train_vae(a: argparse.Namespace) -> int:
 def _cmd_train_wm(a: argparse.Namespace) -> int:
     from robot_nav.imagination.train import WorldModelTrainConfig, train_world_model
 
-    cfg = WorldModelTrainConfig(**_optim_kwargs(a), vae_ckpt=a.vae, size=a.size, latents=a.latents)
+    cfg = WorldModelTrainConfig(
+        **_optim_kwargs(a), vae_ckpt=a.vae, size=a.size, latents=a.latents, stride=a.stride
+    )
     return _summary(train_world_model(cfg), a.out)
 
 
@@ -137,7 +139,7 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     cfg = EvalConfig(
         data=a.data or default_data_dir(a.split), ckpt=a.ckpt, teacher=a.teacher or "", split=a.split,
         windows=a.windows, samples=a.samples, json_out=a.json or "", seed=a.seed,
-        teacher_steps=a.teacher_steps,
+        teacher_steps=a.teacher_steps, rrd=a.rrd or "", rrd_windows=a.rrd_windows,
     )  # fmt: skip
     res = run_eval_wm(cfg)
     if not a.json:
@@ -159,6 +161,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--vae", required=True, help="VAE checkpoint (from `train vae`)")
     p.add_argument("--size", choices=sorted(CDiT_models), default="tiny")
     p.add_argument("--latents", default="", help="latent cache from `train cache-latents` (much faster)")
+    p.add_argument(
+        "--stride",
+        type=int,
+        default=1,
+        help="[stored frames] per model step (one step composes this many actions)",
+    )
     p.set_defaults(func=_cmd_train_wm)
 
     p = tsub.add_parser("distill", help="progressive distillation of a teacher into a <= 4-step student")
@@ -202,4 +210,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--samples", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", default="", help="write the results JSON here")
+    p.add_argument("--rrd", default="", help="Rerun recording: imagined vs true future frames per window")
+    p.add_argument("--rrd-windows", type=int, default=8, help="windows written to --rrd")
     p.set_defaults(func=_cmd_eval)

@@ -146,6 +146,7 @@ class ShardInfo:
     traj_lengths: tuple[int, ...]
 
     def windows(self, length: int) -> int:
+        """Windows spanning `length` stored frames (a strided window of L frames spans (L - 1) * s + 1)."""
         return sum(max(n - length + 1, 0) for n in self.traj_lengths)
 
 
@@ -452,6 +453,62 @@ def frames_to_tensor(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
     return torch.cat([x, d], 1)
 
 
+def compose_actions(actions: np.ndarray) -> np.ndarray:
+    """(s, 4) consecutive body-frame motions (dx, dy, dtheta, kappa) -> (4,) the single motion from the first
+    frame to the last (SE(2) composition, each step expressed in the frame reached by the ones before it;
+    kappa adds up, so the composed step lasts the sum of the control periods)."""
+    x = y = th = k = 0.0
+    for dx, dy, dth, kap in np.asarray(actions, np.float64):
+        c, s_ = np.cos(th), np.sin(th)
+        x, y = x + c * dx - s_ * dy, y + s_ * dx + c * dy
+        th, k = th + dth, k + kap
+    th = (th + np.pi) % (2 * np.pi) - np.pi
+    return np.array([x, y, th, k], np.float64)
+
+
+def strided_actions(actions: np.ndarray, starts: np.ndarray, stride: int, steps: int) -> np.ndarray:
+    """actions (T, 4) of a shard, window first-action indices (W,) -> (W, steps, 4): each model step
+    composes `stride` stored steps."""
+    out = np.zeros((len(starts), steps, 4), np.float64)
+    for w, a0 in enumerate(starts):
+        for k in range(steps):
+            i = int(a0) + k * stride
+            out[w, k] = compose_actions(actions[i : i + stride])
+    return out
+
+
+def strided_action_stats(
+    data_dir: str | Path, stride: int, max_windows: int = 20000, seed: int = 0
+) -> ActionStats:
+    """Action statistics of `stride`-composed steps (the normalisation of a model trained at that stride).
+    stride 1 returns the manifest's own statistics. Reads only the small `actions`/`traj_start` arrays."""
+    man = load_manifest(data_dir)
+    if stride == 1:
+        return man.action_stats
+    rows = []
+    for info in man.shards:
+        try:
+            with np.load(Path(data_dir) / info.file, allow_pickle=False) as z:
+                acts, ts = z["actions"], z["traj_start"]
+        except (OSError, KeyError, ValueError) as exc:
+            raise DataFormatError(f"shard {info.file} is unreadable: {exc}") from exc
+        for i in range(len(ts) - 1):
+            s, e = int(ts[i]), int(ts[i + 1])
+            for a0 in range(s, e - stride, stride):
+                rows.append(compose_actions(acts[a0 : a0 + stride]))
+    if not rows:
+        raise DataFormatError(f"{data_dir}: no trajectory is longer than the stride {stride}")
+    a = np.asarray(rows)
+    if len(a) > max_windows:
+        a = a[np.random.default_rng(seed).choice(len(a), max_windows, replace=False)]
+    return ActionStats(
+        tuple(float(v) for v in a.mean(0)),
+        tuple(float(v) for v in a.std(0)),
+        tuple(float(v) for v in np.abs(a).mean(0)),
+        len(a),
+    )
+
+
 @dataclass(frozen=True)
 class StreamPosition:
     """Where a `WindowDataset` iteration is: resume exactly by passing it back."""
@@ -478,12 +535,16 @@ class WindowDataset(IterableDataset):
         position: StreamPosition = StreamPosition(),
         epochs: int | None = None,
         latent_dir: str | Path | None = None,
+        stride: int = 1,
     ) -> None:
         super().__init__()
+        if stride < 1:
+            raise DataFormatError(f"WindowDataset stride must be >= 1 stored frames, got {stride}")
         self.data_dir = Path(data_dir)
         self.manifest = load_manifest(self.data_dir)
         self.context, self.horizon, self.seed = context, horizon, seed
-        self.length = context + horizon
+        self.stride = stride  # [stored frames] between consecutive window frames
+        self.length = (context + horizon - 1) * stride + 1  # stored frames one window spans
         self.shards_in_memory = max(1, shards_in_memory)
         self.position = position
         self.epochs = epochs
@@ -534,14 +595,19 @@ class WindowDataset(IterableDataset):
         return z
 
     def _window(self, sh: Shard, f0: int, ti: int, lat: np.ndarray | None = None) -> Window:
-        f1 = f0 + self.length
+        f1, s = f0 + self.length, self.stride
+        if s == 1:
+            acts = sh.actions[f0 + self.context - 1 : f1 - 1]
+        else:  # each model step composes `s` stored steps
+            a0 = f0 + (self.context - 1) * s
+            acts = strided_actions(sh.actions, np.array([a0]), s, self.horizon)[0]
         return Window(
-            frames=frames_to_tensor(sh.rgb[f0:f1], sh.depth[f0:f1]),
-            depth=torch.from_numpy(sh.depth[f0:f1].astype(np.float32)),
-            poses=torch.from_numpy(sh.poses[f0:f1].astype(np.float32)),
-            actions=torch.from_numpy(sh.actions[f0 + self.context - 1 : f1 - 1].astype(np.float32)),
+            frames=frames_to_tensor(sh.rgb[f0:f1:s], sh.depth[f0:f1:s]),
+            depth=torch.from_numpy(sh.depth[f0:f1:s].astype(np.float32)),
+            poses=torch.from_numpy(sh.poses[f0:f1:s].astype(np.float32)),
+            actions=torch.from_numpy(np.asarray(acts, np.float32)),
             text=torch.from_numpy(sh.traj_embed[ti].astype(np.float32)),
-            latents=None if lat is None else torch.from_numpy(lat[f0:f1].astype(np.float32)),
+            latents=None if lat is None else torch.from_numpy(lat[f0:f1:s].astype(np.float32)),
         )
 
 

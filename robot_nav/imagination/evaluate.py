@@ -7,9 +7,11 @@ true future poses, and the H executed actions), per rollout step tau = 1..H:
   RGB PSNR and SSIM, depth AbsRel and delta < 1.25 for the model (student; teacher if given) and two
   baselines: copy-last-frame, and forward-warp reprojection of the last RGB-D frame into the future camera.
 Action discrimination: the fraction of windows where the prediction for the true actions is closer (RGB-D
-MSE over all steps) to the true future than the prediction for a different candidate (the actions of
-another window with a different turn). sigma-error correlation: Pearson and Spearman between sigma_A
-(spread across samples) and the actual error of the mean prediction.
+MSE over all steps) to the true future than the prediction for a different candidate, for two kinds of
+alternative: `other_window` (the executed actions of another window: a real, feasible motion) and `mirrored`
+(the same window's actions turning the other way, dtheta and dy negated: the planner's situation of two arcs
+from one start; only windows that turn by more than 0.1 rad in total). sigma-error correlation: Pearson and
+Spearman between sigma_A (spread across samples) and the actual error of the mean prediction.
 """
 
 from __future__ import annotations
@@ -205,6 +207,8 @@ class EvalConfig:
     json_out: str = ""  # where to write the JSON ("" = print only)
     seed: int = 0
     bf16: bool = True  # inference dtype
+    rrd: str = ""  # Rerun recording of imagined vs true frames ("" = none)
+    rrd_windows: int = 8  # [windows] written to the recording
 
     def __post_init__(self) -> None:
         if self.windows < 2 or self.samples < 1 or self.teacher_steps < 1:
@@ -226,6 +230,27 @@ def _predict(wm, frames: torch.Tensor, actions: torch.Tensor, text: torch.Tensor
     return rgb.numpy(), depth.numpy(), sigma.numpy()
 
 
+def _log_rrd(cfg: EvalConfig, b, m: int, rgb_p, d_p, rgb_t, d_t) -> None:
+    """Imagined (student) vs true future frames, one time step per (window, tau)."""
+    from robot_nav.viz.recorder import import_rerun
+
+    rr = import_rerun()
+    rec = rr.RecordingStream("robot_nav_eval_wm")
+    rec.save(cfg.rrd)
+    ctx = ((b.frames[:, :m, :3] + 1) * 0.5).permute(0, 1, 3, 4, 2).numpy()
+    for i in range(min(cfg.rrd_windows, rgb_p.shape[0])):
+        for k in range(rgb_p.shape[1]):
+            rec.set_time("window", sequence=i)
+            rec.set_time("tau", sequence=k + 1)
+            rec.log("context/last_rgb", rr.Image((ctx[i, -1] * 255).astype(np.uint8)))
+            rec.log("future/true/rgb", rr.Image((rgb_t[i, k] * 255).astype(np.uint8)))
+            rec.log("future/imagined/rgb", rr.Image((np.clip(rgb_p[i, k], 0, 1) * 255).astype(np.uint8)))
+            rec.log("future/true/depth", rr.DepthImage(d_t[i, k].astype(np.float32), meter=1.0))
+            rec.log("future/imagined/depth", rr.DepthImage(d_p[i, k].astype(np.float32), meter=1.0))
+            rec.log("actions", rr.TextDocument(str(np.round(b.actions[i].numpy(), 3).tolist())))
+    rec.flush()
+
+
 def run_eval_wm(cfg: EvalConfig) -> dict:
     from robot_nav.imagination.checkpoint import load_world_model
 
@@ -233,7 +258,7 @@ def run_eval_wm(cfg: EvalConfig) -> dict:
     dtype = torch.bfloat16 if cfg.bf16 else torch.float32
     student = load_world_model(cfg.ckpt, dtype=dtype)
     m, H = student.m, student.cdit.config.horizon
-    ds = WindowDataset(cfg.data, m, H, seed=cfg.seed, epochs=1)
+    ds = WindowDataset(cfg.data, m, H, seed=cfg.seed, epochs=1, stride=student.cdit.config.frame_stride)
     wins = [w for _, w in zip(range(cfg.windows), ds, strict=False)]
     if len(wins) < 2:
         raise ConfigError(f"{cfg.data} has fewer than 2 windows of {m + H} frames")
@@ -278,12 +303,25 @@ def run_eval_wm(cfg: EvalConfig) -> dict:
         def err(rgb: np.ndarray, d: np.ndarray, dn: float = dn) -> np.ndarray:
             return ((rgb - rgb_t) ** 2).mean(axis=(1, 2, 3, 4)) + (((d - d_t) / dn) ** 2).mean(axis=(1, 2, 3))
 
+        def err_sub(rgb: np.ndarray, d: np.ndarray, sel: np.ndarray, dn: float) -> np.ndarray:
+            return ((rgb - rgb_t[sel]) ** 2).mean(axis=(1, 2, 3, 4)) + (((d - d_t[sel]) / dn) ** 2).mean(
+                axis=(1, 2, 3)
+            )
+
         e_true, e_other = err(rgb_p, d_p), err(rgb_o, d_o)
         errs_true[name] = e_true
         moved = ((b.actions - other).abs().sum(dim=(1, 2)) > 1e-6).numpy()
-        result.setdefault("action_discrimination", {})[name] = action_discrimination(
-            e_true[moved], e_other[moved]
-        )
+        mirrored = b.actions.clone()
+        mirrored[..., 1:3] *= -1.0  # dy, dtheta -> the mirror-image arc from the same start
+        turns = (b.actions[..., 2].sum(1).abs() > 0.1).numpy()
+        disc = {"other_window": action_discrimination(e_true[moved], e_other[moved])}
+        if turns.sum() >= 2:
+            rgb_m, d_m, _ = _predict(wm, b.frames[turns], mirrored[turns], b.text[turns], 1, steps, gen)
+            disc["mirrored"] = action_discrimination(e_true[turns], err_sub(rgb_m, d_m, turns, dn))
+            disc["mirrored_windows"] = int(turns.sum())
+        result.setdefault("action_discrimination", {})[name] = disc
+        if cfg.rrd and name == "student":
+            _log_rrd(cfg, b, m, rgb_p, d_p, rgb_t, d_t)
         r, rho = sigma_error_correlation(sigma, e_true)
         result.setdefault("sigma_error_correlation", {})[name] = {"pearson": r, "spearman": rho}
     base: dict[str, list] = {"copy_last": [], "reprojection": []}

@@ -48,6 +48,7 @@ from robot_nav.imagination.data import (
     frames_to_tensor,
     load_manifest,
     load_shard,
+    strided_action_stats,
 )
 from robot_nav.imagination.diffusion import diffusion_loss
 from robot_nav.imagination.distill import distill_schedule, progressive_distillation_loss
@@ -104,10 +105,13 @@ class WorldModelTrainConfig(OptimConfig):
     context: int = 4  # m
     horizon: int = 4  # H
     latents: str = ""  # latent cache directory from `train cache-latents` ("" = encode frames on the fly)
+    stride: int = 1  # [stored frames] between model frames: one model step composes this many actions
 
     def __post_init__(self) -> None:
         super().__post_init__()
         cdit_config(self.size)  # validates the name
+        if self.stride < 1:
+            raise ConfigError(f"stride must be >= 1 stored frames, got {self.stride}")
 
 
 @dataclass(frozen=True)
@@ -201,12 +205,15 @@ def run_loop(
     save: Callable[[LoopState], None],
     log_extra: dict[str, Any] | None = None,
     append_log: bool = False,
+    stride: int = 1,
 ) -> list[float]:
     """Train from st.step to total_steps; returns the losses of the steps run."""
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     lat = getattr(cfg, "latents", "") or None
-    ds = WindowDataset(cfg.data, context, horizon, seed=cfg.seed, position=st.position, latent_dir=lat)
+    ds = WindowDataset(
+        cfg.data, context, horizon, seed=cfg.seed, position=st.position, latent_dir=lat, stride=stride
+    )
     it = iter(ds)
     log_path = Path(str(cfg.out) + ".jsonl")
     log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -397,9 +404,10 @@ def train_world_model(cfg: WorldModelTrainConfig) -> list[float]:
         latent_channels=vae.config.latent_channels,
         context_frames=cfg.context,
         horizon=cfg.horizon,
+        frame_stride=cfg.stride,
     )
     st = _new_state(CDiT(mcfg), cfg)
-    stats = man.action_stats
+    stats = strided_action_stats(cfg.data, cfg.stride) if cfg.stride > 1 else man.action_stats
     if cfg.resume and Path(cfg.out).exists():
         ck = load_checkpoint(cfg.out, ("world_model",))
         _restore(st, ck, cfg.out)
@@ -413,7 +421,7 @@ def train_world_model(cfg: WorldModelTrainConfig) -> list[float]:
             cfg.out, {**_wm_payload("world_model", mcfg, cfg, vae, stats, 50), **_state_payload(s)}
         )
 
-    return run_loop(cfg, st, loss_fn, cfg.context, cfg.horizon, cfg.steps, save)
+    return run_loop(cfg, st, loss_fn, cfg.context, cfg.horizon, cfg.steps, save, stride=cfg.stride)
 
 
 # --------------------------------------------------------------------------------------- distillation
@@ -494,6 +502,7 @@ def train_distill(cfg: DistillTrainConfig) -> list[float]:
             save,
             {"student_steps": n},
             append_log=stage > 0,
+            stride=mcfg.frame_stride,
         )
         if cur.step < cfg.steps:  # stopped early (stop_at / time_limit): resume continues this stage
             return losses

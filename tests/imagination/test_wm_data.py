@@ -95,3 +95,37 @@ def test_bad_inputs(tmp_path):
     bad[0, 0, 0] = np.nan
     with pytest.raises(DataFormatError, match="non-finite"):
         type(t)(t.rgb, bad, t.poses, t.actions, "x", t.instruction_embedding, "s")
+
+
+def test_compose_actions_is_se2_composition():
+    from robot_nav.imagination.data import compose_actions
+
+    a = np.array([[1.0, 0.0, np.pi / 2, 1.0], [1.0, 0.0, 0.0, 2.0]])
+    np.testing.assert_allclose(compose_actions(a), [1.0, 1.0, np.pi / 2, 3.0], atol=1e-12)
+    np.testing.assert_allclose(compose_actions(a[:1]), a[0], atol=1e-12)
+
+
+def test_strided_windows_match_relative_poses(tmp_path):
+    """A stride-s window takes every s-th frame, and its actions are the relative poses between them."""
+    from robot_nav.imagination.data import strided_action_stats
+
+    cfg = SyntheticConfig(trajectories=4, length=40, resolution=16, seed=3)
+    write_synthetic(tmp_path / "d", cfg, frames_per_shard=64)
+    ds1 = WindowDataset(tmp_path / "d", 2, 3, seed=0, epochs=1)
+    ds3 = WindowDataset(tmp_path / "d", 2, 3, seed=0, epochs=1, stride=3)
+    assert ds3.length == (2 + 3 - 1) * 3 + 1
+    assert sum(1 for _ in ds3) < sum(1 for _ in ds1)
+    for w in list(iter(ds3))[:10]:
+        assert w.frames.shape[0] == 5 and w.actions.shape == (3, 4)
+        for k in range(3):
+            p0, p1 = w.poses[1 + k].double().numpy(), w.poses[2 + k].double().numpy()
+            c, s = np.cos(p0[2]), np.sin(p0[2])
+            d = p1[:2] - p0[:2]
+            rel = [c * d[0] + s * d[1], -s * d[0] + c * d[1]]
+            np.testing.assert_allclose(w.actions[k, :2].numpy(), rel, atol=1e-3)
+    st = strided_action_stats(tmp_path / "d", 3)
+    assert st.count > 0 and st.abs_mean[3] == pytest.approx(
+        3 * load_manifest(tmp_path / "d").action_stats.abs_mean[3], rel=0.2
+    )
+    with pytest.raises(DataFormatError, match="stride"):
+        WindowDataset(tmp_path / "d", 2, 3, stride=0)

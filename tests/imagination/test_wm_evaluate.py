@@ -93,9 +93,13 @@ def test_eval_wm_end_to_end(wm_ckpt, syn_dir, tmp_path):
             samples=2,
             json_out=str(out),
             bf16=False,
+            rrd=str(tmp_path / "wm.rrd"),
+            rrd_windows=2,
         )
     )
     assert out.exists()
+    assert (tmp_path / "wm.rrd").stat().st_size > 1000
+    assert 0.0 <= res["action_discrimination"]["student"]["other_window"] <= 1.0
     for key in ("tau", "model", "baselines", "action_discrimination", "sigma_error_correlation", "latency"):
         assert key in res
     assert res["tau"] == [1, 2, 3, 4] and len(res["model"]["student"]) == 4 and "teacher" in res["model"]

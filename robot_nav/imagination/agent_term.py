@@ -1,0 +1,387 @@
+"""The imagination score term of the `vista` / `vistav2` agent variants (VISTAv2's re-ranking).
+
+`build_score_term(variant)` loads the shipped world model (`weights/wm_student.pt`, bf16 weights; the env
+`ROBOT_NAV_WM_WEIGHTS` or `ImaginationTermConfig.weights` override the path), the language scorer (per-pixel
+alignment of imagined RGB) and, for `vistav2`, the I2V head (`weights/i2v_head.safetensors`; the default
+head parameters when it is missing), and returns an `ImaginationTerm` — a `robot_nav.agent.interfaces`
+`ScoreTerm` (and `ValueConcentrationSource`).
+
+Per decision, only on the planner's final beam layer (candidates with n*H actions): the candidates are
+pre-ranked by S_base + the variant's V_prior term (the same `PriorTermConfig` the agent uses), the top K
+(default 8) get one batched world-model rollout (K candidates x S samples; every `frame_stride` candidate
+actions composed into one model step), and
+
+- `vista`:   S_img = l1 * sum_tau gamma_img^tau frame_score(imagined RGB_tau)  (mean over samples; no map,
+             no traversability, no gating);
+- `vistav2`: I2V cues -> Pi per pixel -> splat at c_tau onto the 80x80 / 12 m egocentric grid -> V_img =
+             LSE over decoded tau -> S_img = l1 * sum_tau gamma^tau V_img(x_tau, y_tau) along the poses,
+             dropped for candidates whose sigma_A is above the theta percentile.
+
+Candidates outside the top K (and gated ones) get 0; with `FusionConfig.center` the scored ones are centred
+on their mean, so the term re-ranks and never rewards merely being imagined. The context is the last m
+observations spaced `frame_stride` decisions apart (padded with the oldest at the episode start).
+`term.last_debug` (`ImaginationDebug`) holds the step's imagined frames, maps, gate and timings.
+
+    robot-nav run --variant vistav2 --max-steps 20
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from robot_nav.agent.interfaces import ScoreContext
+from robot_nav.agent.planner import Candidate
+from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
+from robot_nav.agent.stop import ValueConcentration
+from robot_nav.errors import CheckpointError, ConfigError, RobotNavError
+from robot_nav.robot.types import Observation, Pose2D
+from robot_nav.value.fusion import (
+    FusionConfig,
+    apply_gate,
+    fusion_scores,
+    gate,
+    lse_aggregate,
+    value_concentration,
+)
+from robot_nav.value.head import CueConfig, I2VHead, dense_cues, default_head_path, load_head
+from robot_nav.value.projection import EgoGridConfig, ego_from_map, relative_poses, scale_intrinsics, splat
+
+TERM_VARIANTS = ("vista", "vistav2")
+WM_WEIGHTS_ENV = "ROBOT_NAV_WM_WEIGHTS"
+HEAD_WEIGHTS_ENV = "ROBOT_NAV_I2V_WEIGHTS"
+
+
+@dataclass(frozen=True)
+class ImaginationTermConfig:
+    variant: str = "vistav2"  # "vista" (frame-level scores) or "vistav2" (I2V value map + fusion + gate)
+    weights: str | None = None  # world-model checkpoint; None = $ROBOT_NAV_WM_WEIGHTS or weights/wm_student.pt
+    head_weights: str | None = None  # I2V head; None = $ROBOT_NAV_I2V_WEIGHTS or weights/i2v_head.safetensors
+    samples: int = 2  # S [rollouts] per candidate (different noise) for sigma_A and the spreads
+    decode_every: int = 2  # [model steps] only every this-th predicted latent is decoded
+    resolution: int = 64  # R [px] model frame size (observations are resized to it)
+    top_k: int = 8  # K [candidates] of the final beam layer that are imagined
+    final_actions: int = 8  # [actions] candidates with at least this many actions are the final layer
+    bf16: bool = True  # bf16 weights/activations of the world model (sampler arithmetic stays fp32)
+    seed: int = 0  # [-] rollout noise seed (reset per episode)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    grid: EgoGridConfig = field(default_factory=EgoGridConfig)
+    cues: CueConfig = field(default_factory=CueConfig)
+
+    def __post_init__(self) -> None:
+        if self.variant not in TERM_VARIANTS:
+            raise ConfigError(f"ImaginationTermConfig.variant must be one of {TERM_VARIANTS}, got {self.variant!r}")
+        for name in ("samples", "decode_every", "resolution", "top_k", "final_actions"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ConfigError(f"ImaginationTermConfig.{name} must be an int >= 1, got {value!r}")
+        if self.resolution < 8:
+            raise ConfigError(f"ImaginationTermConfig.resolution must be >= 8 px, got {self.resolution}")
+
+    def weights_path(self) -> Path:
+        from robot_nav.paths import weights_dir
+
+        return Path(self.weights or os.environ.get(WM_WEIGHTS_ENV) or weights_dir() / "wm_student.pt")
+
+    def head_path(self) -> Path:
+        return Path(self.head_weights or os.environ.get(HEAD_WEIGHTS_ENV) or default_head_path())
+
+
+@dataclass(frozen=True, eq=False)
+class ImaginationDebug:
+    """What the imagination term computed at one decision (for the Rerun recorder and the benchmarks)."""
+
+    step: int  # decision index
+    variant: str
+    candidates: tuple[Candidate, ...]  # the K imagined candidates (same objects as in the PlanResult)
+    decoded_steps: tuple[int, ...]  # model steps tau (1-based) of the decoded frames
+    pose_index: tuple[int, ...]  # index into Candidate.poses of c_tau for each decoded step (tau*stride-1)
+    frame_stride: int  # [decisions] per model step
+    rgb: np.ndarray  # (K, H', R, R, 3) uint8 imagined frames (sample 0)
+    depth: np.ndarray  # (K, H', R, R) float16 [m] imagined depth (sample 0)
+    sigma: np.ndarray  # (K,) sigma_A
+    keep: np.ndarray  # (K,) bool: not gated out
+    threshold: float  # sigma_A gate threshold (inf: no gate)
+    raw: np.ndarray  # (K,) unweighted term: sum_tau gamma^tau V_img(x_tau) (vistav2) / frame-score sum (vista)
+    scores: np.ndarray  # (K,) what the term returned for these candidates
+    ego: Pose2D  # odom pose of the egocentric grid's origin (the robot at this decision)
+    grid: EgoGridConfig
+    v_img: np.ndarray | None  # (K, G, G) float16 per-candidate V_img (vistav2)
+    observed: np.ndarray | None  # (K, G, G) bool cells some decoded frame saw (vistav2)
+    v_img_fused: np.ndarray | None  # (G, G) max of V_img over the kept candidates (vistav2)
+    v_prior_ego: np.ndarray | None  # (G, G) V_prior resampled onto the egocentric grid
+    fused_map: np.ndarray | None  # (G, G) l1 * V_img_fused + l2 * V_prior_ego
+    frame_scores: np.ndarray | None  # (K, H') frame-level alignment of the imagined frames (vista)
+    rollout_s: float  # [s] world-model rollout (incl. decoding)
+    i2v_s: float  # [s] cues + head + splatting + LSE + fusion (vistav2) / frame scoring (vista)
+    total_s: float  # [s] the whole term call
+
+
+class ImaginationTerm:
+    """ScoreTerm of `vista` / `vistav2` (see the module docstring)."""
+
+    name = "imagination"
+
+    def __init__(
+        self,
+        config: ImaginationTermConfig,
+        world_model: object,
+        scorer: object,
+        text_encoder: object,
+        prior: PriorTermConfig | None = None,
+        head: I2VHead | None = None,
+    ) -> None:
+        self.config = config
+        self.wm = world_model  # robot_nav.imagination.rollout.WorldModel
+        self.scorer = scorer  # robot_nav.language.vision.LanguageScorer
+        self.text_encoder = text_encoder  # robot_nav.language.text.TextEncoder
+        self.prior_term = PriorValueTerm(prior) if prior is not None else None
+        self.head = head or I2VHead()
+        cdit_cfg = self.wm.cdit.config  # type: ignore[attr-defined]
+        self.m = int(cdit_cfg.context_frames)
+        self.stride = int(getattr(cdit_cfg, "frame_stride", 1))
+        self.model_horizon = int(cdit_cfg.horizon)
+        self.last_debug: ImaginationDebug | None = None
+        self.reset("")
+
+    # ------------------------------------------------------------------------------------------ state
+    def reset(self, instruction: str) -> None:
+        self.instruction = instruction
+        self._history: deque[torch.Tensor] = deque(maxlen=(self.m - 1) * self.stride + 1)
+        self._last_stamp: tuple[int, float] | None = None
+        self._text = torch.from_numpy(
+            np.asarray(self.text_encoder.encode_one(instruction or ""), dtype=np.float32)  # type: ignore[attr-defined]
+        )  # (384,)
+        self._gen = torch.Generator().manual_seed(self.config.seed)
+        self.last_debug = None
+
+    def _observe(self, obs: Observation) -> None:
+        key = (id(obs), float(obs.stamp))
+        if self._last_stamp == key:
+            return
+        self._last_stamp = key
+        from robot_nav.imagination.data import frames_to_tensor
+
+        R = self.config.resolution
+        rgb = cv2.resize(obs.rgb, (R, R), interpolation=cv2.INTER_AREA)
+        depth = cv2.resize(obs.depth.astype(np.float32), (R, R), interpolation=cv2.INTER_NEAREST)
+        self._history.append(frames_to_tensor(rgb[None], depth[None])[0])  # (4, R, R)
+
+    def context_frames(self) -> torch.Tensor:
+        """(m, 4, R, R): the last m observations, `frame_stride` decisions apart, oldest first (padded)."""
+        hist = list(self._history)
+        idx = [len(hist) - 1 - i * self.stride for i in range(self.m - 1, -1, -1)]
+        return torch.stack([hist[max(i, 0)] for i in idx])
+
+    def model_actions(self, candidates: Sequence[Candidate]) -> tuple[torch.Tensor, int]:
+        """(K, H_m, 4) model-step actions (every `frame_stride` candidate actions composed), H_m."""
+        from robot_nav.imagination.data import compose_actions
+
+        n = min(len(c.actions) for c in candidates)
+        steps = min(self.model_horizon, n // self.stride)
+        out = np.zeros((len(candidates), steps, 4))
+        for k, c in enumerate(candidates):
+            acts = np.array([[a.dx, a.dy, a.dtheta, a.kappa] for a in c.actions], dtype=np.float64)
+            for t in range(steps):
+                out[k, t] = compose_actions(acts[t * self.stride : (t + 1) * self.stride])
+        return torch.from_numpy(out).float(), steps
+
+    # ------------------------------------------------------------------------------------------ score
+    def score(self, candidates: Sequence[Candidate], context: ScoreContext) -> np.ndarray:
+        t0 = time.perf_counter()
+        cfg = self.config
+        self._observe(context.observation)
+        out = np.zeros(len(candidates))
+        if not candidates or min(len(c.actions) for c in candidates) < max(cfg.final_actions, self.stride):
+            return out  # an earlier beam layer: the world model runs on the final layer only
+        pre = np.array([c.S_base for c in candidates], dtype=np.float64)
+        if self.prior_term is not None:
+            pre = pre + self.prior_term.score(candidates, context)
+        top = np.argsort(-pre, kind="stable")[: cfg.top_k]
+        chosen = [candidates[i] for i in top]
+        actions, steps = self.model_actions(chosen)
+        if steps < 1:
+            return out
+        t_roll = time.perf_counter()
+        res = self.wm.rollout(  # type: ignore[attr-defined]
+            self.context_frames(),
+            actions,
+            self._text,
+            samples=cfg.samples,
+            decode_every=cfg.decode_every,
+            generator=self._gen,
+        )
+        t_i2v = time.perf_counter()
+        taus = np.asarray(res.decoded_steps, dtype=np.int64)
+        rgb = res.rgb.float()  # (K, S, H', 3, R, R)
+        depth = res.depth.float()  # (K, S, H', R, R)
+        K, S, Hd = rgb.shape[:3]
+        sigma = res.sigma.float().numpy().astype(np.float64)
+        ego = context.observation.odom
+        v_prior_ego = None
+        if context.v_prior is not None:
+            v_prior_ego = ego_from_map(context.v_prior, context.map_state, ego, cfg.grid)
+        v_img = observed = v_fused = fused_map = frame_sc = None
+        if cfg.variant == "vista":
+            flat = rgb.flatten(0, 2)  # (K*S*H', 3, R, R)
+            fs = np.asarray(self.scorer.frame_scores(flat, self.instruction), dtype=np.float64)  # type: ignore[attr-defined]
+            frame_sc = fs.reshape(K, S, Hd).mean(axis=1)  # (K, H')
+            raw = frame_sc @ (cfg.fusion.gamma_img ** taus.astype(np.float64))  # (K,)
+            keep, thr = np.ones(K, dtype=bool), math.inf
+        else:
+            v_img, observed, raw = self._value_maps(chosen, rgb, depth, res, taus, context)
+            keep, thr = gate(sigma, cfg.fusion.theta)
+            kept = np.where(observed & keep[:, None, None], v_img, 0.0)
+            v_fused = kept.max(axis=0).astype(np.float32) if K else None
+        scores = apply_gate(raw, keep, cfg.fusion.l1, cfg.fusion.center)
+        out[top] = scores
+        if v_fused is not None:
+            l2 = self.prior_term.config.l2 if self.prior_term is not None else 0.0
+            fused_map = cfg.fusion.l1 * v_fused + (l2 * v_prior_ego if v_prior_ego is not None else 0.0)
+        t_end = time.perf_counter()
+        self.last_debug = ImaginationDebug(
+            step=context.step,
+            variant=cfg.variant,
+            candidates=tuple(chosen),
+            decoded_steps=tuple(int(t) for t in taus),
+            pose_index=tuple(int(t) * self.stride - 1 for t in taus),
+            frame_stride=self.stride,
+            rgb=(rgb[:, 0].permute(0, 1, 3, 4, 2).clamp(0, 1).numpy() * 255).round().astype(np.uint8),
+            depth=depth[:, 0].numpy().astype(np.float16),
+            sigma=sigma,
+            keep=keep,
+            threshold=float(thr),
+            raw=np.asarray(raw, dtype=np.float64),
+            scores=scores,
+            ego=ego,
+            grid=cfg.grid,
+            v_img=None if v_img is None else v_img.astype(np.float16),
+            observed=observed,
+            v_img_fused=v_fused,
+            v_prior_ego=v_prior_ego,
+            fused_map=None if fused_map is None else np.asarray(fused_map, dtype=np.float32),
+            frame_scores=frame_sc,
+            rollout_s=t_i2v - t_roll,
+            i2v_s=t_end - t_i2v,
+            total_s=t_end - t0,
+        )
+        return out
+
+    def _value_maps(
+        self,
+        chosen: Sequence[Candidate],
+        rgb: torch.Tensor,
+        depth: torch.Tensor,
+        res: object,
+        taus: np.ndarray,
+        context: ScoreContext,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """I2V -> splat -> LSE -> fusion: (V_img (K, G, G), observed (K, G, G), raw term (K,))."""
+        cfg = self.config
+        K, S, Hd = rgb.shape[:3]
+        R = rgb.shape[-1]
+        obs = context.observation
+        k_int = scale_intrinsics(obs.intrinsics, R, R)
+        rgb_m = rgb.mean(dim=1)  # (K, H', 3, R, R) sample mean
+        depth_m = depth.mean(dim=1).numpy()  # (K, H', R, R)
+        align = self.scorer.align(rgb_m.flatten(0, 1), self.instruction).s  # type: ignore[attr-defined]
+        align = np.asarray(align, dtype=np.float32).reshape(K, Hd, R, R)
+        cues, valid = dense_cues(
+            align.reshape(K * Hd, R, R),
+            depth_m.reshape(K * Hd, R, R),
+            k_int,
+            obs.T_base_camera,
+            res.depth_spread.float().numpy().reshape(K * Hd, R, R),  # type: ignore[attr-defined]
+            res.rgb_spread.float().numpy().reshape(K * Hd, R, R),  # type: ignore[attr-defined]
+            cfg.cues,
+        )
+        pi = self.head.confidence(cues)  # (K*H', R, R)
+        ego = obs.odom
+        pose_idx = [min(int(t) * self.stride, len(c.poses)) - 1 for c in chosen for t in taus]
+        c_tau = np.array([c.poses[i] for c, i in zip([c for c in chosen for _ in taus], pose_idx, strict=True)])
+        c_tau_ego = relative_poses(c_tau, ego)  # (K*H', 3)
+        proj, seen = splat(pi, depth_m.reshape(K * Hd, R, R), c_tau_ego, k_int, obs.T_base_camera, cfg.grid, valid)
+        G = cfg.grid.cells
+        v_img, observed = lse_aggregate(
+            proj.reshape(K, Hd, G, G), seen.reshape(K, Hd, G, G), taus, cfg.fusion.beta, cfg.fusion.gamma_img
+        )
+        T = min(len(c.poses) for c in chosen)
+        poses_ego = relative_poses(np.stack([c.poses[:T] for c in chosen]), ego)  # (K, T, 3)
+        raw = fusion_scores(v_img, observed, poses_ego, cfg.grid, cfg.fusion.gamma)
+        return v_img, observed, raw
+
+    # ---------------------------------------------------------------------------------- stop cue
+    def concentration(self, context: ScoreContext) -> ValueConcentration | None:
+        """Share of the fused V_img mass within `concentration_radius` of the robot (vistav2; else None)."""
+        self._observe(context.observation)  # every decision (also spin/search) extends the history
+        d = self.last_debug
+        if d is None or d.step != context.step or d.v_img_fused is None or d.observed is None:
+            return None
+        seen = (d.observed & d.keep[:, None, None]).any(axis=0)
+        mass = value_concentration(d.v_img_fused, seen, d.grid, self.config.fusion.concentration_radius)
+        return ValueConcentration(mass_near=mass)
+
+
+def build_score_term(variant: str, config: ImaginationTermConfig | None = None) -> ImaginationTerm:
+    """The imagination ScoreTerm of `variant` ("vista" / "vistav2") with the shipped weights.
+
+    Raises CheckpointError naming the file when the world-model weights are missing or broken, and
+    RobotNavError when the language scorer cannot load (the runner then falls back to the next variant).
+    """
+    from robot_nav.agent.agent import variant_config
+
+    if variant not in TERM_VARIANTS:
+        raise ConfigError(f"no imagination term for variant {variant!r}; known: {', '.join(TERM_VARIANTS)}")
+    cfg = config or ImaginationTermConfig(variant=variant)
+    if cfg.variant != variant:
+        raise ConfigError(f"ImaginationTermConfig.variant {cfg.variant!r} != requested {variant!r}")
+    path = cfg.weights_path()
+    if not path.is_file():
+        raise CheckpointError(f"world-model weights {path} do not exist (train and export them, docs/world_model.md)")
+    from robot_nav.imagination.checkpoint import load_world_model
+
+    wm = load_world_model(path, dtype=torch.bfloat16 if cfg.bf16 else torch.float32)
+    try:
+        from robot_nav.language.text import shared_text_encoder
+        from robot_nav.language.vision import LanguageScorer
+
+        scorer = LanguageScorer.from_weights(text_encoder=shared_text_encoder())
+        text_encoder = shared_text_encoder()
+    except ImportError as exc:
+        raise RobotNavError(f"language scorer unavailable for the imagination term: {exc}") from exc
+    head = None
+    if variant == "vistav2":
+        head_path = cfg.head_path()
+        if head_path.is_file() or cfg.head_weights or os.environ.get(HEAD_WEIGHTS_ENV):
+            head, _ = load_head(head_path)
+        else:
+            head = I2VHead()
+            head.source = f"default parameters ({head_path.name} not found)"
+    agent_cfg = variant_config(variant)
+    final = agent_cfg.planner.horizon * agent_cfg.planner.beam_layers
+    if final != cfg.final_actions:
+        cfg = _replace(cfg, final_actions=final)
+    return ImaginationTerm(cfg, wm, scorer, text_encoder, prior=agent_cfg.prior, head=head)
+
+
+def _replace(cfg: ImaginationTermConfig, **kw: object) -> ImaginationTermConfig:
+    import dataclasses
+
+    return dataclasses.replace(cfg, **kw)
+
+
+__all__ = [
+    "ImaginationDebug",
+    "ImaginationTerm",
+    "ImaginationTermConfig",
+    "build_score_term",
+]
