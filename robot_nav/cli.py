@@ -26,6 +26,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "robot_nav.agent.cli",
     "robot_nav.language.cli",
     "robot_nav.imagination.cli",
+    "robot_nav.value.cli",
 )
 
 

@@ -10,7 +10,8 @@ grounding (the stop rule) by every variant, including `frontier`; only `vlfm`+ a
 Episode start: the agent first turns in place once (`initial_spin`, until odometry reports a full turn)
 to see around itself, as a real robot would. When the planner finds no reachable target, it turns in
 place (searching) and the stop rule ends the episode after `StopConfig.no_frontier_patience` such
-decisions.
+decisions. Targets given up for lack of progress are retried once (`retry_blocked`) before that: a
+frontier given up while the robot was stuck elsewhere is often the way on.
 
     python -c "from robot_nav.agent import VARIANTS; print(sorted(VARIANTS))"
 """
@@ -50,6 +51,7 @@ class AgentConfig:
     stuck_window: int = 25  # [decisions] on one target without stuck_progress -> give the target up
     stuck_progress: float = 0.25  # [m] path-length decrease towards the target expected over the window
     give_up_decisions: int = 150  # [decisions] a given-up target stays blocked this long
+    retry_blocked: bool = True  # when no target is left, given-up targets are unblocked (once each)
 
     def __post_init__(self) -> None:
         if not self.variant or not isinstance(self.variant, str):
@@ -121,6 +123,7 @@ class StepInfo:
     term_scores: np.ndarray  # (n_terms, K) per final candidate, same order as plan.candidates
     blocked: tuple[tuple[float, float], ...]  # [m] odom targets given up (no progress), still blocked
     timings: StepTimings
+    term_debug: tuple[object, ...] = ()  # per term: its `last_debug` of this step (None if it has none)
 
     @property
     def chosen(self) -> Candidate | None:
@@ -180,6 +183,7 @@ class Agent:
         self._previous_target: tuple[float, float] | None = None
         self._target_history: list[float] = []  # remaining path length [m] per decision on the same target
         self._blocked: list[tuple[tuple[float, float], int]] = []  # (target, blocked until decision)
+        self._retried: list[tuple[float, float]] = []  # [m] odom targets already unblocked once
         step_yaw = (
             self.config.spin_rate * self.limits.omega_max * self.config.planner.kappa * self.limits.control_dt
         )
@@ -248,6 +252,8 @@ class Agent:
                 blocked=[xy for xy, _ in self._blocked],
                 w0=obs.odom_omega,
             )
+            if not plan.candidates and cfg.retry_blocked and self._blocked:
+                plan = self._retry_blocked(state, obs, goals, scoring) or plan
             term_scores = scoring.breakdown(plan.candidates)
             has_candidates = bool(plan.candidates)
             mode = StepMode.PLAN if has_candidates else StepMode.SEARCH
@@ -290,10 +296,37 @@ class Agent:
                 scoring_s=scoring.elapsed,
                 total_s=t_end - t0,
             ),
+            term_debug=tuple(_step_debug(t, self._step) for t in self.terms),
         )
         self._step += 1
         self._last = info
         return info
+
+    def _retry_blocked(
+        self, state: MapState, obs: Observation, goals: Sequence[GoalTarget], scoring: _Scoring
+    ) -> PlanResult | None:
+        """No target is left: unblock the given-up targets not retried before and plan again."""
+        radius = self.config.planner.blocked_radius
+        fresh = [
+            (xy, until)
+            for xy, until in self._blocked
+            if not any(math.dist(xy, r) <= radius for r in self._retried)
+        ]
+        if not fresh:
+            return None
+        self._retried.extend(xy for xy, _ in fresh)
+        self._blocked = [b for b in self._blocked if b not in fresh]
+        self._target_history = []
+        return self.planner.plan(
+            state,
+            obs.odom,
+            goals=goals,
+            score_fn=scoring if self.terms else None,
+            previous_target=self._previous_target,
+            v0=obs.odom_v,
+            blocked=[xy for xy, _ in self._blocked],
+            w0=obs.odom_omega,
+        )
 
     def _track_progress(self, best: Candidate) -> None:
         """Give up a target the robot makes no progress towards (stuck, or a frontier it cannot clear)."""
@@ -311,6 +344,12 @@ class Agent:
                 self._target_history = []
             else:
                 self._target_history = self._target_history[-window - 1 :]
+
+
+def _step_debug(term: ScoreTerm, step: int) -> object:
+    """A term's `last_debug` if it describes decision `step` (e.g. the imagination term's rollouts)."""
+    debug = getattr(term, "last_debug", None)
+    return debug if debug is not None and getattr(debug, "step", None) == step else None
 
 
 class _Scoring:

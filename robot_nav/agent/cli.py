@@ -47,6 +47,8 @@ def _run(args: argparse.Namespace) -> int:
         json_path=args.json,
         record_every=args.record_every,
         grounding=not args.no_grounding,
+        realtime=args.realtime,
+        guard=args.guard,
     )
     r = run_episode_cli(cfg)
     head = f"run: {r.variant} on {r.episode_id or r.scene} ({r.steps} steps, stop: {r.stop_reason}"
@@ -55,6 +57,16 @@ def _run(args: argparse.Namespace) -> int:
         m = r.metrics
         head += f"; success {m.success:.0f}, SPL {m.spl:.2f}, NE {m.ne:.2f} m, TL {m.tl:.2f} m"
     print(head)
+    if r.realtime is not None:
+        s = r.realtime
+        print(
+            f"  real-time: {s.ticks} ticks of {1000 * s.control_period_s:.0f} ms, "
+            f"{s.deadline_misses} deadline "
+            f"misses ({s.hold_ticks} hold, {s.decel_ticks} decelerate), {s.tick_overruns} tick overruns, "
+            f"planning latency median {1000 * s.planning_latency.median_s:.0f} ms"
+        )
+    if r.guard is not None:
+        print(f"  guard: {r.guard.interventions} interventions, {r.guard.stops} stops")
     for note in r.notes:
         print(f"  note: {note}")
     for path in (cfg.json_path, cfg.rrd_path):
@@ -90,6 +102,8 @@ def _eval(args: argparse.Namespace) -> int:
         retry_failed=args.retry_failed,
         progress=not args.no_progress,
         summary_only=args.summary_only,
+        backend=args.backend,
+        ray_address=args.ray_address,
     )
     res = run_eval(cfg)
     print(
@@ -141,6 +155,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--record-every", type=_positive_int, default=1, help="log maps every n-th decision")
     p.add_argument("--json", type=Path, default=None, help="write the result JSON here")
     p.add_argument("--no-grounding", action="store_true", help=_NO_GROUNDING)
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="wall-clock rehearsal: planner in its own thread, control ticks every period, deadline misses "
+        "hold then decelerate (robot_nav.agent.realtime)",
+    )
+    p.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
     p.set_defaults(func=_run)
 
     e = subparsers.add_parser(
@@ -154,6 +175,16 @@ def register(subparsers: Any) -> None:
         "--task", choices=("r2r", "objectnav"), default=None, help="only this task (default: both)"
     )
     e.add_argument("--workers", type=int, default=1, help="worker processes (default 1; 0 = in process)")
+    e.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local process pool (default) or Ray tasks (optional extra robot_nav[ray]; --workers = max "
+        "tasks in flight, 0 = all)",
+    )
+    e.add_argument(
+        "--ray-address", default=None, help="Ray cluster to join (e.g. auto); default: a local Ray instance"
+    )
     e.add_argument("--seed", type=int, default=0, help="base seed of the per-episode seeds")
     e.add_argument("--max-steps", type=_positive_int, default=500, help="decision step limit (default 500)")
     e.add_argument("--noiseless", action="store_true", help="turn the odometry noise model off")

@@ -18,8 +18,9 @@ Per-episode seeds are `episode_seed(split, episode_id, variant, base_seed)` (SHA
 depend on the worker count or the order episodes finish in. Episodes are chosen deterministically: per task,
 the split's episodes interleaved across scenes (first episode of every scene, then the second, ...), and N
 split between tasks in proportion to the split (r2r first). Workers are a local `ProcessPoolExecutor`
-(spawn context, one torch thread each); `--workers 0` runs in this process (debugging). A failing episode is
-recorded with its error type and message and the run goes on.
+(spawn context, one torch thread each); `--workers 0` runs in this process (debugging); `--backend ray` runs
+every pair as a Ray task (optional extra, imported lazily; this process stays the only writer). A failing
+episode is recorded with its error type and message and the run goes on.
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ SUMMARY_FILE = "summary.json"
 TABLE_FILE = "results.md"
 CONFIG_FILE = "eval_config.json"
 RECORD_VERSION = 1
+BACKENDS: tuple[str, ...] = ("local", "ray")  # where episodes run; results do not depend on it
 
 # (column title, EpisodeMetrics field) of the summary tables
 TABLE_METRICS: tuple[tuple[str, str], ...] = (
@@ -108,8 +110,12 @@ class EvalConfig:
     progress: bool = True  # progress bar on stderr
     summary_only: bool = False  # run nothing: summarise the pairs already in results.jsonl
     episode_list: tuple[Episode, ...] | None = None  # explicit episodes (tests); None = from the split
+    backend: str = "local"  # "local" (process pool; workers 0 = in process) | "ray" (Ray tasks)
+    ray_address: str | None = None  # Ray cluster to join ("auto", "ray://host:10001"); None = local instance
 
     def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if not self.variants:
             raise ConfigError("--variants needs at least one variant")
         for v in self.variants:
@@ -449,7 +455,12 @@ def run_eval(config: EvalConfig) -> EvalResult:
     bar = _progress(len(jobs), config.progress)
     n_run = 0
     try:
-        if config.workers == 0:
+        if config.backend == "ray" and jobs:
+            for rec in _run_ray(jobs, config, results_path):
+                writer.write(rec)
+                n_run += 1
+                _tick(bar, rec)
+        elif config.workers == 0:
             for job in jobs:
                 rec = run_job(job)
                 writer.write(rec)
@@ -488,6 +499,62 @@ def run_eval(config: EvalConfig) -> EvalResult:
     (out / TABLE_FILE).write_text(markdown_table(summary))
     n_failed = sum(1 for r in selected if r.get("status") != "ok")
     return EvalResult(out, len(wanted), n_run, n_skipped, n_failed, summary, time.perf_counter() - t0)
+
+
+def import_ray() -> Any:
+    """The `ray` module, or a ConfigError saying how to install the optional extra."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise ConfigError(
+            f"--backend ray needs Ray, which is not installed ({exc}): pip install 'robot_nav[ray]' "
+            "(or pip install 'ray[default]>=2.40')"
+        ) from None
+    return ray
+
+
+def _ray_job(job: EvalJob) -> dict[str, Any]:
+    """A Ray task: one (episode, variant) pair in a Ray worker process (one torch thread)."""
+    _worker_init()
+    return run_job(job)
+
+
+def _run_ray(jobs: Sequence[EvalJob], config: EvalConfig, results_path: Path) -> Iterable[dict[str, Any]]:
+    """Run `jobs` as Ray tasks (1 CPU each; at most `workers` in flight when workers >= 1) and yield each
+    record as it finishes; this process stays the only writer of results.jsonl.
+
+    Uses the Ray instance already initialised in this process, else `ray.init(address=config.ray_address)`
+    (None: start a local one, shut down at the end). Every node needs robot_nav installed (same code)."""
+    ray = import_ray()
+    started = False
+    if not ray.is_initialized():
+        try:
+            ray.init(address=config.ray_address, include_dashboard=False, log_to_driver=False)
+        except Exception as exc:  # ConnectionError, RuntimeError, ValueError, ...
+            raise RobotNavError(f"cannot start/join Ray (address {config.ray_address!r}): {exc}") from None
+        started = True
+    try:
+        task = ray.remote(num_cpus=1, max_retries=1)(_ray_job)
+        limit = config.workers if config.workers >= 1 else len(jobs)
+        queue = list(jobs)
+        pending: dict[Any, EvalJob] = {}
+        while queue or pending:
+            while queue and len(pending) < limit:
+                job = queue.pop(0)
+                pending[task.remote(job)] = job
+            finished, _ = ray.wait(list(pending), num_returns=1)
+            for ref in finished:
+                job = pending.pop(ref)
+                try:
+                    yield ray.get(ref)
+                except Exception as exc:  # a worker died (run_job itself never raises for an episode)
+                    raise RobotNavError(
+                        f"a Ray task died on {job.episode.episode_id}/{job.variant} ({type(exc).__name__}: "
+                        f"{exc}); results so far are in {results_path}, rerun the same command to resume"
+                    ) from None
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def _tick(bar: Any, rec: dict[str, Any]) -> None:
@@ -647,12 +714,14 @@ def markdown_table(summary: dict[str, Any]) -> str:
 
 
 __all__ = [
+    "BACKENDS",
     "EvalConfig",
     "EvalJob",
     "EvalResult",
     "ResultWriter",
     "code_fingerprint",
     "episode_fingerprint",
+    "import_ray",
     "latest_by_key",
     "markdown_table",
     "read_results",

@@ -3,12 +3,17 @@ re-ranked by an n-layer beam search whose scores are `S_base` plus pluggable ext
 
 Pipeline of `Planner.plan(map_state, pose, ...)`:
 
-1. one Dijkstra from the robot's cell over the 8-connected navigable grid (`scipy.sparse.csgraph`), with
+1. one Dijkstra from the robot's cell over the 8-connected navigable grid (`scipy.sparse.csgraph`) plus
+   the "squeeze" cells (explored free cells with clearance >= `squeeze_clearance`, which opens gaps the
+   mapper's inflation closes; the clearance cost keeps paths off them where there is room), with
    edge cost = length * (1 + clearance_weight * p), p = max(0, 1 - clearance / clearance_distance), so
    paths keep away from walls; a robot standing inside the inflated zone is snapped to the nearest
    navigable cell (<= `max_start_snap`);
-2. seeds: per frontier the reachable member cell nearest its centroid; per `GoalTarget` the reachable
-   cell within its radius nearest its centre; the `max_seeds` best seeds by a path-cost/gain preview;
+2. seeds: per frontier the reachable member cell nearest its centroid, or, when no member cell is
+   reachable (a frontier inside the inflated zone: door gaps, rays ending beside furniture), the reachable
+   cell nearest the frontier within `frontier_approach` over explored free cells (so it can see it);
+   per `GoalTarget` the reachable cell within its radius nearest its centre; the `max_seeds` best seeds
+   by a path-cost/gain preview;
 3. each seed is rolled out for H steps by a pure-pursuit unicycle controller along its path (one rollout
    per heading offset in `branch_offsets`), giving actions `Action(dx, dy, dtheta, kappa)` in the robot
    frame — each is a constant-curvature arc with v <= v_max, |omega| <= omega_max over kappa*control_dt,
@@ -31,7 +36,9 @@ S_base (higher is better), every term in metres / square metres / radians:
            - w_offset * sum |heading offsets|     the beam's deviations from path following [rad]
            + w_persist * [target within persist_radius of the previous target]   (hysteresis)
 
-Rollouts whose poses come closer than `robot_radius` to an obstacle cell are dropped (collision).
+Rollouts whose poses come closer than `robot_radius` to an obstacle cell are dropped (collision), except
+poses on the map's trail (`MapState.trail`, the odometry path already driven); when that drops every
+rollout of a layer, the limit falls to `collide_fallback`.
 
     python -c "from robot_nav.agent.planner import PlannerConfig; print(PlannerConfig())"
 """
@@ -42,6 +49,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
@@ -123,6 +131,10 @@ class PlannerConfig:
     clearance_distance: float = 0.45  # [m] distance to obstacles below which cost rises
     clearance_weight: float = 3.0  # [-] path-cost multiplier at zero clearance
     max_start_snap: float = 0.6  # [m] farthest the start may be snapped onto the navigable grid
+    collide_fallback: float = 0.12  # [m] if every rollout comes closer than robot_radius to obstacle cells,
+    #                                 those keeping this clearance are used (0: none, the robot searches)
+    squeeze_clearance: float = 0.20  # [m] explored free cells this far from obstacles are traversable too
+    #                                  (gaps narrower than 2 x (robot_radius + inflation)); inf: off
     w_gain: float = 1.0  # [1/m^2] weight of frontier exploration gain
     goal_gain: float = 6.0  # [m^2] gain of a goal target of value 1
     w_distance: float = 0.5  # [1/m] weight of travelled + remaining path length
@@ -132,6 +144,8 @@ class PlannerConfig:
     w_offset: float = 0.3  # [1/rad] cost of the beam's heading offsets (sum of |offset| over layers)
     persist_radius: float = 0.5  # [m] targets this close to the previous one count as the same
     blocked_radius: float = 0.6  # [m] targets this close to a blocked point are skipped
+    frontier_approach: float = 0.75  # [m] a frontier with no reachable cell is approached from a reachable
+    #                                  cell this close to it (frontiers may lie in the inflated zone)
 
     def __post_init__(self) -> None:
         for name in ("horizon", "beam_width", "beam_layers", "max_seeds"):
@@ -153,6 +167,7 @@ class PlannerConfig:
             "robot_radius",
             "clearance_weight",
             "max_start_snap",
+            "collide_fallback",
             "w_gain",
             "goal_gain",
             "w_distance",
@@ -162,10 +177,13 @@ class PlannerConfig:
             "w_offset",
             "persist_radius",
             "blocked_radius",
+            "frontier_approach",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"PlannerConfig.{name} must be finite and >= 0, got {value!r}")
+        if not (self.squeeze_clearance >= 0):  # inf allowed (off); NaN fails
+            raise ConfigError(f"PlannerConfig.squeeze_clearance must be >= 0, got {self.squeeze_clearance!r}")
         if not self.branch_offsets or not all(math.isfinite(o) for o in self.branch_offsets):
             raise ConfigError(
                 f"PlannerConfig.branch_offsets must be non-empty and finite, got {self.branch_offsets}"
@@ -261,6 +279,8 @@ class Planner:
         """
         cfg = self.config
         nav = state.navigable
+        if math.isfinite(cfg.squeeze_clearance):
+            nav = nav | (state.explored & ~state.obstacle & (state.clearance >= cfg.squeeze_clearance - 1e-6))
         ys, xs = np.nonzero(nav)
         if len(ys) == 0:
             return None
@@ -307,6 +327,44 @@ class Planner:
             out.append(p)
         return out[::-1]
 
+    def _approach_cell(
+        self, state: MapState, cells: np.ndarray, dist: np.ndarray, y0: int, x0: int
+    ) -> tuple[int, int] | None:
+        """The reachable cell (finite `dist`, whose crop starts at map cell (y0, x0)) nearest the frontier
+        `cells` (N, 2) [iy, ix] of the map, walking at most `frontier_approach` over explored free cells
+        (4-connected, so neither walls nor 8-connected wall lines are crossed: the robot must see the
+        frontier from there); ties go to the shorter path. Returns crop indices, or None."""
+        r = math.ceil(self.config.frontier_approach / state.resolution)
+        H, W = state.shape
+        ya, yb = max(int(cells[:, 0].min()) - r, 0), min(int(cells[:, 0].max()) + r + 1, H)
+        xa, xb = max(int(cells[:, 1].min()) - r, 0), min(int(cells[:, 1].max()) + r + 1, W)
+        # the path costs of the map window [ya:yb, xa:xb] (inf outside the search crop)
+        h, w = dist.shape
+        win = np.full((yb - ya, xb - xa), np.inf)
+        cy0, cy1 = max(ya, y0), min(yb, y0 + h)
+        cx0, cx1 = max(xa, x0), min(xb, x0 + w)
+        if cy0 >= cy1 or cx0 >= cx1:
+            return None
+        win[cy0 - ya : cy1 - ya, cx0 - xa : cx1 - xa] = dist[cy0 - y0 : cy1 - y0, cx0 - x0 : cx1 - x0]
+        reach = np.isfinite(win)
+        if not reach.any():
+            return None
+        sl = (slice(ya, yb), slice(xa, xb))
+        free = (state.explored[sl] & ~state.obstacle[sl]).astype(np.uint8)
+        cur = np.zeros(win.shape, np.uint8)
+        cur[cells[:, 0] - ya, cells[:, 1] - xa] = 1
+        cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+        for _ in range(r + 1):
+            hit = cur.astype(bool) & reach
+            if hit.any():
+                k = int(np.argmin(np.where(hit, win, np.inf)))
+                return ya + k // win.shape[1] - y0, xa + k % win.shape[1] - x0
+            grown = cv2.dilate(cur, cross) & free
+            if np.array_equal(grown, cur):
+                return None
+            cur = grown
+        return None
+
     def _seeds(
         self,
         state: MapState,
@@ -329,6 +387,10 @@ class Planner:
             d = dist[cy, cx] if len(cy) else np.zeros(0)
             ok = np.isfinite(d)
             if not ok.any():
+                approach = self._approach_cell(state, f.cells, dist, y0, x0)
+                if approach is not None:
+                    ay, ax = approach
+                    raw.append((float(dist[ay, ax]), int(ay * w + ax), f.centroid, f.gain, f.id, False))
                 continue
             cy, cx, d = cy[ok], cx[ok], d[ok]
             fy = (f.centroid[1] - state.origin[1]) / state.resolution - 0.5 - y0
@@ -478,7 +540,10 @@ class Planner:
         all_poses = base[1]
         clear = state.sample(state.clearance, all_poses[:, :2], fill=1e6)
         # colliding = inside the footprint of an obstacle cell, unless already there and not getting closer
-        collided = bool(np.any(clear < collide_below))
+        too_close = clear < collide_below
+        if state.trail is not None and too_close.any():  # poses on the driven path are not collisions
+            too_close &= state.sample(state.trail, all_poses[:, :2], fill=0.0) < 0.5
+        collided = bool(np.any(too_close))
         prox = np.clip(1.0 - clear / self.config.clearance_distance, 0.0, 1.0)
         return _Rollout(
             seed, base[0], all_poses, v_end, w_end, base[2], base[3], base[4], prog, collided, prox
@@ -542,15 +607,22 @@ class Planner:
         collide_below = min(self.robot_radius, start_clear - 1e-6)
         n_scored = 0
         empty = np.zeros(0)
+        # when every rollout of a layer comes too close (a robot squeezing through a gap whose walls are
+        # smeared by drift), those keeping `collide_fallback` are used rather than none
+        fallback = min(cfg.collide_fallback, collide_below)
         for layer in range(cfg.beam_layers):
             expanded: list[_Rollout] = []
             parents: list[_Rollout | None] = [None] if layer == 0 else [b[0] for b in beam]
-            for parent in parents:
-                for seed in seeds if parent is None else [parent.seed]:
-                    for off in cfg.branch_offsets:
-                        r = self._expand(state, parent, seed, start, max(v0, 0.0), w0, off, collide_below)
-                        if not r.collided:
-                            expanded.append(r)
+            for limit in (collide_below, fallback) if fallback < collide_below else (collide_below,):
+                for parent in parents:
+                    for seed in seeds if parent is None else [parent.seed]:
+                        for off in cfg.branch_offsets:
+                            r = self._expand(state, parent, seed, start, max(v0, 0.0), w0, off, limit)
+                            if not r.collided:
+                                expanded.append(r)
+                if expanded:
+                    collide_below = limit
+                    break
             if not expanded:
                 beam = []
                 break

@@ -458,10 +458,20 @@ def agent_blueprint() -> Any:
                 rrb.TimeSeriesView(name="v [m/s] commanded vs limited", origin="control/v"),
                 rrb.TimeSeriesView(name="omega [rad/s] commanded vs limited", origin="control/omega"),
                 rrb.TimeSeriesView(name="agent latency [s]", origin="agent/latency"),
+                rrb.TimeSeriesView(name="real-time: misses, latency [s] (--realtime)", origin="realtime"),
                 rrb.TimeSeriesView(name="scores / goal", origin="agent/score"),
                 rrb.TextLogView(name="events", origin="events"),
             ),
-            column_shares=[2, 1, 1],
+            rrb.Vertical(  # imagination variants (vista / vistav2); empty otherwise
+                rrb.Spatial2DView(
+                    name="imagined frames (rows: candidates, cols: tau)", origin="agent/imagination/frames"
+                ),
+                rrb.Spatial2DView(name="chosen: imagined | real", origin="agent/imagination/chosen"),
+                rrb.Spatial2DView(name="V_img (ego, x up) + gate", origin="agent/imagination/v_img"),
+                rrb.Spatial2DView(name="fused l1 V_img + l2 V_prior (ego)", origin="agent/imagination/fused"),
+                rrb.TextDocumentView(name="gate", origin="agent/imagination/gate"),
+            ),
+            column_shares=[2, 1, 1, 1],
         ),
         collapse_panels=True,
     )
@@ -493,6 +503,9 @@ class AgentRecorder:
         self.rec.stream.send_blueprint(agent_blueprint())
         self.every = max(1, int(every))
         self._mode: str | None = None
+        # (decision step due, tau, imagined rgb) of the chosen candidate, compared with the real view then
+        self._pending: list[tuple[int, int, np.ndarray]] = []
+        self._imagination_config_logged = False
         self.rec.log(
             "task/instruction",
             self.rr.TextDocument(instruction, media_type=self.rr.MediaType.TEXT),
@@ -583,6 +596,7 @@ class AgentRecorder:
                     rec.log_scalar(f"agent/score/{name}", float(info.term_scores[k, 0]))
         if info.step % self.every == 0 or info.action.stop:
             self._log_maps(info)
+        self._log_imagination(info, obs)
 
     def _log_maps(self, info: StepInfo) -> None:
         rr, rec = self.rr, self.rec
@@ -688,6 +702,86 @@ class AgentRecorder:
             for key, arch in overlays.items():
                 rec.log(f"agent/v_prior/{key}", arch)
 
+    def _log_imagination(self, info: StepInfo, obs: Observation) -> None:
+        """Imagination term debug (vista / vistav2): imagined frames per candidate, the chosen candidate's
+        imagined frames next to what the robot saw tau*stride decisions later, V_img / V_prior / fused maps
+        on the egocentric grid (x forward = up), the candidate fan on them, sigma_A and gate decisions."""
+        import cv2
+
+        rr, rec = self.rr, self.rec
+        due = [p for p in self._pending if p[0] <= info.step]
+        self._pending = [p for p in self._pending if p[0] > info.step]
+        for step, tau, imagined in due:
+            if step == info.step:  # the real view at the step the imagined frame predicted
+                R = imagined.shape[0]
+                real = cv2.resize(obs.rgb, (R, R), interpolation=cv2.INTER_AREA)
+                pair = np.concatenate([imagined, np.full((R, 2, 3), 255, np.uint8), real], axis=1)
+                rec.log(f"agent/imagination/chosen/tau{tau}", rr.Image(pair))
+        debug = next((d for d in info.term_debug if d is not None and hasattr(d, "decoded_steps")), None)
+        if debug is None:
+            return
+        d: Any = debug
+        if not self._imagination_config_logged and getattr(d, "config", None) is not None:
+            rec.log_config(d.config, name="imagination_config")
+            if d.head:
+                rec.log_event(f"I2V head: {d.head}")
+            self._imagination_config_logged = True
+        rec.log_scalar("agent/latency/rollout", float(d.rollout_s))
+        rec.log_scalar("agent/latency/i2v", float(d.i2v_s))
+        K = len(d.candidates)
+        if K == 0:
+            return
+        chosen = info.chosen
+        k_best = next((k for k, c in enumerate(d.candidates) if c is chosen), None)
+        if k_best is not None:
+            for j, tau in enumerate(d.decoded_steps):
+                self._pending.append((info.step + d.pose_index[j] + 1, int(tau), d.rgb[k_best, j]))
+        if not (info.step % self.every == 0 or info.action.stop):
+            return
+        rows = [np.concatenate(list(d.rgb[k]), axis=1) for k in range(K)]  # (R, H'*R, 3) per candidate
+        rec.log("agent/imagination/frames", rr.Image(np.concatenate(rows, axis=0)))
+        lines = [f"step {d.step} ({d.variant}): gate threshold sigma <= {d.threshold:.4g}"]
+        for k in range(K):
+            tag = "chosen" if k == k_best else ""
+            gate_txt = "kept" if d.keep[k] else "GATED"
+            lines.append(
+                f"row {k}: sigma_A {d.sigma[k]:.4f} {gate_txt}, raw {d.raw[k]:.3f}, "
+                f"term {d.scores[k]:+.3f} {tag}"
+            )
+        rec.log("agent/imagination/gate", rr.TextDocument("\n".join(lines)))
+        rec.log_scalar("agent/imagination/gated_fraction", float(1.0 - d.keep.mean()))
+        G, res, half = d.grid.cells, d.grid.resolution, 0.5 * d.grid.size
+
+        def ego_img(v: np.ndarray) -> np.ndarray:  # [iy, ix] (x fwd, y left) -> image with x up, y left
+            return np.ascontiguousarray(np.asarray(v, dtype=np.float64).T[::-1, ::-1])
+
+        def ego_px(p: np.ndarray) -> np.ndarray:  # egocentric (x, y) -> (u, v) pixels of ego_img
+            return np.column_stack([G - (p[:, 1] + half) / res, G - (p[:, 0] + half) / res])
+
+        from robot_nav.value.projection import relative_poses
+
+        strips = [
+            ego_px(np.vstack([[0.0, 0.0], relative_poses(c.poses, d.ego)[:, :2]])) for c in d.candidates
+        ]
+        colors = [(40, 200, 60) if d.keep[k] else (220, 40, 40) for k in range(K)]
+        labels = [f"row {k}: {'kept' if d.keep[k] else 'gated'} {d.scores[k]:+.2f}" for k in range(K)]
+        maps = {"v_img": d.v_img_fused, "fused": d.fused_map, "v_prior": d.v_prior_ego}
+        if d.v_img_fused is None and d.frame_scores is not None:  # vista: no map, only frame scores
+            for k in range(K):
+                rec.log_scalar(f"agent/imagination/frame_score/row{k}", float(d.frame_scores[k].mean()))
+        for name, grid in maps.items():
+            if grid is None:
+                continue
+            g = np.asarray(grid, dtype=np.float64)
+            span = float(g.max() - g.min())
+            norm = (g - g.min()) / span if span > 0 else np.zeros_like(g)
+            img = _colormap(ego_img(norm), _cv2_const("COLORMAP_INFERNO"))
+            rec.log(f"agent/imagination/{name}", rr.Image(img))
+            rec.log(
+                f"agent/imagination/{name}/candidates",
+                rr.LineStrips2D(strips, colors=colors, radii=0.4, labels=labels),
+            )
+
     # ------------------------------------------------------------------ end
     def log_result(self, result: RunResult) -> None:
         out = result.to_json()
@@ -727,6 +821,12 @@ def run_episode_cli(config: RunConfig) -> RunResult:
         config = dataclasses.replace(config, scene="test_room")
     scene_hash = split_scene_hash(config.split, episode.scene_id) if episode is not None else None
     return execute_run(config, episode, scene_hash)
+
+
+def _guard_snapshot(driver: Any) -> Any:
+    """A copy of a GuardedRobot's counters (GuardStats is mutable)."""
+    stats = driver.stats
+    return dataclasses.replace(stats, by_reason=dict(stats.by_reason))
 
 
 def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | None = None) -> RunResult:
@@ -844,7 +944,7 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             config=resolved,
             weights=weights_fingerprint(agent.reasoner),
             realtime=getattr(trace, "stats", None),
-            guard=getattr(driver, "stats", None) if config.guard else None,
+            guard=_guard_snapshot(driver) if config.guard else None,
         )
         if recorder is not None:
             recorder.log_result(result)

@@ -14,8 +14,9 @@ actions composed into one model step), and
 - `vista`:   S_img = l1 * sum_tau gamma_img^tau frame_score(imagined RGB_tau)  (mean over samples; no map,
              no traversability, no gating);
 - `vistav2`: I2V cues -> Pi per pixel -> splat at c_tau onto the 80x80 / 12 m egocentric grid -> V_img =
-             LSE over decoded tau -> S_img = l1 * sum_tau gamma^tau V_img(x_tau, y_tau) along the poses,
-             dropped for candidates whose sigma_A is above the theta percentile.
+             LSE over decoded tau -> S_img = l1 * (sum_tau gamma^tau V_img(x_tau, y_tau) along the poses
+             + l_path * gamma^T * mean V_img along the grid path beyond x_end), dropped for candidates
+             whose sigma_A is above the theta percentile.
 
 Candidates outside the top K (and gated ones) get 0; with `FusionConfig.center` the scored ones are centred
 on their mean, so the term re-ranks and never rewards merely being imagined. The context is the last m
@@ -51,9 +52,11 @@ from robot_nav.value.fusion import (
     fusion_scores,
     gate,
     lse_aggregate,
+    path_points,
+    path_scores,
     value_concentration,
 )
-from robot_nav.value.head import CueConfig, I2VHead, dense_cues, default_head_path, load_head
+from robot_nav.value.head import CueConfig, I2VHead, default_head_path, dense_cues, load_head
 from robot_nav.value.projection import EgoGridConfig, ego_from_map, relative_poses, scale_intrinsics, splat
 
 TERM_VARIANTS = ("vista", "vistav2")
@@ -64,7 +67,9 @@ HEAD_WEIGHTS_ENV = "ROBOT_NAV_I2V_WEIGHTS"
 @dataclass(frozen=True)
 class ImaginationTermConfig:
     variant: str = "vistav2"  # "vista" (frame-level scores) or "vistav2" (I2V value map + fusion + gate)
-    weights: str | None = None  # world-model checkpoint; None = $ROBOT_NAV_WM_WEIGHTS or weights/wm_student.pt
+    weights: str | None = (
+        None  # world-model checkpoint; None = $ROBOT_NAV_WM_WEIGHTS or weights/wm_student.pt
+    )
     head_weights: str | None = None  # I2V head; None = $ROBOT_NAV_I2V_WEIGHTS or weights/i2v_head.safetensors
     samples: int = 2  # S [rollouts] per candidate (different noise) for sigma_A and the spreads
     decode_every: int = 2  # [model steps] only every this-th predicted latent is decoded
@@ -73,13 +78,18 @@ class ImaginationTermConfig:
     final_actions: int = 8  # [actions] candidates with at least this many actions are the final layer
     bf16: bool = True  # bf16 weights/activations of the world model (sampler arithmetic stays fp32)
     seed: int = 0  # [-] rollout noise seed (reset per episode)
+    threads: int = 0  # [threads] torch threads during the rollout; 0 = leave torch's setting (loaded: use 1)
     fusion: FusionConfig = field(default_factory=FusionConfig)
     grid: EgoGridConfig = field(default_factory=EgoGridConfig)
     cues: CueConfig = field(default_factory=CueConfig)
 
     def __post_init__(self) -> None:
         if self.variant not in TERM_VARIANTS:
-            raise ConfigError(f"ImaginationTermConfig.variant must be one of {TERM_VARIANTS}, got {self.variant!r}")
+            raise ConfigError(
+                f"ImaginationTermConfig.variant must be one of {TERM_VARIANTS}, got {self.variant!r}"
+            )
+        if not (isinstance(self.threads, int) and self.threads >= 0):
+            raise ConfigError(f"ImaginationTermConfig.threads must be an int >= 0, got {self.threads!r}")
         for name in ("samples", "decode_every", "resolution", "top_k", "final_actions"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
@@ -111,7 +121,9 @@ class ImaginationDebug:
     sigma: np.ndarray  # (K,) sigma_A
     keep: np.ndarray  # (K,) bool: not gated out
     threshold: float  # sigma_A gate threshold (inf: no gate)
-    raw: np.ndarray  # (K,) unweighted term: sum_tau gamma^tau V_img(x_tau) (vistav2) / frame-score sum (vista)
+    raw: (
+        np.ndarray
+    )  # (K,) unweighted term: sum_tau gamma^tau V_img(x_tau) (vistav2) / frame-score sum (vista)
     scores: np.ndarray  # (K,) what the term returned for these candidates
     ego: Pose2D  # odom pose of the egocentric grid's origin (the robot at this decision)
     grid: EgoGridConfig
@@ -124,6 +136,8 @@ class ImaginationDebug:
     rollout_s: float  # [s] world-model rollout (incl. decoding)
     i2v_s: float  # [s] cues + head + splatting + LSE + fusion (vistav2) / frame scoring (vista)
     total_s: float  # [s] the whole term call
+    config: ImaginationTermConfig | None = None  # the resolved term config (logged once per recording)
+    head: str = ""  # where the I2V head's parameters came from (fitted file / defaults)
 
 
 class ImaginationTerm:
@@ -212,14 +226,21 @@ class ImaginationTerm:
         if steps < 1:
             return out
         t_roll = time.perf_counter()
-        res = self.wm.rollout(  # type: ignore[attr-defined]
-            self.context_frames(),
-            actions,
-            self._text,
-            samples=cfg.samples,
-            decode_every=cfg.decode_every,
-            generator=self._gen,
-        )
+        prev_threads = torch.get_num_threads()
+        if cfg.threads:
+            torch.set_num_threads(cfg.threads)
+        try:
+            res = self.wm.rollout(  # type: ignore[attr-defined]
+                self.context_frames(),
+                actions,
+                self._text,
+                samples=cfg.samples,
+                decode_every=cfg.decode_every,
+                generator=self._gen,
+            )
+        finally:
+            if cfg.threads:
+                torch.set_num_threads(prev_threads)
         t_i2v = time.perf_counter()
         taus = np.asarray(res.decoded_steps, dtype=np.int64)
         rgb = res.rgb.float()  # (K, S, H', 3, R, R)
@@ -273,6 +294,8 @@ class ImaginationTerm:
             rollout_s=t_i2v - t_roll,
             i2v_s=t_end - t_i2v,
             total_s=t_end - t0,
+            config=cfg,
+            head=self.head.source if cfg.variant == "vistav2" else "",
         )
         return out
 
@@ -287,8 +310,7 @@ class ImaginationTerm:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """I2V -> splat -> LSE -> fusion: (V_img (K, G, G), observed (K, G, G), raw term (K,))."""
         cfg = self.config
-        K, S, Hd = rgb.shape[:3]
-        R = rgb.shape[-1]
+        K, Hd, R = rgb.shape[0], rgb.shape[2], rgb.shape[-1]
         obs = context.observation
         k_int = scale_intrinsics(obs.intrinsics, R, R)
         rgb_m = rgb.mean(dim=1)  # (K, H', 3, R, R) sample mean
@@ -307,9 +329,13 @@ class ImaginationTerm:
         pi = self.head.confidence(cues)  # (K*H', R, R)
         ego = obs.odom
         pose_idx = [min(int(t) * self.stride, len(c.poses)) - 1 for c in chosen for t in taus]
-        c_tau = np.array([c.poses[i] for c, i in zip([c for c in chosen for _ in taus], pose_idx, strict=True)])
+        c_tau = np.array(
+            [c.poses[i] for c, i in zip([c for c in chosen for _ in taus], pose_idx, strict=True)]
+        )
         c_tau_ego = relative_poses(c_tau, ego)  # (K*H', 3)
-        proj, seen = splat(pi, depth_m.reshape(K * Hd, R, R), c_tau_ego, k_int, obs.T_base_camera, cfg.grid, valid)
+        proj, seen = splat(
+            pi, depth_m.reshape(K * Hd, R, R), c_tau_ego, k_int, obs.T_base_camera, cfg.grid, valid
+        )
         G = cfg.grid.cells
         v_img, observed = lse_aggregate(
             proj.reshape(K, Hd, G, G), seen.reshape(K, Hd, G, G), taus, cfg.fusion.beta, cfg.fusion.gamma_img
@@ -317,6 +343,14 @@ class ImaginationTerm:
         T = min(len(c.poses) for c in chosen)
         poses_ego = relative_poses(np.stack([c.poses[:T] for c in chosen]), ego)  # (K, T, 3)
         raw = fusion_scores(v_img, observed, poses_ego, cfg.grid, cfg.fusion.gamma)
+        if cfg.fusion.l_path > 0:
+            paths = []
+            for c in chosen:
+                pts = path_points(c.path, c.poses[-1, :2], cfg.fusion.path_lookahead, cfg.grid.resolution)
+                pts3 = np.column_stack([pts, np.zeros(len(pts))])
+                paths.append(relative_poses(pts3, ego)[:, :2])
+            disc_end = cfg.fusion.gamma**T
+            raw = raw + cfg.fusion.l_path * disc_end * path_scores(v_img, observed, paths, cfg.grid)
         return v_img, observed, raw
 
     # ---------------------------------------------------------------------------------- stop cue
@@ -346,7 +380,9 @@ def build_score_term(variant: str, config: ImaginationTermConfig | None = None) 
         raise ConfigError(f"ImaginationTermConfig.variant {cfg.variant!r} != requested {variant!r}")
     path = cfg.weights_path()
     if not path.is_file():
-        raise CheckpointError(f"world-model weights {path} do not exist (train and export them, docs/world_model.md)")
+        raise CheckpointError(
+            f"world-model weights {path} do not exist (train and export them, docs/world_model.md)"
+        )
     from robot_nav.imagination.checkpoint import load_world_model
 
     wm = load_world_model(path, dtype=torch.bfloat16 if cfg.bf16 else torch.float32)

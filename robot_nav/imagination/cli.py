@@ -118,6 +118,7 @@ def _cmd_collect(a: argparse.Namespace) -> int:
     cfg = CollectConfig(
         split=a.split, out=a.out or default_data_dir(a.split), frames=a.frames, resolution=a.resolution,
         seed=a.seed, frames_per_shard=a.frames_per_shard,
+        chunks=a.chunks, backend=a.backend, ray_address=a.ray_address,
     )  # fmt: skip
     t0 = time.perf_counter()
     man = run_collect(cfg)
@@ -198,6 +199,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--resolution", type=int, default=64, help="[px] square frame size stored")
     p.add_argument("--frames-per-shard", type=int, default=2048)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--chunks", type=int, default=1, help="disjoint scene chunks (default 1: one process)")
+    p.add_argument(
+        "--backend", choices=("local", "ray"), default="local", help="run the chunks here or as Ray tasks"
+    )
+    p.add_argument("--ray-address", default=None, help="Ray cluster to join (default: a local Ray instance)")
     p.set_defaults(func=_cmd_collect)
 
     p = subparsers.add_parser("eval-wm", help="evaluate the world model against simulator ground truth")

@@ -10,18 +10,46 @@ Two kinds of trajectories alternate, each with its own speed factor and step len
 Frames are rendered at the model's resolution (the camera is configured at R x R, so no resizing).
 The stored action between frames is the executed ground-truth motion (what the images show); the
 commanded action is stored beside it. A trajectory ends at its length limit or at a collision.
+
+Scale-out (`--chunks N`, `--backend ray`): the split's scenes (in the seed's order) are dealt round-robin into
+N disjoint chunks; chunk i collects frames / N frames with its own seed into `OUT/chunk_00i/` (locally one
+after another, or as N Ray tasks of 1 CPU each), then `merge_chunks` moves the shards to `OUT/` as
+`shard_c00i_0000k.npz` (distinct prefixes) and writes one manifest (shard lists concatenated, action
+statistics pooled). A chunk directory that already has its manifest is reused on a rerun, so a killed
+chunked collect only redoes the unfinished chunks. The default (`--chunks 1 --backend local`) is the
+single-process collect.
+
+    robot-nav collect --split train --out data/wm/train --frames 200000 --chunks 8 --backend ray
 """
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
+import shutil
 import sys
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from robot_nav.errors import ConfigError, RobotNavError
-from robot_nav.imagination.data import CameraInfo, Manifest, ShardWriter, Trajectory
+from robot_nav.imagination.data import (
+    FORMAT_VERSION,
+    MANIFEST_NAME,
+    ActionStats,
+    CameraInfo,
+    DataFormatError,
+    Manifest,
+    ShardInfo,
+    ShardWriter,
+    Trajectory,
+    load_manifest,
+)
+
+BACKENDS: tuple[str, ...] = ("local", "ray")  # where the chunks of a chunked collect run
 
 
 @dataclass(frozen=True)
@@ -38,8 +66,18 @@ class CollectConfig:
     kappa_choices: tuple[float, ...] = (1.0, 2.0, 2.0, 3.0)  # [-] step lengths per trajectory (planner: 2.0)
     trajectories_per_scene: int = 8  # then the next scene is loaded
     max_scenes: int = 0  # 0 = all scenes of the split (cycled)
+    scenes: tuple[str, ...] = ()  # explicit scene names (cycled in this order); () = the split's scenes
+    chunks: int = 1  # [-] disjoint scene chunks, each its own sub-collect (1 = the single-process collect)
+    backend: str = "local"  # "local": chunks one after another here | "ray": one Ray task per chunk
+    ray_address: str | None = None  # Ray cluster to join ("auto", "ray://host:10001"); None = local instance
 
     def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
+        if isinstance(self.chunks, bool) or not isinstance(self.chunks, int) or self.chunks < 1:
+            raise ConfigError(f"--chunks must be an int >= 1, got {self.chunks!r}")
+        if self.chunks > self.frames:
+            raise ConfigError(f"--chunks ({self.chunks}) must not exceed --frames ({self.frames})")
         if self.frames < 1 or self.resolution < 8 or self.frames_per_shard < 16:
             raise ConfigError(f"bad CollectConfig frames={self.frames} resolution={self.resolution}")
         lo, hi = self.traj_frames
@@ -120,6 +158,9 @@ def _text_encoder():
 
 
 def run_collect(cfg: CollectConfig) -> Manifest:
+    """Collect `cfg.frames` frames into `cfg.out`; chunked / Ray when `cfg.chunks > 1` or backend "ray"."""
+    if cfg.chunks > 1 or cfg.backend != "local":
+        return run_collect_chunked(cfg)
     try:
         from robot_nav.robot import RobotConfig, load_robot_spec
         from robot_nav.robot.types import Action, Pose2D
@@ -150,7 +191,7 @@ def run_collect(cfg: CollectConfig) -> Manifest:
     )
     sim_cfg = SimConfig(render_segmentation=False, seed=cfg.seed)
     encode = _text_encoder()
-    scenes = scene_names(cfg.split, cfg.seed, cfg.max_scenes)
+    scenes = list(cfg.scenes) if cfg.scenes else scene_names(cfg.split, cfg.seed, cfg.max_scenes)
     writer = ShardWriter(cfg.out, cfg.resolution, cfg.split, camera, cfg.frames_per_shard, sim_cfg.control_dt)
     explore_emb = encode("explore the apartment")
     si, bad_pixels = 0, 0
@@ -229,3 +270,166 @@ def run_collect(cfg: CollectConfig) -> Manifest:
             f"collect: warning: {bad_pixels} non-finite depth pixels stored as 0 (invalid)", file=sys.stderr
         )
     return writer.close()
+
+
+# ================================================================================================ chunks
+def chunk_seed(seed: int, chunk: int) -> int:
+    """Seed of chunk `chunk` of a collect with base seed `seed` (SHA-256 -> 31 bit; any backend)."""
+    digest = hashlib.sha256(f"collect\x1f{int(seed)}\x1f{int(chunk)}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
+def chunk_configs(cfg: CollectConfig) -> list[CollectConfig]:
+    """The per-chunk configs: disjoint scene sets (round-robin over the seed's scene order), frames split
+    evenly, own seeds, output `OUT/chunk_00i`."""
+    names = list(cfg.scenes) if cfg.scenes else scene_names(cfg.split, cfg.seed, cfg.max_scenes)
+    if cfg.chunks > len(names):
+        raise ConfigError(
+            f"--chunks {cfg.chunks} exceeds the {len(names)} scenes available (chunks get disjoint scenes)"
+        )
+    out = []
+    for i in range(cfg.chunks):
+        out.append(
+            dataclasses.replace(
+                cfg,
+                out=str(Path(cfg.out) / f"chunk_{i:03d}"),
+                frames=cfg.frames // cfg.chunks + (1 if i < cfg.frames % cfg.chunks else 0),
+                seed=chunk_seed(cfg.seed, i),
+                scenes=tuple(names[i :: cfg.chunks]),
+                max_scenes=0,
+                chunks=1,
+                backend="local",
+                ray_address=None,
+            )
+        )
+    return out
+
+
+def _collect_chunk(cfg: CollectConfig) -> Manifest:
+    """One chunk (a local sub-collect); a finished chunk (manifest present) is reused, a torn one redone."""
+    out = Path(cfg.out)
+    if (out / MANIFEST_NAME).is_file():
+        return load_manifest(out)
+    if out.exists():  # killed mid-chunk: start it again
+        shutil.rmtree(out)
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+    return run_collect(cfg)
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ConfigError(
+            f"--backend ray needs Ray, which is not installed ({exc}): pip install 'robot_nav[ray]' "
+            "(or pip install 'ray[default]>=2.40')"
+        ) from None
+    return ray
+
+
+def _run_chunks_ray(configs: list[CollectConfig], address: str | None) -> list[Manifest]:
+    ray = _import_ray()
+    started = False
+    if not ray.is_initialized():
+        try:
+            ray.init(address=address, include_dashboard=False, log_to_driver=False)
+        except Exception as exc:  # ConnectionError, RuntimeError, ValueError, ...
+            raise RobotNavError(f"cannot start/join Ray (address {address!r}): {exc}") from None
+        started = True
+    try:
+        task = ray.remote(num_cpus=1, max_retries=1)(_collect_chunk)
+        refs = [task.remote(c) for c in configs]
+        try:
+            return list(ray.get(refs))
+        except Exception as exc:  # a task raised (RayTaskError wraps it) or its worker died
+            cause = getattr(exc, "cause", None)
+            if isinstance(cause, RobotNavError):
+                raise cause from None
+            raise RobotNavError(
+                f"a Ray collect task failed ({type(exc).__name__}: {exc}); finished chunks are kept, rerun "
+                "the same command to redo the others"
+            ) from None
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def pool_action_stats(stats: list[ActionStats]) -> ActionStats:
+    """Count-weighted pooling of per-chunk action statistics (mean, std, mean |a|): those of the union."""
+    n = sum(s.count for s in stats)
+    if n == 0:
+        return stats[0]
+    w = np.array([s.count for s in stats], np.float64)[:, None] / n  # (C, 1)
+    mean = (w * np.array([s.mean for s in stats])).sum(0)
+    second = (w * (np.array([s.std for s in stats]) ** 2 + np.array([s.mean for s in stats]) ** 2)).sum(0)
+    std = np.sqrt(np.maximum(second - mean**2, 0.0))
+    abs_mean = (w * np.array([s.abs_mean for s in stats])).sum(0)
+    return ActionStats(
+        tuple(float(v) for v in mean), tuple(float(v) for v in std), tuple(float(v) for v in abs_mean), n
+    )
+
+
+def merge_chunks(out: str | Path, chunk_dirs: list[Path]) -> Manifest:
+    """Move every chunk's shards to `out` as `shard_c<chunk>_<k>.npz` and write one manifest there; the
+    chunk directories are removed. Idempotent after a crash part-way (moved shards are found in `out`)."""
+    out = Path(out)
+    mans = [load_manifest(d) for d in chunk_dirs]
+    first = mans[0]
+    for d, m in zip(chunk_dirs, mans, strict=True):
+        if (m.resolution, m.split, m.camera, m.control_dt) != (
+            first.resolution,
+            first.split,
+            first.camera,
+            first.control_dt,
+        ):
+            raise DataFormatError(f"chunk {d} differs from {chunk_dirs[0]} in resolution/split/camera/dt")
+    shards: list[ShardInfo] = []
+    for ci, (d, m) in enumerate(zip(chunk_dirs, mans, strict=True)):
+        for si in m.shards:
+            name = f"shard_c{ci:03d}_{Path(si.file).stem.split('_')[-1]}.npz"
+            src, dst = d / si.file, out / name
+            if src.is_file():
+                src.replace(dst)
+            elif not dst.is_file():
+                raise DataFormatError(f"shard {src} of chunk {d} is missing")
+            shards.append(ShardInfo(name, si.frames, si.traj_lengths))
+    merged = Manifest(
+        FORMAT_VERSION,
+        first.resolution,
+        first.split,
+        sum(m.frames for m in mans),
+        sum(m.trajectories for m in mans),
+        tuple(shards),
+        pool_action_stats([m.action_stats for m in mans]),
+        first.camera,
+        tuple(sorted({s for m in mans for s in m.scenes})),
+        first.control_dt,
+        sum(m.write_seconds for m in mans),
+        sum(m.bytes for m in mans),
+    )
+    tmp = out / (MANIFEST_NAME + ".tmp")
+    tmp.write_text(merged.to_json())
+    tmp.replace(out / MANIFEST_NAME)  # the data set exists only once the merged manifest does
+    for d in chunk_dirs:
+        shutil.rmtree(d, ignore_errors=True)
+    return merged
+
+
+def run_collect_chunked(cfg: CollectConfig) -> Manifest:
+    """`cfg.chunks` disjoint scene chunks collected locally one after another or as Ray tasks, then merged."""
+    out = Path(cfg.out)
+    if (out / MANIFEST_NAME).exists():
+        raise DataFormatError(f"{out} already holds a data set ({MANIFEST_NAME}); choose a new --out")
+    configs = chunk_configs(cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    if cfg.backend == "ray":
+        _run_chunks_ray(configs, cfg.ray_address)
+    else:
+        for c in configs:
+            _collect_chunk(c)
+    return merge_chunks(out, [Path(c.out) for c in configs])

@@ -9,6 +9,19 @@ clipping, optional bf16 autocast, a JSONL loss log next to the checkpoint (`<out
 every `checkpoint_every` steps (atomic) and exact resume: weights, EMA, optimizer, step, the torch RNG of
 the noise sampler, and the data stream position are restored, so a resumed run continues with the same
 losses an uninterrupted one would have had.
+
+Multi-process data-parallel training (DDP, gloo on CPU): launch the same command under `torchrun`
+
+    torchrun --nproc_per_node 2 -m robot_nav.cli train world-model --data D --vae vae.pt --out wm.pt
+
+When WORLD_SIZE > 1 (set by torchrun, with RANK / MASTER_ADDR / MASTER_PORT) `run_loop` initialises the gloo
+process group, wraps the model in `DistributedDataParallel` (gradients averaged over ranks: the effective
+batch is world_size x batch_size), and gives rank r every world_size-th window of the one seeded stream
+(windows r, r + W, r + 2W, ...: disjoint across ranks, and a single StreamPosition still describes where all
+ranks are, so resume is exact). The noise generator is shared; each rank draws its noise from a generator
+seeded from it and its rank. Only rank 0 writes checkpoints and the loss log (loss averaged over ranks;
+`world_size` and per-rank batch digests in each record). Without WORLD_SIZE (or WORLD_SIZE = 1) nothing of
+this runs and the loop is the single-process one, bit for bit.
 """
 
 from __future__ import annotations
@@ -146,6 +159,65 @@ def ema_update(ema: nn.Module, model: nn.Module, decay: float) -> None:
 LossFn = Callable[[WindowBatch, torch.Generator], tuple[torch.Tensor, dict[str, float]]]
 
 
+@dataclass(frozen=True)
+class DistInfo:
+    """Data-parallel layout of this process (from torchrun's environment)."""
+
+    rank: int = 0  # [-] this process
+    world_size: int = 1  # [-] processes; 1 = not distributed
+
+    @property
+    def active(self) -> bool:
+        return self.world_size > 1
+
+    @classmethod
+    def from_env(cls) -> DistInfo:
+        import os
+
+        try:
+            world = int(os.environ.get("WORLD_SIZE", "1"))
+            rank = int(os.environ.get("RANK", "0"))
+        except ValueError as exc:
+            raise ConfigError(f"bad WORLD_SIZE/RANK in the environment: {exc}") from None
+        if world < 1 or not 0 <= rank < world:
+            raise ConfigError(f"bad WORLD_SIZE={world} / RANK={rank} in the environment")
+        return cls(rank, world)
+
+
+def init_distributed(info: DistInfo) -> None:
+    """Join the gloo process group of a torchrun launch (once per process; env:// rendezvous)."""
+    import torch.distributed as dist
+
+    if not dist.is_available():
+        raise ConfigError("WORLD_SIZE > 1 but this torch build has no torch.distributed")
+    if not dist.is_initialized():
+        dist.init_process_group("gloo", rank=info.rank, world_size=info.world_size)
+
+
+class _LossModule(nn.Module):
+    """The loss as a module, so DistributedDataParallel sees the forward (and syncs the gradients of
+    `model`, which the loss function uses) even though the loss calls model methods other than forward."""
+
+    def __init__(self, model: nn.Module, loss_fn: Any) -> None:
+        super().__init__()
+        self.model = model
+        self.loss_fn = loss_fn
+
+    def forward(self, batch: WindowBatch, gen: torch.Generator) -> Any:
+        return self.loss_fn(batch, gen)
+
+
+def _batch_digest(batch: WindowBatch) -> str:
+    return hashlib.sha256(batch.frames.numpy().tobytes()).hexdigest()[:10]
+
+
+def _param_digest(model: nn.Module) -> str:
+    h = hashlib.sha256()
+    for p in model.parameters():
+        h.update(p.detach().contiguous().numpy().tobytes())
+    return h.hexdigest()[:10]
+
+
 @dataclass
 class LoopState:
     """Mutable state of a running loop (what a checkpoint restores)."""
@@ -207,9 +279,14 @@ def run_loop(
     append_log: bool = False,
     stride: int = 1,
 ) -> list[float]:
-    """Train from st.step to total_steps; returns the losses of the steps run."""
+    """Train from st.step to total_steps; returns the losses of the steps run (this rank's, under DDP)."""
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
+    dist_info = DistInfo.from_env()
+    if dist_info.active:
+        return _run_loop_ddp(
+            cfg, st, loss_fn, context, horizon, total_steps, save, log_extra, append_log, stride
+        )
     lat = getattr(cfg, "latents", "") or None
     ds = WindowDataset(
         cfg.data, context, horizon, seed=cfg.seed, position=st.position, latent_dir=lat, stride=stride
@@ -248,6 +325,93 @@ def run_loop(
                 save(st)
             if out_of_time:
                 break
+    return losses
+
+
+def _run_loop_ddp(
+    cfg: OptimConfig,
+    st: LoopState,
+    loss_fn: LossFn,
+    context: int,
+    horizon: int,
+    total_steps: int,
+    save: Callable[[LoopState], None],
+    log_extra: dict[str, Any] | None,
+    append_log: bool,
+    stride: int,
+) -> list[float]:
+    """`run_loop` under torchrun: DDP (gloo) over WORLD_SIZE processes; see the module docstring."""
+    import torch.distributed as dist
+    from torch.nn.parallel import DistributedDataParallel
+
+    info = DistInfo.from_env()
+    init_distributed(info)
+    rank, world = info.rank, info.world_size
+    lat = getattr(cfg, "latents", "") or None
+    ds = WindowDataset(
+        cfg.data, context, horizon, seed=cfg.seed, position=st.position, latent_dir=lat, stride=stride
+    )
+    it = iter(ds)
+    # DDP broadcasts rank 0's parameters and buffers: every rank starts from the same weights
+    ddp = DistributedDataParallel(_LossModule(st.model, loss_fn), find_unused_parameters=True)
+    log_path = Path(str(cfg.out) + ".jsonl")
+    if rank == 0:
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+    losses: list[float] = []
+    t0 = time.perf_counter()
+    st.model.train()
+    log = log_path.open("a" if st.step > 0 or append_log else "w") if rank == 0 else None
+    try:
+        stop = min(total_steps, cfg.stop_at) if cfg.stop_at > 0 else total_steps
+        while st.step < stop:
+            # one global chunk of world x batch windows from the shared stream; rank r keeps r, r+W, ...
+            chunk = [next(it) for _ in range(cfg.batch_size * world)]
+            batch = collate_windows(chunk[rank::world])
+            st.position = ds.yielded
+            lr = lr_at(cfg, st.step, total_steps)
+            for g in st.opt.param_groups:
+                g["lr"] = lr
+            # shared generator -> a per-rank noise generator (all ranks consume st.gen identically)
+            sub_seed = int(torch.randint(0, 2**62, (1,), generator=st.gen))
+            gen_r = torch.Generator().manual_seed(sub_seed + rank)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+                loss, parts = ddp(batch, gen_r)
+            st.opt.zero_grad(set_to_none=True)
+            loss.backward()  # DDP all-reduces (averages) the gradients here
+            gnorm = float(nn.utils.clip_grad_norm_(st.model.parameters(), cfg.grad_clip))
+            st.opt.step()
+            st.step += 1
+            decay = min(cfg.ema_decay, (1 + st.step) / (10 + st.step))
+            ema_update(st.ema, st.model, decay)
+            losses.append(float(loss.detach()))
+            if st.step % cfg.log_every == 0 or st.step == total_steps:
+                mean_loss = torch.tensor([losses[-1]], dtype=torch.float64)
+                dist.all_reduce(mean_loss)
+                digests: list[Any] = [None] * world  # per rank: (batch digest, weights digest)
+                dist.all_gather_object(digests, (_batch_digest(batch), _param_digest(st.model)))
+                if log is not None:
+                    rec = {"step": st.step, "loss": float(mean_loss) / world, "lr": lr, "grad_norm": gnorm}
+                    rec.update(parts)
+                    rec.update(world_size=world, rank_loss=losses[-1])
+                    rec["batch_digests"] = [d[0] for d in digests]  # differ: disjoint data per rank
+                    rec["param_digests"] = [d[1] for d in digests]  # equal: the ranks are in sync
+                    rec["elapsed_s"] = round(time.perf_counter() - t0, 3)
+                    log.write(json.dumps({**rec, **(log_extra or {})}) + "\n")
+                    log.flush()
+            out_of_time = False
+            if cfg.time_limit > 0:  # a collective decision, or the ranks would part ways
+                flag = torch.tensor([int(time.perf_counter() - t0 > cfg.time_limit)])
+                dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+                out_of_time = bool(flag.item())
+            if st.step % cfg.checkpoint_every == 0 or st.step == stop or out_of_time:
+                if rank == 0:
+                    save(st)
+                dist.barrier()  # nobody runs ahead of (or exits before) the checkpoint
+            if out_of_time:
+                break
+    finally:
+        if log is not None:
+            log.close()
     return losses
 
 

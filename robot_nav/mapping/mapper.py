@@ -16,9 +16,16 @@ One `Mapper.update(observation)` call:
    steepest ray reaches `obstacle_z_min` (the blind zone below the camera) get no free evidence, so an
    obstacle seen from afar is not erased when the robot comes close;
 4. navigable = explored, not obstacle, not within `robot_radius` (+ `inflation`) of an obstacle
-   (`cv2.dilate` with a disk);
-5. frontiers = navigable cells 8-adjacent to unexplored cells, grouped with
-   `cv2.connectedComponentsWithStats`, components smaller than `min_frontier_cells` dropped.
+   (`cv2.dilate` with a disk), plus the *trail*: the cells within `trail_radius` of the odometry path the
+   robot has driven. The robot was there, so in the odom frame the way back exists even when drifted
+   re-observations of a door frame (heading drift, no loop closure) later narrow the gap below twice the
+   inflation; without the trail, the rooms behind such a door drop out of the reachable map;
+5. frontiers = explored free cells (not obstacle, at least `frontier_clearance` from one) 4-adjacent to
+   unexplored cells, grouped with `cv2.connectedComponentsWithStats`, components smaller than
+   `min_frontier_cells` dropped. Frontier cells need not be navigable: the boundary of what was seen often
+   lies inside the inflated zone (door gaps, rays ending beside furniture), and the planner reaches such a
+   frontier through the nearest reachable navigable cell (`PlannerConfig.frontier_approach`). With
+   `frontier_on_free=False` only navigable cells count (8-adjacency), the session-1 definition.
 
 Grids are indexed `[iy, ix]`; `origin` is the odom-frame (x, y) of the corner of cell (0, 0), the same
 convention as `robot_nav.scenes.navgrid.NavGrid`. The window grows (by `grow_chunk` metres) when the
@@ -63,6 +70,9 @@ class MapperConfig:
     gain_radius: float = (
         1.0  # [m] half-width of the square around a frontier target whose unexplored area is its gain
     )
+    frontier_on_free: bool = True  # frontiers on explored free cells (False: navigable cells only)
+    frontier_clearance: float = 0.10  # [m] free frontier cells at least this far from obstacle cells
+    trail_radius: float = 0.05  # [m] cells this close to the odometry path driven stay navigable (< 0: off)
 
     def __post_init__(self) -> None:
         positive = ("resolution", "initial_size", "grow_chunk", "max_size", "max_range", "gain_radius")
@@ -70,6 +80,10 @@ class MapperConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"MapperConfig.{name} must be finite and > 0, got {value!r}")
+        if not (math.isfinite(self.frontier_clearance) and self.frontier_clearance >= 0.0):
+            raise ConfigError(
+                f"MapperConfig.frontier_clearance must be finite and >= 0, got {self.frontier_clearance!r}"
+            )
         for name in ("floor_z", "obstacle_z_min", "obstacle_z_max", "min_depth", "robot_radius", "inflation"):
             value = getattr(self, name)
             if not math.isfinite(value):
@@ -104,7 +118,7 @@ class MapperConfig:
 
 @dataclass(frozen=True, eq=False)
 class Frontier:
-    """One connected frontier component (navigable cells bordering unexplored space)."""
+    """One connected frontier component (explored free cells bordering unexplored space; see module doc)."""
 
     id: int  # index in MapState.frontiers (stable only within one snapshot)
     cells: np.ndarray  # (N, 2) int, [iy, ix] of the member cells
@@ -127,6 +141,7 @@ class MapState:
     pose: Pose2D  # odom pose of base_link at this update
     step: int  # number of updates integrated so far (1 after the first)
     clearance: np.ndarray = field(repr=False)  # (H, W) float32 [m] distance to the nearest obstacle cell
+    trail: np.ndarray | None = field(default=None, repr=False)  # (H, W) bool: on the driven odom path
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -188,6 +203,8 @@ class Mapper:
     def reset(self) -> None:
         self._log_odds: np.ndarray | None = None  # (H, W) float32
         self._explored: np.ndarray | None = None  # (H, W) bool
+        self._trail: np.ndarray | None = None  # (H, W) bool, cells on the odometry path driven
+        self._last_xy: tuple[float, float] | None = None  # [m] odom position of the previous update
         self._origin = (0.0, 0.0)
         self._step = 0
         self._state: MapState | None = None
@@ -217,6 +234,7 @@ class Mapper:
             self._origin = (x - n * res / 2.0, y - n * res / 2.0)
             self._log_odds = np.zeros((n, n), dtype=np.float32)
             self._explored = np.zeros((n, n), dtype=bool)
+            self._trail = np.zeros((n, n), dtype=bool)
             return
         h, w = self._log_odds.shape
         x0, y0 = self._origin
@@ -239,6 +257,8 @@ class Mapper:
         assert self._explored is not None
         self._log_odds = np.pad(self._log_odds, ((bottom, top), (left, right)))
         self._explored = np.pad(self._explored, ((bottom, top), (left, right)))
+        assert self._trail is not None
+        self._trail = np.pad(self._trail, ((bottom, top), (left, right)))
         self._origin = (x0 - left * res, y0 - bottom * res)
 
     # ------------------------------------------------------------------------------------------- update
@@ -362,6 +382,18 @@ class Mapper:
         lo[hit_b] += cfg.log_odds_hit
         np.clip(lo, cfg.log_odds_min, cfg.log_odds_max, out=lo)
         self._explored |= fan | hit_b | body_b
+        if cfg.trail_radius >= 0.0:
+            assert self._trail is not None
+            trail = np.zeros((h_grid, w_grid), dtype=np.uint8)
+            prev = self._last_xy if self._last_xy is not None else (pose.x, pose.y)
+            ends = np.array([prev, (pose.x, pose.y)])
+            pix = np.round(((ends - np.array([x0, y0])) / res - 0.5) * (1 << shift)).astype(np.int32)
+            thick = 2 * round(cfg.trail_radius / res) + 1
+            cv2.line(
+                trail, tuple(pix[0]), tuple(pix[1]), 1, thickness=thick, lineType=cv2.LINE_8, shift=shift
+            )
+            self._trail |= trail.astype(bool)
+        self._last_xy = (pose.x, pose.y)
         self._step += 1
         self._state = self._snapshot(pose)
         return self._state
@@ -380,11 +412,23 @@ class Mapper:
         radius_cells = math.ceil((cfg.robot_radius + cfg.inflation) / res - 1e-9)
         inflated = cv2.dilate(obstacle_u8, _disk(radius_cells)).astype(bool)
         navigable = explored & ~obstacle & ~inflated
+        trail = None
+        if cfg.trail_radius >= 0.0 and self._trail is not None:
+            trail = self._trail.copy()
+            navigable |= trail
         unknown_u8 = (~explored).astype(np.uint8)
-        frontier_mask = navigable & cv2.dilate(unknown_u8, np.ones((3, 3), np.uint8)).astype(bool)
+        if cfg.frontier_on_free:
+            # 4-adjacency: an 8-connected wall line cannot leak; the clearance keeps wall cells that lost
+            # their obstacle evidence (and gaps too narrow to see through) from becoming frontiers
+            cross = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+            free = explored & ~obstacle & (clearance >= cfg.frontier_clearance - 1e-6)
+            frontier_mask = free & cv2.dilate(unknown_u8, cross).astype(bool)
+        else:
+            frontier_mask = navigable & cv2.dilate(unknown_u8, np.ones((3, 3), np.uint8)).astype(bool)
         frontiers = self._frontiers(frontier_mask, unknown_u8)
-        for arr in (explored, obstacle, navigable, clearance):
-            arr.setflags(write=False)
+        for arr in (explored, obstacle, navigable, clearance, trail):
+            if arr is not None:
+                arr.setflags(write=False)
         return MapState(
             resolution=res,
             origin=self._origin,
@@ -395,6 +439,7 @@ class Mapper:
             pose=pose,
             step=self._step,
             clearance=clearance,
+            trail=trail,
         )
 
     def _frontiers(self, frontier_mask: np.ndarray, unknown_u8: np.ndarray) -> tuple[Frontier, ...]:

@@ -7,7 +7,13 @@ The log-mean-exp (LSE minus log n) keeps V_img in [0, 1] and between the mean (b
 (beta -> inf) of the discounted frames that saw the cell; cells no decoded frame saw stay masked (0).
 
     gate_A = [sigma_A <= percentile_theta(sigma over the K candidates)]                  (`gate`)
-    S_img(A) = l1 * sum_tau gamma^tau V_img(x_tau, y_tau)   over the candidate's poses    (`fusion_scores`)
+    S_img(A) = l1 * ( sum_tau gamma^tau V_img(x_tau, y_tau)   over the candidate's poses  (`fusion_scores`)
+                    + l_path * mean V_img along its grid path up to `path_lookahead` beyond x_end )
+                                                                                         (`path_scores`)
+
+The path part plays the role of `PriorTermConfig.l_target` for V_prior: the n*H poses of a candidate
+cover well under a metre, largely in the camera's blind zone, while the imagined frames see metres ahead
+along the route; `l_path = 0` gives the bare formula.
 
 A gated-out candidate's imagination term is dropped (set to the neutral value, see `FusionConfig.center`).
 
@@ -34,9 +40,11 @@ class FusionConfig:
     theta: float = 0.6  # [-] gate percentile of sigma_A over the candidates; 1.0 = never gate
     center: bool = True  # subtract the mean term of the scored, ungated candidates (gated/unscored = 0)
     concentration_radius: float = 1.5  # [m] radius around the robot of the value-concentration stop cue
+    l_path: float = 1.0  # [-] weight of mean V_img along the grid path beyond x_end; 0 = the bare formula
+    path_lookahead: float = 1.5  # [m] how far along the candidate's path beyond x_end that mean reaches
 
     def __post_init__(self) -> None:
-        for name in ("l1", "beta", "concentration_radius"):
+        for name in ("l1", "beta", "concentration_radius", "l_path", "path_lookahead"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"FusionConfig.{name} must be finite and >= 0, got {value!r}")
@@ -99,6 +107,32 @@ def fusion_scores(
     out = np.zeros(K)
     for k in range(K):
         out[k] = float(disc @ sample_ego(v_img[k], observed[k], poses_ego[k, :, :2], grid))
+    return out
+
+
+def path_points(path: np.ndarray, end_xy: np.ndarray, lookahead: float, spacing: float) -> np.ndarray:
+    """Points (P', 2) every `spacing` [m] along `path` (P, 2) from its point nearest `end_xy` onward,
+    up to `lookahead` [m] of arc length (the part of the candidate's route its poses do not reach)."""
+    path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    if len(path) == 0 or lookahead <= 0:
+        return np.zeros((0, 2))
+    j0 = int(np.argmin(np.hypot(path[:, 0] - end_xy[0], path[:, 1] - end_xy[1])))
+    rest = path[j0:]
+    if len(rest) < 2:
+        return rest[:1]
+    cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(rest, axis=0).T))])
+    s = np.arange(0.0, min(lookahead, cum[-1]) + 1e-9, spacing)
+    return np.column_stack([np.interp(s, cum, rest[:, 0]), np.interp(s, cum, rest[:, 1])])
+
+
+def path_scores(
+    v_img: np.ndarray, observed: np.ndarray, paths_ego: list[np.ndarray], grid: EgoGridConfig
+) -> np.ndarray:
+    """Mean V_img_k over each candidate's egocentric path points (K,); 0 for an empty path."""
+    out = np.zeros(len(paths_ego))
+    for k, pts in enumerate(paths_ego):
+        if len(pts):
+            out[k] = float(sample_ego(v_img[k], observed[k], pts, grid).mean())
     return out
 
 

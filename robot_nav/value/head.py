@@ -44,7 +44,7 @@ CUE_SIGNS = (1.0, 1.0, -1.0, -1.0)  # + for the value cues, - for the penalties
 @dataclass(frozen=True)
 class CueConfig:
     floor_height: float = 0.08  # [m] points below this height in base_link count as floor (traversable)
-    floor_softness: float = 0.03  # [m] width of the soft floor edge (sigmoid scale)
+    floor_softness: float = 0.02  # [m] width of the soft floor edge (sigmoid scale)
     obstacle_range: float = 1.0  # [m] decay length of the obstacle-proximity cue
     spread_scale: float = 0.5  # [m] depth spread across samples that counts as fully uncertain
     rgb_spread_scale: float = 0.15  # [-] RGB spread (in [0, 1] units) that counts as fully uncertain
@@ -153,8 +153,8 @@ class I2VHead(nn.Module):
         w = self.cue_weights().detach().tolist()
         return {
             "weights": dict(zip(CUE_NAMES, [round(x, 4) for x in w], strict=True)),
-            "bias": round(float(self.bias), 4),
-            "temperature": round(float(self.temperature()), 4),
+            "bias": round(float(self.bias.detach()), 4),
+            "temperature": round(float(self.temperature().detach()), 4),
             "source": self.source,
         }
 
@@ -187,18 +187,18 @@ def save_head(head: I2VHead, meta: HeadMeta, path: str | Path) -> None:
 
 def load_head(path: str | Path) -> tuple[I2VHead, HeadMeta]:
     """Fitted head + metadata; CheckpointError naming the file when missing or malformed."""
-    from safetensors import safe_open
+    from safetensors import SafetensorError, safe_open
 
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"I2V head weights {path} do not exist (fit them: robot-nav train i2v)")
     try:
         with safe_open(str(path), framework="pt") as f:
-            tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (safe_open has no __iter__)
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
             raw = f.metadata() or {}
         meta = HeadMeta(**{k: raw[k] for k in HeadMeta.__dataclass_fields__})
         json.loads(meta.summary)
-    except (OSError, KeyError, TypeError, ValueError, RuntimeError) as exc:
+    except (OSError, KeyError, TypeError, ValueError, RuntimeError, SafetensorError) as exc:
         raise CheckpointError(f"I2V head weights {path} are malformed: {exc}") from exc
     head = I2VHead()
     try:

@@ -170,7 +170,12 @@ def sample_ego(grid_values: np.ndarray, observed: np.ndarray, xy_ego: np.ndarray
     ax, ay = fx - x0, fy - y0
     vals = np.where(observed, grid_values, 0.0)
     out = np.zeros(len(xy))
-    for dx, dy, w in ((0, 0, (1 - ax) * (1 - ay)), (1, 0, ax * (1 - ay)), (0, 1, (1 - ax) * ay), (1, 1, ax * ay)):
+    for dx, dy, w in (
+        (0, 0, (1 - ax) * (1 - ay)),
+        (1, 0, ax * (1 - ay)),
+        (0, 1, (1 - ax) * ay),
+        (1, 1, ax * ay),
+    ):
         xi, yi = x0 + dx, y0 + dy
         inside = (xi >= 0) & (xi < G) & (yi >= 0) & (yi < G)
         out[inside] += w[inside] * vals[yi[inside], xi[inside]]

@@ -8,6 +8,9 @@ command leaves the robot's limits.
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -223,13 +226,56 @@ def test_run_cli_realtime_writes_stats_and_recording(tmp_path: Path) -> None:
     assert d["config"]["realtime"] is True
     assert d["guard"]["steps"] >= rt["ticks"]
     assert rrd.stat().st_size > 0
-    from robot_nav.viz import import_rerun
+    text = _rrd_text(rrd)
+    if text is not None:
+        for entity in (
+            "realtime/deadline_misses",
+            "realtime/planning_latency_s",
+            "realtime/mode",
+            "control/v",
+        ):
+            assert entity in text, entity
 
-    rr = import_rerun()
+
+RERUN = shutil.which("rerun") or next(
+    (str(p) for p in [Path(sys.executable).parent / "rerun"] if p.is_file()), None
+)
+
+
+def _rrd_text(path: Path) -> str | None:
+    if RERUN is None:
+        return None
+    out = subprocess.run(
+        [RERUN, "rrd", "print", "-vvv", str(path)], capture_output=True, text=True, timeout=120
+    )
+    return out.stdout + out.stderr
+
+
+def test_deadline_misses_are_visible_in_the_recording(tmp_path: Path, spec) -> None:
+    """An overrunning planner via `run_recorded`: WARN events per miss and the miss counter in the .rrd."""
+    pytest.importorskip("rerun")
+    from types import SimpleNamespace
+
+    from robot_nav.agent.realtime import run_recorded
+    from robot_nav.viz import RunRecorder
+
+    rrd = tmp_path / "miss.rrd"
+    rec = RunRecorder(rrd)
+    decisions = []
     try:
-        import rerun.dataframe as rdf  # noqa: F401
-    except ImportError:
-        return
-    rec = rr.dataframe.load_recording(str(rrd))
-    paths = {str(c.entity_path) for c in rec.schema().component_columns()}
-    assert "/realtime/deadline_misses" in paths and "/realtime/planning_latency_s" in paths
+        trace = run_recorded(
+            LimiterRobot(spec, PERIOD),
+            SleepyPlanner(spec, PERIOD, [0.0, 0.0, 4 * PERIOD]),
+            PERIOD,
+            4,
+            SimpleNamespace(rec=rec),
+            on_step=lambda info, profile: decisions.append(profile),
+        )
+    finally:
+        rec.close()
+    assert trace.stats.deadline_misses > 0 and decisions == [None] * 4
+    text = _rrd_text(rrd)
+    if text is None:
+        pytest.skip("rerun CLI not available")
+    assert "realtime/deadline_misses" in text and "realtime/planning_latency_s" in text
+    assert "deadline miss" in text and "holding the last command" in text

@@ -1,0 +1,51 @@
+"""`robot-nav train i2v`: fit the I2V head on training scenes (see robot_nav.value.train).
+
+robot-nav train i2v --out weights/i2v_head.safetensors --scenes 24 --views 8 --time-limit 480
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from robot_nav.cli import train_subparsers
+
+
+def _cmd_train_i2v(a: argparse.Namespace) -> int:
+    from robot_nav.value.train import I2VFitConfig, run_fit
+
+    cfg = I2VFitConfig(
+        out=a.out,
+        split=a.split,
+        scenes=a.scenes,
+        views=a.views,
+        steps=a.steps,
+        time_limit=a.time_limit,
+        seed=a.seed,
+        progress_scale=a.progress_scale,
+        inputs=a.inputs,
+        wm_weights=a.wm_weights,
+    )
+    run_fit(cfg)
+    print(f"wrote {cfg.out}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    tsub = train_subparsers(subparsers)
+    p = tsub.add_parser("i2v", help="fit the I2V value head (weights, temperature) on training scenes")
+    p.add_argument("--out", default="weights/i2v_head.safetensors", help="output safetensors file")
+    p.add_argument("--split", default="train", help="training split the views come from")
+    p.add_argument("--scenes", type=int, default=24, help="[scenes] distinct training scenes")
+    p.add_argument("--views", type=int, default=8, help="[views] per scene")
+    p.add_argument("--steps", type=int, default=400, help="Adam steps (full batch)")
+    p.add_argument("--time-limit", type=float, default=480.0, help="[s] budget for rendering + fitting")
+    p.add_argument("--progress-scale", type=float, default=3.0, help="[m] progress that maps to target 1")
+    p.add_argument(
+        "--inputs",
+        choices=("auto", "imagined", "true_frames"),
+        default="auto",
+        help="frames the head is fitted on (auto: imagined if the world-model weights exist)",
+    )
+    p.add_argument("--wm-weights", default=None, help="world-model checkpoint (weights/wm_student.pt)")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(func=_cmd_train_i2v)
