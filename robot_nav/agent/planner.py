@@ -131,7 +131,7 @@ class PlannerConfig:
     clearance_distance: float = 0.45  # [m] distance to obstacles below which cost rises
     clearance_weight: float = 3.0  # [-] path-cost multiplier at zero clearance
     max_start_snap: float = 0.6  # [m] farthest the start may be snapped onto the navigable grid
-    collide_fallback: float = 0.12  # [m] if every rollout comes closer than robot_radius to obstacle cells,
+    collide_fallback: float = 0.0  # [m] if every rollout comes closer than robot_radius to obstacle cells,
     #                                 those keeping this clearance are used (0: none, the robot searches)
     squeeze_clearance: float = 0.20  # [m] explored free cells this far from obstacles are traversable too
     #                                  (gaps narrower than 2 x (robot_radius + inflation)); inf: off
@@ -613,7 +613,8 @@ class Planner:
         for layer in range(cfg.beam_layers):
             expanded: list[_Rollout] = []
             parents: list[_Rollout | None] = [None] if layer == 0 else [b[0] for b in beam]
-            for limit in (collide_below, fallback) if fallback < collide_below else (collide_below,):
+            use_fallback = 0.0 < cfg.collide_fallback and fallback < collide_below
+            for limit in (collide_below, fallback) if use_fallback else (collide_below,):
                 for parent in parents:
                     for seed in seeds if parent is None else [parent.seed]:
                         for off in cfg.branch_offsets:

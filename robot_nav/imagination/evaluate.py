@@ -324,6 +324,16 @@ def run_eval_wm(cfg: EvalConfig) -> dict:
             _log_rrd(cfg, b, m, rgb_p, d_p, rgb_t, d_t)
         r, rho = sigma_error_correlation(sigma, e_true)
         result.setdefault("sigma_error_correlation", {})[name] = {"pearson": r, "spearman": rho}
+    # the VAE's own reconstruction of the true future frames: the ceiling of any latent model
+    with torch.no_grad():
+        fut = b.frames[:, m:]  # (B, H, 4, R, R)
+        rec_rgb, rec_d = student.decode_latents(student.encode_frames(fut).flatten(0, 1))
+    rec_rgb = rec_rgb.view(B, H, *rec_rgb.shape[1:]).permute(0, 1, 3, 4, 2).numpy()
+    rec_d = rec_d.view(B, H, *rec_d.shape[1:]).numpy()
+    result["vae_reconstruction"] = [
+        _mean_metrics([frame_metrics(rec_rgb[i, k], rec_d[i, k], rgb_t[i, k], d_t[i, k]) for i in range(B)])
+        for k in range(H)
+    ]
     base: dict[str, list] = {"copy_last": [], "reprojection": []}
     for k in range(H):
         cl, rp = [], []

@@ -126,6 +126,22 @@ def test_new_config_fields_are_validated() -> None:
     with pytest.raises(ConfigError, match="frontier_clearance"):
         MapperConfig(frontier_clearance=-0.1)
     assert PlannerConfig(squeeze_clearance=math.inf).squeeze_clearance == math.inf
+    assert PlannerConfig(collide_fallback=0.0).collide_fallback == 0.0  # 0 = off
+
+
+def test_collide_fallback_only_when_every_rollout_is_too_close() -> None:
+    state = spun(gap_world(0.8), Pose2D(2.0, 1.5, 0.0))
+    start = Pose2D(2.0, 1.5, 0.0)
+    # a footprint radius larger than any clearance in the room: every rollout "collides"
+    huge = PlannerLimits(v_max=0.5, omega_max=1.5, control_dt=0.1, robot_radius=5.0)
+    assert Planner(PlannerConfig(collide_fallback=0.0), huge).plan(state, start).candidates == ()
+    rescued = Planner(PlannerConfig(collide_fallback=0.12), huge).plan(state, start)
+    assert rescued.candidates
+    for cand in rescued.candidates:
+        assert np.all(state.sample(state.clearance, cand.poses[:, :2], fill=1e6) >= 0.12)
+    normal = Planner(PlannerConfig(), LIMITS).plan(state, start)  # unaffected when rollouts are clear
+    for cand in normal.candidates:
+        assert np.all(state.sample(state.clearance, cand.poses[:, :2], fill=1e6) >= LIMITS.robot_radius)
 
 
 def test_given_up_targets_are_retried_once_before_searching() -> None:

@@ -100,6 +100,7 @@ def test_eval_wm_end_to_end(wm_ckpt, syn_dir, tmp_path):
     assert out.exists()
     assert (tmp_path / "wm.rrd").stat().st_size > 1000
     assert 0.0 <= res["action_discrimination"]["student"]["other_window"] <= 1.0
+    assert len(res["vae_reconstruction"]) == 4 and "psnr" in res["vae_reconstruction"][0]
     for key in ("tau", "model", "baselines", "action_discrimination", "sigma_error_correlation", "latency"):
         assert key in res
     assert res["tau"] == [1, 2, 3, 4] and len(res["model"]["student"]) == 4 and "teacher" in res["model"]
