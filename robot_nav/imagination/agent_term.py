@@ -375,7 +375,8 @@ def build_score_term(variant: str, config: ImaginationTermConfig | None = None) 
 
     if variant not in TERM_VARIANTS:
         raise ConfigError(f"no imagination term for variant {variant!r}; known: {', '.join(TERM_VARIANTS)}")
-    cfg = config or ImaginationTermConfig(variant=variant)
+    # vista uses no uncertainty (no gate, no spread cue): one sample per candidate is all it needs
+    cfg = config or ImaginationTermConfig(variant=variant, samples=1 if variant == "vista" else 2)
     if cfg.variant != variant:
         raise ConfigError(f"ImaginationTermConfig.variant {cfg.variant!r} != requested {variant!r}")
     path = cfg.weights_path()

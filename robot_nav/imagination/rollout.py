@@ -35,6 +35,13 @@ class RolloutResult:
     depth_spread: torch.Tensor  # (K, H', R, R) [m] per-pixel std across samples of depth
 
 
+def sample_std(x: torch.Tensor, dim: int) -> torch.Tensor:
+    """Unbiased std over `dim` (same as `x.std(dim)`; written out because aten::std took ~40x longer than
+    this on the CPU here: 40 ms vs 1 ms for an (8, 2, 2, 3, 64, 64) tensor, 13 % of a rollout)."""
+    n = x.shape[dim]
+    return ((x - x.mean(dim, keepdim=True)) ** 2).sum(dim).div(max(n - 1, 1)).sqrt()
+
+
 class WorldModel:
     """VAE + CDiT + action normalisation + sampler settings: the object the planner calls."""
 
@@ -143,9 +150,9 @@ class WorldModel:
         rgb = rgb.view(K, S, len(dec_steps), *rgb.shape[1:])
         depth = depth.view(K, S, len(dec_steps), *depth.shape[1:])
         if S > 1:
-            sigma = lat.std(dim=1).mean(dim=(1, 2, 3, 4))
-            rgb_spread = rgb.std(dim=1).mean(dim=2)
-            depth_spread = depth.std(dim=1)
+            sigma = sample_std(lat, 1).mean(dim=(1, 2, 3, 4))
+            rgb_spread = sample_std(rgb, 1).mean(dim=2)
+            depth_spread = sample_std(depth, 1)
         else:
             sigma = torch.zeros(K)
             rgb_spread = torch.zeros(K, len(dec_steps), *rgb.shape[-2:])
