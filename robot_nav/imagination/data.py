@@ -447,9 +447,11 @@ def channel_to_depth(ch: torch.Tensor, depth_max: float = DEPTH_MAX) -> torch.Te
 
 
 def frames_to_tensor(rgb: np.ndarray, depth: np.ndarray) -> torch.Tensor:
-    """(T, R, R, 3) uint8 + (T, R, R) [m] -> (T, 4, R, R) float32 model input."""
+    """(T, R, R, 3) uint8 + (T, R, R) [m] -> (T, 4, R, R) float32 model input. Non-finite depth (no return)
+    becomes 0, as the collector stores it, so one invalid pixel cannot turn the whole latent into NaN."""
     x = torch.from_numpy(np.ascontiguousarray(rgb)).permute(0, 3, 1, 2).float() / 127.5 - 1.0
-    d = depth_to_channel(torch.from_numpy(depth.astype(np.float32)))[:, None]
+    depth = np.nan_to_num(np.asarray(depth, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    d = depth_to_channel(torch.from_numpy(depth))[:, None]
     return torch.cat([x, d], 1)
 
 

@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+import torch
 
 from robot_nav.imagination.data import (
     CameraInfo,
@@ -129,3 +130,13 @@ def test_strided_windows_match_relative_poses(tmp_path):
     )
     with pytest.raises(DataFormatError, match="stride"):
         WindowDataset(tmp_path / "d", 2, 3, stride=0)
+
+
+def test_frames_to_tensor_maps_invalid_depth_to_zero():
+    from robot_nav.imagination.data import frames_to_tensor
+
+    d = np.full((1, 4, 4), 2.0, np.float32)
+    d[0, 0, 0], d[0, 1, 1], d[0, 2, 2] = np.nan, np.inf, -np.inf
+    x = frames_to_tensor(np.zeros((1, 4, 4, 3), np.uint8), d)
+    assert torch.isfinite(x).all()
+    assert float(x[0, 3, 0, 0]) == -1.0  # depth 0 -> channel -1
