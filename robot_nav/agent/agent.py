@@ -242,16 +242,7 @@ class Agent:
             goals: list[GoalTarget] = []
             if goal.xy is not None and goal.confidence >= cfg.goal_target_confidence:
                 goals.append(GoalTarget(goal.xy, goal.confidence, cfg.goal_target_radius))
-            plan = self.planner.plan(
-                state,
-                obs.odom,
-                goals=goals,
-                score_fn=scoring if self.terms else None,
-                previous_target=self._previous_target,
-                v0=obs.odom_v,
-                blocked=[xy for xy, _ in self._blocked],
-                w0=obs.odom_omega,
-            )
+            plan = self._plan(state, obs, goals, scoring)
             if not plan.candidates and cfg.retry_blocked and self._blocked:
                 plan = self._retry_blocked(state, obs, goals, scoring) or plan
             term_scores = scoring.breakdown(plan.candidates)
@@ -302,6 +293,21 @@ class Agent:
         self._last = info
         return info
 
+    def _plan(
+        self, state: MapState, obs: Observation, goals: Sequence[GoalTarget], scoring: _Scoring
+    ) -> PlanResult:
+        """One planner call with this agent's score terms, previous target, blocked targets and odometry."""
+        return self.planner.plan(
+            state,
+            obs.odom,
+            goals=list(goals),
+            score_fn=scoring if self.terms else None,
+            previous_target=self._previous_target,
+            v0=obs.odom_v,
+            blocked=[xy for xy, _ in self._blocked],
+            w0=obs.odom_omega,
+        )
+
     def _retry_blocked(
         self, state: MapState, obs: Observation, goals: Sequence[GoalTarget], scoring: _Scoring
     ) -> PlanResult | None:
@@ -317,16 +323,7 @@ class Agent:
         self._retried.extend(xy for xy, _ in fresh)
         self._blocked = [b for b in self._blocked if b not in fresh]
         self._target_history = []
-        return self.planner.plan(
-            state,
-            obs.odom,
-            goals=goals,
-            score_fn=scoring if self.terms else None,
-            previous_target=self._previous_target,
-            v0=obs.odom_v,
-            blocked=[xy for xy, _ in self._blocked],
-            w0=obs.odom_omega,
-        )
+        return self._plan(state, obs, goals, scoring)
 
     def _track_progress(self, best: Candidate) -> None:
         """Give up a target the robot makes no progress towards (stuck, or a frontier it cannot clear)."""

@@ -55,6 +55,7 @@ from robot_nav.agent.runner import (
     split_scene_hash,
 )
 from robot_nav.errors import ConfigError, EpisodeError, RobotNavError
+from robot_nav.optional import import_ray
 from robot_nav.robot.spec import RobotConfig
 from robot_nav.sim.config import SimConfig
 from robot_nav.tasks.episodes import Episode
@@ -499,18 +500,6 @@ def run_eval(config: EvalConfig) -> EvalResult:
     (out / TABLE_FILE).write_text(markdown_table(summary))
     n_failed = sum(1 for r in selected if r.get("status") != "ok")
     return EvalResult(out, len(wanted), n_run, n_skipped, n_failed, summary, time.perf_counter() - t0)
-
-
-def import_ray() -> Any:
-    """The `ray` module, or a ConfigError saying how to install the optional extra."""
-    try:
-        import ray
-    except ImportError as exc:
-        raise ConfigError(
-            f"--backend ray needs Ray, which is not installed ({exc}): pip install 'robot_nav[ray]' "
-            "(or pip install 'ray[default]>=2.40')"
-        ) from None
-    return ray
 
 
 def _ray_job(job: EvalJob) -> dict[str, Any]:

@@ -31,7 +31,6 @@ import shutil
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -48,6 +47,7 @@ from robot_nav.imagination.data import (
     Trajectory,
     load_manifest,
 )
+from robot_nav.optional import import_ray as _import_ray
 
 BACKENDS: tuple[str, ...] = ("local", "ray")  # where the chunks of a chunked collect run
 
@@ -319,17 +319,6 @@ def _collect_chunk(cfg: CollectConfig) -> Manifest:
     except ImportError:  # pragma: no cover
         pass
     return run_collect(cfg)
-
-
-def _import_ray() -> Any:
-    try:
-        import ray
-    except ImportError as exc:
-        raise ConfigError(
-            f"--backend ray needs Ray, which is not installed ({exc}): pip install 'robot_nav[ray]' "
-            "(or pip install 'ray[default]>=2.40')"
-        ) from None
-    return ray
 
 
 def _run_chunks_ray(configs: list[CollectConfig], address: str | None) -> list[Manifest]:
