@@ -54,6 +54,22 @@ class EgoGridConfig:
         return np.stack([xx, yy], axis=-1)
 
 
+def _bilinear_corners(
+    x0: np.ndarray, y0: np.ndarray, ax: np.ndarray, ay: np.ndarray, G: int
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """The 4 cells around points (x0 + ax, y0 + ay): (ix, iy, bilinear weight, inside the G x G grid)."""
+    out = []
+    for dx, dy, w in (
+        (0, 0, (1 - ax) * (1 - ay)),
+        (1, 0, ax * (1 - ay)),
+        (0, 1, (1 - ax) * ay),
+        (1, 1, ax * ay),
+    ):
+        xi, yi = x0 + dx, y0 + dy
+        out.append((xi, yi, w, (xi >= 0) & (xi < G) & (yi >= 0) & (yi < G)))
+    return out
+
+
 def scale_intrinsics(k: CameraIntrinsics, width: int, height: int) -> CameraIntrinsics:
     """Intrinsics of the same camera resampled to (width, height) px (pixel-centre convention)."""
     sx, sy = width / k.width, height / k.height
@@ -131,14 +147,7 @@ def splat(
     ax, ay = fx - x0, fy - y0
     acc_w = np.zeros(n * G * G)
     acc_v = np.zeros(n * G * G)
-    for dx, dy, w in (
-        (0, 0, (1 - ax) * (1 - ay)),
-        (1, 0, ax * (1 - ay)),
-        (0, 1, (1 - ax) * ay),
-        (1, 1, ax * ay),
-    ):
-        xi, yi = x0 + dx, y0 + dy
-        inside = (xi >= 0) & (xi < G) & (yi >= 0) & (yi < G)
+    for xi, yi, w, inside in _bilinear_corners(x0, y0, ax, ay, G):
         idx = (frame[inside] * G + yi[inside]) * G + xi[inside]
         acc_w += np.bincount(idx, weights=w[inside], minlength=n * G * G)
         acc_v += np.bincount(idx, weights=w[inside] * v[inside], minlength=n * G * G)
@@ -170,14 +179,7 @@ def sample_ego(grid_values: np.ndarray, observed: np.ndarray, xy_ego: np.ndarray
     ax, ay = fx - x0, fy - y0
     vals = np.where(observed, grid_values, 0.0)
     out = np.zeros(len(xy))
-    for dx, dy, w in (
-        (0, 0, (1 - ax) * (1 - ay)),
-        (1, 0, ax * (1 - ay)),
-        (0, 1, (1 - ax) * ay),
-        (1, 1, ax * ay),
-    ):
-        xi, yi = x0 + dx, y0 + dy
-        inside = (xi >= 0) & (xi < G) & (yi >= 0) & (yi < G)
+    for xi, yi, w, inside in _bilinear_corners(x0, y0, ax, ay, G):
         out[inside] += w[inside] * vals[yi[inside], xi[inside]]
     return out
 
