@@ -21,10 +21,25 @@ DEFAULT_SPLIT = "val_unseen"  # [-] split of `run --episode` and `eval` unless -
 
 
 def _sim_config(args: argparse.Namespace) -> SimConfig:
+    from robot_nav.sim.faults import parse_faults
+
+    faults = parse_faults(getattr(args, "fault", None) or [])
     return (
-        SimConfig.noiseless(render_segmentation=False)
+        SimConfig.noiseless(render_segmentation=False, faults=faults)
         if args.noiseless
-        else SimConfig(render_segmentation=False)
+        else SimConfig(render_segmentation=False, faults=faults)
+    )
+
+
+def _add_fault_arg(p: argparse.ArgumentParser) -> None:
+    from robot_nav.sim.faults import FAULT_NAMES
+
+    p.add_argument(
+        "--fault",
+        action="append",
+        default=[],
+        metavar="NAME[=LEVEL]",
+        help="inject a fault (repeatable; level scales: docs/reliability.md): " + ", ".join(FAULT_NAMES),
     )
 
 
@@ -67,6 +82,9 @@ def _run(args: argparse.Namespace) -> int:
         )
     if r.guard is not None:
         print(f"  guard: {r.guard.interventions} interventions, {r.guard.stops} stops")
+    if cfg.sim.faults:
+        faults = ", ".join(str(f) for f in cfg.sim.faults)
+        print(f"  faults: {faults}; {r.limit_violations} limit violations in {r.commands} commands")
     for note in r.notes:
         print(f"  note: {note}")
     for path in (cfg.json_path, cfg.rrd_path):
@@ -82,11 +100,11 @@ def _variants(text: str) -> tuple[str, ...]:
     return parts
 
 
-def _eval(args: argparse.Namespace) -> int:
-    from robot_nav.agent.evaluate import EvalConfig, run_eval
+def _eval_config(args: argparse.Namespace, sim: SimConfig) -> Any:
+    from robot_nav.agent.evaluate import EvalConfig
     from robot_nav.robot.cli import robot_config_from_args
 
-    cfg = EvalConfig(
+    return EvalConfig(
         split=args.split,
         variants=args.variants,
         episodes=args.episodes,
@@ -97,15 +115,21 @@ def _eval(args: argparse.Namespace) -> int:
         task=args.task,
         robot_urdf=args.robot,
         robot=robot_config_from_args(args),
-        sim=_sim_config(args),
+        sim=sim,
         grounding=not args.no_grounding,
         retry_failed=args.retry_failed,
         progress=not args.no_progress,
         summary_only=args.summary_only,
         backend=args.backend,
         ray_address=args.ray_address,
+        guard=args.guard,
     )
-    res = run_eval(cfg)
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from robot_nav.agent.evaluate import run_eval
+
+    res = run_eval(_eval_config(args, _sim_config(args)))
     print(
         f"eval: {res.n_pairs} (episode, variant) pairs: {res.n_run} run now, {res.n_skipped} resumed, "
         f"{res.n_failed} failed; {res.wall_time_s:.0f} s; wrote {res.out_dir}/summary.json and results.md"
@@ -120,6 +144,30 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def _robustness(args: argparse.Namespace) -> int:
+    from robot_nav.agent.robustness import RobustnessConfig, run_robustness
+    from robot_nav.sim.faults import FAULT_NAMES
+
+    cfg = RobustnessConfig(
+        eval=_eval_config(args, _sim_config(args)),
+        faults=args.faults or FAULT_NAMES,
+        levels=tuple(p.strip() for p in args.levels.split(",") if p.strip()),
+    )
+    res = run_robustness(cfg)
+    print(
+        f"robustness: {res.n_conditions} conditions, {res.n_run} episodes run now, {res.n_failed} failed; "
+        f"{res.wall_time_s:.0f} s; wrote {res.out_dir}/robustness.json and robustness.md"
+    )
+    for name, row in res.summary["conditions"].items():
+        for v, e in row["variants"].items():
+            sr = e["metrics"].get("success", {}).get("mean")
+            d = (e.get("paired_vs_nominal") or {}).get("diff", {}).get("success", {}).get("mean_diff")
+            sr_s = f"{sr:.2f}" if sr is not None else "-"
+            d_s = f"{d:+.2f}" if d is not None else ""
+            print(f"  {name:24s} {v:10s} n={e['n_ok']:3d} SR {sr_s} {d_s} violations {e['limit_violations']}")
+    return 0
+
+
 _NO_GROUNDING = "do not give the language reasoner to variants that do not score with it (frontier)"
 
 
@@ -131,6 +179,40 @@ def _positive_int(text: str) -> int:
     if v < 1:
         raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
     return v
+
+
+def _add_eval_args(e: argparse.ArgumentParser) -> None:
+    from robot_nav.robot.cli import add_robot_args
+
+    add_robot_args(e)
+    e.add_argument("--split", default=DEFAULT_SPLIT, help=f"episode split (default: {DEFAULT_SPLIT})")
+    e.add_argument("--variants", type=_variants, required=True, help="comma-separated, first = baseline")
+    e.add_argument("--episodes", type=_positive_int, required=True, metavar="N", help="number of episodes")
+    e.add_argument(
+        "--task", choices=("r2r", "objectnav"), default=None, help="only this task (default: both)"
+    )
+    e.add_argument("--workers", type=int, default=1, help="worker processes (default 1; 0 = in process)")
+    e.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local process pool (default) or Ray tasks (optional extra robot_nav[ray]; --workers = max "
+        "tasks in flight, 0 = all)",
+    )
+    e.add_argument(
+        "--ray-address", default=None, help="Ray cluster to join (e.g. auto); default: a local Ray instance"
+    )
+    e.add_argument("--seed", type=int, default=0, help="base seed of the per-episode seeds")
+    e.add_argument("--max-steps", type=_positive_int, default=500, help="decision step limit (default 500)")
+    e.add_argument("--noiseless", action="store_true", help="turn the odometry noise model off")
+    e.add_argument("--no-grounding", action="store_true", help=_NO_GROUNDING)
+    e.add_argument("--retry-failed", action="store_true", help="rerun pairs recorded with an error")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.add_argument(
+        "--summary-only", action="store_true", help="run nothing; summarise the pairs already in --out"
+    )
+    e.add_argument("--out", type=Path, required=True, help="results directory (resumed if it exists)")
+    e.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
 
 
 def register(subparsers: Any) -> None:
@@ -162,40 +244,31 @@ def register(subparsers: Any) -> None:
         "hold then decelerate (robot_nav.agent.realtime)",
     )
     p.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
+    _add_fault_arg(p)
     p.set_defaults(func=_run)
 
     e = subparsers.add_parser(
         "eval", help="evaluate variants on a split (resumable JSONL, summary with CIs, Markdown table)"
     )
-    add_robot_args(e)
-    e.add_argument("--split", default=DEFAULT_SPLIT, help=f"episode split (default: {DEFAULT_SPLIT})")
-    e.add_argument("--variants", type=_variants, required=True, help="comma-separated, first = baseline")
-    e.add_argument("--episodes", type=_positive_int, required=True, metavar="N", help="number of episodes")
-    e.add_argument(
-        "--task", choices=("r2r", "objectnav"), default=None, help="only this task (default: both)"
-    )
-    e.add_argument("--workers", type=int, default=1, help="worker processes (default 1; 0 = in process)")
-    e.add_argument(
-        "--backend",
-        choices=("local", "ray"),
-        default="local",
-        help="local process pool (default) or Ray tasks (optional extra robot_nav[ray]; --workers = max "
-        "tasks in flight, 0 = all)",
-    )
-    e.add_argument(
-        "--ray-address", default=None, help="Ray cluster to join (e.g. auto); default: a local Ray instance"
-    )
-    e.add_argument("--seed", type=int, default=0, help="base seed of the per-episode seeds")
-    e.add_argument("--max-steps", type=_positive_int, default=500, help="decision step limit (default 500)")
-    e.add_argument("--noiseless", action="store_true", help="turn the odometry noise model off")
-    e.add_argument("--no-grounding", action="store_true", help=_NO_GROUNDING)
-    e.add_argument("--retry-failed", action="store_true", help="rerun pairs recorded with an error")
-    e.add_argument("--no-progress", action="store_true", help="no progress bar")
-    e.add_argument(
-        "--summary-only", action="store_true", help="run nothing; summarise the pairs already in --out"
-    )
-    e.add_argument("--out", type=Path, required=True, help="results directory (resumed if it exists)")
+    _add_eval_args(e)
+    _add_fault_arg(e)
     e.set_defaults(func=_eval)
+
+    r = subparsers.add_parser(
+        "robustness",
+        help="every fault at two levels vs the nominal run (one eval directory per condition)",
+        description="robot_nav.agent.robustness: the robustness table of issue 7",
+    )
+    _add_eval_args(r)
+    r.add_argument(
+        "--faults",
+        type=_variants,
+        default=None,
+        metavar="A,B",
+        help="faults to sweep (default: all of robot_nav.sim.faults.FAULTS)",
+    )
+    r.add_argument("--levels", default="mild,severe", help="table levels to run (default: mild,severe)")
+    r.set_defaults(func=_robustness)
 
 
 __all__ = ["DEFAULT_SPLIT", "register"]

@@ -89,8 +89,11 @@ _RESUME_KEYS: tuple[str, ...] = (
     "robot",
     "sim",
     "grounding",
+    "guard",
     "record_version",
 )
+# value of a resume key in an eval_config.json written before the key existed
+_RESUME_DEFAULTS: dict[str, Any] = {"guard": False}
 
 
 @dataclass(frozen=True)
@@ -113,6 +116,7 @@ class EvalConfig:
     episode_list: tuple[Episode, ...] | None = None  # explicit episodes (tests); None = from the split
     backend: str = "local"  # "local" (process pool; workers 0 = in process) | "ray" (Ray tasks)
     ray_address: str | None = None  # Ray cluster to join ("auto", "ray://host:10001"); None = local instance
+    guard: bool = False  # depth-based safety guard below the planner (robot_nav.robot.guard)
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -312,6 +316,7 @@ def run_job(job: EvalJob) -> dict[str, Any]:
         "task": job.episode.task,
         "scene_id": job.episode.scene_id,
         "seed": job.seed,
+        "faults": [str(f) for f in job.run.sim.faults],
         "episode_sha": episode_fingerprint(job.episode),
         "code_sha": code_fingerprint(),
     }
@@ -338,6 +343,10 @@ def run_job(job: EvalJob) -> dict[str, Any]:
         "stop_reason": result.stop_reason,
         "grounding": result.grounding,
         "collisions": result.collisions,
+        "commands": result.commands,
+        "limit_violations": result.limit_violations,
+        "fault_stats": out.get("fault_stats"),
+        "guard": out.get("guard"),
         "odometry_error_m": result.odometry_error_m,
         "latency": out["latency"],
         "step_times": out["step_times"],
@@ -368,7 +377,7 @@ def _check_resume(out: Path, resolved: dict[str, Any], write: bool = True) -> No
         old = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise ConfigError(f"{path}: unreadable ({exc}); use a fresh --out") from None
-    diff = [k for k in _RESUME_KEYS if old.get(k) != resolved.get(k)]
+    diff = [k for k in _RESUME_KEYS if old.get(k, _RESUME_DEFAULTS.get(k)) != resolved.get(k)]
     if diff:
         raise ConfigError(
             f"{out} holds results of a different eval config ({', '.join(diff)} differ); use a fresh --out"
@@ -407,9 +416,25 @@ class _SimpleBar:
             print(file=sys.stderr)
 
 
-def run_eval(config: EvalConfig) -> EvalResult:
-    """Run every pending (episode, variant) pair, then write summary.json and results.md."""
-    t0 = time.perf_counter()
+@dataclass(frozen=True)
+class EvalPlan:
+    """What one eval directory still needs: the selected episodes and the pending (episode, variant) jobs."""
+
+    config: EvalConfig
+    out_dir: Path
+    episodes: tuple[Episode, ...]
+    resolved: dict[str, Any]  # the resolved config (eval_config.json)
+    fingerprints: dict[str, str]  # episode id -> episode_fingerprint of the selected version
+    jobs: tuple[EvalJob, ...]  # pending pairs
+    n_skipped: int  # [-] pairs already recorded
+
+    @property
+    def results_path(self) -> Path:
+        return self.out_dir / RESULTS_FILE
+
+
+def plan_eval(config: EvalConfig) -> EvalPlan:
+    """Select the episodes, check `out_dir` can be resumed under `config`, and list the pending pairs."""
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pool_eps = config.episode_list if config.episode_list is not None else load_split_episodes(config.split)
@@ -418,8 +443,7 @@ def run_eval(config: EvalConfig) -> EvalResult:
     if config.summary_only and not (out / CONFIG_FILE).is_file():
         raise ConfigError(f"{out} has no eval results to summarise")
     _check_resume(out, resolved, write=not config.summary_only)
-    results_path = out / RESULTS_FILE
-    done = latest_by_key(read_results(results_path, repair=True))
+    done = latest_by_key(read_results(out / RESULTS_FILE, repair=True))
     jobs: list[EvalJob] = []
     n_skipped = 0
 
@@ -448,58 +472,78 @@ def run_eval(config: EvalConfig) -> EvalResult:
                 max_steps=config.max_steps,
                 sim=config.sim,
                 grounding=config.grounding,
+                guard=config.guard,
             )
             jobs.append(EvalJob(ep, v, seed, run, hashes(ep.scene_id)))
     _check_variants_runnable(config.variants, jobs)
+    return EvalPlan(config, out, episodes, resolved, current, tuple(jobs), n_skipped)
 
-    writer = ResultWriter(results_path)
-    bar = _progress(len(jobs), config.progress)
-    n_run = 0
-    try:
-        if config.backend == "ray" and jobs:
-            for rec in _run_ray(jobs, config, results_path):
-                writer.write(rec)
-                n_run += 1
-                _tick(bar, rec)
-        elif config.workers == 0:
-            for job in jobs:
-                rec = run_job(job)
-                writer.write(rec)
-                n_run += 1
-                _tick(bar, rec)
-        elif jobs:
-            ctx = multiprocessing.get_context("spawn")
-            with ProcessPoolExecutor(
-                max_workers=min(config.workers, len(jobs)), mp_context=ctx, initializer=_worker_init
-            ) as pool:
-                pending: set[Future] = {pool.submit(run_job, job) for job in jobs}
-                while pending:
-                    finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for fut in finished:
-                        try:
-                            rec = fut.result()
-                        except BrokenProcessPool as exc:
-                            raise RobotNavError(
-                                f"a worker process died ({exc}); results so far are in {results_path}, "
-                                "rerun the same command to resume"
-                            ) from None
-                        writer.write(rec)
-                        n_run += 1
-                        _tick(bar, rec)
-    finally:
-        bar.close()
-        writer.close()
 
-    records = latest_by_key(read_results(results_path))
-    wanted = {(e.episode_id, v) for e in episodes for v in config.variants}
+def execute_jobs(
+    jobs: Sequence[EvalJob], config: EvalConfig, where: Path
+) -> Iterable[tuple[EvalJob, dict[str, Any]]]:
+    """Run `jobs` on `config`'s backend / workers and yield (job, record) as each finishes (any order).
+    `where` names the results in the error raised when a worker process dies."""
+    if not jobs:
+        return
+    if config.backend == "ray":
+        yield from _run_ray(jobs, config, where)
+    elif config.workers == 0:
+        for job in jobs:
+            yield job, run_job(job)
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(
+            max_workers=min(config.workers, len(jobs)), mp_context=ctx, initializer=_worker_init
+        ) as pool:
+            pending: dict[Future, EvalJob] = {pool.submit(run_job, job): job for job in jobs}
+            while pending:
+                finished, _ = wait(set(pending), return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    job = pending.pop(fut)
+                    try:
+                        rec = fut.result()
+                    except BrokenProcessPool as exc:
+                        raise RobotNavError(
+                            f"a worker process died ({exc}); results so far are in {where}, "
+                            "rerun the same command to resume"
+                        ) from None
+                    yield job, rec
+
+
+def finish_eval(plan: EvalPlan, n_run: int, t0: float) -> EvalResult:
+    """Summarise the selected pairs of `plan` from results.jsonl: summary.json and results.md."""
+    config, out = plan.config, plan.out_dir
+    records = latest_by_key(read_results(plan.results_path))
+    wanted = {(e.episode_id, v) for e in plan.episodes for v in config.variants}
     selected = [
-        records[k] for k in sorted(wanted) if k in records and records[k].get("episode_sha") == current[k[0]]
+        records[k]
+        for k in sorted(wanted)
+        if k in records and records[k].get("episode_sha") == plan.fingerprints[k[0]]
     ]
-    summary = summarize(selected, config.variants, resolved)
+    summary = summarize(selected, config.variants, plan.resolved)
     (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
     (out / TABLE_FILE).write_text(markdown_table(summary))
     n_failed = sum(1 for r in selected if r.get("status") != "ok")
-    return EvalResult(out, len(wanted), n_run, n_skipped, n_failed, summary, time.perf_counter() - t0)
+    return EvalResult(out, len(wanted), n_run, plan.n_skipped, n_failed, summary, time.perf_counter() - t0)
+
+
+def run_eval(config: EvalConfig) -> EvalResult:
+    """Run every pending (episode, variant) pair, then write summary.json and results.md."""
+    t0 = time.perf_counter()
+    plan = plan_eval(config)
+    writer = ResultWriter(plan.results_path)
+    bar = _progress(len(plan.jobs), config.progress)
+    n_run = 0
+    try:
+        for _job, rec in execute_jobs(plan.jobs, config, plan.results_path):
+            writer.write(rec)
+            n_run += 1
+            _tick(bar, rec)
+    finally:
+        bar.close()
+        writer.close()
+    return finish_eval(plan, n_run, t0)
 
 
 def _ray_job(job: EvalJob) -> dict[str, Any]:
@@ -508,9 +552,11 @@ def _ray_job(job: EvalJob) -> dict[str, Any]:
     return run_job(job)
 
 
-def _run_ray(jobs: Sequence[EvalJob], config: EvalConfig, results_path: Path) -> Iterable[dict[str, Any]]:
+def _run_ray(
+    jobs: Sequence[EvalJob], config: EvalConfig, results_path: Path
+) -> Iterable[tuple[EvalJob, dict[str, Any]]]:
     """Run `jobs` as Ray tasks (1 CPU each; at most `workers` in flight when workers >= 1) and yield each
-    record as it finishes; this process stays the only writer of results.jsonl.
+    (job, record) as it finishes; this process stays the only writer of results.jsonl.
 
     Uses the Ray instance already initialised in this process, else `ray.init(address=config.ray_address)`
     (None: start a local one, shut down at the end). Every node needs robot_nav installed (same code)."""
@@ -535,12 +581,13 @@ def _run_ray(jobs: Sequence[EvalJob], config: EvalConfig, results_path: Path) ->
             for ref in finished:
                 job = pending.pop(ref)
                 try:
-                    yield ray.get(ref)
+                    rec = ray.get(ref)
                 except Exception as exc:  # a worker died (run_job itself never raises for an episode)
                     raise RobotNavError(
                         f"a Ray task died on {job.episode.episode_id}/{job.variant} ({type(exc).__name__}: "
                         f"{exc}); results so far are in {results_path}, rerun the same command to resume"
                     ) from None
+                yield job, rec
     finally:
         if started:
             ray.shutdown()
@@ -706,13 +753,17 @@ __all__ = [
     "BACKENDS",
     "EvalConfig",
     "EvalJob",
+    "EvalPlan",
     "EvalResult",
     "ResultWriter",
     "code_fingerprint",
     "episode_fingerprint",
+    "execute_jobs",
+    "finish_eval",
     "import_ray",
     "latest_by_key",
     "markdown_table",
+    "plan_eval",
     "read_results",
     "run_eval",
     "run_job",

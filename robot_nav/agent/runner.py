@@ -142,6 +142,9 @@ class RunResult:
     weights: dict[str, str] = field(default_factory=dict)  # component -> SHA-256 (12 hex) of its weights file
     realtime: Any = None  # RealtimeStats of a --realtime run (deadline misses, planning latency), else None
     guard: Any = None  # GuardStats with --guard (interventions, stops), else None
+    commands: int = 0  # [-] velocity profiles sent to the motors (one per executed action)
+    limit_violations: int = 0  # [-] profile samples outside the robot's limits (expected 0 under any fault)
+    fault_stats: dict[str, Any] | None = None  # what the injected faults did (FaultStats); None: no faults
 
     def to_json(self) -> dict[str, Any]:
         from robot_nav.viz.jsonable import to_jsonable
@@ -391,6 +394,9 @@ class _WatchedRobot(Robot):
         self.last_pose3d: np.ndarray | None = None
         self.last_odom_map: Pose2D | None = None
         self.gt_positions: list[tuple[float, float]] = []
+        self.commands = 0  # [-] profiles the limiter sent to the motors
+        self.limit_violations = 0  # [-] samples of those outside the robot's limits (expected 0)
+        self._limits: Any = None
 
     def connect(self) -> None:
         self.sim.connect()
@@ -411,7 +417,17 @@ class _WatchedRobot(Robot):
         return obs
 
     def apply(self, action: Action) -> VelocityProfile:
-        return self.sim.apply(action)
+        """The simulator's apply, with an independent check of what left the limiter against the spec."""
+        profile = self.sim.apply(action)
+        if self._limits is None:
+            from robot_nav.robot.limiter import LimiterLimits
+
+            self._limits = LimiterLimits.from_spec(self.sim.spec)
+        from robot_nav.robot.limiter import violation_mask
+
+        self.commands += 1
+        self.limit_violations += int(np.count_nonzero(violation_mask(profile, self._limits)))
+        return profile
 
     def close(self) -> None:
         self.sim.close()
@@ -945,6 +961,9 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             weights=weights_fingerprint(agent.reasoner),
             realtime=getattr(trace, "stats", None),
             guard=_guard_snapshot(driver) if config.guard else None,
+            commands=robot.commands,
+            limit_violations=robot.limit_violations,
+            fault_stats=dataclasses.asdict(sim.faults.stats) if resolved.sim.faults else None,
         )
         if recorder is not None:
             recorder.log_result(result)

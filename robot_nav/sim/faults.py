@@ -45,6 +45,12 @@ class FaultInfo:
     lo: float  # smallest valid level (inclusive)
     hi: float  # largest valid level (inclusive)
     integer: bool = False  # the level must be a whole number
+    table_levels: tuple[float, float] = (0.0, 0.0)  # (mild, severe) levels of the robustness table
+
+    def __post_init__(self) -> None:
+        for lv in self.table_levels:
+            if not (self.lo <= lv <= self.hi):
+                raise ConfigError(f"fault {self.name}: table level {lv!r} outside [{self.lo:g}, {self.hi:g}]")
 
 
 FAULTS: tuple[FaultInfo, ...] = (
@@ -55,6 +61,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         0.2,
         0.0,
         1.0,
+        table_levels=(0.1, 0.3),
     ),
     FaultInfo(
         "depth_noise",
@@ -63,6 +70,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         0.01,
         0.0,
         1.0,
+        table_levels=(0.0028, 0.01),
     ),
     FaultInfo(
         "depth_holes",
@@ -71,6 +79,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         0.1,
         0.0,
         1.0,
+        table_levels=(0.05, 0.2),
     ),
     FaultInfo(
         "rgb_noise",
@@ -79,6 +88,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         8.0,
         0.0,
         128.0,
+        table_levels=(8.0, 24.0),
     ),
     FaultInfo(
         "rgb_blur",
@@ -87,6 +97,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         1.5,
         0.0,
         20.0,
+        table_levels=(1.5, 4.0),
     ),
     FaultInfo(
         "exposure",
@@ -95,6 +106,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         1.0,
         -8.0,
         8.0,
+        table_levels=(1.0, 2.0),
     ),
     FaultInfo(
         "odom_drift",
@@ -103,6 +115,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         0.05,
         0.0,
         2.0,
+        table_levels=(0.02, 0.1),
     ),
     FaultInfo(
         "slip_burst",
@@ -112,6 +125,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         1.0,
         0.0,
         100.0,
+        table_levels=(0.5, 2.0),
     ),
     FaultInfo(
         "latency",
@@ -120,6 +134,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         1.0,
         0.0,
         20.0,
+        table_levels=(1.0, 3.0),
     ),
     FaultInfo(
         "dead_band",
@@ -129,6 +144,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         0.05,
         0.0,
         1.0,
+        table_levels=(0.02, 0.05),
     ),
     FaultInfo(
         "wheel_saturation",
@@ -137,6 +153,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         0.5,
         0.01,
         1.0,
+        table_levels=(0.7, 0.4),
     ),
     FaultInfo(
         "weak_wheel",
@@ -145,6 +162,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         0.5,
         0.0,
         1.0,
+        table_levels=(0.8, 0.5),
     ),
     FaultInfo(
         "stuck_wheel",
@@ -154,6 +172,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         0.0,
         1e6,
         True,
+        table_levels=(600.0, 0.0),
     ),
     FaultInfo(
         "late_obstacle",
@@ -164,6 +183,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         1.0,
         1e6,
         True,
+        table_levels=(100.0, 10.0),
     ),
     FaultInfo(
         "timing_jitter",
@@ -173,6 +193,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         0.2,
         0.0,
         1.0,
+        table_levels=(0.1, 0.3),
     ),
 )
 FAULT_NAMES: tuple[str, ...] = tuple(f.name for f in FAULTS)
