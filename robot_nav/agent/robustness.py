@@ -247,14 +247,15 @@ def summarize_robustness(
 
 
 def _sum_stats(stats: list[dict[str, Any] | None]) -> dict[str, float] | None:
-    """Sum the numeric fields of the episodes' FaultStats (what the faults did, e.g. frames dropped)."""
+    """Sum the fields of the episodes' FaultStats (what the faults did, e.g. frames dropped; a flag such as
+    wheel_seized counts the episodes it was set in)."""
     present = [s for s in stats if s]
     if not present:
         return None
     out: dict[str, float] = {}
     for s in present:
         for k, val in s.items():
-            if isinstance(val, (int, float)) and not isinstance(val, bool):
+            if isinstance(val, (int, float)):
                 out[k] = out.get(k, 0.0) + float(val)
     return {k: (int(v) if float(v).is_integer() else round(v, 4)) for k, v in sorted(out.items()) if v != 0}
 
@@ -265,13 +266,13 @@ def _fmt(stat: dict[str, Any] | None) -> str:
     return f"{stat['mean']:.2f} [{stat['ci_low']:.2f}, {stat['ci_high']:.2f}]"
 
 
-def _fmt_diff(d: dict[str, Any] | None) -> str:
+def _fmt_diff(d: dict[str, Any] | None, n: int) -> str:
     if not d or d.get("mean_diff") is None:
         return "–"
     lo, hi = d.get("ci_low"), d.get("ci_high")
     if lo is None or hi is None:
         return f"{d['mean_diff']:+.2f}"
-    mark = " *" if lo > 0 or hi < 0 else ""
+    mark = " *" if n >= 2 and (lo > 0 or hi < 0) else ""  # a bootstrap over one pair decides nothing
     return f"{d['mean_diff']:+.2f} [{lo:+.2f}, {hi:+.2f}]{mark}"
 
 
@@ -285,8 +286,8 @@ def robustness_table(summary: dict[str, Any]) -> str:
         "",
         f"Base seed {cfg['seed']}, max {cfg['max_steps']} steps, guard {'on' if cfg['guard'] else 'off'}. "
         "Mean [95% bootstrap CI]; Δ = paired difference to the nominal run of the same variant on the same "
-        "episodes and seeds (* = CI excludes 0). Violations = limiter output samples outside the robot's "
-        "limits (expected 0).",
+        "episodes and seeds (* = CI excludes 0, n >= 2). Violations = limiter output samples outside the "
+        "robot's limits (expected 0).",
         "",
     ]
     for v in cfg["variants"]:
@@ -302,7 +303,7 @@ def robustness_table(summary: dict[str, Any]) -> str:
             cells = [f"`{name}`", row["level"], str(e["n_ok"])]
             cells += [_fmt(e["metrics"].get(f)) for _, f in ROBUSTNESS_METRICS]
             p = e.get("paired_vs_nominal")
-            cells += [_fmt_diff(p["diff"].get(f)) if p else "–" for _, f in ROBUSTNESS_METRICS]
+            cells += [_fmt_diff(p["diff"].get(f), p["n"]) if p else "–" for _, f in ROBUSTNESS_METRICS]
             cells += [f"{e['limit_violations']} / {e['commands']}", str(e["n_failed"])]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")

@@ -697,7 +697,8 @@ class AgentRecorder:
             )
             overlays["chosen"] = rr.LineStrips2D([px(strips[0])], colors=[(230, 40, 40)], radii=1.5)
         else:
-            rec.log("world/odom/plan", rr.Clear(recursive=True))
+            for child in ("candidates", "chosen", "path"):  # flat clears (recursive ones are deprecated)
+                rec.log(f"world/odom/plan/{child}", rr.Clear(recursive=False))
             for key in ("candidates", "chosen"):
                 overlays[key] = rr.Clear(recursive=False)
         if info.goal.xy is not None:
