@@ -180,11 +180,25 @@ def _load_imagination(variant: str) -> Any:
         raise RobotNavError(
             f"imagination term unavailable (robot_nav.imagination.agent_term: {exc})"
         ) from exc
-    return agent_term.build_score_term(variant)
+    term = agent_term.build_score_term(variant)
+    cfg = getattr(term, "config", None)
+    shas: dict[str, str] = {}
+    for name, getter in (("world_model", "weights_path"), ("i2v_head", "head_path")):
+        if name == "i2v_head" and variant != "vistav2":
+            continue  # only the full method uses the I2V head
+        try:
+            p = Path(getattr(cfg, getter)())
+            shas[name] = _file_sha(str(p), p.stat().st_mtime_ns)
+        except (AttributeError, TypeError, OSError):
+            pass
+    _term_weights[variant] = shas
+    return term
 
 
 # component -> SHA-256 (12 hex) of the weights file loaded in this process
 _loaded_weights: dict[str, str] = {}
+# variant -> {"world_model": sha, "i2v_head": sha} of its imagination term's weights
+_term_weights: dict[str, dict[str, str]] = {}
 
 
 # Component loaders by name; each returns the component or raises RobotNavError saying why it is missing.
@@ -200,9 +214,13 @@ def _file_sha(path: str, mtime_ns: int) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()[:12]
 
 
-def weights_fingerprint(reasoner: Any) -> dict[str, str]:
-    """{"language": sha} of the weights the loaded reasoner came from ({} without a reasoner)."""
-    return dict(_loaded_weights) if reasoner is not None else {}
+def weights_fingerprint(reasoner: Any, variant: str | None = None) -> dict[str, str]:
+    """Component -> SHA-256 (12 hex) of the weights this run used: "language" (when it has a reasoner) and,
+    for an imagination variant, "world_model" (+ "i2v_head" for vistav2)."""
+    out = dict(_loaded_weights) if reasoner is not None else {}
+    if variant is not None:
+        out.update(_term_weights.get(variant, {}))
+    return out
 
 
 def variant_requirements(config: AgentConfig) -> tuple[str, ...]:
@@ -959,7 +977,7 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             wall_time_s=time.perf_counter() - t_wall,
             notes=tuple(notes),
             config=resolved,
-            weights=weights_fingerprint(agent.reasoner),
+            weights=weights_fingerprint(agent.reasoner, variant),
             realtime=getattr(trace, "stats", None),
             guard=_guard_snapshot(driver) if config.guard else None,
             commands=robot.commands,
