@@ -50,7 +50,13 @@ class PriorConfig:
     goal_top_k: int = 3  # [patches] frame goal confidence = mean of the top-k patch goal probabilities
     goal_min_confidence: float = 0.1  # [-] fused confidence a cell needs to be a goal candidate
     goal_near_fraction: float = 0.8  # [-] goal distance = nearest cell of the best cell's blob with >= this x
-    goal_signal: str = "margin"  # goal channel: "margin" (p_goal vs best rival) or "ratio" (p_goal / max p)
+    # goal channel: "margin" (p_goal vs best rival phrase), "ratio" (p_goal / max p) or "typed" (margin
+    # against rivals of the goal's own kind: a room goal competes with the other room types only, never
+    # with walls/floors/furniture; the grounded goal is text.grounding_goal, so "the picture in the
+    # corridor" grounds the picture). "typed" is opt-in until a closed-loop val_seen eval shows it does not
+    # hurt (docs/language.md, issue 4: measured on single frames and a 5-episode replay only)
+    goal_signal: str = "margin"
+    room_match_similarity: float = 0.5  # [-] text cosine for mapping an unlisted room word to a room class
     view_min_value: float = 0.55  # [-] frame goal value a cell needs for the frame to count as a view of it
     view_baseline: float = 0.3  # [m] camera displacement between two views of a cell to count as distinct
 
@@ -76,9 +82,13 @@ class PriorConfig:
             raise ConfigError(
                 f"PriorConfig.goal_near_fraction must be in (0, 1], got {self.goal_near_fraction}"
             )
-        if self.goal_signal not in ("margin", "ratio"):
+        if self.goal_signal not in ("margin", "ratio", "typed"):
             raise ConfigError(
-                f"PriorConfig.goal_signal must be 'margin' or 'ratio', got {self.goal_signal!r}"
+                f"PriorConfig.goal_signal must be 'margin', 'ratio' or 'typed', got {self.goal_signal!r}"
+            )
+        if not (-1.0 <= self.room_match_similarity <= 1.0):
+            raise ConfigError(
+                f"PriorConfig.room_match_similarity must be in [-1, 1], got {self.room_match_similarity!r}"
             )
         if not (0.0 <= self.view_min_value <= 1.0):
             raise ConfigError(f"PriorConfig.view_min_value must be in [0, 1], got {self.view_min_value!r}")
@@ -137,6 +147,7 @@ class GoalGrounding:
     frame_confidence: float  # [-] goal probability in the latest frame (mean of the top-k patches)
     frame_distance: float  # [m] median range of the latest frame's goal pixels (inf if none)
     views: int = 0  # [-] distinct viewpoints (>= view_baseline apart) that saw the grounded goal blob
+    region: bool = False  # the goal is a room (a region to be in, not a point to drive to)
 
 
 @dataclass(frozen=True, eq=False)
@@ -403,6 +414,7 @@ class LanguageReasoner:
         self._last_frame = (0.0, math.inf)
         self._last: LanguagePrior | None = None
         self._last_key: tuple | None = None
+        self._goal_spec: _GoalSpec | None = None
 
     @classmethod
     def from_weights(cls, path=None, config: PriorConfig | None = None) -> LanguageReasoner:
@@ -417,6 +429,69 @@ class LanguageReasoner:
         self._last = None
         self._last_key = None
         self.scorer.query(instruction)  # parse + encode once
+        self._goal_spec = self._typed_goal(instruction) if self.config.goal_signal == "typed" else None
+
+    def _room_class(self, phrase: str) -> int | None:
+        """Index of the model's room class a room phrase names (vocabulary phrasings, then text cosine)."""
+        from robot_nav.language.vocab import phrases_for
+
+        rooms = tuple(getattr(self.scorer.meta, "room_classes", ()))
+        words = phrase.lower().split()
+        for i, name in enumerate(rooms):
+            for ph in (name.replace("_", " "), *phrases_for(name, room=True)):
+                w = ph.lower().split()
+                w = w[1:] if w and w[0] in ("a", "an", "the") else w
+                if w and words[-len(w) :] == w:
+                    return i
+        if not rooms:
+            return None
+        emb = self.scorer.text.encode([phrase, *(phrases_for(n, room=True)[0] for n in rooms)])
+        sim = emb[1:] @ emb[0]
+        k = int(np.argmax(sim))
+        return k if float(sim[k]) >= self.config.room_match_similarity else None
+
+    def _typed_goal(self, instruction: str) -> _GoalSpec | None:
+        """The goal channel's phrase set for goal_signal="typed"; None = the scorer's own goal margin."""
+        from robot_nav.language.text import grounding_goal, is_room_phrase
+        from robot_nav.language.vocab import phrases_for
+
+        q = self.scorer.query(instruction)
+        parsed = getattr(q, "parsed", None)
+        if parsed is None or not all(hasattr(self.scorer, a) for a in ("model", "meta", "text")):
+            return None  # a scorer without patch features (a test double): its own goal channel
+        lm = grounding_goal(parsed)
+        if lm is None:
+            return None
+        if is_room_phrase(lm.phrase):
+            k = self._room_class(lm.phrase)
+            if k is None:
+                return None
+            rooms = self.scorer.meta.room_classes
+            emb = self.scorer.text.encode([phrases_for(n, room=True)[0] for n in rooms])
+            return _GoalSpec(lm.phrase, np.asarray(emb, np.float32), k, region=True)
+        if lm is q.parsed.goal or lm.phrase not in q.phrases:
+            return None  # the scorer's goal (phrase 0) already is this landmark
+        return _GoalSpec(lm.phrase, q.embeddings, q.phrases.index(lm.phrase), region=False)
+
+    def _typed_margin(self, rgb: np.ndarray, spec: _GoalSpec) -> tuple[np.ndarray, np.ndarray]:
+        """Goal margin p_goal / (p_goal + best rival of `spec`) -> (per pixel (H, W), per patch (h, w))."""
+        import torch
+        import torch.nn.functional as F
+
+        from robot_nav.language.vision import prepare_images
+
+        model = self.scorer.model
+        temp = self.scorer.config.temperature
+        with torch.inference_mode():
+            feats = model(prepare_images(rgb[None], model.config.image_size))  # (1, D, h, w)
+            scale = 1.0 / temp if temp else float(model.scale())
+            emb = torch.from_numpy(np.ascontiguousarray(spec.embeddings))
+            p = (scale * torch.einsum("bdhw,kd->bkhw", feats, emb)).softmax(dim=1)[0]  # (K, h, w)
+            g = p[spec.index]
+            rival = torch.cat([p[: spec.index], p[spec.index + 1 :]]).amax(dim=0) if len(p) > 1 else 0 * g
+            margin = g / (g + rival).clamp_min(1e-12)
+            up = F.interpolate(margin[None, None], size=rgb.shape[:2], mode="bilinear", align_corners=False)
+        return up[0, 0].clamp(0, 1).numpy(), margin.numpy()
 
     @property
     def parsed(self):
@@ -440,8 +515,11 @@ class LanguageReasoner:
             a = self.scorer.align(obs.rgb[None], instruction)
             s = a.s[0]
             use_margin = self.config.goal_signal == "margin" and a.goal_margin is not None
+            use_margin = use_margin or (self.config.goal_signal == "typed" and a.goal_margin is not None)
             goal = a.goal_margin[0] if use_margin else a.goal[0]
             goal_patch = a.goal_margin_patch[0] if use_margin else a.goal_patch[0]
+            if self._goal_spec is not None:
+                goal, goal_patch = self._typed_margin(obs.rgb, self._goal_spec)
             if s.shape != obs.depth.shape:
                 s = cv2.resize(s, obs.depth.shape[::-1], interpolation=cv2.INTER_LINEAR)
                 goal = cv2.resize(goal, obs.depth.shape[::-1], interpolation=cv2.INTER_LINEAR)
@@ -453,7 +531,8 @@ class LanguageReasoner:
             )
             self._last_frame = (float(flat[-k:].mean()), _goal_range(goal, obs, self.config))
         conf, dist, xy, views = self._map.best_goal(obs.odom)
-        grounding = GoalGrounding(conf, dist, xy, self._last_frame[0], self._last_frame[1], views)
+        region = self._goal_spec is not None and self._goal_spec.region
+        grounding = GoalGrounding(conf, dist, xy, self._last_frame[0], self._last_frame[1], views, region)
         m = self._map
         self._last = LanguagePrior(
             geometry,
@@ -482,13 +561,26 @@ class LanguageReasoner:
 
         g = self.update(instruction, obs, map_state).grounding
         conf = float(np.clip(g.confidence, 0.0, 1.0)) if math.isfinite(g.confidence) else 0.0
-        return GoalSignal(conf, g.distance, g.position, views=g.views)
+        # a room is a region to be in, not a point: no xy, so the agent never plans to a room "position"
+        # (its blob's nearest cell is wherever the robot stands) and the stop rule's consistency test,
+        # which is about a point that jumps, does not apply
+        return GoalSignal(conf, g.distance, None if g.region else g.position, views=g.views)
 
     def frame_scores(self, images, instruction: str | None = None) -> np.ndarray:
         """Frame-level alignment (B,) of any images (B, 3, H, W), e.g. imagined frames."""
         return self.scorer.frame_scores(
             images, instruction if instruction is not None else (self._instruction or "")
         )
+
+
+@dataclass(frozen=True, eq=False)
+class _GoalSpec:
+    """Phrase set of the typed goal channel: the goal is row `index` of `embeddings`, the rest are rivals."""
+
+    phrase: str  # the grounded landmark
+    embeddings: np.ndarray  # (K, 384) float32 unit rows
+    index: int  # row of the goal
+    region: bool  # True: a room type against the other room types
 
 
 def _goal_range(goal: np.ndarray, obs: Observation, cfg: PriorConfig) -> float:

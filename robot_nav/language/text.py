@@ -406,6 +406,56 @@ def _chunk_part(part: str, max_phrase_words: int) -> list[str]:
     return out
 
 
+def _room_nouns() -> tuple[str, ...]:
+    """Room phrasings of the vocabulary without articles ("kitchen", "living room", "lounge", ...), longest
+    first; phrasings that also name an object category ("the closet" is a wardrobe) are left out."""
+    from robot_nav.language.vocab import _PHRASES, _ROOM_PHRASES
+
+    def bare(p: str) -> str:
+        w = p.lower().split()
+        return " ".join(w[1:] if w and w[0] in ("a", "an", "the") else w)
+
+    objects = {bare(p) for ps in _PHRASES.values() for p in ps} | {k.replace("_", " ") for k in _PHRASES}
+    rooms = {bare(p) for ps in _ROOM_PHRASES.values() for p in ps} | {
+        k.replace("_", " ") for k in _ROOM_PHRASES
+    }
+    return tuple(sorted(rooms - objects, key=lambda r: (-len(r.split()), r)))
+
+
+ROOM_NOUNS: tuple[str, ...] = _room_nouns()
+
+
+def is_room_phrase(phrase: str) -> bool:
+    """True when a landmark phrase names a room ("kitchen", "master bedroom", "the lounge"), judged by its
+    last words against the vocabulary's room phrasings ("kitchen counter" is an object)."""
+    words = phrase.lower().split()
+    return any(words[-len(r.split()) :] == r.split() for r in ROOM_NOUNS if len(r.split()) <= len(words))
+
+
+def grounding_goal(parsed: ParsedInstruction) -> Landmark | None:
+    """The landmark the stop rule should ground: the goal landmark, except that a room named after an object
+    in the goal's clause is a locative of that object ("wait in front of the picture in the corridor",
+    "stand by the table in the kitchen"): then the object, which the robot can stand next to, is grounded.
+    None when the instruction has no landmark."""
+    goal = parsed.goal
+    if goal is None or not is_room_phrase(goal.phrase):
+        return goal
+    if not (0 <= goal.sub_index < len(parsed.sub_instructions)):
+        return goal
+    clause = " ".join(
+        m.group(0).lower().replace("\u2019", "'")
+        for m in _WORD.finditer(parsed.sub_instructions[goal.sub_index])
+    )
+    for lm in reversed(parsed.landmarks[:-1]):
+        if lm.sub_index != goal.sub_index or is_room_phrase(lm.phrase):
+            continue
+        # "<object> in/inside/of [det] [adjective] <room>": the room only says where the object is
+        locative = rf"\b{re.escape(lm.phrase)}(?:'s)? (?:in|inside|of) (?:(?:the|a|an|this|that) )?(?:\w+ )?"
+        if re.search(locative + rf"{re.escape(goal.phrase)}\b", clause):
+            return lm
+    return goal
+
+
 def parse_instruction(text: str, config: ParseConfig | None = None) -> ParsedInstruction:
     """Parse any text (empty, huge, non-English, with control characters) into sub-instructions + landmarks.
 

@@ -229,8 +229,85 @@ def test_goal_views_count_distinct_viewpoints_only():
 
 
 def test_margin_goal_signal_config():
-    assert PriorConfig().goal_signal == "margin"
+    assert PriorConfig().goal_signal == "margin"  # "typed" (issue 4) is opt-in until measured closed loop
     with pytest.raises(ConfigError, match="goal_signal"):
         PriorConfig(goal_signal="softmax")
     with pytest.raises(ConfigError, match="view_baseline"):
         PriorConfig(view_baseline=-1.0)
+
+
+class _FeatureModel:
+    """Fixed patch features: `left` embedding on the image's left half, `right` on the right half."""
+
+    def __init__(self, left, right, image_size=64):
+        import types
+
+        import torch
+
+        self.config = types.SimpleNamespace(image_size=image_size)
+        f = np.zeros((1, len(left), 8, 8), np.float32)
+        f[0, :, :, :4] = np.asarray(left)[:, None, None]
+        f[0, :, :, 4:] = np.asarray(right)[:, None, None]
+        self._f = torch.from_numpy(f)
+
+    def eval(self):
+        return self
+
+    def scale(self):
+        import torch
+
+        return torch.tensor(50.0)
+
+    def __call__(self, x):
+        return self._f.expand(x.shape[0], -1, -1, -1)
+
+
+def _typed_reasoner(hash_encoder, left: str, right: str):
+    from robot_nav.language.vision import LanguageScorer, ReasonerWeightsMeta, VisionConfig
+
+    rooms = ("bedroom", "corridor", "kitchen", "living_room")
+    emb = {t: e for t, e in zip([left, right], hash_encoder.encode([left, right]), strict=True)}
+    meta = ReasonerWeightsMeta(VisionConfig(), ("bed", "painting", "wall", "floor", "ceiling"), rooms)
+    scorer = LanguageScorer(_FeatureModel(emb[left], emb[right]), meta, hash_encoder)
+    return LanguageReasoner(scorer, PriorConfig(goal_signal="typed"))
+
+
+def test_typed_goal_signal_grounds_a_room_against_other_rooms_only(hash_encoder):
+    # the right half of the view looks like "a kitchen", the left like "a bedroom"
+    r = _typed_reasoner(hash_encoder, "a bedroom", "a kitchen")
+    text = "walk down the corridor and stop once you are in the kitchen"
+    r.reset(text)
+    spec = r._goal_spec
+    assert spec is not None and spec.region and spec.phrase == "kitchen"
+    goal, patch = r._typed_margin(np.zeros((64, 64, 3), np.uint8), spec)
+    assert goal.shape == (64, 64) and patch.shape == (8, 8)
+    assert patch[:, 4:].min() > 0.9 and patch[:, :4].max() < 0.1
+    sig = r.goal_confidence(text, _obs(Pose2D(0, 0, 0)), GEO)
+    assert sig.confidence > 0.8 and math.isfinite(sig.distance)
+    assert sig.xy is None  # a room is a region: never a planner target, no point consistency
+    assert r.last.grounding.region and r.last.grounding.position is not None
+    # the same view, the instruction's room is the other one: not grounded there
+    r.reset("stop once you are in the bedroom")
+    _, patch = r._typed_margin(np.zeros((64, 64, 3), np.uint8), r._goal_spec)
+    assert patch[:, 4:].max() < 0.1
+
+
+def test_typed_goal_signal_grounds_the_object_of_a_room_locative(hash_encoder):
+    r = _typed_reasoner(hash_encoder, "a wall", "picture")
+    text = "wait in front of the picture in the corridor"
+    r.reset(text)
+    spec = r._goal_spec
+    assert spec is not None and not spec.region and spec.phrase == "picture"
+    _, patch = r._typed_margin(np.zeros((64, 64, 3), np.uint8), spec)
+    assert patch[:, 4:].min() > 0.9 and patch[:, :4].max() < 0.1
+    sig = r.goal_confidence(text, _obs(Pose2D(0, 0, 0)), GEO)
+    assert sig.xy is not None  # an object: a point the planner may drive to
+    # an object goal that is already the parser's goal keeps the scorer's own margin
+    r.reset("walk into the kitchen and stop by the bed")
+    assert r._goal_spec is None
+
+
+def test_typed_goal_signal_config():
+    assert PriorConfig(goal_signal="typed").goal_signal == "typed"
+    with pytest.raises(ConfigError, match="room_match_similarity"):
+        PriorConfig(room_match_similarity=2.0)

@@ -7,6 +7,8 @@ from robot_nav.errors import ConfigError
 from robot_nav.language.text import (
     ParseConfig,
     TextEncoderConfig,
+    grounding_goal,
+    is_room_phrase,
     parse_instruction,
     sanitize_text,
     split_sub_instructions,
@@ -152,3 +154,48 @@ def test_r2r_goal_coverage():
     hits, total, _ = r2r_goal_coverage(path)
     assert total == 2349
     assert hits / total > 0.95
+
+
+@pytest.mark.parametrize(
+    "phrase,room",
+    [
+        ("kitchen", True),
+        ("master bedroom", True),
+        ("small lounge", True),
+        ("living room", True),
+        ("hallway", True),
+        ("kitchen counter", False),  # an object named after its room
+        ("living room couch", False),
+        ("closet", False),  # also a wardrobe phrasing: not a room
+        ("picture", False),
+        ("bed", False),
+    ],
+)
+def test_is_room_phrase(phrase, room):
+    assert is_room_phrase(phrase) is room
+
+
+@pytest.mark.parametrize(
+    "text,goal,grounded",
+    [
+        # a room after an object in the goal's clause is where the object is: ground the object
+        ("go through the doorway and wait in front of the picture in the corridor", "corridor", "picture"),
+        ("Walk ahead. Stand near the yellow rug in the lounge.", "lounge", "yellow rug"),
+        ("turn left and wait at the tub inside the bathroom", "bathroom", "tub"),
+        # the room is the goal: nothing to swap
+        ("walk past the sofa into the lounge", "lounge", "lounge"),
+        ("go to the bed and stop in the bedroom", "bedroom", "bedroom"),
+        ("stop once you are in the kitchen", "kitchen", "kitchen"),
+        # an object goal stays
+        ("walk into the kitchen and stop by the fridge", "fridge", "fridge"),
+    ],
+)
+def test_grounding_goal_prefers_the_object_of_a_room_locative(text, goal, grounded):
+    p = parse_instruction(text)
+    assert p.goal is not None and p.goal.phrase == goal
+    g = grounding_goal(p)
+    assert g is not None and g.phrase == grounded
+
+
+def test_grounding_goal_without_landmark_is_none():
+    assert grounding_goal(parse_instruction("turn right. go forward. stop.")) is None
