@@ -3,12 +3,13 @@
     python benchmarks/vista_step_latency.py --threads 2 --steps 30 --json vista_latency.json
     python benchmarks/vista_step_latency.py --random-weights --threads 1       # no trained weights needed
     python benchmarks/vista_step_latency.py --sim --variant vista                 # PyBullet test room
+    python benchmarks/vista_step_latency.py --compare-dtypes --steps 20   # fp32 vs bf16 frames and scores
 
 K = 8 candidates (beam width), H = 4 model steps (8 planned actions, frame_stride 2 composed into 4), the
-shipped student (`weights/wm_student.pt`, bf16) or, with --random-weights, a random-weight tiny student of
-the same size (latency does not depend on the weights' values). The language reasoner is the shipped
-one (real `prior` cost). The initial spin is off, so every decision plans. Reported per decision: median
-and p95 of
+shipped student (`weights/wm_student.pt`; bf16 where the CPU has bf16 hardware, else fp32: `--bf16`)
+or, with --random-weights, a random-weight tiny student of the same size (latency does not depend on the
+weights' values). The language reasoner is the shipped one (real `prior` cost). The initial spin is off,
+so every decision plans. Reported per decision: median and p95 of
 
     mapping   Mapper.update                         prior     Reasoner.prior + goal_confidence
     rollouts  the batched world-model rollout       i2v       cues + head + splat + LSE + fusion
@@ -22,6 +23,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import platform
 import sys
 import tempfile
@@ -75,9 +77,10 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
     from robot_nav.imagination.agent_term import ImaginationTermConfig, build_score_term
     from robot_nav.language.prior import LanguageReasoner
 
+    bf16 = {"auto": None, "on": True, "off": False}[args.bf16]
     term = build_score_term(
         args.variant,
-        ImaginationTermConfig(variant=args.variant, weights=str(weights), samples=args.samples),
+        ImaginationTermConfig(variant=args.variant, weights=str(weights), samples=args.samples, bf16=bf16),
     )
     if args.sim:
         from robot_nav.robot.spec import load_robot_spec
@@ -125,7 +128,86 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
         "scoring_all_terms": stats(other_terms),
         "total": stats([x.total_s for x in t]),
         "imagined_decisions": len(rolls),
+        "wm_dtype": str(term.wm.dtype).removeprefix("torch."),
     }
+
+
+class _DtypeShadow:
+    """Wraps the agent's imagination term: every call is repeated on a second term that differs only in
+    the world model's dtype (same weights, same seed, same observations, so the same rollout noise), and
+    the two terms' results of each imagined decision are compared."""
+
+    def __init__(self, term: object, other: object) -> None:
+        self.term, self.other = term, other
+        self.rows: list[dict[str, float]] = []
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.term, name)
+
+    def reset(self, instruction: str) -> None:
+        self.term.reset(instruction)  # type: ignore[attr-defined]
+        self.other.reset(instruction)  # type: ignore[attr-defined]  # same seed: the same rollout noise
+
+    def score(self, candidates: list, context: object) -> np.ndarray:
+        out = self.term.score(candidates, context)  # type: ignore[attr-defined]
+        self.other.score(candidates, context)  # type: ignore[attr-defined]
+        a, b = self.term.last_debug, self.other.last_debug  # type: ignore[attr-defined]
+        step = context.step  # type: ignore[attr-defined]
+        if a is not None and b is not None and a.step == step and b.step == step:
+            rgb_a, rgb_b = a.rgb.astype(np.float64) / 255, b.rgb.astype(np.float64) / 255
+            dep_a, dep_b = a.depth.astype(np.float64), b.depth.astype(np.float64)
+            row = {
+                "rgb_mean_abs": float(np.abs(rgb_a - rgb_b).mean()),
+                "rgb_p99_abs": float(np.percentile(np.abs(rgb_a - rgb_b), 99)),
+                "depth_mean_abs_m": float(np.abs(dep_a - dep_b).mean()),
+                "depth_mean_m": float(dep_a.mean()),
+                "sigma_rel": float(np.abs(a.sigma - b.sigma).max() / max(np.abs(a.sigma).max(), 1e-9)),
+                "scores_max_abs": float(np.abs(a.scores - b.scores).max()),
+                "scores_spread": float(np.ptp(a.scores)),
+                "same_best": float(np.argmax(a.scores) == np.argmax(b.scores)),
+                "same_keep": float(np.array_equal(a.keep, b.keep)),
+            }
+            if a.v_img is not None and b.v_img is not None:
+                row["v_img_mean_abs"] = float(np.abs(a.v_img.astype(np.float64) - b.v_img).mean())
+            self.rows.append(row)
+        return out
+
+    def concentration(self, context: object) -> object:
+        self.other.concentration(context)  # type: ignore[attr-defined]  # keeps its history in step
+        return self.term.concentration(context)  # type: ignore[attr-defined]
+
+    def summary(self) -> dict[str, float | int]:
+        if not self.rows:
+            return {"n": 0}
+        keys = self.rows[0].keys()
+        out: dict[str, float | int] = {"n": len(self.rows)}
+        for k in keys:
+            vals = np.array([r[k] for r in self.rows if k in r])
+            out[f"{k}_mean"] = float(vals.mean())
+            out[f"{k}_max"] = float(vals.max())
+        return out
+
+
+def compare_dtypes(args: argparse.Namespace, weights: Path) -> dict:
+    """fp32 vs bf16 world model on the same episode: how close the imagined frames and the term are."""
+    from robot_nav.imagination.agent_term import ImaginationTermConfig, build_score_term
+    from robot_nav.language.prior import LanguageReasoner
+
+    def make(bf16: bool) -> object:
+        cfg = ImaginationTermConfig(
+            variant=args.variant, weights=str(weights), samples=args.samples, bf16=bf16
+        )
+        return build_score_term(args.variant, cfg)
+
+    shadow = _DtypeShadow(make(False), make(True))
+    intr = CameraIntrinsics.from_hfov(128, 128, 79.0)
+    robot = SegmentWorldRobot(two_rooms(), intr, forward_camera(0.3), Pose2D(1.0, 1.0, 0.3), radius=0.2)
+    limits = PlannerLimits(0.5, 2.0, 0.1, a_max=1.0, robot_radius=0.2)
+    config = dataclasses.replace(VARIANTS[args.variant], initial_spin=False)
+    agent = Agent(config, limits, reasoner=LanguageReasoner.from_weights(), imagination=shadow)  # type: ignore[arg-type]
+    agent.reset("walk to the bedroom and stop next to the bed")
+    run_episode(robot, agent, args.steps + args.warmup)
+    return {"reference": "float32", "other": "bfloat16", **shadow.summary()}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -138,9 +220,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=30, help="timed decisions")
     ap.add_argument("--warmup", type=int, default=3, help="decisions not timed")
     ap.add_argument("--sim", action="store_true", help="PyBullet test room instead of the analytic world")
+    ap.add_argument(
+        "--bf16",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="world-model dtype: auto = bf16 only on CPUs with bf16 hardware (AMX / AVX512-BF16), else fp32",
+    )
+    ap.add_argument(
+        "--compare-dtypes",
+        action="store_true",
+        help="instead of timing: run fp32 and bf16 world models side by side and compare frames and scores",
+    )
     ap.add_argument("--json", default="", help="write the result here")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
+    from robot_nav.imagination.rollout import bf16_is_fast
+
+    load_before = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
         weights = random_student(Path(tmp) / "wm.pt") if args.random_weights else Path(args.weights)
         result = {
@@ -150,8 +246,14 @@ def main(argv: list[str] | None = None) -> int:
             "samples": args.samples,
             "world": "sim test_room" if args.sim else "analytic two rooms 8x5 m",
             "machine": platform.processor() or platform.machine(),
-            "parts": run(args, weights),
+            "cpu_bf16_hardware": bf16_is_fast(),
         }
+        if args.compare_dtypes:
+            result["dtype_numerics"] = compare_dtypes(args, weights)
+        else:
+            result["parts"] = run(args, weights)
+        # other jobs on the machine slow every part down (2 threads on a loaded 2-core machine: 10x+)
+        result["load_average_1_5_15"] = {"before": load_before, "after": os.getloadavg()}
     text = json.dumps(result, indent=1)
     print(text)
     if args.json:

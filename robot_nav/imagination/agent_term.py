@@ -1,6 +1,7 @@
 """The imagination score term of the `vista` / `vistav2` agent variants (VISTAv2's re-ranking).
 
-`build_score_term(variant)` loads the shipped world model (`weights/wm_student.pt`, bf16 weights; the env
+`build_score_term(variant)` loads the shipped world model (`weights/wm_student.pt`; bf16 where the CPU has
+bf16 hardware, else fp32: `rollout.inference_dtype`; the env
 `ROBOT_NAV_WM_WEIGHTS` or `ImaginationTermConfig.weights` override the path), the language scorer (per-pixel
 alignment of imagined RGB) and, for `vistav2`, the I2V head (`weights/i2v_head.safetensors`; the default
 head parameters when it is missing), and returns an `ImaginationTerm` — a `robot_nav.agent.interfaces`
@@ -76,7 +77,8 @@ class ImaginationTermConfig:
     resolution: int = 64  # R [px] model frame size (observations are resized to it)
     top_k: int = 8  # K [candidates] of the final beam layer that are imagined
     final_actions: int = 8  # [actions] candidates with at least this many actions are the final layer
-    bf16: bool = True  # bf16 weights/activations of the world model (sampler arithmetic stays fp32)
+    bf16: bool | None = None  # bf16 (True) / fp32 (False) world model; None = bf16 only where the CPU
+    # has bf16 hardware (AMX / AVX512-BF16; `rollout.inference_dtype`). Sampler arithmetic stays fp32.
     seed: int = 0  # [-] rollout noise seed (reset per episode)
     threads: int = 0  # [threads] torch threads during the rollout; 0 = leave torch's setting (loaded: use 1)
     fusion: FusionConfig = field(default_factory=FusionConfig)
@@ -88,6 +90,8 @@ class ImaginationTermConfig:
             raise ConfigError(
                 f"ImaginationTermConfig.variant must be one of {TERM_VARIANTS}, got {self.variant!r}"
             )
+        if self.bf16 is not None and not isinstance(self.bf16, bool):
+            raise ConfigError(f"ImaginationTermConfig.bf16 must be True, False or None, got {self.bf16!r}")
         if not (isinstance(self.threads, int) and self.threads >= 0):
             raise ConfigError(f"ImaginationTermConfig.threads must be an int >= 0, got {self.threads!r}")
         for name in ("samples", "decode_every", "resolution", "top_k", "final_actions"):
@@ -171,6 +175,9 @@ class ImaginationTerm:
     def reset(self, instruction: str) -> None:
         self.instruction = instruction
         self._history: deque[torch.Tensor] = deque(maxlen=(self.m - 1) * self.stride + 1)
+        # VAE latents of the history frames (None until a context needs them), aligned with _history:
+        # each observation is encoded once, not once per decision whose context contains it
+        self._latents: deque[torch.Tensor | None] = deque(maxlen=self._history.maxlen)
         self._last_stamp: tuple[int, float] | None = None
         self._text = torch.from_numpy(
             np.asarray(self.text_encoder.encode_one(instruction or ""), dtype=np.float32)  # type: ignore[attr-defined]
@@ -189,12 +196,27 @@ class ImaginationTerm:
         rgb = cv2.resize(obs.rgb, (R, R), interpolation=cv2.INTER_AREA)
         depth = cv2.resize(obs.depth.astype(np.float32), (R, R), interpolation=cv2.INTER_NEAREST)
         self._history.append(frames_to_tensor(rgb[None], depth[None])[0])  # (4, R, R)
+        self._latents.append(None)
+
+    def _context_index(self) -> list[int]:
+        n = len(self._history)
+        return [max(n - 1 - i * self.stride, 0) for i in range(self.m - 1, -1, -1)]
 
     def context_frames(self) -> torch.Tensor:
         """(m, 4, R, R): the last m observations, `frame_stride` decisions apart, oldest first (padded)."""
         hist = list(self._history)
-        idx = [len(hist) - 1 - i * self.stride for i in range(self.m - 1, -1, -1)]
-        return torch.stack([hist[max(i, 0)] for i in idx])
+        return torch.stack([hist[i] for i in self._context_index()])
+
+    def context_latents(self) -> torch.Tensor:
+        """(m, C, h, w): the VAE latents of `context_frames()`; frames not encoded yet are encoded in one
+        batch and cached (with frame_stride 2 that is one new frame per decision instead of m)."""
+        idx = self._context_index()
+        missing = sorted({i for i in idx if self._latents[i] is None})
+        if missing:
+            z = self.wm.encode_frames(torch.stack([self._history[i] for i in missing]))  # type: ignore[attr-defined]
+            for i, zi in zip(missing, z, strict=True):
+                self._latents[i] = zi
+        return torch.stack([self._latents[i] for i in idx])  # type: ignore[misc]
 
     def model_actions(self, candidates: Sequence[Candidate]) -> tuple[torch.Tensor, int]:
         """(K, H_m, 4) model-step actions (every `frame_stride` candidate actions composed), H_m."""
@@ -231,7 +253,7 @@ class ImaginationTerm:
             torch.set_num_threads(cfg.threads)
         try:
             res = self.wm.rollout(  # type: ignore[attr-defined]
-                self.context_frames(),
+                self.context_latents(),
                 actions,
                 self._text,
                 samples=cfg.samples,
@@ -385,8 +407,9 @@ def build_score_term(variant: str, config: ImaginationTermConfig | None = None) 
             f"world-model weights {path} do not exist (train and export them, docs/world_model.md)"
         )
     from robot_nav.imagination.checkpoint import load_world_model
+    from robot_nav.imagination.rollout import inference_dtype
 
-    wm = load_world_model(path, dtype=torch.bfloat16 if cfg.bf16 else torch.float32)
+    wm = load_world_model(path, dtype=inference_dtype(cfg.bf16))
     try:
         from robot_nav.language.text import shared_text_encoder
         from robot_nav.language.vision import LanguageScorer

@@ -78,6 +78,29 @@ def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch
     return x * (1 + scale.unsqueeze(1)) + shift.unsqueeze(1)
 
 
+_GELU_C = math.sqrt(2.0 / math.pi)
+
+
+def gelu_tanh(x: torch.Tensor) -> torch.Tensor:
+    """GELU, tanh approximation (= F.gelu(x, approximate="tanh") up to rounding).
+
+    Without autograd it is computed in place on one buffer: on this project's CPU F.gelu's tanh variant
+    took 2.7 ms for a (1024, 512) fp32 tensor, 7x a plain tanh; this chain of in-place ops is ~2x faster.
+    With autograd on (training) it is F.gelu itself.
+    """
+    if torch.is_grad_enabled() and x.requires_grad:
+        return F.gelu(x, approximate="tanh")
+    t = (x * x).mul_(_GELU_C * 0.044715).add_(_GELU_C).mul_(x).tanh_().add_(1.0)
+    return t.mul_(x).mul_(0.5)
+
+
+class GELUTanh(nn.Module):
+    """nn.GELU(approximate="tanh") computed by `gelu_tanh` (no parameters: the state dict is unchanged)."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return gelu_tanh(x)
+
+
 def timestep_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0) -> torch.Tensor:
     """Sinusoidal code of t (B,) -> (B, dim) (DiT's TimestepEmbedder)."""
     half = dim // 2
@@ -152,8 +175,8 @@ class Attention(nn.Module):
             assert kv is not None
             q = self._split(self.q(x))
             k, v = kv
-        else:
-            q, k, v = (self._split(t) for t in self.qkv(x).chunk(3, dim=-1))
+        else:  # one view + permute of the fused projection (same values as chunk + three splits)
+            q, k, v = self.qkv(x).view(B, N, 3, self.heads, D // self.heads).permute(2, 0, 3, 1, 4).unbind(0)
         o = F.scaled_dot_product_attention(q, k, v)  # (B, heads, N, D/heads)
         return self.proj(o.transpose(1, 2).reshape(B, N, D))
 
@@ -168,7 +191,7 @@ class CDiTBlock(nn.Module):
         self.cross_attn = Attention(dim, heads, cross=True)
         self.norm3 = nn.LayerNorm(dim, elementwise_affine=False, eps=1e-6)
         hidden = int(dim * mlp_ratio)
-        self.mlp = nn.Sequential(nn.Linear(dim, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, dim))
+        self.mlp = nn.Sequential(nn.Linear(dim, hidden), GELUTanh(), nn.Linear(hidden, dim))
         self.adaLN_modulation = nn.Sequential(nn.SiLU(), nn.Linear(dim, 9 * dim))
 
     def context_kv(self, ctx: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -177,12 +200,16 @@ class CDiTBlock(nn.Module):
     def forward(
         self, x: torch.Tensor, c: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor]
     ) -> torch.Tensor:
-        """x (B, N, D) target tokens, c (B, D) conditioning, kv from `context_kv` -> (B, N, D)."""
-        s1, b1, g1, s2, b2, g2, s3, b3, g3 = self.adaLN_modulation(c).chunk(9, dim=1)  # each (B, D)
-        x = x + g1.unsqueeze(1) * self.attn(modulate(self.norm1(x), b1, s1))
-        x = x + g2.unsqueeze(1) * self.cross_attn(modulate(self.norm2(x), b2, s2), kv)
-        x = x + g3.unsqueeze(1) * self.mlp(modulate(self.norm3(x), b3, s3))
-        return x
+        """x (B, N, D) target tokens, c (B, D) conditioning, kv from `context_kv` -> (B, N, D).
+
+        modulate and the gated residuals are single addcmul ops (shift + LN(x) * (1 + scale),
+        x + gate * f(.)): the same arithmetic as `modulate` and x + g * f with fewer passes over memory.
+        """
+        mod = self.adaLN_modulation(c).unsqueeze(1)  # (B, 1, 9D)
+        s1, b1, g1, s2, b2, g2, s3, b3, g3 = mod.chunk(9, dim=2)  # each (B, 1, D)
+        x = torch.addcmul(x, g1, self.attn(torch.addcmul(b1, self.norm1(x), 1 + s1)))
+        x = torch.addcmul(x, g2, self.cross_attn(torch.addcmul(b2, self.norm2(x), 1 + s2), kv))
+        return torch.addcmul(x, g3, self.mlp(torch.addcmul(b3, self.norm3(x), 1 + s3)))
 
 
 class FinalLayer(nn.Module):
@@ -266,29 +293,50 @@ class CDiT(nn.Module):
         x = x.view(x.shape[0], g, g, p, p, C)
         return torch.einsum("bhwpqc->bchpwq", x).reshape(x.shape[0], C, g * p, g * p)
 
-    def embed_context(self, context: torch.Tensor) -> torch.Tensor:
-        """context (B, m', C, h, w) latents, m' <= m (the most recent frame last) -> tokens (B, m'*N, D)."""
+    def embed_context(self, context: torch.Tensor, first_slot: int | None = None) -> torch.Tensor:
+        """context (B, m', C, h, w) latents, m' <= m -> tokens (B, m'*N, D).
+
+        The frames take the window slots first_slot .. first_slot + m' - 1 (which `frame_embed` they get);
+        the default puts them in the last m' slots (the most recent frame last). Every op is per frame and
+        per token, so slices of a window embed to the matching slices of the whole window's tokens.
+        """
         B, m = context.shape[:2]
+        slot = self.config.context_frames - m if first_slot is None else first_slot
+        if slot < 0 or slot + m > self.config.context_frames:
+            raise ConfigError(
+                f"context frames {m} at slot {slot} do not fit the window of {self.config.context_frames}"
+            )
         tok = self.x_embedder(context.flatten(0, 1).to(self.pos_embed.dtype)).view(
             B, m, -1, self.config.hidden_size
         )  # (B, m', N, D)
-        tok = tok + self.pos_embed[:, None] + self.frame_embed[:, self.config.context_frames - m :]
+        tok = tok + self.pos_embed[:, None] + self.frame_embed[:, slot : slot + m]
         return tok.flatten(1, 2)
 
-    def encode_context(self, context: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """Per-block cross-attention keys/values of the context (B, m, C, h, w); reused across denoising."""
-        ctx = self.embed_context(context)
+    def encode_context(
+        self, context: torch.Tensor, first_slot: int | None = None
+    ) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Per-block cross-attention keys/values (B, heads, m'*N, D/heads) of the context (B, m', C, h, w)
+        in window slots first_slot.. (see `embed_context`); reused across denoising steps."""
+        ctx = self.embed_context(context, first_slot)
         return [blk.context_kv(ctx) for blk in self.blocks]
 
-    def condition(self, t: torch.Tensor, cond: Conditioning) -> torch.Tensor:
-        """t (B,) diffusion time in [0, 1] -> c (B, D)."""
+    def static_condition(self, cond: Conditioning, text_emb: torch.Tensor | None = None) -> torch.Tensor:
+        """The part of c that does not depend on the diffusion time: (B, D). `text_emb` = a precomputed
+        `y_embedder(cond.text)` (constant over a rollout)."""
+        dt = self.pos_embed.dtype
+        y = self.y_embedder(cond.text.to(dt)) if text_emb is None else text_emb
         return (
-            self.t_embedder(t)
-            + self.a_embedder(cond.action.to(self.pos_embed.dtype))
+            self.a_embedder(cond.action.to(dt))
             + self.step_embedder(cond.step)
             + self.mode_embedder(cond.mode)
-            + self.y_embedder(cond.text.to(self.pos_embed.dtype))
+            + y
         )
+
+    def condition(
+        self, t: torch.Tensor, cond: Conditioning, static: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """t (B,) diffusion time in [0, 1] -> c (B, D); `static` = a precomputed `static_condition(cond)`."""
+        return self.t_embedder(t) + (self.static_condition(cond) if static is None else static)
 
     def forward_kv(
         self,
@@ -296,10 +344,12 @@ class CDiT(nn.Module):
         t: torch.Tensor,
         cond: Conditioning,
         kvs: list[tuple[torch.Tensor, torch.Tensor]],
+        static: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """x (B, C, h, w) noisy target latent, t (B,) -> model output (B, C, h, w) (v-prediction)."""
+        """x (B, C, h, w) noisy target latent, t (B,) -> model output (B, C, h, w) (v-prediction).
+        `static`: a precomputed `static_condition(cond)` (B, D) (the sampler reuses it across steps)."""
         h = self.x_embedder(x.to(self.pos_embed.dtype)) + self.pos_embed  # (B, N, D)
-        c = self.condition(t, cond)  # (B, D)
+        c = self.condition(t, cond, static)  # (B, D)
         for blk, kv in zip(self.blocks, kvs, strict=True):
             h = blk(h, c, kv)
         return self.unpatchify(self.final_layer(h, c))  # (B, C, h, w)

@@ -206,7 +206,7 @@ class EvalConfig:
     samples: int = 2  # S noise samples per rollout (sigma_A)
     json_out: str = ""  # where to write the JSON ("" = print only)
     seed: int = 0
-    bf16: bool = True  # inference dtype
+    bf16: bool | None = None  # inference dtype: bf16 / fp32; None = bf16 only where the CPU has bf16 hardware
     rrd: str = ""  # Rerun recording of imagined vs true frames ("" = none)
     rrd_windows: int = 8  # [windows] written to the recording
 
@@ -253,9 +253,10 @@ def _log_rrd(cfg: EvalConfig, b, m: int, rgb_p, d_p, rgb_t, d_t) -> None:
 
 def run_eval_wm(cfg: EvalConfig) -> dict:
     from robot_nav.imagination.checkpoint import load_world_model
+    from robot_nav.imagination.rollout import inference_dtype
 
     man = load_manifest(cfg.data)
-    dtype = torch.bfloat16 if cfg.bf16 else torch.float32
+    dtype = inference_dtype(cfg.bf16)
     student = load_world_model(cfg.ckpt, dtype=dtype)
     m, H = student.m, student.cdit.config.horizon
     ds = WindowDataset(cfg.data, m, H, seed=cfg.seed, epochs=1, stride=student.cdit.config.frame_stride)

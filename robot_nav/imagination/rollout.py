@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 
@@ -42,6 +43,36 @@ def sample_std(x: torch.Tensor, dim: int) -> torch.Tensor:
     return ((x - x.mean(dim, keepdim=True)) ** 2).sum(dim).div(max(n - 1, 1)).sqrt()
 
 
+BF16_CPU_FLAGS = ("amx_bf16", "avx512_bf16")  # CPU features that make bf16 matmuls faster than fp32
+
+
+def bf16_is_fast(cpuinfo: str | None = None) -> bool:
+    """True where the CPU has bf16 matmul hardware (`BF16_CPU_FLAGS` in /proc/cpuinfo).
+
+    Without it oneDNN emulates bf16 in fp32 plus conversions: on this project's AVX-512 machine without
+    AMX (session 3) a 1024^3 matmul ran 9 GFLOP/s in bf16 vs 29 in fp32 and the K=8, S=2 rollout 1.8x
+    slower in bf16; with AMX (session 2) bf16 was ~1.5-2x faster. `cpuinfo`: the file's text (tests).
+    """
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            return False
+    flags = set()
+    for line in cpuinfo.splitlines():
+        if line.startswith("flags"):
+            flags.update(line.partition(":")[2].split())
+            break
+    return any(f in flags for f in BF16_CPU_FLAGS)
+
+
+def inference_dtype(bf16: bool | None = None) -> torch.dtype:
+    """The world model's inference dtype: bf16 / fp32 as asked, or (None) bf16 only where it is fast."""
+    if bf16 is None:
+        bf16 = bf16_is_fast()
+    return torch.bfloat16 if bf16 else torch.float32
+
+
 class WorldModel:
     """VAE + CDiT + action normalisation + sampler settings: the object the planner calls."""
 
@@ -53,9 +84,12 @@ class WorldModel:
         sample_steps: int = 4,
         dtype: torch.dtype = torch.float32,
     ) -> None:
-        """dtype: weights/activations of inference (bf16 runs ~2x faster on AMX CPUs; the diffusion state
-        z and the sampler arithmetic stay fp32)."""
+        """dtype: weights/activations of inference (bf16 runs ~2x faster on AMX CPUs and ~2x slower on
+        CPUs without bf16 hardware: see `inference_dtype`; the diffusion state z and the sampler
+        arithmetic stay fp32)."""
         self.vae, self.cdit = vae.eval().to(dtype), cdit.eval().to(dtype)
+        # channels_last convolutions: VAE decode of 32 frames 0.34 -> 0.23 CPU s (fp32, 1 thread, session 3)
+        self.vae.to(memory_format=torch.channels_last)
         self.action_stats = action_stats
         self.sample_steps = sample_steps
         self.dtype = dtype
@@ -71,13 +105,15 @@ class WorldModel:
     def encode_frames(self, frames: torch.Tensor) -> torch.Tensor:
         """frames (..., 4, R, R) model input -> latents (..., C, h, w)."""
         lead = frames.shape[:-3]
-        z = self.vae.encode(frames.reshape(-1, *frames.shape[-3:]).to(self.dtype)).float()
+        x = frames.reshape(-1, *frames.shape[-3:]).to(self.dtype)
+        z = self.vae.encode(x.contiguous(memory_format=torch.channels_last)).float().contiguous()
         return z.view(*lead, *z.shape[1:])
 
     @torch.no_grad()
     def decode_latents(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """latents (N, C, h, w) -> rgb (N, 3, R, R) in [0, 1], depth (N, R, R) [m]."""
-        x = self.vae.decode(z.to(self.dtype)).float().clamp(-1, 1)
+        z = z.to(self.dtype).contiguous(memory_format=torch.channels_last)
+        x = self.vae.decode(z).float().contiguous().clamp_(-1, 1)
         return (x[:, :3] + 1) * 0.5, channel_to_depth(x[:, 3])
 
     @torch.no_grad()
@@ -90,34 +126,73 @@ class WorldModel:
         generator: torch.Generator | None = None,
         noise: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """context (B, m, C, h, w) latents, actions (B, H, 4) raw, text (B, 384) -> (B, H, C, h, w).
+        """context (B or 1, m, C, h, w) latents, actions (B, H, 4) raw, text (B or 1, 384) -> (B, H, C, h, w).
 
+        A context (or text) of batch 1 is shared by all B rollouts: its keys/values are computed once per
+        rollout step, not B times. Per step tau the window is the last m - tau context frames followed by
+        the tau predictions so far (a sliding window); keys/values are per frame and per token, so the
+        shared frames and the predicted frames are encoded separately (each in its window slot) and
+        concatenated: the same numbers as encoding the whole window, without B copies of the context.
         `noise` (B, H, C, h, w) fixes the initial noise of every step (for teacher/student comparisons).
         """
         B, H = actions.shape[:2]
-        if context.shape[1] != self.m:
-            raise ConfigError(f"context has {context.shape[1]} frames, the model was trained with m={self.m}")
+        m = self.m
+        if context.shape[1] != m:
+            raise ConfigError(f"context has {context.shape[1]} frames, the model was trained with m={m}")
+        if context.shape[0] not in (1, B) or text.shape[0] not in (1, B):
+            raise ConfigError(
+                f"context batch {context.shape[0]} / text batch {text.shape[0]} must be 1 or B = {B}"
+            )
         steps = steps or self.sample_steps
         grid = time_grid(steps)
+        cdit = self.cdit
         tok, mode = self.tokens(actions)  # (B, H, 5), (B, H)
-        window = context
-        out = []
+        text_emb = cdit.y_embedder(text.to(cdit.pos_embed.dtype)).expand(B, -1)  # constant over the rollout
+        times = [torch.full((B,), t, dtype=torch.float32) for t in grid]
+        preds: list[torch.Tensor] = []
         for tau in range(H):
             cond = Conditioning(tok[:, tau], torch.full((B,), float(tau + 1)), mode[:, tau], text)
-            kvs = self.cdit.encode_context(window)  # once per rollout step
+            static = cdit.static_condition(cond, text_emb)  # (B, D): reused by every denoising step
+            kvs = self._window_kv(context, preds, tau, B)  # once per rollout step
 
             def fn(
-                z: torch.Tensor, t: torch.Tensor, cond: Conditioning = cond, kvs: list = kvs
+                z: torch.Tensor,
+                t: torch.Tensor,
+                cond: Conditioning = cond,
+                kvs: list = kvs,
+                static: torch.Tensor = static,
             ) -> torch.Tensor:
-                return self.cdit.forward_kv(z, t, cond, kvs)
+                return cdit.forward_kv(z, t, cond, kvs, static)
 
-            shape = context[:, 0].shape
-            z = noise[:, tau] if noise is not None else torch.randn(shape, generator=generator)
-            for t, s in itertools.pairwise(grid):
+            z = (
+                noise[:, tau]
+                if noise is not None
+                else torch.randn((B, *context.shape[-3:]), generator=generator)
+            )
+            for t, s in itertools.pairwise(times):
                 z = ddim_step(fn, z, t, s)
-            out.append(z)
-            window = torch.cat([window[:, 1:], z[:, None]], 1)  # slide the context window
-        return torch.stack(out, 1)
+            preds.append(z)
+        return torch.stack(preds, 1)
+
+    def _window_kv(
+        self, context: torch.Tensor, preds: list[torch.Tensor], tau: int, B: int
+    ) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Per-block keys/values (B, heads, m*N, D/heads) of the window at rollout step tau (0-based):
+        context frames tau.. in slots 0.., then the last min(tau, m) predictions."""
+        m = self.m
+        n_ctx = max(m - tau, 0)
+        parts: list[list[tuple[torch.Tensor, torch.Tensor]]] = []
+        if n_ctx:
+            parts.append(self.cdit.encode_context(context[:, tau:], first_slot=0))
+        recent = preds[len(preds) - (m - n_ctx) :] if m > n_ctx else []
+        if recent:
+            parts.append(self.cdit.encode_context(torch.stack(recent, 1), first_slot=n_ctx))
+        out = []
+        for blk in zip(*parts, strict=True):
+            ks = [k.expand(B, -1, -1, -1) for k, _ in blk]
+            vs = [v.expand(B, -1, -1, -1) for _, v in blk]
+            out.append((torch.cat(ks, 2), torch.cat(vs, 2)))
+        return out
 
     @torch.no_grad()
     def rollout(
@@ -138,11 +213,9 @@ class WorldModel:
         ctx = context_frames
         if ctx.shape[-1] != self.cdit.config.latent_size:  # frames, not latents
             ctx = self.encode_frames(ctx)  # (m, C, h, w)
-        B = K * S
-        ctx_b = ctx[None].expand(B, *ctx.shape)  # (K*S, m, C, h, w)
         act_b = actions.repeat_interleave(S, dim=0)  # (K*S, H, 4): candidate-major
-        text_b = text.view(1, -1).expand(B, -1)
-        lat = self.rollout_latents(ctx_b, act_b, text_b, steps, generator)  # (K*S, H, C, h, w)
+        # context and text of batch 1: shared by all K*S rollouts (their keys/values computed once)
+        lat = self.rollout_latents(ctx[None], act_b, text.view(1, -1), steps, generator)  # (K*S, H, C, h, w)
         lat = lat.view(K, S, H, *lat.shape[2:])
         dec_steps = tuple(range(decode_every, H + 1, decode_every)) or (H,)
         sel = lat[:, :, [d - 1 for d in dec_steps]]  # (K, S, H', C, h, w)

@@ -116,6 +116,8 @@ def test_missing_weights_and_unknown_variant(tmp_path: Path) -> None:
         ImaginationTermConfig(variant="vistav3")
     with pytest.raises(ConfigError, match="samples"):
         ImaginationTermConfig(samples=0)
+    with pytest.raises(ConfigError, match=r"bf16.*'yes'"):
+        ImaginationTermConfig(bf16="yes")  # type: ignore[arg-type]
 
 
 def test_broken_head_weights_are_named(tiny_wm: Path, tmp_path: Path) -> None:
@@ -304,3 +306,24 @@ def test_recorder_logs_imagination(tiny_wm: Path, tmp_path: Path) -> None:
         "agent/latency/rollout",
     ):
         assert entity in out, entity
+
+
+def test_context_latents_are_cached_per_observation(tiny_wm: Path) -> None:
+    term = make_term(tiny_wm)
+    robot = SegmentWorldRobot(WORLD, INTR, forward_camera(0.3), Pose2D(0.0, 0.0, 0.0), radius=0.2)
+    obs = robot.observe()
+    encoded = []
+    orig = term.wm.encode_frames
+
+    def spy(frames):
+        encoded.append(frames.shape[0])
+        return orig(frames)
+
+    term.wm.encode_frames = spy
+    for i in range(10):
+        term._observe(dataclasses.replace(obs, stamp=float(i), depth=np.full_like(obs.depth, 0.3 * i)))
+        z = term.context_latents()
+        torch.testing.assert_close(z, orig(term.context_frames()), atol=1e-5, rtol=1e-4)
+    # first call: 1 distinct (padded) frame; then only the newest frame of each decision is new
+    assert encoded == [1] * 10
+    assert sum(x is not None for x in term._latents) == len(term._history)

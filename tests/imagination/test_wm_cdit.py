@@ -89,3 +89,72 @@ def test_conditioning_changes_output():
     c1, c2 = _cond(1), _cond(1)
     assert not torch.allclose(m(x, t, ctx, c1), m(x, t, ctx, c2))
     assert not torch.allclose(m(x, t, ctx, c1), m(x, t, torch.randn_like(ctx), c1))
+
+
+def test_gelu_tanh_matches_torch_with_and_without_autograd():
+    from robot_nav.imagination.cdit import gelu_tanh
+
+    x = torch.randn(64, 96) * 3
+    ref = torch.nn.functional.gelu(x, approximate="tanh")
+    with torch.no_grad():
+        torch.testing.assert_close(gelu_tanh(x), ref, atol=2e-6, rtol=1e-5)
+    xg = x.clone().requires_grad_(True)
+    y = gelu_tanh(xg)
+    y.sum().backward()  # training path: differentiable
+    xr = x.clone().requires_grad_(True)
+    torch.nn.functional.gelu(xr, approximate="tanh").sum().backward()
+    torch.testing.assert_close(xg.grad, xr.grad)
+
+
+def _block_reference(blk, x, c, kv):
+    """The block as first written: modulate() and x + g * f(.) with F.gelu (before the addcmul rewrite)."""
+    from robot_nav.imagination.cdit import modulate
+
+    def attn(a, h, kv=None):
+        B, N, D = h.shape
+        if a.cross:
+            q, (k, v) = a._split(a.q(h)), kv
+        else:
+            q, k, v = (a._split(t) for t in a.qkv(h).chunk(3, dim=-1))
+        o = torch.nn.functional.scaled_dot_product_attention(q, k, v)
+        return a.proj(o.transpose(1, 2).reshape(B, N, D))
+
+    s1, b1, g1, s2, b2, g2, s3, b3, g3 = blk.adaLN_modulation(c).chunk(9, dim=1)
+    x = x + g1.unsqueeze(1) * attn(blk.attn, modulate(blk.norm1(x), b1, s1))
+    x = x + g2.unsqueeze(1) * attn(blk.cross_attn, modulate(blk.norm2(x), b2, s2), kv)
+    h = modulate(blk.norm3(x), b3, s3)
+    h = blk.mlp[2](torch.nn.functional.gelu(blk.mlp[0](h), approximate="tanh"))
+    return x + g3.unsqueeze(1) * h
+
+
+def test_block_equals_reference_formula_and_keeps_state_dict_keys():
+    from robot_nav.imagination.cdit import CDiTBlock
+
+    torch.manual_seed(0)
+    blk = CDiTBlock(32, 2, 4.0)
+    for p in blk.parameters():  # away from adaLN-Zero so every branch contributes
+        torch.nn.init.normal_(p, std=0.1)
+    x, c = torch.randn(3, 16, 32), torch.randn(3, 32)
+    kv = blk.context_kv(torch.randn(3, 48, 32))
+    with torch.no_grad():
+        torch.testing.assert_close(blk(x, c, kv), _block_reference(blk, x, c, kv), atol=1e-5, rtol=1e-5)
+    assert {k for k in blk.state_dict() if k.startswith("mlp.")} == {
+        "mlp.0.weight",
+        "mlp.0.bias",
+        "mlp.2.weight",
+        "mlp.2.bias",
+    }  # the checkpoint layout of nn.Sequential(Linear, GELU, Linear)
+
+
+def test_context_slots_embed_like_the_whole_window():
+    torch.manual_seed(0)
+    m = CDiT(CFG)
+    torch.nn.init.normal_(m.frame_embed, std=0.5)
+    ctx = torch.randn(2, 4, 4, 8, 8)
+    whole = m.encode_context(ctx)
+    parts = [m.encode_context(ctx[:, :3], first_slot=0), m.encode_context(ctx[:, 3:], first_slot=3)]
+    for (k, v), (k0, v0), (k1, v1) in zip(whole, *parts, strict=True):
+        torch.testing.assert_close(k, torch.cat([k0, k1], 2))
+        torch.testing.assert_close(v, torch.cat([v0, v1], 2))
+    with pytest.raises(ConfigError, match="slot 2"):
+        m.encode_context(ctx[:, :3], first_slot=2)

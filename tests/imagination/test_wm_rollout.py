@@ -1,7 +1,9 @@
 from __future__ import annotations
 
+import pytest
 import torch
 
+from robot_nav.errors import ConfigError
 from robot_nav.imagination.cdit import CDiT, CDiTConfig
 from robot_nav.imagination.data import ActionStats
 from robot_nav.imagination.rollout import WorldModel
@@ -35,30 +37,71 @@ def test_rollout_shapes_and_sparse_decoding():
     assert one.decoded_steps == (1, 2, 3, 4) and torch.count_nonzero(one.sigma) == 0
 
 
+def _reference_rollout(
+    wm: WorldModel, ctx: torch.Tensor, acts: torch.Tensor, text: torch.Tensor, noise: torch.Tensor
+) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    """The plain sliding-window sampler: encode the whole (B, m) window every rollout step."""
+    from robot_nav.imagination.cdit import Conditioning
+    from robot_nav.imagination.diffusion import ddim_sample
+
+    B, H = acts.shape[:2]
+    tok, mode = wm.tokens(acts)
+    window, out, windows = ctx, [], []
+    for tau in range(H):
+        windows.append(window)
+        cond = Conditioning(tok[:, tau], torch.full((B,), float(tau + 1)), mode[:, tau], text)
+        kvs = wm.cdit.encode_context(window)
+        z = ddim_sample(lambda z, t, c=cond, k=kvs: wm.cdit.forward_kv(z, t, c, k), noise[:, tau], 4)
+        out.append(z)
+        window = torch.cat([window[:, 1:], z[:, None]], 1)
+    return torch.stack(out, 1), windows
+
+
 def test_rollout_is_autoregressive_and_seeded():
     wm = _wm()
-    seen = []
+    calls = []
     orig = wm.cdit.encode_context
 
-    def spy(window):
-        seen.append(window.clone())
-        return orig(window)
+    def spy(frames, first_slot=None):
+        calls.append((frames.shape[:2], first_slot))
+        return orig(frames, first_slot)
 
     wm.cdit.encode_context = spy
     ctx = torch.randn(2, 4, 4, 4, 4)
-    acts = torch.rand(2, 3, 4)
-    out = wm.rollout_latents(ctx, acts, torch.randn(2, 384), generator=torch.Generator().manual_seed(1))
-    assert len(seen) == 3  # context keys/values once per rollout step, not per denoising step
-    torch.testing.assert_close(seen[1][:, -1], out[:, 0])  # step 2 sees the prediction of step 1
-    torch.testing.assert_close(seen[2][:, -2:], out[:, :2])
-    torch.testing.assert_close(seen[1][:, :3], ctx[:, 1:])  # sliding window
-    again = wm.rollout_latents(ctx, acts, torch.randn(2, 384), generator=torch.Generator().manual_seed(1))
-    assert not torch.equal(out, again)  # text differs -> output differs
+    acts = torch.rand(2, 6, 4)  # H = 6 > m = 4: the window ends up all predictions
+    text = torch.randn(2, 384)
+    noise = torch.randn(2, 6, 4, 4, 4)
+    out = wm.rollout_latents(ctx, acts, text, noise=noise)
+    # keys/values once per rollout step (context part + prediction part), never per denoising step
+    assert calls == [
+        ((2, 4), 0),
+        ((2, 3), 0),
+        ((2, 1), 3),
+        ((2, 2), 0),
+        ((2, 2), 2),
+        ((2, 1), 0),
+        ((2, 3), 1),
+        ((2, 4), 0),
+        ((2, 4), 0),
+    ]
     wm.cdit.encode_context = orig
-    t = torch.randn(2, 384)
-    a = wm.rollout_latents(ctx, acts, t, generator=torch.Generator().manual_seed(3))
-    b = wm.rollout_latents(ctx, acts, t, generator=torch.Generator().manual_seed(3))
+    ref, windows = _reference_rollout(wm, ctx, acts, text, noise)
+    torch.testing.assert_close(out, ref, atol=1e-5, rtol=1e-4)  # = encoding the whole sliding window
+    torch.testing.assert_close(windows[1][:, -1], ref[:, 0])  # step 2 sees the prediction of step 1
+    torch.testing.assert_close(windows[1][:, :3], ctx[:, 1:])
+    # a context / text of batch 1 is shared by all rollouts: same result as B copies
+    one = torch.randn(1, 4, 4, 4, 4)
+    shared = wm.rollout_latents(one, acts, text[:1], noise=noise)
+    copies = wm.rollout_latents(one.expand(2, -1, -1, -1, -1), acts, text[:1].expand(2, -1), noise=noise)
+    torch.testing.assert_close(shared, copies, atol=1e-5, rtol=1e-4)
+    again = wm.rollout_latents(ctx, acts, torch.randn(2, 384), generator=torch.Generator().manual_seed(1))
+    first = wm.rollout_latents(ctx, acts, text, generator=torch.Generator().manual_seed(1))
+    assert not torch.equal(first, again)  # text differs -> output differs
+    a = wm.rollout_latents(ctx, acts, text, generator=torch.Generator().manual_seed(3))
+    b = wm.rollout_latents(ctx, acts, text, generator=torch.Generator().manual_seed(3))
     torch.testing.assert_close(a, b)
+    with pytest.raises(ConfigError, match="batch 3"):
+        wm.rollout_latents(torch.randn(3, 4, 4, 4, 4), acts, text, noise=noise)
 
 
 def test_candidates_batched_equal_individual():
@@ -86,3 +129,14 @@ def test_bf16_inference_close_to_fp32():
     b = wm16.rollout_latents(ctx, acts, text, noise=noise)
     assert b.dtype == torch.float32
     assert float((a - b).abs().mean()) < 0.1 * float(a.abs().mean()) + 1e-3
+
+
+def test_inference_dtype_follows_cpu_bf16_hardware():
+    from robot_nav.imagination.rollout import bf16_is_fast, inference_dtype
+
+    amx = "processor\t: 0\nflags\t\t: fpu avx512f amx_bf16 amx_tile\nbugs\t\t: spectre\n"
+    plain = "processor\t: 0\nflags\t\t: fpu avx2 avx512f avx512bw\n"
+    assert bf16_is_fast(amx) and bf16_is_fast(plain.replace("avx2", "avx512_bf16"))
+    assert not bf16_is_fast(plain) and not bf16_is_fast("")
+    assert inference_dtype(True) == torch.bfloat16 and inference_dtype(False) == torch.float32
+    assert inference_dtype(None) == (torch.bfloat16 if bf16_is_fast() else torch.float32)
