@@ -172,7 +172,7 @@ FAULTS: tuple[FaultInfo, ...] = (
         0.0,
         1e6,
         True,
-        table_levels=(600.0, 0.0),
+        table_levels=(200.0, 0.0),
     ),
     FaultInfo(
         "late_obstacle",
