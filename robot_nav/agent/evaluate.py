@@ -432,6 +432,17 @@ class EvalPlan:
     def results_path(self) -> Path:
         return self.out_dir / RESULTS_FILE
 
+    def selected_records(self) -> list[dict[str, Any]]:
+        """The latest record of every planned (episode, variant) pair, recorded on the selected episode
+        version, in (episode_id, variant) order."""
+        records = latest_by_key(read_results(self.results_path))
+        wanted = {(e.episode_id, v) for e in self.episodes for v in self.config.variants}
+        return [
+            records[k]
+            for k in sorted(wanted)
+            if k in records and records[k].get("episode_sha") == self.fingerprints[k[0]]
+        ]
+
 
 def plan_eval(config: EvalConfig) -> EvalPlan:
     """Select the episodes, check `out_dir` can be resumed under `config`, and list the pending pairs."""
@@ -514,18 +525,13 @@ def execute_jobs(
 def finish_eval(plan: EvalPlan, n_run: int, t0: float) -> EvalResult:
     """Summarise the selected pairs of `plan` from results.jsonl: summary.json and results.md."""
     config, out = plan.config, plan.out_dir
-    records = latest_by_key(read_results(plan.results_path))
-    wanted = {(e.episode_id, v) for e in plan.episodes for v in config.variants}
-    selected = [
-        records[k]
-        for k in sorted(wanted)
-        if k in records and records[k].get("episode_sha") == plan.fingerprints[k[0]]
-    ]
+    selected = plan.selected_records()
     summary = summarize(selected, config.variants, plan.resolved)
     (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
     (out / TABLE_FILE).write_text(markdown_table(summary))
     n_failed = sum(1 for r in selected if r.get("status") != "ok")
-    return EvalResult(out, len(wanted), n_run, plan.n_skipped, n_failed, summary, time.perf_counter() - t0)
+    n_pairs = len(plan.episodes) * len(config.variants)
+    return EvalResult(out, n_pairs, n_run, plan.n_skipped, n_failed, summary, time.perf_counter() - t0)
 
 
 def run_eval(config: EvalConfig) -> EvalResult:
@@ -696,7 +702,8 @@ def _counts(values: Iterable[Any]) -> dict[str, int]:
     return dict(sorted(c.items()))
 
 
-def _fmt(stat: dict[str, Any] | None, digits: int = 2) -> str:
+def format_stat(stat: dict[str, Any] | None, digits: int = 2) -> str:
+    """`mean [ci_low, ci_high]` of an aggregate() statistic; "–" when it has no finite mean."""
     if not stat or stat.get("n", 0) == 0 or stat.get("mean") is None or not math.isfinite(stat["mean"]):
         return "–"
     return f"{stat['mean']:.{digits}f} [{stat['ci_low']:.{digits}f}, {stat['ci_high']:.{digits}f}]"
@@ -726,7 +733,7 @@ def markdown_table(summary: dict[str, Any]) -> str:
             )
             cells = [v, str(e["n_ok"])]
             for _, f in TABLE_METRICS:
-                cells.append(_fmt(e["metrics"].get(f)))
+                cells.append(format_stat(e["metrics"].get(f)))
             cells += [str(e["n_failed"]), lat_s]
             lines.append("| " + " | ".join(cells) + " |")
         if block["paired_vs_first"]:
@@ -760,6 +767,7 @@ __all__ = [
     "episode_fingerprint",
     "execute_jobs",
     "finish_eval",
+    "format_stat",
     "import_ray",
     "latest_by_key",
     "markdown_table",

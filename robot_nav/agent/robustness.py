@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,13 +28,13 @@ from robot_nav.agent.evaluate import (
     EvalConfig,
     EvalPlan,
     ResultWriter,
+    _finite,
     _progress,
     _tick,
     execute_jobs,
     finish_eval,
-    latest_by_key,
+    format_stat,
     plan_eval,
-    read_results,
 )
 from robot_nav.errors import ConfigError
 from robot_nav.sim.faults import FAULT_NAMES, FaultSpec, fault_info
@@ -153,20 +152,6 @@ def run_robustness(config: RobustnessConfig) -> RobustnessResult:
     return RobustnessResult(out, len(conds), n_run, n_failed, summary, time.perf_counter() - t0)
 
 
-def _selected(plan: EvalPlan) -> list[dict[str, Any]]:
-    records = latest_by_key(read_results(plan.results_path))
-    wanted = {(e.episode_id, v) for e in plan.episodes for v in plan.config.variants}
-    return [
-        records[k]
-        for k in sorted(wanted)
-        if k in records and records[k].get("episode_sha") == plan.fingerprints[k[0]]
-    ]
-
-
-def _stat(x: float | None) -> float | None:
-    return float(x) if x is not None and math.isfinite(x) else None
-
-
 def summarize_robustness(
     config: RobustnessConfig, conds: tuple[Condition, ...], plans: dict[str, EvalPlan]
 ) -> dict[str, Any]:
@@ -177,7 +162,7 @@ def summarize_robustness(
         for v in config.eval.variants:
             ok_by[(c.name, v)] = {
                 r["episode_id"]: r
-                for r in _selected(plans[c.name])
+                for r in plans[c.name].selected_records()
                 if r["variant"] == v and r.get("status") == "ok"
             }
     names = [f for _, f in ROBUSTNESS_METRICS]
@@ -185,7 +170,7 @@ def summarize_robustness(
     for c in conds:
         per_variant: dict[str, Any] = {}
         for v in config.eval.variants:
-            recs = [r for r in _selected(plans[c.name]) if r["variant"] == v]
+            recs = [r for r in plans[c.name].selected_records() if r["variant"] == v]
             ok = ok_by[(c.name, v)]
             ms = [EpisodeMetrics(**r["metrics"]) for r in ok.values()]
             agg = aggregate(ms).to_dict()["metrics"] if ms else {}
@@ -220,9 +205,9 @@ def summarize_robustness(
                         "n": len(common),
                         "diff": {
                             d.name: {
-                                "mean_diff": _stat(d.mean_diff),
-                                "ci_low": _stat(d.ci_low),
-                                "ci_high": _stat(d.ci_high),
+                                "mean_diff": _finite(d.mean_diff),
+                                "ci_low": _finite(d.ci_low),
+                                "ci_high": _finite(d.ci_high),
                             }
                             for d in compare_paired(a, b, names=names)
                         },
@@ -241,7 +226,7 @@ def summarize_robustness(
             "faults": list(config.faults),
             "levels": list(config.levels),
         },
-        "code_sha": sorted({str(r.get("code_sha")) for p in plans.values() for r in _selected(p)}),
+        "code_sha": sorted({str(r.get("code_sha")) for p in plans.values() for r in p.selected_records()}),
         "conditions": rows,
     }
 
@@ -258,12 +243,6 @@ def _sum_stats(stats: list[dict[str, Any] | None]) -> dict[str, float] | None:
             if isinstance(val, (int, float)):
                 out[k] = out.get(k, 0.0) + float(val)
     return {k: (int(v) if float(v).is_integer() else round(v, 4)) for k, v in sorted(out.items()) if v != 0}
-
-
-def _fmt(stat: dict[str, Any] | None) -> str:
-    if not stat or stat.get("n", 0) == 0 or stat.get("mean") is None or not math.isfinite(stat["mean"]):
-        return "–"
-    return f"{stat['mean']:.2f} [{stat['ci_low']:.2f}, {stat['ci_high']:.2f}]"
 
 
 def _fmt_diff(d: dict[str, Any] | None, n: int) -> str:
@@ -301,7 +280,7 @@ def robustness_table(summary: dict[str, Any]) -> str:
             if e is None:
                 continue
             cells = [f"`{name}`", row["level"], str(e["n_ok"])]
-            cells += [_fmt(e["metrics"].get(f)) for _, f in ROBUSTNESS_METRICS]
+            cells += [format_stat(e["metrics"].get(f)) for _, f in ROBUSTNESS_METRICS]
             p = e.get("paired_vs_nominal")
             cells += [_fmt_diff(p["diff"].get(f), p["n"]) if p else "–" for _, f in ROBUSTNESS_METRICS]
             cells += [f"{e['limit_violations']} / {e['commands']}", str(e["n_failed"])]
