@@ -157,20 +157,19 @@ def summarize_robustness(
 ) -> dict[str, Any]:
     """Per condition and variant: metrics with CIs, limit violations, fault activity, and the paired
     difference to the nominal condition of the same variant."""
+    selected = {c.name: plans[c.name].selected_records() for c in conds}  # read each results.jsonl once
     ok_by: dict[tuple[str, str], dict[str, dict[str, Any]]] = {}
     for c in conds:
         for v in config.eval.variants:
             ok_by[(c.name, v)] = {
-                r["episode_id"]: r
-                for r in plans[c.name].selected_records()
-                if r["variant"] == v and r.get("status") == "ok"
+                r["episode_id"]: r for r in selected[c.name] if r["variant"] == v and r.get("status") == "ok"
             }
     names = [f for _, f in ROBUSTNESS_METRICS]
     rows: dict[str, Any] = {}
     for c in conds:
         per_variant: dict[str, Any] = {}
         for v in config.eval.variants:
-            recs = [r for r in plans[c.name].selected_records() if r["variant"] == v]
+            recs = [r for r in selected[c.name] if r["variant"] == v]
             ok = ok_by[(c.name, v)]
             ms = [EpisodeMetrics(**r["metrics"]) for r in ok.values()]
             agg = aggregate(ms).to_dict()["metrics"] if ms else {}
@@ -226,7 +225,7 @@ def summarize_robustness(
             "faults": list(config.faults),
             "levels": list(config.levels),
         },
-        "code_sha": sorted({str(r.get("code_sha")) for p in plans.values() for r in p.selected_records()}),
+        "code_sha": sorted({str(r.get("code_sha")) for recs in selected.values() for r in recs}),
         "conditions": rows,
     }
 

@@ -36,6 +36,7 @@ from robot_nav.agent.planner import PlannerLimits
 from robot_nav.agent.stop import StopReason
 from robot_nav.errors import ConfigError, EpisodeError, RobotNavError, SceneError
 from robot_nav.robot.interface import Robot
+from robot_nav.robot.limiter import LimiterLimits, violation_mask
 from robot_nav.robot.spec import RobotConfig
 from robot_nav.robot.types import Action, GroundTruth, Observation, Pose2D, VelocityProfile
 from robot_nav.sim.config import SimConfig
@@ -414,7 +415,7 @@ class _WatchedRobot(Robot):
         self.gt_positions: list[tuple[float, float]] = []
         self.commands = 0  # [-] profiles the limiter sent to the motors
         self.limit_violations = 0  # [-] samples of those outside the robot's limits (expected 0)
-        self._limits: Any = None
+        self._limits = LimiterLimits.from_spec(sim.spec)  # the spec's limits, checked independently
 
     def connect(self) -> None:
         self.sim.connect()
@@ -437,12 +438,6 @@ class _WatchedRobot(Robot):
     def apply(self, action: Action) -> VelocityProfile:
         """The simulator's apply, with an independent check of what left the limiter against the spec."""
         profile = self.sim.apply(action)
-        if self._limits is None:
-            from robot_nav.robot.limiter import LimiterLimits
-
-            self._limits = LimiterLimits.from_spec(self.sim.spec)
-        from robot_nav.robot.limiter import violation_mask
-
         self.commands += 1
         self.limit_violations += int(np.count_nonzero(violation_mask(profile, self._limits)))
         return profile

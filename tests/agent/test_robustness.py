@@ -23,6 +23,7 @@ from robot_nav.agent.robustness import (
 from robot_nav.errors import ConfigError
 from robot_nav.sim.config import SimConfig
 from robot_nav.sim.faults import FAULTS, FaultSpec, fault_info, parse_faults
+from tests.agent.test_eval import _cfg as eval_cfg
 from tests.agent.test_eval import fresh_episodes
 
 STEPS = 12  # [decisions] per episode: late_obstacle=10 (control steps) must have fired
@@ -34,18 +35,7 @@ def episodes():
 
 
 def _cfg(out: Path, episodes, **kw) -> RobustnessConfig:
-    ev = EvalConfig(
-        split="val_unseen",
-        variants=("frontier",),
-        episodes=len(episodes),
-        out_dir=out,
-        workers=0,
-        max_steps=STEPS,
-        progress=False,
-        grounding=False,
-        episode_list=tuple(episodes),
-    )
-    return RobustnessConfig(eval=ev, **kw)
+    return RobustnessConfig(eval=eval_cfg(out, episodes, max_steps=STEPS), **kw)
 
 
 def test_every_fault_has_two_valid_table_levels() -> None:
