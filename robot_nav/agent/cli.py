@@ -43,6 +43,21 @@ def _add_fault_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
+# = robot_nav.language.prior.GOAL_SIGNALS (not imported here: it would load cv2 for every --help;
+# tests/agent/test_cli_run.py checks they agree)
+GOAL_SIGNAL_CHOICES: tuple[str, ...] = ("margin", "ratio", "typed")
+
+
+def _add_goal_signal_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--goal-signal",
+        choices=GOAL_SIGNAL_CHOICES,
+        default=None,
+        help="the reasoner's goal channel (default: PriorConfig's, margin): margin = goal vs best rival "
+        "phrase, typed = rooms vs room types only (docs/language.md)",
+    )
+
+
 def _run(args: argparse.Namespace) -> int:
     from robot_nav.agent.runner import RunConfig, run_episode_cli
     from robot_nav.robot.cli import robot_config_from_args
@@ -64,6 +79,7 @@ def _run(args: argparse.Namespace) -> int:
         grounding=not args.no_grounding,
         realtime=args.realtime,
         guard=args.guard,
+        goal_signal=args.goal_signal,
     )
     r = run_episode_cli(cfg)
     head = f"run: {r.variant} on {r.episode_id or r.scene} ({r.steps} steps, stop: {r.stop_reason}"
@@ -123,6 +139,7 @@ def _eval_config(args: argparse.Namespace, sim: SimConfig) -> Any:
         backend=args.backend,
         ray_address=args.ray_address,
         guard=args.guard,
+        goal_signal=args.goal_signal,
     )
 
 
@@ -213,6 +230,7 @@ def _add_eval_args(e: argparse.ArgumentParser) -> None:
     )
     e.add_argument("--out", type=Path, required=True, help="results directory (resumed if it exists)")
     e.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
+    _add_goal_signal_arg(e)
 
 
 def register(subparsers: Any) -> None:
@@ -244,6 +262,7 @@ def register(subparsers: Any) -> None:
         "hold then decelerate (robot_nav.agent.realtime)",
     )
     p.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
+    _add_goal_signal_arg(p)
     _add_fault_arg(p)
     p.set_defaults(func=_run)
 

@@ -90,10 +90,11 @@ _RESUME_KEYS: tuple[str, ...] = (
     "sim",
     "grounding",
     "guard",
+    "goal_signal",
     "record_version",
 )
 # value of a resume key in an eval_config.json written before the key existed
-_RESUME_DEFAULTS: dict[str, Any] = {"guard": False}
+_RESUME_DEFAULTS: dict[str, Any] = {"guard": False, "goal_signal": None}
 
 
 @dataclass(frozen=True)
@@ -117,8 +118,12 @@ class EvalConfig:
     backend: str = "local"  # "local" (process pool; workers 0 = in process) | "ray" (Ray tasks)
     ray_address: str | None = None  # Ray cluster to join ("auto", "ray://host:10001"); None = local instance
     guard: bool = False  # depth-based safety guard below the planner (robot_nav.robot.guard)
+    goal_signal: str | None = None  # the reasoner's goal channel (--goal-signal); None = its default
 
     def __post_init__(self) -> None:
+        from robot_nav.agent.runner import check_goal_signal
+
+        check_goal_signal(self.goal_signal)
         if self.backend not in BACKENDS:
             raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if not self.variants:
@@ -342,6 +347,7 @@ def run_job(job: EvalJob) -> dict[str, Any]:
         "stopped": result.stopped,
         "stop_reason": result.stop_reason,
         "grounding": result.grounding,
+        "goal_signal": result.goal_signal,
         "collisions": result.collisions,
         "commands": result.commands,
         "limit_violations": result.limit_violations,
@@ -484,6 +490,7 @@ def plan_eval(config: EvalConfig) -> EvalPlan:
                 sim=config.sim,
                 grounding=config.grounding,
                 guard=config.guard,
+                goal_signal=config.goal_signal,
             )
             jobs.append(EvalJob(ep, v, seed, run, hashes(ep.scene_id)))
     _check_variants_runnable(config.variants, jobs)

@@ -71,8 +71,11 @@ class RunConfig:
     )
     realtime: bool = False  # wall-clock loop: planner in its own thread (robot_nav.agent.realtime)
     guard: bool = False  # depth-based safety guard below the planner (robot_nav.robot.guard)
+    # the reasoner's goal channel (language.prior.PriorConfig.goal_signal); None = its default
+    goal_signal: str | None = None
 
     def __post_init__(self) -> None:
+        check_goal_signal(self.goal_signal)
         if self.episode_id is not None and self.instruction is not None:
             raise ConfigError("give at most one of --episode ID and --instruction TEXT")
         if self.instruction is not None and (
@@ -146,6 +149,7 @@ class RunResult:
     commands: int = 0  # [-] velocity profiles sent to the motors (one per executed action)
     limit_violations: int = 0  # [-] profile samples outside the robot's limits (expected 0 under any fault)
     fault_stats: dict[str, Any] | None = None  # what the injected faults did (FaultStats); None: no faults
+    goal_signal: str | None = None  # the reasoner's goal channel used (None: no reasoner)
 
     def to_json(self) -> dict[str, Any]:
         from robot_nav.viz.jsonable import to_jsonable
@@ -156,13 +160,15 @@ class RunResult:
 
 
 # ================================================================================================ variants
-def _load_reasoner() -> Any:
-    """The language room's reasoner with its shipped weights (CheckpointError / RobotNavError if missing)."""
+def _load_reasoner(goal_signal: str | None = None) -> Any:
+    """The language room's reasoner with its shipped weights (CheckpointError / RobotNavError if missing);
+    `goal_signal` overrides PriorConfig.goal_signal (None: the default)."""
     try:
-        from robot_nav.language.prior import LanguageReasoner
+        from robot_nav.language.prior import LanguageReasoner, PriorConfig
     except ImportError as exc:
         raise RobotNavError(f"language reasoner unavailable: {exc}") from exc
-    reasoner = LanguageReasoner.from_weights()
+    config = PriorConfig() if goal_signal is None else PriorConfig(goal_signal=goal_signal)
+    reasoner = LanguageReasoner.from_weights(config=config)
     try:  # fingerprint of the weights just loaded (results name the weights they came from)
         from robot_nav.language.vision import default_weights_path
 
@@ -202,11 +208,20 @@ _loaded_weights: dict[str, str] = {}
 _term_weights: dict[str, dict[str, str]] = {}
 
 
-# Component loaders by name; each returns the component or raises RobotNavError saying why it is missing.
-COMPONENT_LOADERS: dict[str, Callable[[str], Any]] = {
-    "reasoner": lambda variant: _load_reasoner(),
-    "imagination": _load_imagination,
+# Component loaders by name, called as loader(variant, goal_signal); each returns the component or raises
+# RobotNavError saying why it is missing.
+COMPONENT_LOADERS: dict[str, Callable[[str, str | None], Any]] = {
+    "reasoner": lambda variant, goal_signal: _load_reasoner(goal_signal),
+    "imagination": lambda variant, goal_signal: _load_imagination(variant),
 }
+
+
+def check_goal_signal(goal_signal: str | None) -> None:
+    """ConfigError unless `goal_signal` is None or one of language.prior.GOAL_SIGNALS."""
+    from robot_nav.language.prior import GOAL_SIGNALS
+
+    if goal_signal is not None and goal_signal not in GOAL_SIGNALS:
+        raise ConfigError(f"--goal-signal must be one of {', '.join(GOAL_SIGNALS)}, got {goal_signal!r}")
 
 
 @lru_cache(maxsize=8)
@@ -234,15 +249,17 @@ def variant_requirements(config: AgentConfig) -> tuple[str, ...]:
     return tuple(req)
 
 
-_component_cache: dict[tuple[str, str], Any] = {}  # (component, variant) -> loaded object or the error
+# (component, variant or, for the reasoner, its goal signal) -> loaded object or the error
+_component_cache: dict[tuple[str, str], Any] = {}
 
 
-def load_component(name: str, variant: str) -> Any:
-    """Load (once per process) component `name` for `variant`; raises RobotNavError if unavailable."""
-    key = (name, "" if name == "reasoner" else variant)
+def load_component(name: str, variant: str, goal_signal: str | None = None) -> Any:
+    """Load (once per process) component `name` for `variant` (the reasoner: shared by all variants, one per
+    `goal_signal`); raises RobotNavError if unavailable."""
+    key = (name, (goal_signal or "") if name == "reasoner" else variant)
     if key not in _component_cache:
         try:
-            _component_cache[key] = COMPONENT_LOADERS[name](variant)
+            _component_cache[key] = COMPONENT_LOADERS[name](variant, goal_signal)
         except (RobotNavError, ImportError, OSError) as exc:
             _component_cache[key] = RobotNavError(f"{type(exc).__name__}: {exc}")
     value = _component_cache[key]
@@ -272,22 +289,23 @@ def best_available_variant() -> tuple[str, tuple[str, ...]]:
 
 
 def build_agent(
-    variant: str, limits: PlannerLimits, grounding: bool = True
+    variant: str, limits: PlannerLimits, grounding: bool = True, goal_signal: str | None = None
 ) -> tuple[Agent, str, tuple[str, ...]]:
     """(Agent of `variant`, grounding mode, notes). Required components must load (else RobotNavError); the
-    reasoner is also given to variants that do not score with it, for the shared stop rule."""
+    reasoner (with goal channel `goal_signal`, None = its default) is also given to variants that do not
+    score with it, for the shared stop rule."""
     config = variant_config(variant)
     notes: list[str] = []
     required = variant_requirements(config)
     for comp in required:
         try:
-            load_component(comp, variant)
+            load_component(comp, variant, goal_signal)
         except RobotNavError as exc:
             raise RobotNavError(f"variant {variant!r} cannot run here: {exc}") from None
     reasoner = None
     if grounding or "reasoner" in required:
         try:
-            reasoner = load_component("reasoner", variant)
+            reasoner = load_component("reasoner", variant, goal_signal)
         except RobotNavError as exc:
             notes.append(f"no goal grounding (the stop rule only has its step/frontier limits): {exc}")
     else:
@@ -890,7 +908,7 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             f"{scene_spec.spec_hash} != {scene_hash}); regenerate the split: robot-nav episodes generate"
         )
     limits = PlannerLimits.from_spec(spec, resolved.sim.control_dt)
-    agent, grounding, agent_notes = build_agent(variant, limits, config.grounding)
+    agent, grounding, agent_notes = build_agent(variant, limits, config.grounding, config.goal_signal)
     notes.extend(agent_notes)
     if episode is not None:
         start: Pose2D | None = Pose2D(episode.start_position[0], episode.start_position[1], episode.start_yaw)
@@ -978,6 +996,7 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             commands=robot.commands,
             limit_violations=robot.limit_violations,
             fault_stats=dataclasses.asdict(sim.faults.stats) if resolved.sim.faults else None,
+            goal_signal=getattr(getattr(agent.reasoner, "config", None), "goal_signal", None),
         )
         if recorder is not None:
             recorder.log_result(result)

@@ -34,6 +34,9 @@ import numpy as np
 from robot_nav.errors import ConfigError
 from robot_nav.robot.types import CameraIntrinsics, Observation, Pose2D
 
+# values of PriorConfig.goal_signal (and of `robot-nav run/eval --goal-signal`)
+GOAL_SIGNALS: tuple[str, ...] = ("margin", "ratio", "typed")
+
 
 @dataclass(frozen=True)
 class PriorConfig:
@@ -82,9 +85,9 @@ class PriorConfig:
             raise ConfigError(
                 f"PriorConfig.goal_near_fraction must be in (0, 1], got {self.goal_near_fraction}"
             )
-        if self.goal_signal not in ("margin", "ratio", "typed"):
+        if self.goal_signal not in GOAL_SIGNALS:
             raise ConfigError(
-                f"PriorConfig.goal_signal must be 'margin', 'ratio' or 'typed', got {self.goal_signal!r}"
+                f"PriorConfig.goal_signal must be one of {', '.join(GOAL_SIGNALS)}, got {self.goal_signal!r}"
             )
         if not (-1.0 <= self.room_match_similarity <= 1.0):
             raise ConfigError(

@@ -143,3 +143,30 @@ def test_config_validation() -> None:
         RunConfig(episode_id="a", instruction="b")
     with pytest.raises(ConfigError, match="max-steps"):
         RunConfig(max_steps=0)
+
+
+def test_goal_signal_choices_match_the_prior_and_bad_ones_are_refused() -> None:
+    from robot_nav.agent.cli import GOAL_SIGNAL_CHOICES
+    from robot_nav.agent.evaluate import EvalConfig
+    from robot_nav.language.prior import GOAL_SIGNALS
+
+    assert GOAL_SIGNAL_CHOICES == GOAL_SIGNALS
+    with pytest.raises(ConfigError, match=r"goal-signal.*'loudest'"):
+        RunConfig(goal_signal="loudest")
+    with pytest.raises(ConfigError, match="goal-signal"):
+        EvalConfig(goal_signal="loudest")
+
+
+def test_goal_signal_reaches_the_reasoner_and_the_result(tmp_path: Path) -> None:
+    run = RunConfig(
+        instruction="walk to the kitchen",
+        variant="frontier",
+        max_steps=2,
+        goal_signal="typed",
+        json_path=tmp_path / "r.json",
+    )
+    res = run_episode_cli(run)
+    if res.grounding != "language":
+        pytest.skip("language reasoner weights not available here")
+    assert res.goal_signal == "typed"
+    assert json.loads((tmp_path / "r.json").read_text())["goal_signal"] == "typed"
