@@ -279,87 +279,35 @@ def run_loop(
     append_log: bool = False,
     stride: int = 1,
 ) -> list[float]:
-    """Train from st.step to total_steps; returns the losses of the steps run (this rank's, under DDP)."""
+    """Train from st.step to total_steps; returns the losses of the steps run (this rank's, under DDP).
+
+    Under torchrun (WORLD_SIZE > 1) the same loop runs DDP (gloo) over WORLD_SIZE processes (see the module
+    docstring): each rank takes its share of one global chunk of the shared window stream, noise comes from
+    a per-rank generator split off the shared one, the log is rank 0's with the mean loss and per-rank
+    digests, and the time limit and checkpoints are collective."""
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    dist_info = DistInfo.from_env()
-    if dist_info.active:
-        return _run_loop_ddp(
-            cfg, st, loss_fn, context, horizon, total_steps, save, log_extra, append_log, stride
-        )
-    lat = getattr(cfg, "latents", "") or None
-    ds = WindowDataset(
-        cfg.data, context, horizon, seed=cfg.seed, position=st.position, latent_dir=lat, stride=stride
-    )
-    it = iter(ds)
-    log_path = Path(str(cfg.out) + ".jsonl")
-    log_path.parent.mkdir(parents=True, exist_ok=True)
-    losses: list[float] = []
-    t0 = time.perf_counter()
-    st.model.train()
-    with log_path.open("a" if st.step > 0 or append_log else "w") as log:  # a fresh run starts a fresh log
-        stop = min(total_steps, cfg.stop_at) if cfg.stop_at > 0 else total_steps
-        while st.step < stop:
-            batch = collate_windows([next(it) for _ in range(cfg.batch_size)])
-            st.position = ds.yielded
-            lr = lr_at(cfg, st.step, total_steps)
-            for g in st.opt.param_groups:
-                g["lr"] = lr
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                loss, parts = loss_fn(batch, st.gen)
-            st.opt.zero_grad(set_to_none=True)
-            loss.backward()
-            gnorm = float(nn.utils.clip_grad_norm_(st.model.parameters(), cfg.grad_clip))
-            st.opt.step()
-            st.step += 1
-            decay = min(cfg.ema_decay, (1 + st.step) / (10 + st.step))
-            ema_update(st.ema, st.model, decay)
-            losses.append(float(loss.detach()))
-            if st.step % cfg.log_every == 0 or st.step == total_steps:
-                rec = {"step": st.step, "loss": losses[-1], "lr": lr, "grad_norm": gnorm, **parts}
-                rec["elapsed_s"] = round(time.perf_counter() - t0, 3)
-                log.write(json.dumps({**rec, **(log_extra or {})}) + "\n")
-                log.flush()
-            out_of_time = cfg.time_limit > 0 and time.perf_counter() - t0 > cfg.time_limit
-            if st.step % cfg.checkpoint_every == 0 or st.step == stop or out_of_time:
-                save(st)
-            if out_of_time:
-                break
-    return losses
-
-
-def _run_loop_ddp(
-    cfg: OptimConfig,
-    st: LoopState,
-    loss_fn: LossFn,
-    context: int,
-    horizon: int,
-    total_steps: int,
-    save: Callable[[LoopState], None],
-    log_extra: dict[str, Any] | None,
-    append_log: bool,
-    stride: int,
-) -> list[float]:
-    """`run_loop` under torchrun: DDP (gloo) over WORLD_SIZE processes; see the module docstring."""
-    import torch.distributed as dist
-    from torch.nn.parallel import DistributedDataParallel
-
     info = DistInfo.from_env()
-    init_distributed(info)
-    rank, world = info.rank, info.world_size
+    rank, world = (info.rank, info.world_size) if info.active else (0, 1)
+    forward: Callable[..., tuple[torch.Tensor, dict[str, float]]] = loss_fn
+    if info.active:
+        from torch.nn.parallel import DistributedDataParallel
+
+        init_distributed(info)
+        # DDP broadcasts rank 0's parameters and buffers: every rank starts from the same weights
+        forward = DistributedDataParallel(_LossModule(st.model, loss_fn), find_unused_parameters=True)
     lat = getattr(cfg, "latents", "") or None
     ds = WindowDataset(
         cfg.data, context, horizon, seed=cfg.seed, position=st.position, latent_dir=lat, stride=stride
     )
     it = iter(ds)
-    # DDP broadcasts rank 0's parameters and buffers: every rank starts from the same weights
-    ddp = DistributedDataParallel(_LossModule(st.model, loss_fn), find_unused_parameters=True)
     log_path = Path(str(cfg.out) + ".jsonl")
     if rank == 0:
         log_path.parent.mkdir(parents=True, exist_ok=True)
     losses: list[float] = []
     t0 = time.perf_counter()
     st.model.train()
+    # a fresh run starts a fresh log
     log = log_path.open("a" if st.step > 0 or append_log else "w") if rank == 0 else None
     try:
         stop = min(total_steps, cfg.stop_at) if cfg.stop_at > 0 else total_steps
@@ -371,13 +319,14 @@ def _run_loop_ddp(
             lr = lr_at(cfg, st.step, total_steps)
             for g in st.opt.param_groups:
                 g["lr"] = lr
-            # shared generator -> a per-rank noise generator (all ranks consume st.gen identically)
-            sub_seed = int(torch.randint(0, 2**62, (1,), generator=st.gen))
-            gen_r = torch.Generator().manual_seed(sub_seed + rank)
+            gen = st.gen
+            if info.active:  # shared generator -> a per-rank noise generator (all ranks consume st.gen alike)
+                sub_seed = int(torch.randint(0, 2**62, (1,), generator=st.gen))
+                gen = torch.Generator().manual_seed(sub_seed + rank)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                loss, parts = ddp(batch, gen_r)
+                loss, parts = forward(batch, gen)
             st.opt.zero_grad(set_to_none=True)
-            loss.backward()  # DDP all-reduces (averages) the gradients here
+            loss.backward()  # under DDP the gradients are all-reduced (averaged) here
             gnorm = float(nn.utils.clip_grad_norm_(st.model.parameters(), cfg.grad_clip))
             st.opt.step()
             st.step += 1
@@ -385,34 +334,45 @@ def _run_loop_ddp(
             ema_update(st.ema, st.model, decay)
             losses.append(float(loss.detach()))
             if st.step % cfg.log_every == 0 or st.step == total_steps:
-                mean_loss = torch.tensor([losses[-1]], dtype=torch.float64)
-                dist.all_reduce(mean_loss)
-                digests: list[Any] = [None] * world  # per rank: (batch digest, weights digest)
-                dist.all_gather_object(digests, (_batch_digest(batch), _param_digest(st.model)))
+                rec = {"step": st.step, "loss": losses[-1], "lr": lr, "grad_norm": gnorm, **parts}
+                if info.active:
+                    rec.update(_ddp_log_fields(losses[-1], batch, st.model, world))
                 if log is not None:
-                    rec = {"step": st.step, "loss": float(mean_loss) / world, "lr": lr, "grad_norm": gnorm}
-                    rec.update(parts)
-                    rec.update(world_size=world, rank_loss=losses[-1])
-                    rec["batch_digests"] = [d[0] for d in digests]  # differ: disjoint data per rank
-                    rec["param_digests"] = [d[1] for d in digests]  # equal: the ranks are in sync
                     rec["elapsed_s"] = round(time.perf_counter() - t0, 3)
                     log.write(json.dumps({**rec, **(log_extra or {})}) + "\n")
                     log.flush()
-            out_of_time = False
-            if cfg.time_limit > 0:  # a collective decision, or the ranks would part ways
-                flag = torch.tensor([int(time.perf_counter() - t0 > cfg.time_limit)])
-                dist.all_reduce(flag, op=dist.ReduceOp.MAX)
+            out_of_time = cfg.time_limit > 0 and time.perf_counter() - t0 > cfg.time_limit
+            if info.active and cfg.time_limit > 0:  # a collective decision, or the ranks would part ways
+                flag = torch.tensor([int(out_of_time)])
+                torch.distributed.all_reduce(flag, op=torch.distributed.ReduceOp.MAX)
                 out_of_time = bool(flag.item())
             if st.step % cfg.checkpoint_every == 0 or st.step == stop or out_of_time:
                 if rank == 0:
                     save(st)
-                dist.barrier()  # nobody runs ahead of (or exits before) the checkpoint
+                if info.active:
+                    torch.distributed.barrier()  # nobody runs ahead of (or exits before) the checkpoint
             if out_of_time:
                 break
     finally:
         if log is not None:
             log.close()
     return losses
+
+
+def _ddp_log_fields(rank_loss: float, batch: Any, model: nn.Module, world: int) -> dict[str, Any]:
+    """Log fields of a DDP step (a collective: every rank calls it): the mean loss over the ranks and
+    per-rank digests of the batch (differ: disjoint data per rank) and the weights (equal: in sync)."""
+    mean_loss = torch.tensor([rank_loss], dtype=torch.float64)
+    torch.distributed.all_reduce(mean_loss)
+    digests: list[Any] = [None] * world  # per rank: (batch digest, weights digest)
+    torch.distributed.all_gather_object(digests, (_batch_digest(batch), _param_digest(model)))
+    return {
+        "loss": float(mean_loss) / world,
+        "world_size": world,
+        "rank_loss": rank_loss,
+        "batch_digests": [d[0] for d in digests],
+        "param_digests": [d[1] for d in digests],
+    }
 
 
 # ----------------------------------------------------------------------------------------------- VAE
