@@ -140,6 +140,7 @@ def _eval_config(args: argparse.Namespace, sim: SimConfig) -> Any:
         ray_address=args.ray_address,
         guard=args.guard,
         goal_signal=args.goal_signal,
+        selection=args.selection,
     )
 
 
@@ -231,6 +232,13 @@ def _add_eval_args(e: argparse.ArgumentParser) -> None:
     e.add_argument("--out", type=Path, required=True, help="results directory (resumed if it exists)")
     e.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
     _add_goal_signal_arg(e)
+    e.add_argument(
+        "--selection",
+        choices=("sources", "scenes"),
+        default="sources",
+        help="episode selection: sources (default) = one per scene, scene sources (procedural, floorplan) "
+        "mixed in proportion; scenes = one per scene in file order (results written before 2026-12-17)",
+    )
 
 
 def register(subparsers: Any) -> None:

@@ -35,7 +35,7 @@ import sys
 import time
 import traceback
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
@@ -91,10 +91,15 @@ _RESUME_KEYS: tuple[str, ...] = (
     "grounding",
     "guard",
     "goal_signal",
+    "selection",
     "record_version",
 )
 # value of a resume key in an eval_config.json written before the key existed
-_RESUME_DEFAULTS: dict[str, Any] = {"guard": False, "goal_signal": None}
+_RESUME_DEFAULTS: dict[str, Any] = {"guard": False, "goal_signal": None, "selection": "scenes"}
+# EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in
+# proportion; "scenes" = interleave scenes in file order (before 2026-12-17: a small N drew procedural
+# scenes only; pass it to resume or re-summarise a directory written then)
+SELECTIONS: tuple[str, ...] = ("sources", "scenes")
 
 
 @dataclass(frozen=True)
@@ -119,11 +124,14 @@ class EvalConfig:
     ray_address: str | None = None  # Ray cluster to join ("auto", "ray://host:10001"); None = local instance
     guard: bool = False  # depth-based safety guard below the planner (robot_nav.robot.guard)
     goal_signal: str | None = None  # the reasoner's goal channel (--goal-signal); None = its default
+    selection: str = "sources"  # [-] episode selection (SELECTIONS): "sources" mixes scene sources
 
     def __post_init__(self) -> None:
         from robot_nav.agent.runner import check_goal_signal
 
         check_goal_signal(self.goal_signal)
+        if self.selection not in SELECTIONS:
+            raise ConfigError(f"--selection must be one of {', '.join(SELECTIONS)}, got {self.selection!r}")
         if self.backend not in BACKENDS:
             raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if not self.variants:
@@ -172,8 +180,16 @@ class EvalResult:
 
 
 # ================================================================================================ selection
-def select_episodes(episodes: Sequence[Episode], n: int, task: str | None = None) -> tuple[Episode, ...]:
-    """N episodes, deterministic: per task interleaved across scenes; N split by task share (r2r first)."""
+def select_episodes(
+    episodes: Sequence[Episode],
+    n: int,
+    task: str | None = None,
+    source_of: Callable[[str], str | None] | None = None,
+) -> tuple[Episode, ...]:
+    """N episodes, deterministic: N split by task share (r2r first); per task interleaved across scenes, one
+    episode per scene before a second one. With `source_of` (scene id -> scene source, e.g. "procedural" or
+    "floorplan") the scene order also mixes the sources in proportion to their episode counts, so a small N
+    is not drawn from the split's first source only."""
     by_task: dict[str, list[Episode]] = defaultdict(list)
     for e in episodes:
         if task is None or e.task == task:
@@ -185,10 +201,11 @@ def select_episodes(episodes: Sequence[Episode], n: int, task: str | None = None
         per_scene: dict[str, list[Episode]] = defaultdict(list)
         for e in eps:
             per_scene[e.scene_id].append(e)
+        scenes = _mix_sources(list(per_scene), per_scene, source_of)
         out: list[Episode] = []
         rank = 0
         while len(out) < len(eps):
-            for scene in per_scene:  # insertion order = file order
+            for scene in scenes:
                 if rank < len(per_scene[scene]):
                     out.append(per_scene[scene][rank])
             rank += 1
@@ -383,10 +400,15 @@ def _check_resume(out: Path, resolved: dict[str, Any], write: bool = True) -> No
         old = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise ConfigError(f"{path}: unreadable ({exc}); use a fresh --out") from None
-    diff = [k for k in _RESUME_KEYS if old.get(k, _RESUME_DEFAULTS.get(k)) != resolved.get(k)]
+    diff = []
+    for k in _RESUME_KEYS:
+        was, now = old.get(k, _RESUME_DEFAULTS.get(k)), resolved.get(k)
+        if was != now:  # scalars are named with both values (e.g. --selection scenes resumes old results)
+            scalar = isinstance(was, str | int | float | bool | None) and isinstance(now, str | int | float)
+            diff.append(f"{k}: recorded {was!r}, now {now!r}" if scalar else k)
     if diff:
         raise ConfigError(
-            f"{out} holds results of a different eval config ({', '.join(diff)} differ); use a fresh --out"
+            f"{out} holds results of a different eval config ({'; '.join(diff)}); use a fresh --out"
         )
     if not write:
         return
@@ -455,7 +477,8 @@ def plan_eval(config: EvalConfig) -> EvalPlan:
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pool_eps = config.episode_list if config.episode_list is not None else load_split_episodes(config.split)
-    episodes = select_episodes(pool_eps, config.episodes, config.task)
+    source_of = _scene_source if config.selection == "sources" else None
+    episodes = select_episodes(pool_eps, config.episodes, config.task, source_of)
     resolved = _resolved_config(config, episodes)
     if config.summary_only and not (out / CONFIG_FILE).is_file():
         raise ConfigError(f"{out} has no eval results to summarise")
@@ -611,6 +634,39 @@ def _tick(bar: Any, rec: dict[str, Any]) -> None:
     m = rec.get("metrics") or {}
     status = "ERR " + rec["error"]["type"] if rec.get("status") != "ok" else f"S={m.get('success', 0):.0f}"
     bar.set_postfix_str(f"{rec['variant']} {rec['episode_id']} {status}")
+
+
+def _scene_source(scene_id: str) -> str | None:
+    """The source ("procedural", "floorplan", ...) of a registered scene; None when it is not registered."""
+    from robot_nav.agent.runner import _scene_sources
+
+    return _scene_sources().get(scene_id)
+
+
+def _mix_sources(
+    scenes: list[str], per_scene: dict[str, list[Episode]], source_of: Callable[[str], str | None] | None
+) -> list[str]:
+    """`scenes` (file order) reordered so that every prefix holds the scene sources in proportion to their
+    episode counts (smooth apportionment: next is the source furthest below its share; ties: first seen).
+    Without `source_of`, or with a single source, the file order is kept."""
+    if source_of is None:
+        return scenes
+    queues: dict[str, list[str]] = defaultdict(list)
+    for sc in scenes:
+        queues[str(source_of(sc) or "")].append(sc)
+    if len(queues) < 2:
+        return scenes
+    weight = {src: sum(len(per_scene[sc]) for sc in q) for src, q in queues.items()}
+    total = sum(weight.values())
+    taken = dict.fromkeys(queues, 0)
+    out: list[str] = []
+    while len(out) < len(scenes):
+        k = len(out) + 1
+        live = [src for src in queues if taken[src] < len(queues[src])]
+        src = max(live, key=lambda s_: k * weight[s_] / total - taken[s_])
+        out.append(queues[src][taken[src]])
+        taken[src] += 1
+    return out
 
 
 def _check_variants_runnable(variants: Sequence[str], jobs: Sequence[EvalJob]) -> None:

@@ -185,3 +185,30 @@ def test_regenerated_episode_is_run_again(tmp_path: Path, episodes) -> None:
     recs = _lines(out)
     assert len(recs) == 2 and recs[0]["episode_sha"] != recs[1]["episode_sha"]
     assert res.summary["code_sha"] == [recs[1]["code_sha"]]
+
+
+def test_select_episodes_mixes_scene_sources_in_proportion() -> None:
+    base = load_split_episodes("val_unseen")[0]
+    # 6 "a" scenes listed first, then 3 "b" scenes; 2 episodes per scene
+    scenes = [f"a{i}" for i in range(6)] + [f"b{i}" for i in range(3)]
+    eps = [
+        dataclasses.replace(base, episode_id=f"{sc}_{k}", scene_id=sc, task="r2r")
+        for sc in scenes
+        for k in range(2)
+    ]
+    plain = select_episodes(eps, 3)
+    assert [e.scene_id for e in plain] == ["a0", "a1", "a2"]  # file order: the first source only
+    mixed = select_episodes(eps, 3, source_of=lambda sc: sc[0])
+    assert sorted(e.scene_id[0] for e in mixed) == ["a", "a", "b"]  # 2:1 like the episode counts
+    full = select_episodes(eps, len(eps), source_of=lambda sc: sc[0])
+    assert sorted(e.episode_id for e in full) == sorted(e.episode_id for e in eps)  # a permutation
+    assert len({e.scene_id for e in full[:9]}) == 9  # still one per scene before a second
+    assert select_episodes(eps, 3, source_of=lambda sc: "same") == plain  # one source: file order
+
+
+def test_selection_is_a_resume_key(tmp_path: Path, episodes) -> None:
+    run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
+    with pytest.raises(ConfigError, match="selection"):
+        run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, selection="scenes"))
+    with pytest.raises(ConfigError, match="--selection"):
+        EvalConfig(selection="random")
