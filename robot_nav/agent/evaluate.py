@@ -371,6 +371,7 @@ def run_job(job: EvalJob) -> dict[str, Any]:
         "fault_stats": out.get("fault_stats"),
         "guard": out.get("guard"),
         "odometry_error_m": result.odometry_error_m,
+        "odometry_heading_error_rad": result.odometry_heading_error_rad,
         "latency": out["latency"],
         "step_times": out["step_times"],
         "sim_time_s": result.sim_time_s,

@@ -150,6 +150,7 @@ class RunResult:
     limit_violations: int = 0  # [-] profile samples outside the robot's limits (expected 0 under any fault)
     fault_stats: dict[str, Any] | None = None  # what the injected faults did (FaultStats); None: no faults
     goal_signal: str | None = None  # the reasoner's goal channel used (None: no reasoner)
+    odometry_heading_error_rad: float = 0.0  # [rad] final |odometry yaw - ground-truth yaw|
 
     def to_json(self) -> dict[str, Any]:
         from robot_nav.viz.jsonable import to_jsonable
@@ -960,6 +961,7 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
         positions = np.asarray(robot.gt_positions, dtype=np.float64).reshape(-1, 2)
         collisions = int(sim.collisions)
         odom_err = float(sim.odometry_error())
+        odom_yaw_err = float(sim.odometry_heading_error())
         sim_time = float(sim.sim_time)
         metrics = None
         if episode is not None:
@@ -997,6 +999,7 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             limit_violations=robot.limit_violations,
             fault_stats=dataclasses.asdict(sim.faults.stats) if resolved.sim.faults else None,
             goal_signal=getattr(getattr(agent.reasoner, "config", None), "goal_signal", None),
+            odometry_heading_error_rad=odom_yaw_err,
         )
         if recorder is not None:
             recorder.log_result(result)

@@ -489,3 +489,10 @@ class SimRobot(Robot):
         """[m] |odometry - ground truth| in position (both in map, through the reset pose)."""
         a, b = self.odometry_in_map(), self._gt_pose()
         return math.hypot(a.x - b.x, a.y - b.y)
+
+    def odometry_heading_error(self) -> float:
+        """[rad] |odometry yaw - ground-truth yaw| wrapped to [0, pi] (both in map, through the reset pose).
+        Wheel slip in contact turns the odometry without the body (or the body without it): the map then
+        integrates depth at the wrong heading, which the position error alone does not show."""
+        a, b = self.odometry_in_map(), self._gt_pose()
+        return abs(math.atan2(math.sin(a.yaw - b.yaw), math.cos(a.yaw - b.yaw)))

@@ -51,6 +51,7 @@ def test_forward_1m_noiseless_odometry_is_close(make_robot):
     assert abs(gt.y - start.y) < 0.05
     # physics-only error (the wheels do not slip on the floor): tiny
     assert robot.odometry_error() < 0.005, robot.odometry_error()
+    assert robot.odometry_heading_error() < 0.01, robot.odometry_heading_error()
     assert robot.collisions == 0
 
 
@@ -60,6 +61,10 @@ def _odom_error(make_robot, config: SimConfig, seed: int) -> tuple[float, Pose2D
     drive_forward(robot, 1.0)
     robot.apply(Action(0.0, 0.0, 0.25))
     err, odom = robot.odometry_error(), robot.odometry_in_map()
+    yaw_err = robot.odometry_heading_error()
+    gt = robot.ground_truth().pose
+    d = abs(math.atan2(math.sin(odom.yaw - gt.yaw), math.cos(odom.yaw - gt.yaw)))
+    assert 0.0 <= yaw_err <= math.pi and yaw_err == pytest.approx(d, abs=1e-9)
     robot.close()
     return err, odom
 
