@@ -517,7 +517,7 @@ def plan_eval(config: EvalConfig) -> EvalPlan:
                 goal_signal=config.goal_signal,
             )
             jobs.append(EvalJob(ep, v, seed, run, hashes(ep.scene_id)))
-    _check_variants_runnable(config.variants, jobs)
+    _check_variants_runnable(config.variants, jobs, config.goal_signal)
     return EvalPlan(config, out, episodes, resolved, current, tuple(jobs), n_skipped)
 
 
@@ -670,8 +670,11 @@ def _mix_sources(
     return out
 
 
-def _check_variants_runnable(variants: Sequence[str], jobs: Sequence[EvalJob]) -> None:
-    """Fail before any episode when a variant's required components are missing here (clear message)."""
+def _check_variants_runnable(
+    variants: Sequence[str], jobs: Sequence[EvalJob], goal_signal: str | None = None
+) -> None:
+    """Fail before any episode when a variant's required components are missing here (clear message); the
+    reasoner is loaded with the eval's goal signal (the one in-process runs then reuse)."""
     from robot_nav.agent.runner import load_component, variant_requirements
 
     needed = {j.variant for j in jobs}
@@ -680,7 +683,7 @@ def _check_variants_runnable(variants: Sequence[str], jobs: Sequence[EvalJob]) -
             continue
         for comp in variant_requirements(variant_config(v)):
             try:
-                load_component(comp, v)
+                load_component(comp, v, goal_signal)
             except RobotNavError as exc:
                 raise ConfigError(f"variant {v!r} cannot run here: {exc}") from None
 
