@@ -322,14 +322,12 @@ def rooms(scenes: int, views: int, threshold: float, distance: float, seed: int)
     """One-frame room-goal grounding on train scenes (= val_seen's scenes): random navigable poses, the
     instruction names the room the robot is in ("true") or another room type of the model ("wrong");
     prints how often each goal signal passes confidence >= threshold and distance <= distance."""
+    from robot_nav.language.grounding_check import scene_robot
     from robot_nav.language.prior import LanguageReasoner, PriorConfig
     from robot_nav.mapping.mapper import Mapper
     from robot_nav.robot.spec import load_robot_spec
     from robot_nav.robot.types import Pose2D
-    from robot_nav.scenes.build import build_scene
-    from robot_nav.scenes.navgrid import build_navgrid
-    from robot_nav.scenes.registry import list_scenes, load_named_spec
-    from robot_nav.sim.sim_robot import SimRobot
+    from robot_nav.scenes.registry import list_scenes
     from robot_nav.tasks.instructions import _room_at
 
     torch.set_num_threads(1)
@@ -343,11 +341,7 @@ def rooms(scenes: int, views: int, threshold: float, distance: float, seed: int)
     hits = {(m, kind): [0, 0] for m in signals for kind in ("true", "wrong")}
     top: dict[tuple[str, str], list[float]] = {k: [] for k in hits}
     for name in names:
-        spec = load_named_spec(name)
-        nav = build_navgrid(spec, rs.footprint_radius)
-        xy = nav.cell_to_world(np.argwhere(nav.free)[:, ::-1])
-        robot = SimRobot(rs, build_scene(spec))
-        try:
+        with scene_robot(name, rs) as (spec, xy, robot):
             for _ in range(views):
                 p = xy[rng.integers(len(xy))]
                 room = _room_at(spec, p)
@@ -365,8 +359,6 @@ def rooms(scenes: int, views: int, threshold: float, distance: float, seed: int)
                         h[0] += int(sig.confidence >= threshold and sig.distance <= distance)
                         h[1] += 1
                         top[(m, kind)].append(r.last.grounding.frame_confidence)
-        finally:
-            robot.close()
     print(f"{len(names)} train scenes; grounded = confidence >= {threshold} and distance <= {distance} m")
     for (m, kind), (h, n) in hits.items():
         print(

@@ -14,6 +14,7 @@ import argparse
 import math
 import sys
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,24 +32,35 @@ class SingleView:
     map_state: Any  # robot_nav.mapping.MapState after this one frame
 
 
+@contextmanager
+def scene_robot(name: str, robot_spec: Any) -> Iterator[tuple[Any, np.ndarray, Any]]:
+    """(scene spec, (N, 2) world xy of its navigable cells for `robot_spec`'s footprint, a SimRobot in the
+    built scene) for one named scene; the robot is closed on exit."""
+    from robot_nav.scenes.build import build_scene
+    from robot_nav.scenes.navgrid import build_navgrid
+    from robot_nav.scenes.registry import load_named_spec
+    from robot_nav.sim.sim_robot import SimRobot
+
+    spec = load_named_spec(name)
+    nav = build_navgrid(spec, robot_spec.footprint_radius)
+    xy = nav.cell_to_world(np.argwhere(nav.free)[:, ::-1])
+    robot = SimRobot(robot_spec, build_scene(spec))
+    try:
+        yield spec, xy, robot
+    finally:
+        robot.close()
+
+
 def single_views(scene_names: list[str], goals: tuple[str, ...]) -> Iterator[SingleView]:
     """For each scene and goal category present: one observation at a navigable cell 0.9-1.5 m from the
     first instance's centre, facing it and facing away (robot and scene built once per scene)."""
     from robot_nav.mapping.mapper import Mapper
     from robot_nav.robot.spec import load_robot_spec
     from robot_nav.robot.types import Pose2D
-    from robot_nav.scenes.build import build_scene
-    from robot_nav.scenes.navgrid import build_navgrid
-    from robot_nav.scenes.registry import load_named_spec
-    from robot_nav.sim.sim_robot import SimRobot
 
     rs = load_robot_spec()
     for name in scene_names:
-        spec = load_named_spec(name)
-        nav = build_navgrid(spec, rs.footprint_radius)
-        xy = nav.cell_to_world(np.argwhere(nav.free)[:, ::-1])
-        robot = SimRobot(rs, build_scene(spec))
-        try:
+        with scene_robot(name, rs) as (spec, xy, robot):
             for goal in goals:
                 objs = [o for o in spec.objects if o.category == goal]
                 if not objs:
@@ -64,8 +76,6 @@ def single_views(scene_names: list[str], goals: tuple[str, ...]) -> Iterator[Sin
                 for face in (0.0, math.pi):
                     obs = robot.reset(Pose2D(float(p[0]), float(p[1]), yaw + face))
                     yield SingleView(goal, face == 0.0, text, obs, Mapper().update(obs))
-        finally:
-            robot.close()
 
 
 def run(
