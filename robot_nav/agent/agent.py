@@ -1,4 +1,8 @@
-"""The closed-loop agent: Mapper -> Reasoner -> Planner (beam, S_base + score terms) -> StopRule -> Action.
+"""The closed-loop agent: ScanMatcher -> Mapper -> Reasoner -> Planner (beam) -> StopRule -> Action.
+
+Every variant corrects its odometry pose against its own map first (`AgentConfig.localization`, correlative
+scan matching: robot_nav.mapping.scan_match); everything downstream sees the corrected pose as
+`Observation.odom`. `localization=None` uses raw wheel odometry (the agent before 2026-12-17).
 
 Variants are configurations of this one class (`VARIANTS`): `frontier` uses S_base only, `vlfm` adds the
 language prior term (`PriorValueTerm`). `vista` / `vistav2` plug their imagination `ScoreTerm` into the
@@ -33,6 +37,7 @@ from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
 from robot_nav.agent.stop import GoalSignal, StopConfig, StopDecision, StopReason, StopRule
 from robot_nav.errors import ConfigError
 from robot_nav.mapping.mapper import Mapper, MapperConfig, MapState
+from robot_nav.mapping.scan_match import ScanMatchConfig, ScanMatcher
 from robot_nav.robot.types import Action, Observation
 
 
@@ -40,6 +45,8 @@ from robot_nav.robot.types import Action, Observation
 class AgentConfig:
     variant: str = "frontier"  # name recorded in logs/results
     mapper: MapperConfig = field(default_factory=MapperConfig)
+    # drift correction of the odometry pose against the map (scan matching); None = raw odometry
+    localization: ScanMatchConfig | None = field(default_factory=ScanMatchConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     stop: StopConfig = field(default_factory=StopConfig)
     prior: PriorTermConfig | None = None  # V_prior score term (vlfm and later); None = not used
@@ -100,7 +107,7 @@ class StepMode(enum.Enum):
 
 @dataclass(frozen=True)
 class StepTimings:
-    mapping_s: float  # [s]
+    mapping_s: float  # [s] scan matching + map update
     reasoner_s: float  # [s] prior + goal grounding
     planning_s: float  # [s] search + rollouts + beam, including scoring
     scoring_s: float  # [s] inside score terms only
@@ -153,6 +160,9 @@ class Agent:
         if robot_limits.robot_radius is not None:
             mapper_cfg = dataclasses.replace(mapper_cfg, robot_radius=robot_limits.robot_radius)
         self.mapper = Mapper(mapper_cfg)
+        self.localizer = (
+            ScanMatcher(config.localization, mapper_cfg) if config.localization is not None else None
+        )
         self.planner = Planner(config.planner, robot_limits)
         self.stop_rule = StopRule(config.stop)
         terms: list[ScoreTerm] = []
@@ -169,6 +179,8 @@ class Agent:
     def reset(self, instruction: str) -> None:
         self.instruction = instruction
         self.mapper.reset()
+        if self.localizer is not None:
+            self.localizer.reset()
         clauses = 1
         if self.reasoner is not None:
             self.reasoner.reset(instruction)
@@ -204,6 +216,8 @@ class Agent:
     def step(self, obs: Observation) -> StepInfo:
         t0 = time.perf_counter()
         cfg = self.config
+        if self.localizer is not None:  # from here on obs.odom is the drift-corrected pose
+            obs = self.localizer.correct(obs, self.mapper.state)
         state = self.mapper.update(obs)
         t_map = time.perf_counter()
         xy = (float(obs.odom.x), float(obs.odom.y))

@@ -48,6 +48,20 @@ def _add_fault_arg(p: argparse.ArgumentParser) -> None:
 GOAL_SIGNAL_CHOICES: tuple[str, ...] = ("margin", "ratio", "typed")
 
 
+# = robot_nav.agent.runner.LOCALIZATIONS (tests/agent/test_cli_run.py checks they agree)
+LOCALIZATION_CHOICES: tuple[str, ...] = ("scan_match", "odometry")
+
+
+def _add_localization_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--localization",
+        choices=LOCALIZATION_CHOICES,
+        default="scan_match",
+        help="pose the agent maps with: scan_match (default) = wheel odometry corrected by matching depth "
+        "against the map; odometry = raw wheel odometry (results before 2026-12-17)",
+    )
+
+
 def _add_goal_signal_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--goal-signal",
@@ -80,6 +94,7 @@ def _run(args: argparse.Namespace) -> int:
         realtime=args.realtime,
         guard=args.guard,
         goal_signal=args.goal_signal,
+        localization=args.localization,
     )
     r = run_episode_cli(cfg)
     head = f"run: {r.variant} on {r.episode_id or r.scene} ({r.steps} steps, stop: {r.stop_reason}"
@@ -141,6 +156,7 @@ def _eval_config(args: argparse.Namespace, sim: SimConfig) -> Any:
         guard=args.guard,
         goal_signal=args.goal_signal,
         selection=args.selection,
+        localization=args.localization,
     )
 
 
@@ -232,6 +248,7 @@ def _add_eval_args(e: argparse.ArgumentParser) -> None:
     e.add_argument("--out", type=Path, required=True, help="results directory (resumed if it exists)")
     e.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
     _add_goal_signal_arg(e)
+    _add_localization_arg(e)
     e.add_argument(
         "--selection",
         choices=("sources", "scenes"),
@@ -271,6 +288,7 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
     _add_goal_signal_arg(p)
+    _add_localization_arg(p)
     _add_fault_arg(p)
     p.set_defaults(func=_run)
 

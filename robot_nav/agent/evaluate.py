@@ -92,10 +92,16 @@ _RESUME_KEYS: tuple[str, ...] = (
     "guard",
     "goal_signal",
     "selection",
+    "localization",
     "record_version",
 )
 # value of a resume key in an eval_config.json written before the key existed
-_RESUME_DEFAULTS: dict[str, Any] = {"guard": False, "goal_signal": None, "selection": "scenes"}
+_RESUME_DEFAULTS: dict[str, Any] = {
+    "guard": False,
+    "goal_signal": None,
+    "selection": "scenes",
+    "localization": "odometry",  # before scan matching existed (2026-12-17)
+}
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in
 # proportion; "scenes" = interleave scenes in file order (before 2026-12-17: a small N drew procedural
 # scenes only; pass it to resume or re-summarise a directory written then)
@@ -125,11 +131,13 @@ class EvalConfig:
     guard: bool = False  # depth-based safety guard below the planner (robot_nav.robot.guard)
     goal_signal: str | None = None  # the reasoner's goal channel (--goal-signal); None = its default
     selection: str = "sources"  # [-] episode selection (SELECTIONS): "sources" mixes scene sources
+    localization: str = "scan_match"  # [-] runner.LOCALIZATIONS: the pose the agent maps with
 
     def __post_init__(self) -> None:
-        from robot_nav.agent.runner import check_goal_signal
+        from robot_nav.agent.runner import check_goal_signal, check_localization
 
         check_goal_signal(self.goal_signal)
+        check_localization(self.localization)
         if self.selection not in SELECTIONS:
             raise ConfigError(f"--selection must be one of {', '.join(SELECTIONS)}, got {self.selection!r}")
         if self.backend not in BACKENDS:
@@ -372,6 +380,10 @@ def run_job(job: EvalJob) -> dict[str, Any]:
         "guard": out.get("guard"),
         "odometry_error_m": result.odometry_error_m,
         "odometry_heading_error_rad": result.odometry_heading_error_rad,
+        "localization": result.localization,
+        "pose_error_m": result.pose_error_m,
+        "pose_heading_error_rad": result.pose_heading_error_rad,
+        "scan_match_rate": result.scan_match_rate,
         "latency": out["latency"],
         "step_times": out["step_times"],
         "sim_time_s": result.sim_time_s,
@@ -515,6 +527,7 @@ def plan_eval(config: EvalConfig) -> EvalPlan:
                 grounding=config.grounding,
                 guard=config.guard,
                 goal_signal=config.goal_signal,
+                localization=config.localization,
             )
             jobs.append(EvalJob(ep, v, seed, run, hashes(ep.scene_id)))
     _check_variants_runnable(config.variants, jobs, config.goal_signal)

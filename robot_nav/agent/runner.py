@@ -35,6 +35,7 @@ from robot_nav.agent.loop import run_episode
 from robot_nav.agent.planner import PlannerLimits
 from robot_nav.agent.stop import StopReason
 from robot_nav.errors import ConfigError, EpisodeError, RobotNavError, SceneError
+from robot_nav.mapping.scan_match import ScanMatchConfig
 from robot_nav.robot.interface import Robot
 from robot_nav.robot.limiter import LimiterLimits, violation_mask
 from robot_nav.robot.spec import RobotConfig
@@ -73,9 +74,11 @@ class RunConfig:
     guard: bool = False  # depth-based safety guard below the planner (robot_nav.robot.guard)
     # the reasoner's goal channel (language.prior.PriorConfig.goal_signal); None = its default
     goal_signal: str | None = None
+    localization: str = "scan_match"  # [-] LOCALIZATIONS: pose the agent maps with
 
     def __post_init__(self) -> None:
         check_goal_signal(self.goal_signal)
+        check_localization(self.localization)
         if self.episode_id is not None and self.instruction is not None:
             raise ConfigError("give at most one of --episode ID and --instruction TEXT")
         if self.instruction is not None and (
@@ -151,6 +154,10 @@ class RunResult:
     fault_stats: dict[str, Any] | None = None  # what the injected faults did (FaultStats); None: no faults
     goal_signal: str | None = None  # the reasoner's goal channel used (None: no reasoner)
     odometry_heading_error_rad: float = 0.0  # [rad] final |odometry yaw - ground-truth yaw|
+    localization: str = "odometry"  # [-] LOCALIZATIONS entry the agent ran with
+    pose_error_m: float = 0.0  # [m] final |agent's pose estimate (what it mapped with) - ground truth|
+    pose_heading_error_rad: float = 0.0  # [rad] final |estimate yaw - ground-truth yaw|
+    scan_match_rate: float = 0.0  # [-] fraction of frames whose pose the scan matcher corrected
 
     def to_json(self) -> dict[str, Any]:
         from robot_nav.viz.jsonable import to_jsonable
@@ -215,6 +222,17 @@ COMPONENT_LOADERS: dict[str, Callable[[str, str | None], Any]] = {
     "reasoner": lambda variant, goal_signal: _load_reasoner(goal_signal),
     "imagination": lambda variant, goal_signal: _load_imagination(variant),
 }
+
+
+# RunConfig.localization: "scan_match" = odometry corrected against the map (robot_nav.mapping.scan_match);
+# "odometry" = raw wheel odometry (every result before 2026-12-17)
+LOCALIZATIONS: tuple[str, ...] = ("scan_match", "odometry")
+
+
+def check_localization(localization: str) -> None:
+    """ConfigError unless `localization` is one of LOCALIZATIONS."""
+    if localization not in LOCALIZATIONS:
+        raise ConfigError(f"--localization must be one of {', '.join(LOCALIZATIONS)}, got {localization!r}")
 
 
 def check_goal_signal(goal_signal: str | None) -> None:
@@ -290,12 +308,22 @@ def best_available_variant() -> tuple[str, tuple[str, ...]]:
 
 
 def build_agent(
-    variant: str, limits: PlannerLimits, grounding: bool = True, goal_signal: str | None = None
+    variant: str,
+    limits: PlannerLimits,
+    grounding: bool = True,
+    goal_signal: str | None = None,
+    localization: str = "scan_match",
 ) -> tuple[Agent, str, tuple[str, ...]]:
     """(Agent of `variant`, grounding mode, notes). Required components must load (else RobotNavError); the
     reasoner (with goal channel `goal_signal`, None = its default) is also given to variants that do not
-    score with it, for the shared stop rule."""
+    score with it, for the shared stop rule. `localization` (LOCALIZATIONS): "odometry" turns the variant's
+    scan matching off."""
+    check_localization(localization)
     config = variant_config(variant)
+    if localization == "odometry":
+        config = dataclasses.replace(config, localization=None)
+    elif config.localization is None:
+        config = dataclasses.replace(config, localization=ScanMatchConfig())
     notes: list[str] = []
     required = variant_requirements(config)
     for comp in required:
@@ -909,7 +937,9 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             f"{scene_spec.spec_hash} != {scene_hash}); regenerate the split: robot-nav episodes generate"
         )
     limits = PlannerLimits.from_spec(spec, resolved.sim.control_dt)
-    agent, grounding, agent_notes = build_agent(variant, limits, config.grounding, config.goal_signal)
+    agent, grounding, agent_notes = build_agent(
+        variant, limits, config.grounding, config.goal_signal, config.localization
+    )
     notes.extend(agent_notes)
     if episode is not None:
         start: Pose2D | None = Pose2D(episode.start_position[0], episode.start_position[1], episode.start_yaw)
@@ -962,6 +992,14 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
         collisions = int(sim.collisions)
         odom_err = float(sim.odometry_error())
         odom_yaw_err = float(sim.odometry_heading_error())
+        if agent.last_info is not None:  # the pose the agent mapped its last frame with
+            pose_err, pose_yaw_err = sim.pose_estimate_error(agent.last_info.map_state.pose)
+        else:
+            pose_err, pose_yaw_err = odom_err, odom_yaw_err
+        localizer = agent.localizer
+        match_rate = 0.0
+        if localizer is not None and localizer.frames:
+            match_rate = localizer.accepted / localizer.frames
         sim_time = float(sim.sim_time)
         metrics = None
         if episode is not None:
@@ -1000,6 +1038,10 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
             fault_stats=dataclasses.asdict(sim.faults.stats) if resolved.sim.faults else None,
             goal_signal=getattr(getattr(agent.reasoner, "config", None), "goal_signal", None),
             odometry_heading_error_rad=odom_yaw_err,
+            localization=config.localization,
+            pose_error_m=pose_err,
+            pose_heading_error_rad=pose_yaw_err,
+            scan_match_rate=match_rate,
         )
         if recorder is not None:
             recorder.log_result(result)

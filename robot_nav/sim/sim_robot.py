@@ -490,6 +490,13 @@ class SimRobot(Robot):
         a, b = self.odometry_in_map(), self._gt_pose()
         return math.hypot(a.x - b.x, a.y - b.y)
 
+    def pose_estimate_error(self, estimate: Pose2D) -> tuple[float, float]:
+        """([m] position, [rad] heading wrapped to [0, pi]) error of an odom-frame pose estimate (e.g. the
+        agent's scan-matched pose) against the ground truth, both in map through the reset pose."""
+        a, b = self.odom_origin.compose(estimate), self._gt_pose()
+        dyaw = math.atan2(math.sin(a.yaw - b.yaw), math.cos(a.yaw - b.yaw))
+        return math.hypot(a.x - b.x, a.y - b.y), abs(dyaw)
+
     def odometry_heading_error(self) -> float:
         """[rad] |odometry yaw - ground-truth yaw| wrapped to [0, pi] (both in map, through the reset pose).
         Wheel slip in contact turns the odometry without the body (or the body without it): the map then
