@@ -216,9 +216,11 @@ class Agent:
     def step(self, obs: Observation) -> StepInfo:
         t0 = time.perf_counter()
         cfg = self.config
+        integrate = True
         if self.localizer is not None:  # from here on obs.odom is the drift-corrected pose
             obs = self.localizer.correct(obs, self.mapper.state)
-        state = self.mapper.update(obs)
+            integrate = self.localizer.trusted  # a frame that fits the map nowhere is not mapped
+        state = self.mapper.update(obs, integrate=integrate)
         t_map = time.perf_counter()
         xy = (float(obs.odom.x), float(obs.odom.y))
         if self._last_xy is not None:

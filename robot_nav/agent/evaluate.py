@@ -710,6 +710,23 @@ def _finite(x: float) -> float | None:
     return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
 
 
+def _pose_errors(ok: Sequence[dict[str, Any]]) -> dict[str, float | None]:
+    """Medians over episodes of the final odometry and estimate errors (records before 2026-12-17 have no
+    estimate: the agent mapped with raw odometry then)."""
+
+    def med(key: str, fallback: str) -> float | None:
+        vals = [r.get(key, r.get(fallback)) for r in ok]
+        vals = [float(x) for x in vals if x is not None]
+        return _finite(float(np.median(vals))) if vals else None
+
+    return {
+        "odometry_m": med("odometry_error_m", "odometry_error_m"),
+        "odometry_rad": med("odometry_heading_error_rad", "odometry_heading_error_rad"),
+        "estimate_m": med("pose_error_m", "odometry_error_m"),
+        "estimate_rad": med("pose_heading_error_rad", "odometry_heading_error_rad"),
+    }
+
+
 def summarize(
     records: Sequence[dict[str, Any]], variants: Sequence[str], config: dict[str, Any]
 ) -> dict[str, Any]:
@@ -749,6 +766,9 @@ def summarize(
                 else None,
                 "stop_reasons": _counts(r.get("stop_reason") for r in ok),
                 "grounding": sorted({str(r.get("grounding")) for r in ok}),
+                "localization": sorted({str(r.get("localization", "odometry")) for r in ok}),
+                # final pose error of raw odometry and of the pose the agent mapped with [m], [rad]
+                "pose_error": _pose_errors(ok),
             }
             per_variant[v] = entry
         paired: dict[str, Any] = {}
@@ -832,6 +852,22 @@ def markdown_table(summary: dict[str, Any]) -> str:
                     else:
                         cells.append(f"{d['mean_diff']:+.2f} [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]")
                 lines.append("| " + " | ".join(cells) + " |")
+        pose_lines = []
+        for v, e in block["variants"].items():
+            pe = e.get("pose_error") or {}
+            if pe.get("odometry_m") is None:
+                continue
+            loc = ", ".join(e.get("localization") or [])
+            pose_lines.append(
+                f"- {v} ({loc}): odometry {pe['odometry_m']:.2f} m / {pe['odometry_rad'] or 0.0:.2f} rad, "
+                f"estimate {pe['estimate_m']:.2f} m / {pe['estimate_rad'] or 0.0:.2f} rad"
+            )
+        if pose_lines:
+            lines += [
+                "",
+                "Final pose error, median over episodes (the estimate is what the agent mapped with):",
+            ]
+            lines += ["", *pose_lines]
         lines.append("")
     return "\n".join(lines) + "\n"
 

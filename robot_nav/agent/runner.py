@@ -992,8 +992,10 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
         collisions = int(sim.collisions)
         odom_err = float(sim.odometry_error())
         odom_yaw_err = float(sim.odometry_heading_error())
-        if agent.last_info is not None:  # the pose the agent mapped its last frame with
-            pose_err, pose_yaw_err = sim.pose_estimate_error(agent.last_info.map_state.pose)
+        correction = agent.localizer.correction if agent.localizer is not None else None
+        if correction is not None:  # the agent's estimate now: its correction applied to odometry
+            odom_pose = sim.odometry_in_map().relative_to(sim.odom_origin)
+            pose_err, pose_yaw_err = sim.pose_estimate_error(correction.compose(odom_pose))
         else:
             pose_err, pose_yaw_err = odom_err, odom_yaw_err
         localizer = agent.localizer

@@ -262,8 +262,10 @@ class Mapper:
         self._origin = (x0 - left * res, y0 - bottom * res)
 
     # ------------------------------------------------------------------------------------------- update
-    def update(self, obs: Observation) -> MapState:
-        """Integrate one observation; returns the new snapshot (also available as `state`)."""
+    def update(self, obs: Observation, integrate: bool = True) -> MapState:
+        """Integrate one observation; returns the new snapshot (also available as `state`). With
+        `integrate=False` only the pose (and the driven trail) move: the depth is not mapped (the
+        localizer does not trust the pose)."""
         cfg = self.config
         depth = np.asarray(obs.depth, dtype=np.float64)
         intr = obs.intrinsics
@@ -279,6 +281,11 @@ class Mapper:
             raise ValueError(f"odometry pose must be finite, got {pose}")
         self._ensure_window(pose.x, pose.y)
         assert self._log_odds is not None and self._explored is not None
+        if not integrate:
+            self._add_trail(pose)
+            self._step += 1
+            self._state = self._snapshot(pose)
+            return self._state
         res = cfg.resolution
         x0, y0 = self._origin
         h_grid, w_grid = self._log_odds.shape
@@ -382,9 +389,19 @@ class Mapper:
         lo[hit_b] += cfg.log_odds_hit
         np.clip(lo, cfg.log_odds_min, cfg.log_odds_max, out=lo)
         self._explored |= fan | hit_b | body_b
+        self._add_trail(pose)
+        self._step += 1
+        self._state = self._snapshot(pose)
+        return self._state
+
+    def _add_trail(self, pose: Pose2D) -> None:
+        """Mark the cells within trail_radius of the segment driven since the previous update."""
+        cfg = self.config
         if cfg.trail_radius >= 0.0:
             assert self._trail is not None
-            trail = np.zeros((h_grid, w_grid), dtype=np.uint8)
+            res, shift = cfg.resolution, 4
+            x0, y0 = self._origin
+            trail = np.zeros(self._trail.shape, dtype=np.uint8)
             prev = self._last_xy if self._last_xy is not None else (pose.x, pose.y)
             ends = np.array([prev, (pose.x, pose.y)])
             pix = np.round(((ends - np.array([x0, y0])) / res - 0.5) * (1 << shift)).astype(np.int32)
@@ -394,9 +411,6 @@ class Mapper:
             )
             self._trail |= trail.astype(bool)
         self._last_xy = (pose.x, pose.y)
-        self._step += 1
-        self._state = self._snapshot(pose)
-        return self._state
 
     # ----------------------------------------------------------------------------------------- snapshot
     def _snapshot(self, pose: Pose2D) -> MapState:

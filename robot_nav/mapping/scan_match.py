@@ -16,6 +16,9 @@ map collapses. `ScanMatcher` keeps a corrected pose instead (Olson's real-time c
    distance from the prediction; refine around the best with bilinear lookups at a quarter of the steps;
 4. accept the best pose when enough scan points fall on already-explored map, they fit it well
    (`min_score`), and the best pose beats the prediction by `min_gain`; otherwise keep the prediction.
+   The windows grow with the odometry increment (wheels that slip report motion the body did not make);
+   a frame that fits no pose (`poor_fit`) is not mapped (`ScanMatcher.trusted`), so a lost pose does not
+   corrupt the map it must be found again in.
 
 The map is then built in the corrected frame, which starts equal to `odom` at reset; the agent hands the
 corrected pose to everything downstream (mapper, reasoner, planner) in place of `Observation.odom`. It is
@@ -42,7 +45,13 @@ from robot_nav.robot.types import CameraIntrinsics, Observation, Pose2D
 class ScanMatchConfig:
     search_xy: float = 0.15  # [m] half-width of the translation window around the odometry prediction
     search_yaw: float = 0.20  # [rad] half-width of the heading window around the prediction
-    yaw_step: float = 0.01  # [rad] coarse heading step (the refinement uses a quarter of it)
+    # slipping wheels report motion the body did not make: the windows grow by this much of the odometry
+    # increment since the last frame (1 = "maybe it did not move at all" is inside the window)
+    increment_factor: float = 1.0  # [-]
+    max_search_xy: float = 0.40  # [m] cap of the grown translation window
+    max_search_yaw: float = 0.60  # [rad] cap of the grown heading window
+    yaw_step: float = 0.01  # [rad] coarse heading step (wider windows: at most `max_yaw_steps` steps a side)
+    max_yaw_steps: int = 24  # [-] coarse heading steps on each side of the prediction
     sigma: float = 0.06  # [m] std of the likelihood field around mapped obstacle cells
     pixel_stride: int = 2  # [px] every n-th depth row and column is back-projected
     max_points: int = 400  # [-] scan points used (one per map cell, evenly thinned beyond this)
@@ -50,11 +59,16 @@ class ScanMatchConfig:
     min_map_obstacles: int = 150  # [cells] a map with fewer obstacle cells is too young to match against
     min_score: float = 0.35  # [-] mean likelihood the best pose must reach (the scan fits the map)
     min_gain: float = 0.01  # [-] ... and by which it must beat the prediction's score
-    translation_cost: float = 2.0  # [1/m^2] prior: score *= exp(-cost_t |dt|^2 - cost_r dyaw^2)
-    rotation_cost: float = 2.0  # [1/rad^2]
+    # prior on the correction: score *= exp(-cost_t (|dt| / window_xy)^2 - cost_r (dyaw / window_yaw)^2)
+    translation_cost: float = 0.05  # [-] at the edge of the (grown) translation window
+    rotation_cost: float = 0.05  # [-] at the edge of the (grown) heading window
+    # a frame that fits no pose of the window (`poor_fit`) is not mapped (`ScanMatcher.trusted` is False):
+    # mapping it at a wrong pose would corrupt the map the next frames are matched against; after this many
+    # poor fits in a row the frames are mapped again at the prediction (better a drifted map than none)
+    max_unmapped: int = 10  # [frames]
 
     def __post_init__(self) -> None:
-        for name in ("search_xy", "search_yaw", "yaw_step", "sigma"):
+        for name in ("search_xy", "search_yaw", "max_search_xy", "max_search_yaw", "yaw_step", "sigma"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ConfigError(f"ScanMatchConfig.{name} must be finite and > 0, got {value!r}")
@@ -62,14 +76,25 @@ class ScanMatchConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and 0.0 <= value <= 1.0):
                 raise ConfigError(f"ScanMatchConfig.{name} must be in [0, 1], got {value!r}")
-        for name in ("translation_cost", "rotation_cost"):
+        for name in ("translation_cost", "rotation_cost", "increment_factor"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ConfigError(f"ScanMatchConfig.{name} must be finite and >= 0, got {value!r}")
-        for name in ("pixel_stride", "max_points", "min_points", "min_map_obstacles"):
+        for name in ("pixel_stride", "max_points", "min_points", "min_map_obstacles", "max_yaw_steps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ConfigError(f"ScanMatchConfig.{name} must be an int >= 1, got {value!r}")
+        if (
+            isinstance(self.max_unmapped, bool)
+            or not isinstance(self.max_unmapped, int)
+            or self.max_unmapped < 0
+        ):
+            raise ConfigError(f"ScanMatchConfig.max_unmapped must be an int >= 0, got {self.max_unmapped!r}")
+        if self.max_search_xy < self.search_xy or self.max_search_yaw < self.search_yaw:
+            raise ConfigError(
+                f"ScanMatchConfig.max_search_xy/yaw ({self.max_search_xy}, {self.max_search_yaw}) must be >= "
+                f"search_xy/yaw ({self.search_xy}, {self.search_yaw})"
+            )
         if self.min_points > self.max_points:
             raise ConfigError(
                 f"ScanMatchConfig.min_points ({self.min_points}) exceeds max_points ({self.max_points})"
@@ -139,6 +164,8 @@ class ScanMatcher:
         self._last_odom: Pose2D | None = None
         self._last_pose: Pose2D | None = None
         self.accepted = 0  # [-] frames corrected this episode
+        self.unmapped = 0  # [-] frames not mapped this episode (poor fit)
+        self._poor_run = 0  # [-] poor fits in a row
         self.frames = 0  # [-] frames seen this episode
         self.last: MatchResult | None = None
 
@@ -148,6 +175,12 @@ class ScanMatcher:
         if self._last_pose is None or self._last_odom is None:
             return None
         return self._last_pose.compose(Pose2D(0.0, 0.0, 0.0).relative_to(self._last_odom))
+
+    @property
+    def trusted(self) -> bool:
+        """False when the latest frame fit no pose of the window (and not yet `max_unmapped` in a row):
+        the caller should not map it."""
+        return not (0 < self._poor_run <= self.config.max_unmapped)
 
     def correct(self, obs: Observation, state: MapState | None) -> Observation:
         """`obs` with its odometry pose replaced by the drift-corrected one (matched against `state`)."""
@@ -162,15 +195,20 @@ class ScanMatcher:
         if self._last_odom is None or self._last_pose is None:
             result = MatchResult(odom, odom, False, "first", 0, 0.0, 0.0)
         else:
-            predicted = self._last_pose.compose(odom.relative_to(self._last_odom))
-            result = self._match(obs, state, predicted)
+            increment = odom.relative_to(self._last_odom)
+            predicted = self._last_pose.compose(increment)
+            result = self._match(obs, state, predicted, increment)
         self._last_odom, self._last_pose = odom, result.pose
         self.accepted += int(result.accepted)
+        self._poor_run = self._poor_run + 1 if result.reason == "poor_fit" else 0
+        self.unmapped += int(not self.trusted)
         self.last = result
         return result
 
     # ------------------------------------------------------------------------------------------ search
-    def _match(self, obs: Observation, state: MapState | None, predicted: Pose2D) -> MatchResult:
+    def _match(
+        self, obs: Observation, state: MapState | None, predicted: Pose2D, increment: Pose2D
+    ) -> MatchResult:
         cfg = self.config
 
         def keep(reason: str, n: int = 0, score: float = 0.0, pred_score: float = 0.0) -> MatchResult:
@@ -198,7 +236,10 @@ class ScanMatcher:
             return keep("few_points", len(pts))
         res_f = np.float32(res)
         # likelihood field, zero-padded by the search margin so that shifted lookups need no bounds checks
-        k = max(1, math.ceil(cfg.search_xy / res))
+        grow = cfg.increment_factor
+        search_xy = min(cfg.search_xy + grow * math.hypot(increment.x, increment.y), cfg.max_search_xy)
+        search_yaw = min(cfg.search_yaw + grow * abs(increment.yaw), cfg.max_search_yaw)
+        k = max(1, math.ceil(search_xy / res))
         pad = k + 2
         field = np.pad(
             np.exp(-(state.clearance.astype(np.float32) ** 2) / np.float32(2.0 * cfg.sigma**2)), pad
@@ -209,8 +250,9 @@ class ScanMatcher:
         pts32 = pts.astype(np.float32)
 
         # coarse: heading steps x whole-cell shifts, nearest-cell lookups
-        n_yaw = max(1, math.ceil(cfg.search_yaw / cfg.yaw_step))
-        dyaw = np.arange(-n_yaw, n_yaw + 1) * cfg.yaw_step  # (A,)
+        yaw_step = max(cfg.yaw_step, search_yaw / cfg.max_yaw_steps)
+        n_yaw = max(1, math.ceil(search_yaw / yaw_step - 1e-9))
+        dyaw = np.arange(-n_yaw, n_yaw + 1) * yaw_step  # (A,)
         shifts = np.arange(-k, k + 1)
         sy, sx = np.meshgrid(shifts, shifts, indexing="ij")
         sx, sy = sx.reshape(-1), sy.reshape(-1)  # (S,)
@@ -220,23 +262,19 @@ class ScanMatcher:
         base = np.clip(iy, k, h - 1 - k) * w + np.clip(ix, k, w - 1 - k)  # (A, N) clipped onto the padding
         offset = sy * w + sx  # (S,)
         score = flat[base[:, None, :] + offset[None, :, None]].mean(axis=-1)  # (A, S)
-        prior = np.exp(
-            -cfg.translation_cost * ((sx * res) ** 2 + (sy * res) ** 2)[None, :]
-            - cfg.rotation_cost * dyaw[:, None] ** 2
-        )
+        ct, cr = cfg.translation_cost / search_xy**2, cfg.rotation_cost / search_yaw**2
+        prior = np.exp(-ct * ((sx * res) ** 2 + (sy * res) ** 2)[None, :] - cr * dyaw[:, None] ** 2)
         a, s = np.unravel_index(int(np.argmax(score * prior)), score.shape)
         # fine: a quarter of the steps around the coarse best, bilinear lookups
-        fyaw = dyaw[a] + np.arange(-3, 4) * (cfg.yaw_step / 4.0)  # (7,)
+        fyaw = dyaw[a] + np.arange(-4, 5) * (yaw_step / 4.0)  # (9,) covers +- one coarse step
         fs = np.arange(-3, 4) * (res / 4.0)
         fy, fx = np.meshgrid(fs + sy[s] * res, fs + sx[s] * res, indexing="ij")
         fx, fy = fx.reshape(-1), fy.reshape(-1)  # (49,)
-        world = _transform(pts32, predicted.x, predicted.y, predicted.yaw + fyaw)  # (7, N, 2)
-        gx = (world[..., 0][:, None, :] + (fx[None, :, None] - ox)) / res - 0.5  # (7, 49, N) cell coordinates
+        world = _transform(pts32, predicted.x, predicted.y, predicted.yaw + fyaw)  # (9, N, 2)
+        gx = (world[..., 0][:, None, :] + (fx[None, :, None] - ox)) / res - 0.5  # (9, 49, N) cell coordinates
         gy = (world[..., 1][:, None, :] + (fy[None, :, None] - oy)) / res - 0.5
-        fine = _bilinear(field, gx, gy).mean(axis=-1)  # (7, 49)
-        fprior = np.exp(
-            -cfg.translation_cost * (fx**2 + fy**2)[None, :] - cfg.rotation_cost * fyaw[:, None] ** 2
-        )
+        fine = _bilinear(field, gx, gy).mean(axis=-1)  # (9, 49)
+        fprior = np.exp(-ct * (fx**2 + fy**2)[None, :] - cr * fyaw[:, None] ** 2)
         b, t = np.unravel_index(int(np.argmax(fine * fprior)), fine.shape)
         best = float(fine[b, t])
         w0 = _transform(pts32, predicted.x, predicted.y, np.array([predicted.yaw]))[0]

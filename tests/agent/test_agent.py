@@ -227,3 +227,35 @@ def test_goal_stop_waits_for_progress_through_the_instruction() -> None:
     path = float(np.hypot(*np.diff(trace.odom[:, :2], axis=0).T).sum())
     assert path >= 2.0 - 1e-9  # 2 clauses before the goal's x 1 m
     assert trace.n_steps > 2
+
+
+@pytest.mark.parametrize("localization", [True, False])
+def test_agent_maps_with_the_scan_matched_pose_unless_told_not_to(localization: bool) -> None:
+    config = VARIANTS["frontier"]
+    if not localization:
+        config = dataclasses.replace(config, localization=None)
+    agent = Agent(config, LIMITS)
+    agent.reset("")
+    robot = make_robot(odom_yaw_drift=0.15, seed=2)  # 0.15 rad of heading drift per metre driven
+    passed_through = []
+    for i in range(120):
+        obs = robot.observe()
+        info = agent.step(obs)
+        passed_through.append(info.map_state.pose == obs.odom)
+        if info.action.stop or i == 119:  # the last observation is of the final pose
+            break
+        robot.apply(info.action)
+    assert robot.path_length > 1.0
+
+    def yaw_err(odom_pose: Pose2D) -> float:
+        yaw = robot.start.compose(odom_pose).yaw
+        return abs(math.atan2(math.sin(yaw - robot.pose.yaw), math.cos(yaw - robot.pose.yaw)))
+
+    err, raw_err = yaw_err(agent.last_info.map_state.pose), yaw_err(obs.odom)
+    assert raw_err > 0.1
+    if localization:
+        assert agent.localizer is not None and agent.localizer.accepted > 0
+        assert err < 0.4 * raw_err, (err, raw_err)
+        assert not all(passed_through)
+    else:
+        assert agent.localizer is None and all(passed_through) and err == raw_err

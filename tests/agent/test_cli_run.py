@@ -170,3 +170,15 @@ def test_goal_signal_reaches_the_reasoner_and_the_result(tmp_path: Path) -> None
         pytest.skip("language reasoner weights not available here")
     assert res.goal_signal == "typed"
     assert json.loads((tmp_path / "r.json").read_text())["goal_signal"] == "typed"
+
+
+def test_localization_choices_match_the_runner_and_bad_ones_are_refused() -> None:
+    from robot_nav.agent.cli import LOCALIZATION_CHOICES
+    from robot_nav.agent.evaluate import EvalConfig
+    from robot_nav.agent.runner import LOCALIZATIONS
+
+    assert LOCALIZATION_CHOICES == LOCALIZATIONS
+    with pytest.raises(ConfigError, match=r"localization.*'gps'"):
+        RunConfig(localization="gps")
+    with pytest.raises(ConfigError, match="localization"):
+        EvalConfig(localization="gps")

@@ -212,3 +212,19 @@ def test_selection_is_a_resume_key(tmp_path: Path, episodes) -> None:
         run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, selection="scenes"))
     with pytest.raises(ConfigError, match="--selection"):
         EvalConfig(selection="random")
+
+
+def test_localization_is_a_resume_key_and_old_directories_resume_as_odometry(
+    tmp_path: Path, episodes
+) -> None:
+    run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, localization="odometry"))
+    rec = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[0])
+    assert rec["localization"] == "odometry" and rec["scan_match_rate"] == 0.0
+    with pytest.raises(ConfigError, match="localization: recorded 'odometry', now 'scan_match'"):
+        run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
+    # a directory written before the key existed holds raw-odometry results
+    cfg_path = tmp_path / "eval_config.json"
+    old = json.loads(cfg_path.read_text())
+    del old["localization"]
+    cfg_path.write_text(json.dumps(old))
+    run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, localization="odometry"))
