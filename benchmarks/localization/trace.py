@@ -30,12 +30,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--localization", default="scan_match", choices=("scan_match", "odometry"))
     ap.add_argument("--max-steps", type=int, default=500)
     ap.add_argument("--every", type=int, default=25, help="print every n-th decision")
-    ap.add_argument("--jump", type=float, default=0.1, help="[rad] also print when the heading error moves this")
+    ap.add_argument("--jump", type=float, default=0.1, help="[rad] also print heading-error jumps")
     ap.add_argument("--json", type=Path, default=None, help="write all rows here")
     args = ap.parse_args(argv)
 
     from robot_nav.agent import runner
     from robot_nav.agent.evaluate import episode_seed
+
     ep = next((e for e in runner.load_split_episodes(args.split) if e.episode_id == args.episode), None)
     if ep is None:
         print(f"episode {args.episode!r} not in split {args.split!r}", file=sys.stderr)
