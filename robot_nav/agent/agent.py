@@ -37,7 +37,7 @@ from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
 from robot_nav.agent.stop import GoalSignal, StopConfig, StopDecision, StopReason, StopRule
 from robot_nav.errors import ConfigError
 from robot_nav.mapping.mapper import Mapper, MapperConfig, MapState
-from robot_nav.mapping.scan_match import ScanMatchConfig, ScanMatcher
+from robot_nav.mapping.scan_match import MatchResult, ScanMatchConfig, ScanMatcher
 from robot_nav.robot.types import Action, Observation
 
 
@@ -131,6 +131,7 @@ class StepInfo:
     blocked: tuple[tuple[float, float], ...]  # [m] odom targets given up (no progress), still blocked
     timings: StepTimings
     term_debug: tuple[object, ...] = ()  # per term: its `last_debug` of this step (None if it has none)
+    localization: MatchResult | None = None  # the scan matcher's decision for this frame (None: off)
 
     @property
     def chosen(self) -> Candidate | None:
@@ -304,6 +305,7 @@ class Agent:
                 total_s=t_end - t0,
             ),
             term_debug=tuple(_step_debug(t, self._step) for t in self.terms),
+            localization=self.localizer.last if self.localizer is not None else None,
         )
         self._step += 1
         self._last = info

@@ -536,6 +536,7 @@ def agent_blueprint() -> Any:
                 rrb.TimeSeriesView(name="agent latency [s]", origin="agent/latency"),
                 rrb.TimeSeriesView(name="real-time: misses, latency [s] (--realtime)", origin="realtime"),
                 rrb.TimeSeriesView(name="scores / goal", origin="agent/score"),
+                rrb.TimeSeriesView(name="scan matching: score, accepted", origin="agent/localization"),
                 rrb.TextLogView(name="events", origin="events"),
             ),
             rrb.Vertical(  # imagination variants (vista / vistav2); empty otherwise
@@ -568,6 +569,8 @@ class AgentRecorder:
         agent/v_prior (+ overlays)        V_prior as an inferno image (vlfm and later)
         agent/action/{dx,dy,dtheta}       chosen action; agent/mode changes as events
         agent/latency/{mapping,reasoner,planning,scoring,total} [s]; agent/score/*; agent/goal/*
+        world/estimate, world/trajectory/estimate   the pose the agent mapped each frame with (map frame)
+        agent/localization/{score,predicted_score,accepted,points}   the scan matcher's decision per frame
     Control series (commanded vs limited v, omega; wheels) come from RunRecorder.log_profile.
     """
 
@@ -642,6 +645,15 @@ class AgentRecorder:
         )
         if profile is not None:
             rec.log_profile(profile, obs.stamp)
+        origin = getattr(robot.sim, "odom_origin", None)
+        if origin is not None:  # the pose the agent mapped this frame with (scan-matched or raw odometry)
+            rec.log_estimate(origin.compose(info.map_state.pose))
+        if info.localization is not None:
+            m = info.localization
+            rec.log_scalar("agent/localization/score", m.score)
+            rec.log_scalar("agent/localization/predicted_score", m.predicted_score)
+            rec.log_scalar("agent/localization/accepted", float(m.accepted))
+            rec.log_scalar("agent/localization/points", m.n_points)
         t = info.timings
         for key, value in (
             ("mapping", t.mapping_s),

@@ -13,7 +13,8 @@ logged, and `set_time` flushes every `flush_every` steps: a run killed midway (e
     world/robot/camera              T_base_camera (static) + pinhole (optical frame, RDF)
     world/robot/camera/{rgb,depth,segmentation}
     world/odometry                  odometry pose, mapped into map through the pose at reset
-    world/trajectory/{ground_truth,odometry}
+    world/estimate                  the agent's own pose estimate (log_estimate; scan-matched odometry)
+    world/trajectory/{ground_truth,odometry,estimate}
     control/{v,omega}/{commanded,limited}, control/wheels/{left,right}, metrics/*
     events                          text events (collisions, resets, errors)
 
@@ -124,7 +125,7 @@ class RunRecorder:
         if recording_name:
             self.stream.send_recording_name(recording_name)
         self._categories: dict[str, int] = {}  # category -> class id (0 = nothing)
-        self._traj: dict[str, list[list[float]]] = {"ground_truth": [], "odometry": []}
+        self._traj: dict[str, list[list[float]]] = {"ground_truth": [], "odometry": [], "estimate": []}
         self._closed = False
         self.stream.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         for name, color in (("commanded", (160, 160, 160)), ("limited", (30, 120, 230))):
@@ -275,6 +276,18 @@ class RunRecorder:
             ),
         )
         self._append_traj("odometry", [odom_in_map.x, odom_in_map.y, 0.02], (230, 150, 30))
+
+    def log_estimate(self, estimate_in_map: Pose2D) -> None:
+        """The agent's own pose estimate (e.g. scan-matched odometry), mapped into the map frame."""
+        rr = self._rr
+        self.stream.log(
+            "world/estimate",
+            rr.Transform3D(
+                translation=[estimate_in_map.x, estimate_in_map.y, 0.0],
+                quaternion=_yaw_quat(estimate_in_map.yaw),
+            ),
+        )
+        self._append_traj("estimate", [estimate_in_map.x, estimate_in_map.y, 0.02], (40, 190, 90))
 
     def _append_traj(self, name: str, point: list[float], color: tuple[int, int, int]) -> None:
         self._traj[name].append(point)

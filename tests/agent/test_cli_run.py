@@ -51,6 +51,8 @@ def test_run_free_instruction_writes_json_and_readable_rrd(tmp_path: Path) -> No
     assert data["config"]["max_steps"] == 4 and data["config"]["variant"] == "frontier"
     assert data["latency"]["n"] == 4 and data["latency"]["median_s"] > 0
     assert set(data["latency_parts"]) == {"mapping", "reasoner", "planning", "scoring"}
+    assert data["localization"] == "scan_match" and 0.0 <= data["scan_match_rate"] <= 1.0
+    assert data["pose_error_m"] >= 0.0 and data["pose_heading_error_rad"] >= 0.0
     if RERUN is None:
         pytest.skip("rerun CLI not available")
     out = subprocess.run(
@@ -63,6 +65,8 @@ def test_run_free_instruction_writes_json_and_readable_rrd(tmp_path: Path) -> No
         "control/v/limited",
         "control/v/commanded",
         "world/odom",
+        "world/trajectory/estimate",
+        "agent/localization/accepted",
     ):
         assert entity in text, entity
 
