@@ -96,3 +96,35 @@ def test_config_names_the_bad_value(field: str, value: float) -> None:
         ScanMatchConfig(**{field: value})
     with pytest.raises(ConfigError, match="min_points"):
         ScanMatchConfig(min_points=500, max_points=100)
+
+
+def test_a_frame_that_fits_nowhere_is_not_mapped_until_the_matcher_gives_up() -> None:
+    cfg = ScanMatchConfig(max_unmapped=2)
+    matcher, mapper = ScanMatcher(cfg), Mapper()
+    true = Pose2D(3.0, 2.5, 0.0)
+    for k in range(30):  # spin: a full map of the room
+        obs = matcher.correct(
+            synthetic_observation(
+                WORLD, true.compose(Pose2D(0, 0, 0.21 * k)), INTR, T_CAM, Pose2D(0, 0, 0.21 * k)
+            ),
+            mapper.state,
+        )
+        mapper.update(obs, integrate=matcher.trusted)
+    before = mapper.state
+    # the same pose reports a different room: a wall 1.3 m ahead where the map has free space
+    other = SegmentWorld.from_polylines([[(4.3, -5.0), (4.3, 10.0)]])
+    odom = Pose2D(0, 0, 0.21 * 29)
+    reasons, trusted = [], []
+    for _ in range(4):
+        obs = synthetic_observation(other, true.compose(odom), INTR, T_CAM, odom)
+        obs = matcher.correct(obs, mapper.state)
+        reasons.append(matcher.last.reason)
+        trusted.append(matcher.trusted)
+        mapper.update(obs, integrate=matcher.trusted)
+        if len(trusted) == 1:  # not mapped: the grids did not change, the pose did move on
+            assert np.array_equal(mapper.state.obstacle, before.obstacle)
+            assert np.array_equal(mapper.state.explored, before.explored)
+            assert mapper.state.step == before.step + 1
+    assert reasons == ["poor_fit"] * 4, reasons
+    assert trusted == [False, False, True, True]  # max_unmapped=2 poor fits in a row, then mapped again
+    assert matcher.unmapped == 2
