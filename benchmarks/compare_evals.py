@@ -51,6 +51,10 @@ def compare_dirs(a_dir: Path, b_dir: Path) -> list[dict[str, Any]]:
                 "episodes_changed": changed,
                 "stop_reasons_a": _count(a[k]["stop_reason"] for k in keys),
                 "stop_reasons_b": _count(b[k]["stop_reason"] for k in keys),
+                # median final error of the pose the agent mapped with [m], [rad] (raw odometry before
+                # --localization existed)
+                "pose_error_a": _pose_error([a[k] for k in keys]),
+                "pose_error_b": _pose_error([b[k] for k in keys]),
                 "paired": {
                     d.name: {
                         "mean_a": d.mean_a,
@@ -65,6 +69,17 @@ def compare_dirs(a_dir: Path, b_dir: Path) -> list[dict[str, Any]]:
             }
         )
     return rows
+
+
+def _pose_error(recs: list[dict[str, Any]]) -> dict[str, float | None]:
+    def med(key: str, fallback: str) -> float | None:
+        vals = sorted(float(v) for r in recs if (v := r.get(key, r.get(fallback))) is not None)
+        return vals[len(vals) // 2] if vals else None
+
+    return {
+        "m": med("pose_error_m", "odometry_error_m"),
+        "rad": med("pose_heading_error_rad", "odometry_heading_error_rad"),
+    }
 
 
 def _count(items: Any) -> dict[str, int]:
@@ -99,6 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     print(markdown(rows, args.a.name, args.b.name))
     for r in rows:
         print(f"{r['task']}/{r['variant']}: stop reasons A {r['stop_reasons_a']}, B {r['stop_reasons_b']}")
+        print(f"{r['task']}/{r['variant']}: pose error A {r['pose_error_a']}, B {r['pose_error_b']}")
     if args.json is not None:
         args.json.write_text(json.dumps({"a": str(args.a), "b": str(args.b), "rows": rows}, indent=2) + "\n")
     return 0
