@@ -275,6 +275,14 @@ def build_scene(spec: SceneSpec, config: BuildConfig | None = None, *, force: bo
         }
         (tmp / "bodies.json").write_text(json.dumps(meta, indent=1))
         if out_dir.exists():
+            if not force:  # another process finished first: keep theirs, it may be read right now
+                try:
+                    built = _load_index(index, spec)
+                except (OSError, KeyError, ValueError, SceneError):
+                    built = None  # stale or partial: replaced below
+                if built is not None:
+                    shutil.rmtree(tmp, ignore_errors=True)
+                    return built
             shutil.rmtree(out_dir, ignore_errors=True)
         try:
             os.replace(tmp, out_dir)

@@ -37,6 +37,35 @@ def test_build_bodies_and_cache(cache):
     assert len(build_scene(moved).bodies) == len(scene.bodies) - 1
 
 
+def test_a_build_racing_a_finished_one_keeps_the_finished_cache(cache, monkeypatch):
+    """Two eval workers build the same scene: the one that finishes second must not delete the first's
+    directory (the first may be loading its meshes right now: 'mesh file ... does not exist')."""
+    import robot_nav.scenes.build as build
+
+    spec = generate_apartment(1)
+    first = build_scene(spec)
+    inode = first.bodies[0].mesh_path.stat().st_ino
+    real = build._load_index
+    calls = []
+
+    def not_there_yet(index, spec_):  # the second builder looked before the first had finished
+        calls.append(index)
+        if len(calls) == 1:
+            raise OSError("not written yet")
+        return real(index, spec_)
+
+    monkeypatch.setattr(build, "_load_index", not_there_yet)
+    second = build_scene(spec)
+    assert second == first
+    assert first.bodies[0].mesh_path.stat().st_ino == inode  # the finished directory was kept
+    assert not [
+        p
+        for p in scene_cache_dir(spec).parent.iterdir()
+        if p.name.startswith(scene_cache_dir(spec).name + ".")
+    ]
+    assert build_scene(spec, force=True) == first  # force still rebuilds (same content)
+
+
 def test_obj_is_loadable_by_trimesh(cache):
     import trimesh
 
