@@ -17,7 +17,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, read_results
+from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, pose_error_medians, read_results
 from robot_nav.tasks.metrics import EpisodeMetrics, compare_paired
 
 NAMES = ("success", "spl", "ne", "tl", "osr", "ndtw", "success_1m", "collisions")
@@ -53,8 +53,8 @@ def compare_dirs(a_dir: Path, b_dir: Path) -> list[dict[str, Any]]:
                 "stop_reasons_b": _count(b[k]["stop_reason"] for k in keys),
                 # median final error of the pose the agent mapped with [m], [rad] (raw odometry before
                 # --localization existed)
-                "pose_error_a": _pose_error([a[k] for k in keys]),
-                "pose_error_b": _pose_error([b[k] for k in keys]),
+                "pose_error_a": pose_error_medians([a[k] for k in keys]),
+                "pose_error_b": pose_error_medians([b[k] for k in keys]),
                 "paired": {
                     d.name: {
                         "mean_a": d.mean_a,
@@ -69,17 +69,6 @@ def compare_dirs(a_dir: Path, b_dir: Path) -> list[dict[str, Any]]:
             }
         )
     return rows
-
-
-def _pose_error(recs: list[dict[str, Any]]) -> dict[str, float | None]:
-    def med(key: str, fallback: str) -> float | None:
-        vals = sorted(float(v) for r in recs if (v := r.get(key, r.get(fallback))) is not None)
-        return vals[len(vals) // 2] if vals else None
-
-    return {
-        "m": med("pose_error_m", "odometry_error_m"),
-        "rad": med("pose_heading_error_rad", "odometry_heading_error_rad"),
-    }
 
 
 def _count(items: Any) -> dict[str, int]:

@@ -710,9 +710,9 @@ def _finite(x: float) -> float | None:
     return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
 
 
-def _pose_errors(ok: Sequence[dict[str, Any]]) -> dict[str, float | None]:
-    """Medians over episodes of the final odometry and estimate errors (records before 2026-12-17 have no
-    estimate: the agent mapped with raw odometry then)."""
+def pose_error_medians(ok: Sequence[dict[str, Any]]) -> dict[str, float | None]:
+    """Medians over eval records of the final odometry and estimate errors [m], [rad] (records before
+    2026-12-17 have no estimate: the agent mapped with raw odometry then)."""
 
     def med(key: str, fallback: str) -> float | None:
         vals = [r.get(key, r.get(fallback)) for r in ok]
@@ -768,7 +768,7 @@ def summarize(
                 "grounding": sorted({str(r.get("grounding")) for r in ok}),
                 "localization": sorted({str(r.get("localization", "odometry")) for r in ok}),
                 # final pose error of raw odometry and of the pose the agent mapped with [m], [rad]
-                "pose_error": _pose_errors(ok),
+                "pose_error": pose_error_medians(ok),
             }
             per_variant[v] = entry
         paired: dict[str, Any] = {}

@@ -487,8 +487,7 @@ class SimRobot(Robot):
 
     def odometry_error(self) -> float:
         """[m] |odometry - ground truth| in position (both in map, through the reset pose)."""
-        a, b = self.odometry_in_map(), self._gt_pose()
-        return math.hypot(a.x - b.x, a.y - b.y)
+        return self.pose_estimate_error(self._odom.pose)[0]
 
     def pose_estimate_error(self, estimate: Pose2D) -> tuple[float, float]:
         """([m] position, [rad] heading wrapped to [0, pi]) error of an odom-frame pose estimate (e.g. the
@@ -501,5 +500,4 @@ class SimRobot(Robot):
         """[rad] |odometry yaw - ground-truth yaw| wrapped to [0, pi] (both in map, through the reset pose).
         Wheel slip in contact turns the odometry without the body (or the body without it): the map then
         integrates depth at the wrong heading, which the position error alone does not show."""
-        a, b = self.odometry_in_map(), self._gt_pose()
-        return abs(math.atan2(math.sin(a.yaw - b.yaw), math.cos(a.yaw - b.yaw)))
+        return self.pose_estimate_error(self._odom.pose)[1]
