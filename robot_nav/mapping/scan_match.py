@@ -235,11 +235,12 @@ class ScanMatcher:
         if len(pts) < cfg.min_points:
             return keep("few_points", len(pts))
         res_f = np.float32(res)
-        # likelihood field, zero-padded by the search margin so that shifted lookups need no bounds checks
+        # the windows grow with the odometry increment: slipping wheels report motion the body did not make
         grow = cfg.increment_factor
         search_xy = min(cfg.search_xy + grow * math.hypot(increment.x, increment.y), cfg.max_search_xy)
         search_yaw = min(cfg.search_yaw + grow * abs(increment.yaw), cfg.max_search_yaw)
         k = max(1, math.ceil(search_xy / res))
+        # likelihood field, zero-padded by the search margin so that shifted lookups need no bounds checks
         pad = k + 2
         field = np.pad(
             np.exp(-(state.clearance.astype(np.float32) ** 2) / np.float32(2.0 * cfg.sigma**2)), pad
