@@ -43,39 +43,29 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     rows: list[dict] = []
     before: dict = {}
-    orig = runner.run_episode
 
-    def run_episode(robot, agent, max_steps, on_step=None):
-        def hook(info, profile):
-            sim = robot.sim
-            # the hook runs after the decision's action was executed: compare the pose the agent mapped
-            # this observation with against the truth and raw odometry at observation time (the previous
-            # hook's, or the reset pose)
-            gt, raw = before.get("gt", sim.odom_origin), before.get("raw", sim.odom_origin)
-            before.update(gt=sim.ground_truth_pose(), raw=sim.odometry_in_map())
-            est = sim.odom_origin.compose(info.map_state.pose)
-            m = agent.localizer.last if agent.localizer is not None else None
-            e_xy, e_yaw = _err(est, gt)
-            o_xy, o_yaw = _err(raw, gt)
-            rows.append(
-                {
-                    "step": info.step,
-                    "mode": info.mode.value,
-                    "gt": [gt.x, gt.y, gt.yaw],
-                    "est_err": [e_xy, e_yaw],
-                    "odom_err": [o_xy, o_yaw],
-                    "match": None
-                    if m is None
-                    else {"reason": m.reason, "score": m.score, "pred": m.predicted_score, "n": m.n_points},
-                    "collisions": int(sim.collisions),
-                }
-            )
-            if on_step is not None:
-                on_step(info, profile)
+    def hook(sim, agent, info) -> None:
+        # called after the decision's action was executed: compare the pose the agent mapped this
+        # observation with against the truth and raw odometry at observation time (the previous call's,
+        # or the reset pose)
+        gt, raw = before.get("gt", sim.odom_origin), before.get("raw", sim.odom_origin)
+        before.update(gt=sim.ground_truth_pose(), raw=sim.odometry_in_map())
+        est = sim.odom_origin.compose(info.map_state.pose)
+        m = agent.localizer.last if agent.localizer is not None else None
+        rows.append(
+            {
+                "step": info.step,
+                "mode": info.mode.value,
+                "gt": [gt.x, gt.y, gt.yaw],
+                "est_err": list(_err(est, gt)),
+                "odom_err": list(_err(raw, gt)),
+                "match": None
+                if m is None
+                else {"reason": m.reason, "score": m.score, "pred": m.predicted_score, "n": m.n_points},
+                "collisions": int(sim.collisions),
+            }
+        )
 
-        return orig(robot, agent, max_steps, on_step=hook)
-
-    runner.run_episode = run_episode  # type: ignore[assignment]
     cfg = runner.RunConfig(
         episode_id=ep.episode_id,
         split=args.split,
@@ -84,8 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         max_steps=args.max_steps,
         localization=args.localization,
     )
-    res = runner.execute_run(cfg, ep)
-    runner.run_episode = orig  # type: ignore[assignment]
+    res = runner.execute_run(cfg, ep, step_hook=hook)
     last_yaw = 0.0
     for r in rows:
         jumped = abs(r["est_err"][1] - last_yaw) >= args.jump

@@ -918,11 +918,17 @@ def _guard_snapshot(driver: Any) -> Any:
     return dataclasses.replace(stats, by_reason=dict(stats.by_reason))
 
 
-def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | None = None) -> RunResult:
+def execute_run(
+    config: RunConfig,
+    episode: Episode | None,
+    scene_hash: str | None = None,
+    step_hook: Callable[[Any, Agent, StepInfo], None] | None = None,
+) -> RunResult:
     """Run `episode` (or `config.instruction` in `config.scene`) closed loop with `config.variant`.
 
     `scene_hash`: the spec hash the episode was generated in; a scene that changed since is an EpisodeError
-    (its start, goals and geodesics no longer hold) raised before anything runs."""
+    (its start, goals and geodesics no longer hold) raised before anything runs. `step_hook(sim, agent,
+    info)` is called after every decision's action was executed (diagnostics: ground truth is in `sim`)."""
     from robot_nav.robot.spec import load_robot_spec
     from robot_nav.sim.sim_robot import SimRobot
 
@@ -983,6 +989,8 @@ def execute_run(config: RunConfig, episode: Episode | None, scene_hash: str | No
                 parts[key].append(value)
             if recorder is not None:
                 recorder.log_decision(robot, info, profile)
+            if step_hook is not None:
+                step_hook(sim, agent, info)
 
         driver: Robot = robot
         if config.guard:  # the guard sits below the planner, above the robot's own limiter

@@ -186,3 +186,14 @@ def test_localization_choices_match_the_runner_and_bad_ones_are_refused() -> Non
         RunConfig(localization="gps")
     with pytest.raises(ConfigError, match="localization"):
         EvalConfig(localization="gps")
+
+
+def test_execute_run_calls_the_step_hook_after_every_decision() -> None:
+    from robot_nav.agent.runner import execute_run
+
+    seen = []
+    cfg = RunConfig(
+        scene="test_room", instruction="walk to the bed", variant="frontier", max_steps=3, grounding=False
+    )
+    res = execute_run(cfg, None, step_hook=lambda sim, agent, info: seen.append((info.step, sim.collisions)))
+    assert [s for s, _ in seen] == [0, 1, 2] and res.steps == 3
