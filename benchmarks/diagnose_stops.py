@@ -250,7 +250,9 @@ def main(argv: list[str] | None = None) -> int:
         runner.variant_config = patched  # type: ignore[assignment]
 
     rows: list[dict] = []
-    orig_run_episode = runner.run_episode
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text("")  # rows are appended per finished episode: a crash keeps the earlier ones
 
     for ep in episodes:
         goals = ep.goals_xy()
@@ -258,61 +260,65 @@ def main(argv: list[str] | None = None) -> int:
         ep_rows: list[dict] = []
         final: dict = {"history": []}
 
-        def run_episode(robot, agent, max_steps, on_step=None, _rows=ep_rows, _goals=goals, _final=final):
-            def hook(info, profile):
-                sim = robot.sim
-                _final.update(agent=agent, info=info, origin=sim.odom_origin)
-                if info.plan is not None:
-                    _final["history"].append((info.plan.n_seeds, len(info.plan.candidates)))
-                gt = robot.gt_positions[-1]
-                g = info.goal
-                origin = sim.odom_origin
-                gxy_world = None
-                gdist = math.inf
-                if g.xy is not None:
-                    p = origin.compose(type(origin)(g.xy[0], g.xy[1], 0.0))
-                    gxy_world = (p.x, p.y)
-                    gdist = float(np.min(np.hypot(*(_goals - np.array(gxy_world)).T)))
-                last = getattr(agent.reasoner, "last", None)
-                extra = {}
-                if last is not None:
-                    gr = last.grounding
-                    extra = {
-                        "frame_conf": gr.frame_confidence,
-                        "frame_dist": gr.frame_distance,
-                        "views": getattr(gr, "views", None),
-                        "raw": getattr(gr, "raw_confidence", None),
-                    }
-                plan = info.plan
-                if plan is not None and len(plan.candidates) > 1 and info.term_scores.size:
-                    base = np.asarray(plan.base_scores, dtype=float)
-                    terms = info.term_scores.sum(axis=0)
-                    targets = {c.target for c in plan.candidates}
-                    extra.update(
-                        base_spread=float(base.max() - base.min()),
-                        term_spread=float(terms.max() - terms.min()),
-                        term_flips=bool(int(np.argmax(base)) != 0),  # the terms overruled S_base
-                        n_targets=len(targets),
-                    )
-                _rows.append(
-                    {
-                        "step": info.step,
-                        "mode": info.mode.value,
-                        "conf": g.confidence,
-                        "dist": g.distance,
-                        "robot_goal_dist": float(np.min(np.hypot(*(_goals - np.array(gt)).T))),
-                        "robot_xy": [float(gt[0]), float(gt[1])],
-                        "grounded_goal_dist": gdist,
-                        "stop": info.stop.reason.value,
-                        **extra,
-                    }
+        def hook(sim, agent, info, _rows=ep_rows, _goals=goals, _final=final) -> None:
+            # called after the decision's action was executed; the position the decision was taken at is
+            # the previous call's ground truth (or the reset pose)
+            origin = sim.odom_origin
+            before = _final.get("after", sim.odom_origin)
+            after = sim.ground_truth_pose()
+            _final.update(agent=agent, info=info, origin=origin, after=after)
+            if info.plan is not None:
+                _final["history"].append((info.plan.n_seeds, len(info.plan.candidates)))
+            gt = (before.x, before.y)
+            g = info.goal
+            gxy_world = None
+            gdist = math.inf
+            if g.xy is not None:
+                p = origin.compose(type(origin)(g.xy[0], g.xy[1], 0.0))
+                gxy_world = (p.x, p.y)
+                gdist = float(np.min(np.hypot(*(_goals - np.array(gxy_world)).T)))
+            last = getattr(agent.reasoner, "last", None)
+            extra = {}
+            if last is not None:
+                gr = last.grounding
+                extra = {
+                    "frame_conf": gr.frame_confidence,
+                    "frame_dist": gr.frame_distance,
+                    "views": getattr(gr, "views", None),
+                    "raw": getattr(gr, "raw_confidence", None),
+                }
+            plan = info.plan
+            if plan is not None and len(plan.candidates) > 1 and info.term_scores.size:
+                base = np.asarray(plan.base_scores, dtype=float)
+                terms = info.term_scores.sum(axis=0)
+                targets = {c.target for c in plan.candidates}
+                extra.update(
+                    base_spread=float(base.max() - base.min()),
+                    term_spread=float(terms.max() - terms.min()),
+                    term_flips=bool(int(np.argmax(base)) != 0),  # the terms overruled S_base
+                    n_targets=len(targets),
                 )
-                if on_step is not None:
-                    on_step(info, profile)
+            parsed = getattr(agent.reasoner, "parsed", None)
+            _rows.append(
+                {
+                    "step": info.step,
+                    "mode": info.mode.value,
+                    "conf": g.confidence,
+                    "dist": g.distance,
+                    # what StopRule.check saw, for an exact offline replay (benchmarks/tune_stop.py)
+                    "goal_xy": None if g.xy is None else [float(g.xy[0]), float(g.xy[1])],
+                    "goal_views": g.views,
+                    "has_candidates": info.mode.value == "spin" or bool(plan is not None and plan.candidates),
+                    "travelled": float(agent._travelled),
+                    "clauses": max(1, len(getattr(parsed, "sub_instructions", ()) or ())),
+                    "robot_goal_dist": float(np.min(np.hypot(*(_goals - np.array(gt)).T))),
+                    "robot_xy": [float(gt[0]), float(gt[1])],
+                    "grounded_goal_dist": gdist,
+                    "stop": info.stop.reason.value,
+                    **extra,
+                }
+            )
 
-            return orig_run_episode(robot, agent, max_steps, on_step=hook)
-
-        runner.run_episode = run_episode  # type: ignore[assignment]
         cfg = runner.RunConfig(
             episode_id=ep.episode_id,
             split=args.split,
@@ -320,8 +326,7 @@ def main(argv: list[str] | None = None) -> int:
             seed=episode_seed(args.split, ep.episode_id, args.variant, 0),
             max_steps=args.max_steps,
         )
-        res = runner.execute_run(cfg, ep)
-        runner.run_episode = orig_run_episode  # type: ignore[assignment]
+        res = runner.execute_run(cfg, ep, step_hook=hook)
         m = res.metrics
         print(
             f"{ep.episode_id}: stop={res.stop_reason} steps={res.steps} success={m.success if m else None} "
@@ -357,8 +362,11 @@ def main(argv: list[str] | None = None) -> int:
             render_map(png, final["agent"], final["info"], goal_odom, free_odom)
             print("   no_frontier:", json.dumps({k: v for k, v in a.items() if k != "episode"}))
         for r in ep_rows:
-            r.update(episode=ep.episode_id, radius=radius)
+            r.update(episode=ep.episode_id, radius=radius, variant=args.variant, split=args.split)
         rows.extend(ep_rows)
+        if args.out is not None:
+            with args.out.open("a") as f:
+                f.write("".join(json.dumps(r) + "\n" for r in ep_rows))
 
     if args.no_stop and rows:
         conf = np.array([r["conf"] for r in rows])
@@ -390,8 +398,6 @@ def main(argv: list[str] | None = None) -> int:
         print("  goal state:", {s_: states.count(s_) for s_ in sorted(set(states))})
         if args.maps is not None:
             (args.maps / "no_frontier.jsonl").write_text("".join(json.dumps(a) + "\n" for a in analyses))
-    if args.out is not None:
-        args.out.write_text("".join(json.dumps(r) + "\n" for r in rows))
     return 0
 
 
