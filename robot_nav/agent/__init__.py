@@ -3,7 +3,8 @@
 Public surface:
 - `Agent`, `AgentConfig`, `VARIANTS`, `variant_config`, `StepInfo`, `StepMode`, `StepTimings` (agent.py)
 - `Planner`, `PlannerConfig`, `PlannerLimits`, `Candidate`, `GoalTarget`, `PlanResult` (planner.py)
-- `StopRule`, `StopConfig`, `StopDecision`, `StopReason`, `GoalSignal`, `ValueConcentration` (stop.py)
+- `StopRule`, `StopConfig`, `StopDecision`, `StopReason`, `GoalSignal`, `ValueConcentration`, `StopInputs`,
+  `first_stop` (stop.py)
 - `Reasoner`, `ScoreTerm`, `ScoreContext`, `ValueConcentrationSource` (interfaces.py)
 - `PriorValueTerm`, `PriorTermConfig` (scoring.py); `run_episode`, `EpisodeTrace` (loop.py)
 """
@@ -25,9 +26,11 @@ from robot_nav.agent.stop import (
     GoalSignal,
     StopConfig,
     StopDecision,
+    StopInputs,
     StopReason,
     StopRule,
     ValueConcentration,
+    first_stop,
 )
 
 __all__ = [
@@ -52,10 +55,12 @@ __all__ = [
     "StepTimings",
     "StopConfig",
     "StopDecision",
+    "StopInputs",
     "StopReason",
     "StopRule",
     "ValueConcentration",
     "ValueConcentrationSource",
+    "first_stop",
     "run_episode",
     "variant_config",
 ]

@@ -15,6 +15,9 @@
 3. no reachable frontier or goal target has existed for `no_frontier_patience` consecutive decisions;
 4. the step limit `max_steps` is reached.
 
+`first_stop(config, inputs, clauses)` replays the rule over a recorded sequence of its inputs (offline
+tuning from decision traces: `benchmarks/tune_stop.py`).
+
     python -c "from robot_nav.agent.stop import StopConfig; print(StopConfig())"
 """
 
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 from robot_nav.errors import ConfigError
@@ -173,3 +177,27 @@ class StopRule:
         if step + 1 >= cfg.max_steps:
             return StopDecision(True, StopReason.STEP_LIMIT)
         return StopDecision(False, StopReason.NONE)
+
+
+@dataclass(frozen=True)
+class StopInputs:
+    """What `StopRule.check` saw at one decision (recorded for an offline replay)."""
+
+    goal: GoalSignal
+    has_candidates: bool
+    value: ValueConcentration | None = None
+    travelled: float | None = None  # [m] odometry path length so far
+
+
+def first_stop(config: StopConfig, inputs: Sequence[StopInputs], clauses: int = 1) -> tuple[int, StopReason]:
+    """(decision index, reason) of the first stop `config` makes on `inputs`; (len - 1, NONE) if none.
+
+    Exact for a recorded run whenever nothing but the stop rule depends on the config: the run is the same
+    up to that first stop."""
+    rule = StopRule(config)
+    rule.reset(clauses=clauses)
+    for step, x in enumerate(inputs):
+        decision = rule.check(step, x.goal, x.has_candidates, x.value, x.travelled)
+        if decision.stop:
+            return step, decision.reason
+    return len(inputs) - 1, StopReason.NONE

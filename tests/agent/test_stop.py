@@ -6,7 +6,15 @@ import math
 
 import pytest
 
-from robot_nav.agent.stop import GoalSignal, StopConfig, StopReason, StopRule, ValueConcentration
+from robot_nav.agent.stop import (
+    GoalSignal,
+    StopConfig,
+    StopInputs,
+    StopReason,
+    StopRule,
+    ValueConcentration,
+    first_stop,
+)
 from robot_nav.errors import ConfigError
 
 FAR = GoalSignal(0.9, 3.0)
@@ -112,3 +120,20 @@ def test_goal_stop_needs_progress_through_earlier_clauses() -> None:
         rule.reset(clauses=0)
     with pytest.raises(ConfigError, match="travel_per_clause"):
         StopConfig(travel_per_clause=-1.0)
+
+
+def test_first_stop_replays_the_rule() -> None:
+    far = StopInputs(GoalSignal(0.9, 2.5, (3.0, 0.0), views=3), True, travelled=1.0)
+    near = StopInputs(GoalSignal(0.9, 0.8, (3.0, 0.1), views=3), True, travelled=2.0)
+    trace = [far, far, near, near, near]
+    assert first_stop(StopConfig(), trace) == (3, StopReason.GOAL_GROUNDED)  # confirmed on the 2nd near
+    assert first_stop(StopConfig(stop_distance=3.0), trace) == (1, StopReason.GOAL_GROUNDED)
+    assert first_stop(StopConfig(confirm_steps=4), trace) == (4, StopReason.NONE)  # never within the trace
+    # three clauses need 2 x 1 m of travel before the goal's clause: only reached at index 2
+    assert first_stop(StopConfig(stop_distance=3.0, travel_per_clause=1.0), trace, clauses=3) == (
+        3,
+        StopReason.GOAL_GROUNDED,
+    )
+    lost = [StopInputs(GoalSignal.none(), False)] * 3
+    assert first_stop(StopConfig(no_frontier_patience=2), lost) == (1, StopReason.NO_FRONTIER)
+    assert first_stop(StopConfig(max_steps=2), [far] * 5)[1] is StopReason.STEP_LIMIT
