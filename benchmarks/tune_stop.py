@@ -34,7 +34,7 @@ from robot_nav.agent.stop import GoalSignal, StopConfig, StopInputs, first_stop
 from robot_nav.tasks.metrics import path_length, spl
 
 GRID: dict[str, tuple] = {
-    "confidence_threshold": (0.4, 0.5, 0.6, 0.7, 0.8),
+    "confidence_threshold": (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8),
     "stop_distance": (1.0, 1.5, 2.0, 2.5, 3.0),
     "confirm_steps": (1, 2, 3),
     "min_views": (1, 2, 3),
@@ -152,6 +152,34 @@ def evaluate(traces: list[Trace], config: StopConfig) -> dict[str, dict[str, flo
     return out
 
 
+def _auc(score: np.ndarray, positive: np.ndarray) -> float:
+    """P(score of a positive > score of a negative), ties half (Mann-Whitney U / (n+ n-))."""
+    pos, neg = score[positive], score[~positive]
+    if not len(pos) or not len(neg):
+        return math.nan
+    order = np.argsort(np.r_[pos, neg], kind="mergesort")
+    ranks = np.empty(len(order))
+    allv = np.r_[pos, neg][order]
+    ranks[order] = np.arange(1, len(order) + 1)
+    for v in np.unique(allv[np.r_[False, np.diff(allv) == 0]]):  # average ranks of ties
+        tied = np.r_[pos, neg] == v
+        ranks[tied] = ranks[tied].mean()
+    return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
+
+
+def signal_quality(traces: list[Trace]) -> dict[str, float]:
+    """How well the goal confidence separates decisions within the success radius from the others."""
+    conf = np.concatenate([[x.goal.confidence for x in t.inputs] for t in traces])
+    near = np.concatenate([t.goal_distance < t.radius for t in traces])
+    return {
+        "decisions": len(conf),
+        "within_radius": int(near.sum()),
+        "auc_confidence_within_radius": _auc(conf, near),
+        "median_confidence_within_radius": float(np.median(conf[near])) if near.any() else math.nan,
+        "median_confidence_outside": float(np.median(conf[~near])) if (~near).any() else math.nan,
+    }
+
+
 def _fmt(res: dict[str, dict[str, float]]) -> str:
     return "  ".join(
         f"{v}: SR {m['sr']:.3f} SPL {m['spl']:.3f} NE {m['ne']:.2f} goal stops {m['goal_stops']} "
@@ -165,6 +193,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("traces", type=Path, nargs="+", help="JSONL from diagnose_stops.py --no-stop --out")
     ap.add_argument("--top", type=int, default=15)
     ap.add_argument("--json", type=Path, default=None, help="write the default, the grid and its ranking")
+    ap.add_argument("--keep", type=int, default=50, help="configs of the ranking written to --json")
     args = ap.parse_args(argv)
     traces = load_traces(args.traces)
     oracle = {
@@ -172,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
         for v in sorted({t.variant for t in traces})
     }
     print(f"{len(traces)} traces; oracle (some decision within the radius): {oracle}")
+    quality = signal_quality(traces)
+    print("goal signal:", json.dumps(quality))
     default = StopConfig()
     base = evaluate(traces, default)
     print("default:", _fmt(base))
@@ -194,9 +225,10 @@ def main(argv: list[str] | None = None) -> int:
         payload = {
             "traces": [str(p) for p in args.traces],
             "oracle_osr": oracle,
+            "signal": quality,
             "default": {"config": dataclasses.asdict(default), "by_variant": base},
             "grid": {k: list(v) for k, v in GRID.items()},
-            "ranking": results,
+            "ranking": results[: args.keep],
         }
         args.json.write_text(json.dumps(payload, indent=1) + "\n")
     return 0

@@ -1,6 +1,6 @@
 """`robot-nav train language` (retrain the shipped patch encoder) and `robot-nav language parse`.
 
-    robot-nav train language --out weights/language/reasoner.safetensors --time-limit 480 --threads 2
+    robot-nav train language --out weights/language/reasoner.safetensors --time-limit 1500 --threads 2
     robot-nav language parse "walk past the sofa, then turn left into the kitchen and stop by the fridge"
     robot-nav language parse --r2r      # goal-landmark coverage on the shared R2R val_unseen instructions
 

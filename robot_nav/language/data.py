@@ -126,6 +126,7 @@ def pixel_rooms(
     vv, uu = np.mgrid[0:h, 0:w]
     z = depth.astype(np.float64)
     ok = np.isfinite(z) & (z > 0)
+    z = np.where(ok, z, 0.0)  # invalid pixels stay out (`inside` needs ok); no NaN reaches the int cast
     ray = np.stack(
         [(uu - intrinsics.cx) / intrinsics.fx, (vv - intrinsics.cy) / intrinsics.fy, np.ones_like(z)], -1
     )

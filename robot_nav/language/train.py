@@ -4,7 +4,7 @@ Loss per step: InfoNCE(patch features, object-class bank) + room_weight * InfoNC
 bank), the banks holding one randomly drawn phrasing per class (MiniLM embeddings, frozen), logits
 scaled by the encoder's learnable logit scale. Augmentation: horizontal flips and brightness/contrast.
 
-    robot-nav train language --out weights/language/reasoner.safetensors --time-limit 480
+    robot-nav train language --out weights/language/reasoner.safetensors --time-limit 1500 --threads 2
 """
 
 from __future__ import annotations
@@ -37,11 +37,11 @@ class TrainConfig:
     out: Path = Path("weights/language/reasoner.safetensors")  # weights file (+ .json config next to it)
     train_split: str = "train"  # registry split rendered for training (never val_unseen/test)
     eval_split: str = "val_unseen"  # held-out split rendered for the accuracy report only
-    views_per_scene: int = 30  # [views] training renders per scene
+    views_per_scene: int = 36  # [views] training renders per scene
     eval_views_per_scene: int = 10  # [views] held-out renders per scene
-    max_scenes: int = 48  # [scenes] training scenes, evenly spread over the split's list (0 = all)
+    max_scenes: int = 100  # [scenes] training scenes, evenly spread over the split's list (0 = all)
     eval_max_scenes: int = 12  # [scenes] held-out scenes (0 = all)
-    time_limit: float = 480.0  # [s] wall-clock budget of the optimisation loop
+    time_limit: float = 1500.0  # [s] wall-clock budget of the optimisation loop
     max_steps: int = 100_000  # [steps] upper bound on optimisation steps
     batch_size: int = 32  # [images] per step
     lr: float = 3e-3  # [-] AdamW peak learning rate (cosine decay over the time budget)
