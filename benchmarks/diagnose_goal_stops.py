@@ -9,6 +9,9 @@ frame's goal confidence. Until the first decision at which a stop rule would sto
 depend on the stop rule, so replaying any `StopConfig` on the trace gives exactly the episode that
 config would have produced: its stop step, stop reason, success, SPL. That turns the trace into a
 calibration table (SR, SPL, false stops, step-limit ends) for stop configs, on val_seen only.
+Unlike `robot-nav eval` (and `benchmarks/tune_stop.py`, which replays `diagnose_stops.py --no-stop`
+traces with the eval's metrics), this replay counts an episode that ends on the step limit as not
+stopped, so never a success.
 
     python benchmarks/diagnose_goal_stops.py trace --split val_seen --episodes 15 --out /tmp/h2/trace.jsonl
     python benchmarks/diagnose_goal_stops.py report /tmp/h2/trace.jsonl            # near-goal blockers
@@ -37,7 +40,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from robot_nav.agent.stop import GoalSignal, StopConfig, StopDecision, StopReason, StopRule
+from robot_nav.agent.stop import (
+    GoalSignal,
+    StopConfig,
+    StopDecision,
+    StopInputs,
+    StopReason,
+    first_stop,
+)
 
 
 def trace(
@@ -189,15 +199,11 @@ def _signal(r: dict, prefix: str = "") -> GoalSignal:
 
 def replay(ep: dict, cfg: StopConfig, prefix: str = "") -> dict:
     """The episode `cfg` would have produced on this trace: stop step, reason, success, SPL, NE."""
-    rule = StopRule(cfg)
-    rule.reset(clauses=int(ep["clauses"]))
     rows = ep["rows"]
-    stop_k, reason = len(rows) - 1, StopReason.STEP_LIMIT
-    for k, r in enumerate(rows):
-        d = rule.check(r["step"], _signal(r, prefix), r["cand"], None, r["travelled"])
-        if d.stop:
-            stop_k, reason = k, d.reason
-            break
+    inputs = [StopInputs(_signal(r, prefix), r["cand"], travelled=r["travelled"]) for r in rows]
+    stop_k, reason = first_stop(cfg, inputs, int(ep["clauses"]))
+    if reason is StopReason.NONE:  # the trace ended without a stop: counted as the step limit here
+        reason = StopReason.STEP_LIMIT
     pos = np.array([r["gt"] for r in rows[: stop_k + 1]])
     tl = float(np.sum(np.hypot(*np.diff(pos, axis=0).T))) if len(pos) > 1 else 0.0
     ne = rows[stop_k]["geo"]
