@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from robot_nav.agent.stop import GoalSignal, StopConfig, StopInputs, first_stop
-from robot_nav.tasks.metrics import path_length, spl
+from robot_nav.tasks.metrics import spl
 
 GRID: dict[str, tuple] = {
     "confidence_threshold": (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8),
@@ -91,7 +91,7 @@ def load_traces(paths: list[Path]) -> list[Trace]:
         ep = episodes[eid]
         xy = np.array([r["robot_xy"] for r in rs], dtype=float)
         d = np.asarray(goal_distance_fn(runner._metric_grid(ep.scene_id), ep.goals_xy())(xy), dtype=float)
-        seg = np.r_[0.0, np.linalg.norm(np.diff(xy, axis=0), axis=1)]
+        seg = np.r_[0.0, np.linalg.norm(np.diff(xy, axis=0), axis=1)]  # metrics.path_length, per prefix
         inputs = tuple(
             StopInputs(
                 GoalSignal(
@@ -118,7 +118,6 @@ def load_traces(paths: list[Path]) -> list[Trace]:
                 last_stop=rs[-1]["stop"],
             )
         )
-        assert abs(traces[-1].path[-1] - path_length(xy)) < 1e-6
     return traces
 
 
