@@ -42,6 +42,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--batch-size", type=int, default=d.batch_size)
     t.add_argument("--lr", type=float, default=d.lr)
     t.add_argument("--threads", type=int, default=d.threads, help="torch threads")
+    t.add_argument("--max-steps", type=int, default=d.max_steps, help="optimisation step budget")
+    t.add_argument(
+        "--render-workers",
+        type=int,
+        default=d.render_workers,
+        help="processes rendering scenes (same result)",
+    )
     t.add_argument("--seed", type=int, default=d.seed)
     t.set_defaults(func=_run_train)
 
@@ -63,9 +70,11 @@ def _run_train(args: argparse.Namespace) -> int:
         max_scenes=args.max_scenes,
         eval_max_scenes=args.eval_max_scenes,
         time_limit=args.time_limit,
+        max_steps=args.max_steps,
         batch_size=args.batch_size,
         lr=args.lr,
         threads=args.threads,
+        render_workers=args.render_workers,
         seed=args.seed,
     )
     run_train_language(cfg)

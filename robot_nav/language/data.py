@@ -231,13 +231,38 @@ def _registry():
     return found["list_scenes"], found["load_named_spec"], found["build_scene"]
 
 
+def _render_scene(split: str, name: str, k: int, views_per_scene: int, seed: int, grid_size: int):
+    """Render one registry scene (the k-th of its split's list): (name, PatchDataset or error text)."""
+    _, load_named_spec, build_scene = _registry()
+    try:
+        spec = load_named_spec(name)
+        if spec.split is not None and spec.split != split:
+            raise RobotNavError(
+                f"scene {name!r} is listed in split {split!r} but its spec says {spec.split!r}"
+            )
+        return name, render_views(
+            spec, build_scene(spec), views_per_scene, seed=seed * 100_003 + k, grid_size=grid_size
+        )
+    except RobotNavError as exc:  # one broken scene must not end the run; it is reported
+        return name, str(exc)
+
+
 def render_split(
-    split: str, views_per_scene: int, max_scenes: int = 0, seed: int = 0, grid_size: int = 8, log=print
+    split: str,
+    views_per_scene: int,
+    max_scenes: int = 0,
+    seed: int = 0,
+    grid_size: int = 8,
+    log=print,
+    workers: int = 1,
 ) -> PatchDataset:
     """Render the scenes of a registry split (`max_scenes` > 0: that many, evenly spread over the list so
-    procedural and floor-plan scenes both appear). Cached under `cache_dir()/language/`.
+    procedural and floor-plan scenes both appear). Cached under `cache_dir()/language/`. `workers` > 1
+    renders scenes in that many processes; the result is the same (per-scene seeds, list order).
     """
-    list_scenes, load_named_spec, build_scene = _registry()
+    if workers < 1:
+        raise ConfigError(f"render_split: workers must be >= 1, got {workers}")
+    list_scenes, _, _ = _registry()
     infos = [i for i in list_scenes(split) if getattr(i, "available", True)]
     if not infos:
         raise RobotNavError(f"the scene registry has no available scenes in split {split!r}")
@@ -253,25 +278,31 @@ def render_split(
             return ds
         except (OSError, ValueError, KeyError) as exc:
             log(f"  ignoring unreadable dataset cache {cached}: {exc}")
+    args = [(split, name, k, views_per_scene, seed, grid_size) for k, name in enumerate(names)]
+    if workers > 1 and len(names) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        pool = ProcessPoolExecutor(min(workers, len(names)), mp_context=mp.get_context("spawn"))
+        results = pool.map(_render_scene, *zip(*args, strict=True), chunksize=4)
+    else:
+        pool = None
+        results = (_render_scene(*a) for a in args)
     parts = []
     skipped: list[str] = []
-    for k, name in enumerate(names):
-        try:
-            spec = load_named_spec(name)
-            if spec.split is not None and spec.split != split:
-                raise RobotNavError(
-                    f"scene {name!r} is listed in split {split!r} but its spec says {spec.split!r}"
-                )
-            parts.append(
-                render_views(
-                    spec, build_scene(spec), views_per_scene, seed=seed * 100_003 + k, grid_size=grid_size
-                )
-            )
-        except RobotNavError as exc:  # one broken scene must not end the run; it is reported
-            skipped.append(name)
-            log(f"  skipped scene {name!r}: {exc}")
-        if (k + 1) % 10 == 0 or k + 1 == len(names):
-            log(f"  rendered {k + 1}/{len(names)} scenes of split {split!r} ({views_per_scene} views each)")
+    try:
+        for k, (name, out) in enumerate(results):
+            if isinstance(out, str):
+                skipped.append(name)
+                log(f"  skipped scene {name!r}: {out}")
+            else:
+                parts.append(out)
+            if (k + 1) % 10 == 0 or k + 1 == len(names):
+                n = len(names)
+                log(f"  rendered {k + 1}/{n} scenes of split {split!r} ({views_per_scene} views each)")
+    finally:
+        if pool is not None:
+            pool.shutdown(cancel_futures=True)
     if not parts:
         raise RobotNavError(f"no scene of split {split!r} could be rendered")
     ds = PatchDataset.concat(parts)

@@ -44,11 +44,12 @@ class TrainConfig:
     time_limit: float = 1500.0  # [s] wall-clock budget of the optimisation loop
     max_steps: int = 100_000  # [steps] upper bound on optimisation steps
     batch_size: int = 32  # [images] per step
-    lr: float = 3e-3  # [-] AdamW peak learning rate (cosine decay over the time budget)
+    lr: float = 3e-3  # [-] AdamW peak learning rate (cosine decay over the time or step budget)
     weight_decay: float = 0.02  # [-]
     room_weight: float = 0.5  # [-] weight of the room-type InfoNCE term
     balance_power: float = 0.5  # [-] class weights freq^-p in the loss (0 = none; wall/floor dominate)
     threads: int = 2  # [threads] torch intra-op threads
+    render_workers: int = 2  # [processes] scenes rendered in parallel (the renders do not depend on it)
     seed: int = 0  # [-] rendering poses, init, batches
     image_size: int = 64  # [px] PatchEncoder input size (8x8 patches at 64 px); renders are 128 px
     width: int = 64  # [channels] PatchEncoder width
@@ -59,7 +60,7 @@ class TrainConfig:
             raise ConfigError(
                 f"TrainConfig.train_split must not be a held-out split, got {self.train_split!r}"
             )
-        for name in ("views_per_scene", "batch_size", "threads", "max_steps"):
+        for name in ("views_per_scene", "batch_size", "threads", "max_steps", "render_workers"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
         if self.eval_views_per_scene < 0 or self.max_scenes < 0 or self.eval_max_scenes < 0:
@@ -153,7 +154,9 @@ def _fit(model, data, obj_bank, room_bank, config, log):
         elapsed = time.monotonic() - t0
         if elapsed >= config.time_limit:
             break
-        frac = min(elapsed / config.time_limit, 1.0)
+        # cosine over whichever budget binds first: wall clock or steps (a step budget makes a run on a
+        # loaded machine the same run as on a quiet one)
+        frac = min(max(elapsed / config.time_limit, step / config.max_steps), 1.0)
         warm = min(1.0, (step + 1) / 30)
         for g in opt.param_groups:
             g["lr"] = config.lr * warm * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * frac)))
@@ -278,13 +281,25 @@ def run_train_language(config: TrainConfig, log: Callable[[str], None] = print) 
     log(f"rendering split {config.train_split!r} ...")
     grid = config.image_size // 8
     train = render_split(
-        config.train_split, config.views_per_scene, config.max_scenes, config.seed, grid, log
+        config.train_split,
+        config.views_per_scene,
+        config.max_scenes,
+        config.seed,
+        grid,
+        log,
+        workers=config.render_workers,
     )
     held = None
     if config.eval_views_per_scene:
         log(f"rendering held-out split {config.eval_split!r} (evaluation only) ...")
         held = render_split(
-            config.eval_split, config.eval_views_per_scene, config.eval_max_scenes, config.seed + 1, grid, log
+            config.eval_split,
+            config.eval_views_per_scene,
+            config.eval_max_scenes,
+            config.seed + 1,
+            grid,
+            log,
+            workers=config.render_workers,
         )
     log(f"rendering took {time.monotonic() - t:.0f}s")
     _, _, result = train_on(train, held, shared_text_encoder(), config, log)

@@ -74,3 +74,25 @@ def test_render_views_of_a_procedural_scene():
     assert "wall" in ds.object_classes or "floor" in ds.object_classes
     assert set(ds.room_classes) <= {r.type for r in spec.rooms}
     assert (ds.object_labels >= 0).mean() > 0.9 and (ds.room_labels >= 0).mean() > 0.5
+
+
+@pytest.mark.slow
+def test_render_split_in_worker_processes_gives_the_same_dataset(tmp_path, monkeypatch):
+    pytest.importorskip("pybullet")
+    from robot_nav.language.data import render_split
+
+    monkeypatch.setenv("ROBOT_NAV_CACHE", str(tmp_path / "a"))
+    one = render_split("val_unseen", 2, max_scenes=3, seed=5, log=lambda s: None, workers=1)
+    monkeypatch.setenv("ROBOT_NAV_CACHE", str(tmp_path / "b"))
+    two = render_split("val_unseen", 2, max_scenes=3, seed=5, log=lambda s: None, workers=2)
+    assert len(one) == len(two) == 6
+    assert one.object_classes == two.object_classes and one.room_classes == two.room_classes
+    assert np.array_equal(one.images, two.images) and np.array_equal(one.object_labels, two.object_labels)
+
+
+def test_render_split_rejects_zero_workers():
+    from robot_nav.errors import ConfigError
+    from robot_nav.language.data import render_split
+
+    with pytest.raises(ConfigError, match="workers"):
+        render_split("train", 1, workers=0)
