@@ -58,6 +58,8 @@ class AgentConfig:
     stuck_window: int = 25  # [decisions] on one target without stuck_progress -> give the target up
     stuck_progress: float = 0.25  # [m] path-length decrease towards the target expected over the window
     give_up_decisions: int = 150  # [decisions] a given-up target stays blocked this long
+    stall_guard: bool = True  # the robot moved < stuck_progress in stuck_window plan decisions, whatever
+    #                           its targets -> all of them are given up (catches switching between targets)
     retry_blocked: bool = True  # when no target is left, given-up targets are unblocked (once each)
 
     def __post_init__(self) -> None:
@@ -195,6 +197,7 @@ class Agent:
         self._step = 0
         self._previous_target: tuple[float, float] | None = None
         self._target_history: list[float] = []  # remaining path length [m] per decision on the same target
+        self._stall_history: list[tuple[tuple[float, float], tuple[float, float]]] = []  # (odom xy, target)
         self._blocked: list[tuple[tuple[float, float], int]] = []  # (target, blocked until decision)
         self._retried: list[tuple[float, float]] = []  # [m] odom targets already unblocked once
         step_yaw = (
@@ -278,10 +281,11 @@ class Agent:
         elif mode is StepMode.PLAN:
             assert plan is not None and plan.best is not None
             action = plan.best.first_action
-            self._track_progress(plan.best)
+            self._track_progress(plan.best, xy)
             self._previous_target = plan.best.target
         else:  # spin or search: turn in place (slower than the limit, so that it can stop quickly)
             self._target_history = []
+            self._stall_history = []
             rate = cfg.spin_rate * self.limits.omega_max
             action = Action(0.0, 0.0, rate * kappa * self.limits.control_dt, kappa)
         t_end = time.perf_counter()
@@ -341,12 +345,15 @@ class Agent:
         self._retried.extend(xy for xy, _ in fresh)
         self._blocked = [b for b in self._blocked if b not in fresh]
         self._target_history = []
+        self._stall_history = []
         return self._plan(state, obs, goals, scoring)
 
-    def _track_progress(self, best: Candidate) -> None:
-        """Give up a target the robot makes no progress towards (stuck, or a frontier it cannot clear)."""
+    def _track_progress(self, best: Candidate, xy: tuple[float, float]) -> None:
+        """Give up a target the robot makes no progress towards (stuck, or a frontier it cannot clear), and,
+        with `stall_guard`, every target of a window in which the robot did not move at all (it alternated
+        between targets, each switch restarting the per-target count, while turning on the spot)."""
         cfg = self.config
-        self._blocked = [(xy, until) for xy, until in self._blocked if until > self._step]
+        self._blocked = [(xy_, until) for xy_, until in self._blocked if until > self._step]
         remaining = float(np.hypot(*np.diff(best.path, axis=0).T).sum()) if len(best.path) > 1 else 0.0
         same = self._previous_target is not None and (
             math.dist(best.target, self._previous_target) <= cfg.planner.persist_radius
@@ -357,8 +364,23 @@ class Agent:
             if self._target_history[-window - 1] - remaining < cfg.stuck_progress:
                 self._blocked.append((best.target, self._step + cfg.give_up_decisions))
                 self._target_history = []
-            else:
-                self._target_history = self._target_history[-window - 1 :]
+                self._stall_history = []
+                return
+            self._target_history = self._target_history[-window - 1 :]
+        if not cfg.stall_guard:
+            return
+        self._stall_history = [*self._stall_history[-window:], (xy, best.target)]
+        if len(self._stall_history) > window:
+            first = self._stall_history[0][0]
+            if max(math.dist(first, p) for p, _ in self._stall_history) < cfg.stuck_progress:
+                radius = cfg.planner.persist_radius
+                targets: list[tuple[float, float]] = []
+                for _, t in self._stall_history:
+                    if all(math.dist(t, u) > radius for u in targets):
+                        targets.append(t)
+                self._blocked.extend((t, self._step + cfg.give_up_decisions) for t in targets)
+                self._stall_history = []
+                self._target_history = []
 
 
 def _step_debug(term: ScoreTerm, step: int) -> object:

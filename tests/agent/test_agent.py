@@ -204,6 +204,39 @@ def test_agent_gives_up_a_target_it_makes_no_progress_to() -> None:
     assert all(math.dist(t, blocked) > config.planner.blocked_radius for t in later)
 
 
+@pytest.mark.parametrize("guard", [True, False])
+def test_stall_guard_gives_up_targets_the_robot_alternates_between_without_moving(guard: bool) -> None:
+    """Two targets chosen in turn restart the per-target count at every switch; only the stall guard (the
+    robot itself did not move over the window) gives them up."""
+    from types import SimpleNamespace
+
+    config = dataclasses.replace(VARIANTS["frontier"], initial_spin=False, stuck_window=10, stall_guard=guard)
+    agent = Agent(config, LIMITS)
+    agent.reset("")
+    a, b = (2.0, 0.0), (0.0, 2.0)
+    for k in range(12):
+        target = a if (k // 3) % 2 == 0 else b  # switches every 3 decisions
+        path = np.array([[0.0, 0.0], target])
+        agent._step = k
+        agent._track_progress(SimpleNamespace(target=target, path=path), (0.01 * (k % 2), 0.0))
+        agent._previous_target = target
+    blocked = [xy for xy, _ in agent._blocked]
+    if guard:
+        assert len(blocked) == 2 and {a, b} == set(blocked)
+    else:
+        assert blocked == []
+    # moving robot: nothing is given up
+    agent.reset("")
+    for k in range(12):
+        target = a if (k // 3) % 2 == 0 else b
+        agent._step = k
+        agent._track_progress(
+            SimpleNamespace(target=target, path=np.array([[0.0, 0.0], target])), (0.1 * k, 0)
+        )
+        agent._previous_target = target
+    assert agent._blocked == []
+
+
 def test_goal_stop_waits_for_progress_through_the_instruction() -> None:
     """A goal grounded at the start of a multi-clause instruction does not stop the robot there."""
 
