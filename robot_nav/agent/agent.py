@@ -58,8 +58,9 @@ class AgentConfig:
     stuck_window: int = 25  # [decisions] on one target without stuck_progress -> give the target up
     stuck_progress: float = 0.25  # [m] path-length decrease towards the target expected over the window
     give_up_decisions: int = 150  # [decisions] a given-up target stays blocked this long
-    stall_guard: bool = True  # the robot moved < stuck_progress in stuck_window plan decisions, whatever
-    #                           its targets -> all of them are given up (catches switching between targets)
+    stall_guard: bool = False  # True: the robot moved < stuck_progress in stuck_window plan decisions,
+    #                            whatever its targets -> all of them are given up (catches switching between
+    #                            targets); off by default: neutral on SR/SPL on val_seen (docs/agent.md)
     retry_blocked: bool = True  # when no target is left, given-up targets are unblocked (once each)
 
     def __post_init__(self) -> None:
