@@ -309,7 +309,7 @@ def main(argv: list[str] | None = None) -> int:
                     "goal_xy": None if g.xy is None else [float(g.xy[0]), float(g.xy[1])],
                     "goal_views": g.views,
                     "has_candidates": info.mode.value == "spin" or bool(plan is not None and plan.candidates),
-                    "travelled": float(agent._travelled),
+                    "travelled": float(agent.travelled),
                     "clauses": max(1, len(getattr(parsed, "sub_instructions", ()) or ())),
                     "robot_goal_dist": float(np.min(np.hypot(*(_goals - np.array(gt)).T))),
                     "robot_xy": [float(gt[0]), float(gt[1])],

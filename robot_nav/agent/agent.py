@@ -212,6 +212,11 @@ class Agent:
         self._last = None
 
     @property
+    def travelled(self) -> float:
+        """[m] odometry path length driven this episode (what the stop rule's progress gate reads)."""
+        return self._travelled
+
+    @property
     def last_info(self) -> StepInfo | None:
         return self._last
 

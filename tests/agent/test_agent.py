@@ -259,6 +259,7 @@ def test_goal_stop_waits_for_progress_through_the_instruction() -> None:
     assert trace.stopped and trace.stop_reason is StopReason.GOAL_GROUNDED
     path = float(np.hypot(*np.diff(trace.odom[:, :2], axis=0).T).sum())
     assert path >= 2.0 - 1e-9  # 2 clauses before the goal's x 1 m
+    assert agent.travelled == pytest.approx(path, rel=0.05)  # what the gate read, from odometry
     assert trace.n_steps > 2
 
 
