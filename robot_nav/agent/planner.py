@@ -135,6 +135,10 @@ class PlannerConfig:
     #                                 those keeping this clearance are used (0: none, the robot searches)
     squeeze_clearance: float = 0.20  # [m] explored free cells this far from obstacles are traversable too
     #                                  (gaps narrower than 2 x (robot_radius + inflation)); inf: off
+    squeeze_margin: float | None = None  # [m] if set, squeeze cells also need clearance >= robot_radius
+    #                                      + this (a fixed 0.20 m below a 0.265 m footprint routes paths
+    #                                      where the body touches door jambs); None = off; 0.02 measured
+    #                                      on val_seen (benchmarks/planner_squeeze/README.md)
     w_gain: float = 1.0  # [1/m^2] weight of frontier exploration gain
     goal_gain: float = 6.0  # [m^2] gain of a goal target of value 1
     w_distance: float = 0.5  # [1/m] weight of travelled + remaining path length
@@ -182,6 +186,12 @@ class PlannerConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"PlannerConfig.{name} must be finite and >= 0, got {value!r}")
+        if self.squeeze_margin is not None and not (
+            math.isfinite(self.squeeze_margin) and self.squeeze_margin >= 0
+        ):
+            raise ConfigError(
+                f"PlannerConfig.squeeze_margin must be None or finite >= 0, got {self.squeeze_margin!r}"
+            )
         if not (self.squeeze_clearance >= 0):  # inf allowed (off); NaN fails
             raise ConfigError(f"PlannerConfig.squeeze_clearance must be >= 0, got {self.squeeze_clearance!r}")
         if not self.branch_offsets or not all(math.isfinite(o) for o in self.branch_offsets):
@@ -280,7 +290,10 @@ class Planner:
         cfg = self.config
         nav = state.navigable
         if math.isfinite(cfg.squeeze_clearance):
-            nav = nav | (state.explored & ~state.obstacle & (state.clearance >= cfg.squeeze_clearance - 1e-6))
+            squeeze = cfg.squeeze_clearance
+            if cfg.squeeze_margin is not None:
+                squeeze = max(squeeze, self.robot_radius + cfg.squeeze_margin)
+            nav = nav | (state.explored & ~state.obstacle & (state.clearance >= squeeze - 1e-6))
         ys, xs = np.nonzero(nav)
         if len(ys) == 0:
             return None

@@ -69,6 +69,23 @@ def test_gap_narrower_than_the_inflation_is_squeezed_through() -> None:
     assert Planner(strict, LIMITS).plan(state, Pose2D(2.0, 1.5, 0.0)).candidates == ()
 
 
+def test_squeeze_margin_keeps_a_large_footprint_out_of_a_gap_it_would_touch() -> None:
+    """0.46 m gap: squeezable at 0.20 m clearance, but a 0.265 m body needs 2 x (0.265 + 0.02) = 0.57 m."""
+    state = spun(gap_world(0.46), Pose2D(2.0, 1.5, 0.0))
+    big = PlannerLimits(
+        v_max=0.5, omega_max=1.5, control_dt=0.1, a_max=1.0, alpha_max=3.0, robot_radius=0.265
+    )
+    loose = Planner(PlannerConfig(), big).plan(state, Pose2D(2.0, 1.5, 0.0))
+    assert any(c.path[:, 0].max() > 4.0 for c in loose.candidates)  # the old squeeze routes through it
+    tight = Planner(PlannerConfig(squeeze_margin=0.02), big).plan(state, Pose2D(2.0, 1.5, 0.0))
+    assert all(c.path[:, 0].max() <= 4.0 - 0.265 for c in tight.candidates)
+    # a small robot still squeezes through with the margin set (max(0.20, 0.18 + 0.02) = 0.20)
+    small = Planner(PlannerConfig(squeeze_margin=0.02), LIMITS).plan(state, Pose2D(2.0, 1.5, 0.0))
+    assert small.candidates and all(c.target[0] > 4.0 for c in small.candidates)
+    with pytest.raises(ConfigError, match="squeeze_margin"):
+        PlannerConfig(squeeze_margin=-0.1)
+
+
 def test_gap_too_narrow_for_the_robot_stays_closed() -> None:
     state = spun(gap_world(0.30), Pose2D(2.0, 1.5, 0.0))  # 0.30 m < footprint diameter 0.36 m
     result = Planner(PlannerConfig(), LIMITS).plan(state, Pose2D(2.0, 1.5, 0.0))
