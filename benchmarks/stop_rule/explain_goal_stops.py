@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 from collections import Counter, defaultdict
 from pathlib import Path
@@ -36,15 +35,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ (tun
 from tune_stop import load_traces
 
 from robot_nav.agent.stop import StopConfig, first_stop
-
-
-def _footprint_distance(obj, xy: np.ndarray) -> float:
-    """[m] distance from xy to the object's footprint rectangle (0 inside)."""
-    c, s = math.cos(obj.yaw), math.sin(obj.yaw)
-    d = xy - np.asarray(obj.position[:2], dtype=float)
-    local = np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])
-    half = np.array(obj.size[:2], dtype=float) / 2
-    return float(np.linalg.norm(np.maximum(np.abs(local) - half, 0.0)))
 
 
 def _phrase_names(phrase: str, category: str) -> bool:
@@ -63,7 +53,9 @@ def explain(paths: list[Path], near: float = 0.6) -> dict:
     from robot_nav.agent import runner
     from robot_nav.agent.agent import variant_config
     from robot_nav.language.text import grounding_goal, parse_instruction
+    from robot_nav.robot.types import Pose2D
     from robot_nav.scenes.registry import load_named_spec
+    from robot_nav.tasks.geometry import footprint_distance
     from robot_nav.tasks.instructions import describe_path
 
     traces = load_traces(paths)
@@ -77,13 +69,10 @@ def explain(paths: list[Path], near: float = 0.6) -> dict:
         if reason.value != "goal_grounded":
             continue
         spec = load_named_spec(ep.scene_id)
-        sx, sy, _ = ep.start_position
-        yaw = ep.start_yaw
-        gx, gy = t.inputs[k].goal.xy
-        world = np.array(
-            [sx + math.cos(yaw) * gx - math.sin(yaw) * gy, sy + math.sin(yaw) * gx + math.cos(yaw) * gy]
-        )
-        dists = [(_footprint_distance(o, world), o) for o in spec.objects]
+        origin = Pose2D(ep.start_position[0], ep.start_position[1], ep.start_yaw)  # the odometry origin
+        g = origin.compose(Pose2D(*t.inputs[k].goal.xy, 0.0))
+        world = np.array([g.x, g.y])
+        dists = [(footprint_distance(o, world), o) for o in spec.objects]
         dists.sort(key=lambda p: p[0])
         nearest = dists[0] if dists and dists[0][0] <= near else None
         if ep.task == "objectnav":
