@@ -135,10 +135,11 @@ class PlannerConfig:
     #                                 those keeping this clearance are used (0: none, the robot searches)
     squeeze_clearance: float = 0.20  # [m] explored free cells this far from obstacles are traversable too
     #                                  (gaps narrower than 2 x (robot_radius + inflation)); inf: off
-    squeeze_margin: float | None = None  # [m] if set, squeeze cells also need clearance >= robot_radius
-    #                                      + this (a fixed 0.20 m below a 0.265 m footprint routes paths
-    #                                      where the body touches door jambs); None = off; 0.02 measured
-    #                                      on val_seen (benchmarks/planner_squeeze/README.md)
+    squeeze_margin: float | None = 0.02  # [m] squeeze cells also need clearance >= robot_radius + this
+    #                                      (a fixed 0.20 m below a 0.265 m footprint routes paths where the
+    #                                      body touches door jambs); None = the fixed clearance only (the
+    #                                      agent before 2026-12-17's re-baseline); 0.02 measured on val_seen
+    #                                      (benchmarks/planner_squeeze/README.md)
     w_gain: float = 1.0  # [1/m^2] weight of frontier exploration gain
     goal_gain: float = 6.0  # [m^2] gain of a goal target of value 1
     w_distance: float = 0.5  # [1/m] weight of travelled + remaining path length

@@ -75,12 +75,13 @@ def test_squeeze_margin_keeps_a_large_footprint_out_of_a_gap_it_would_touch() ->
     big = PlannerLimits(
         v_max=0.5, omega_max=1.5, control_dt=0.1, a_max=1.0, alpha_max=3.0, robot_radius=0.265
     )
-    loose = Planner(PlannerConfig(), big).plan(state, Pose2D(2.0, 1.5, 0.0))
+    loose = Planner(PlannerConfig(squeeze_margin=None), big).plan(state, Pose2D(2.0, 1.5, 0.0))
     assert any(c.path[:, 0].max() > 4.0 for c in loose.candidates)  # the old squeeze routes through it
-    tight = Planner(PlannerConfig(squeeze_margin=0.02), big).plan(state, Pose2D(2.0, 1.5, 0.0))
+    tight = Planner(PlannerConfig(), big).plan(state, Pose2D(2.0, 1.5, 0.0))  # default margin 0.02 m
+    assert PlannerConfig().squeeze_margin == 0.02
     assert all(c.path[:, 0].max() <= 4.0 - 0.265 for c in tight.candidates)
     # a small robot still squeezes through with the margin set (max(0.20, 0.18 + 0.02) = 0.20)
-    small = Planner(PlannerConfig(squeeze_margin=0.02), LIMITS).plan(state, Pose2D(2.0, 1.5, 0.0))
+    small = Planner(PlannerConfig(), LIMITS).plan(state, Pose2D(2.0, 1.5, 0.0))
     assert small.candidates and all(c.target[0] > 4.0 for c in small.candidates)
     with pytest.raises(ConfigError, match="squeeze_margin"):
         PlannerConfig(squeeze_margin=-0.1)
