@@ -37,12 +37,12 @@ class TrainConfig:
     out: Path = Path("weights/language/reasoner.safetensors")  # weights file (+ .json config next to it)
     train_split: str = "train"  # registry split rendered for training (never val_unseen/test)
     eval_split: str = "val_unseen"  # held-out split rendered for the accuracy report only
-    views_per_scene: int = 36  # [views] training renders per scene
+    views_per_scene: int = 24  # [views] training renders per scene
     eval_views_per_scene: int = 10  # [views] held-out renders per scene
-    max_scenes: int = 100  # [scenes] training scenes, evenly spread over the split's list (0 = all)
+    max_scenes: int = 0  # [scenes] training scenes, evenly spread over the split's list (0 = all)
     eval_max_scenes: int = 12  # [scenes] held-out scenes (0 = all)
-    time_limit: float = 1500.0  # [s] wall-clock budget of the optimisation loop
-    max_steps: int = 100_000  # [steps] upper bound on optimisation steps
+    time_limit: float = 7200.0  # [s] wall-clock budget of the optimisation loop (a safety bound)
+    max_steps: int = 8481  # [steps] optimisation steps (the shipped weights' budget; binds first)
     batch_size: int = 32  # [images] per step
     lr: float = 3e-3  # [-] AdamW peak learning rate (cosine decay over the time or step budget)
     weight_decay: float = 0.02  # [-]
