@@ -42,6 +42,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--batch-size", type=int, default=d.batch_size)
     t.add_argument("--lr", type=float, default=d.lr)
     t.add_argument("--threads", type=int, default=d.threads, help="torch threads")
+    t.add_argument(
+        "--color-weight",
+        type=float,
+        default=d.color_weight,
+        help="weight of the colour x category term ('the blue rug' vs 'the green rug'; 0 = off)",
+    )
     t.add_argument("--max-steps", type=int, default=d.max_steps, help="optimisation step budget")
     t.add_argument(
         "--render-workers",
@@ -74,6 +80,7 @@ def _run_train(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         lr=args.lr,
         threads=args.threads,
+        color_weight=args.color_weight,
         render_workers=args.render_workers,
         seed=args.seed,
     )

@@ -5,7 +5,9 @@ SCENES engineer's `build_navgrid`) and keeps, per view, the RGB image, the objec
 (instance segmentation -> `GroundTruth.instance_categories`) and the room type of each pixel: the
 pixel is back-projected with its depth and the ground-truth camera pose, moved 5 cm back along its ray
 (so wall pixels fall in the room the camera looks into) and looked up in the spec's room polygons
-(rasterised with OpenCV). Patch labels are majority votes (`vision.patch_labels`).
+(rasterised with OpenCV), and the colour word of each object pixel (`tasks.instructions.color_name` of the
+spec object's colour, the word an instruction would use; None for walls/floors and dull colours). Patch
+labels are majority votes (`vision.patch_labels`).
 
 `synthetic_dataset(...)` makes a procedural stand-in with the same layout (coloured rectangles) for unit
 tests of the model and loss only; it is never used for the shipped weights.
@@ -29,7 +31,7 @@ from robot_nav.errors import ConfigError, RobotNavError
 from robot_nav.language.vision import patch_labels
 from robot_nav.robot.types import Pose2D
 
-DATA_VERSION = 1  # bump when rendering or labelling changes (invalidates the dataset cache)
+DATA_VERSION = 2  # bump when rendering or labelling changes (invalidates the dataset cache); 2: colours
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,6 +44,7 @@ class PatchDataset:
     object_classes: tuple[str, ...]
     room_classes: tuple[str, ...]
     scene_names: tuple[str, ...] = ()  # scene of each view (for reports)
+    color_labels: np.ndarray | None = None  # (N, g, g) int16 index into vocab.COLOR_WORDS, -1 none/dull
 
     def __post_init__(self) -> None:
         n = len(self.images)
@@ -51,6 +54,10 @@ class PatchDataset:
             )
         if self.object_labels.shape[0] != n or self.room_labels.shape != self.object_labels.shape:
             raise ConfigError("PatchDataset: label arrays must be (N, g, g) and agree with the images")
+        if self.color_labels is not None and self.color_labels.shape != self.object_labels.shape:
+            raise ConfigError(
+                f"PatchDataset.color_labels must be {self.object_labels.shape}, got {self.color_labels.shape}"
+            )
 
     def __len__(self) -> int:
         return len(self.images)
@@ -73,6 +80,7 @@ class PatchDataset:
             object_classes,
             room_classes,
             self.scene_names,
+            self.color_labels,
         )
 
     @staticmethod
@@ -82,6 +90,7 @@ class PatchDataset:
         objs = tuple(sorted({c for p in parts for c in p.object_classes}))
         rooms = tuple(sorted({c for p in parts for c in p.room_classes}))
         re = [p.remap(objs, rooms) for p in parts]
+        colors = [p.color_labels for p in re]
         return PatchDataset(
             np.concatenate([p.images for p in re]),
             np.concatenate([p.object_labels for p in re]),
@@ -89,6 +98,7 @@ class PatchDataset:
             objs,
             rooms,
             tuple(s for p in re for s in p.scene_names),
+            None if any(c is None for c in colors) else np.concatenate(colors),  # all parts or none
         )
 
 
@@ -142,6 +152,26 @@ def pixel_rooms(
     return out
 
 
+def color_patch_labels(
+    obj_px: torch.Tensor,
+    col_px: torch.Tensor,
+    obj_patch: np.ndarray,
+    n_colors: int,
+    min_fraction: float = 0.4,
+) -> np.ndarray:
+    """Per-patch colour index consistent with the patch's object label.
+
+    obj_px, col_px (N, H, W) long pixel labels (-1 none); obj_patch (N, g, g) the patches' object labels
+    (`patch_labels` of obj_px). The majority is taken over (object, colour) pairs, so a patch half red
+    chair, half dull rug is not a "red rug": -1 where the winning pair's object is not the patch's."""
+    pair = torch.where((obj_px >= 0) & (col_px >= 0), obj_px * n_colors + col_px, -1)
+    n_pairs = (int(obj_px.max()) + 1) * n_colors if obj_px.numel() and int(obj_px.max()) >= 0 else n_colors
+    g = obj_patch.shape[1]
+    best = patch_labels(pair, g, max(n_pairs, 1), min_fraction).numpy()
+    ok = (best >= 0) & (best // n_colors == obj_patch)
+    return np.where(ok, best % n_colors, -1).astype(np.int16)
+
+
 def render_views(
     spec,
     built,
@@ -152,10 +182,12 @@ def render_views(
     min_fraction: float = 0.4,
 ) -> PatchDataset:
     """Render `views` labelled frames of one scene from random navigable poses (uniform yaw)."""
+    from robot_nav.language.vocab import COLOR_WORDS
     from robot_nav.robot.spec import load_robot_spec
     from robot_nav.scenes.navgrid import build_navgrid
     from robot_nav.sim.config import SimConfig
     from robot_nav.sim.sim_robot import SimRobot
+    from robot_nav.tasks.instructions import color_name
 
     robot_spec = robot_spec or load_robot_spec()
     nav = build_navgrid(spec, robot_radius=robot_spec.footprint_radius)
@@ -170,7 +202,11 @@ def render_views(
         else (min(p[0] for p in xs), min(p[1] for p in xs), max(p[0] for p in xs), max(p[1] for p in xs))
     )
     rgrid, rorigin, room_types = room_index_grid(spec.rooms, 0.05, bounds)
-    images, obj_px, room_px = [], [], []
+    # spec object id (= its body's name) -> index of its colour word (-1: too dull to name)
+    color_of = {
+        o.id: COLOR_WORDS.index(w) if (w := color_name(o.color)) in COLOR_WORDS else -1 for o in spec.objects
+    }
+    images, obj_px, room_px, col_px = [], [], [], []
     cats: list[str] = []
     robot = SimRobot(robot_spec, built, SimConfig(render_segmentation=True, seed=seed))
     try:
@@ -183,6 +219,7 @@ def render_views(
             gt = robot.ground_truth()
             seg = gt.segmentation
             lab = np.full(seg.shape, -1, dtype=np.int64)
+            col = np.full(seg.shape, -1, dtype=np.int64)
             for inst in np.unique(seg):
                 if inst < 0:
                     continue
@@ -192,8 +229,10 @@ def render_views(
                 if cat not in cats:
                     cats.append(cat)
                 lab[seg == inst] = cats.index(cat)
+                col[seg == inst] = color_of.get(robot.loaded_scene.instance_names.get(int(inst), ""), -1)
             images.append(obs.rgb)
             obj_px.append(lab)
+            col_px.append(col)
             room_px.append(
                 pixel_rooms(obs.depth, obs.intrinsics, robot.camera_pose(), rgrid, rorigin, 0.05).astype(
                     np.int64
@@ -206,7 +245,8 @@ def render_views(
     room_t = torch.from_numpy(np.stack(room_px))
     ol = patch_labels(obj_t, grid_size, max(len(objs), 1), min_fraction).numpy().astype(np.int16)
     rl = patch_labels(room_t, grid_size, max(len(room_types), 1), min_fraction).numpy().astype(np.int16)
-    ds = PatchDataset(np.stack(images), ol, rl, objs, room_types, (spec.name,) * views)
+    cl = color_patch_labels(obj_t, torch.from_numpy(np.stack(col_px)), ol, len(COLOR_WORDS), min_fraction)
+    ds = PatchDataset(np.stack(images), ol, rl, objs, room_types, (spec.name,) * views, cl)
     return ds.remap(tuple(sorted(objs)), tuple(sorted(room_types)))
 
 
@@ -336,6 +376,7 @@ def save_dataset(ds: PatchDataset, path) -> None:
         object_labels=ds.object_labels,
         room_labels=ds.room_labels,
         meta=np.array(json.dumps([ds.object_classes, ds.room_classes, ds.scene_names])),
+        **({} if ds.color_labels is None else {"color_labels": ds.color_labels}),
     )
     tmp.replace(path)
 
@@ -343,8 +384,15 @@ def save_dataset(ds: PatchDataset, path) -> None:
 def load_dataset(path) -> PatchDataset:
     with np.load(path, allow_pickle=False) as z:
         objs, rooms, scenes = json.loads(str(z["meta"]))
+        colors = z["color_labels"] if "color_labels" in z.files else None
         return PatchDataset(
-            z["images"], z["object_labels"], z["room_labels"], tuple(objs), tuple(rooms), tuple(scenes)
+            z["images"],
+            z["object_labels"],
+            z["room_labels"],
+            tuple(objs),
+            tuple(rooms),
+            tuple(scenes),
+            colors,
         )
 
 
@@ -354,15 +402,27 @@ def load_dataset(path) -> PatchDataset:
 
 
 def synthetic_dataset(
-    n: int, classes: int = 4, rooms: int = 2, size: int = 64, grid: int = 8, seed: int = 0
+    n: int,
+    classes: int = 4,
+    rooms: int = 2,
+    size: int = 64,
+    grid: int = 8,
+    seed: int = 0,
+    colors: int = 0,
 ) -> PatchDataset:
-    """Coloured rectangles on a room-coloured background: object label = rectangle colour class."""
+    """Coloured rectangles on a room-coloured background: object label = rectangle colour class.
+
+    `colors` > 0: each rectangle also gets one of that many colour labels (indices into
+    `vocab.COLOR_WORDS`), drawn independently of its class, as a tint (half the rectangle's rgb) and a
+    stripe pattern of the class (so class and colour are both visible)."""
     rng = np.random.default_rng(seed)
     palette = rng.uniform(0.1, 0.9, (classes, 3))
     room_pal = rng.uniform(0.2, 0.8, (rooms, 3))
+    tints = rng.uniform(0.0, 1.0, (max(colors, 1), 3))
     imgs = np.zeros((n, size, size, 3), np.float32)
     obj = np.zeros((n, size, size), np.int64)  # class 0 = background ("wall")
     room = np.zeros((n, size, size), np.int64)
+    col = np.full((n, size, size), -1, np.int64)
     for i in range(n):
         r = int(rng.integers(rooms))
         imgs[i] = room_pal[r]
@@ -374,12 +434,18 @@ def synthetic_dataset(
             x1, y1 = x0 + rng.integers(size // 4, size // 2), y0 + rng.integers(size // 4, size // 2)
             imgs[i, y0:y1, x0:x1] = palette[c]
             obj[i, y0:y1, x0:x1] = c
+            if colors:
+                k = int(rng.integers(colors))
+                imgs[i, y0:y1, x0:x1] = 0.5 * tints[k]
+                imgs[i, y0:y1:2, x0:x1] += 0.5 * palette[c]  # every other row shows the class
+                col[i, y0:y1, x0:x1] = k
     imgs = np.clip(imgs + rng.normal(0, 0.03, imgs.shape), 0, 1)
     ol = patch_labels(torch.from_numpy(obj), grid, classes).numpy().astype(np.int16)
     rl = patch_labels(torch.from_numpy(room), grid, rooms).numpy().astype(np.int16)
     names = tuple(f"class_{k}" for k in range(classes))
     rnames = tuple(f"room_{k}" for k in range(rooms))
-    return PatchDataset((imgs * 255).astype(np.uint8), ol, rl, names, rnames)
+    cl = color_patch_labels(torch.from_numpy(obj), torch.from_numpy(col), ol, colors) if colors else None
+    return PatchDataset((imgs * 255).astype(np.uint8), ol, rl, names, rnames, (), cl)
 
 
 def _main(argv: list[str]) -> int:

@@ -8,7 +8,9 @@ with a learnable temperature (CLIP's logit scale).
 
 `LanguageScorer` turns an instruction into per-pixel alignment s(u, v): a softmax (at the learned
 temperature) over [goal landmark, other landmarks, background phrases, distractor class prototypes],
-taken relative to the patch's best phrase (r_k = p_k / max_j p_j, 1 where phrase k wins);
+taken relative to the patch's best phrase (r_k = p_k / max_j p_j, 1 where phrase k wins); with weights
+trained on colours (`ReasonerWeightsMeta.color_words`), a goal that names one ("the blue rug") also gets
+its other-colour variants ("the green rug", ...) as rivals, so a rug of another colour does not ground it;
 s = sum_k w_k r_k over the landmark phrases (goal weight largest), and r_goal separately; both
 upsampled to the image. `frame_scores` gives one score per image (mean of the top fraction of patch scores).
 
@@ -190,6 +192,7 @@ class ReasonerWeightsMeta:
     object_classes: tuple[str, ...]
     room_classes: tuple[str, ...]
     train_summary: str = ""  # free-text: data, steps, accuracy, command
+    color_words: tuple[str, ...] = ()  # colours taught by the colour x category term (empty: none)
 
 
 def save_weights(model: PatchEncoder, meta: ReasonerWeightsMeta, path: Path, half: bool = True) -> None:
@@ -223,6 +226,7 @@ def load_weights(path: Path) -> tuple[PatchEncoder, ReasonerWeightsMeta]:
             object_classes=tuple(doc["object_classes"]),
             room_classes=tuple(doc["room_classes"]),
             train_summary=str(doc.get("train_summary", "")),
+            color_words=tuple(str(c) for c in doc.get("color_words", ())),
         )
     except (ValueError, KeyError, TypeError) as exc:
         raise CheckpointError(f"language weights config {meta_path} is malformed: {exc}") from exc
@@ -276,6 +280,17 @@ class ScorerConfig:
             raise ConfigError(f"ScorerConfig.top_fraction must be in (0, 1], got {self.top_fraction}")
         if self.temperature is not None and not (self.temperature > 0.0):
             raise ConfigError(f"ScorerConfig.temperature must be > 0, got {self.temperature}")
+
+
+def color_rivals(goal_phrase: str, colors: tuple[str, ...]) -> list[str]:
+    """The goal phrase with its colour word swapped for each other colour of `colors` ('blue rug' ->
+    ['black rug', ...]); [] when it names no colour of `colors` (or `colors` is empty)."""
+    words = goal_phrase.split()
+    at = [i for i, w in enumerate(words) if w in colors]
+    if not at:
+        return []
+    i = at[0]
+    return [" ".join([*words[:i], c, *words[i + 1 :]]) for c in colors if c != words[i]]
 
 
 @dataclass(frozen=True)
@@ -346,6 +361,10 @@ class LanguageScorer:
         land_emb = self.text.encode(land_phr)  # (L, D)
         bg_emb = self.text.encode(list(BACKGROUND_PHRASES))
         phrases, embs = list(land_phr) + list(BACKGROUND_PHRASES), [land_emb, bg_emb]
+        rivals = color_rivals(land_phr[0], self.meta.color_words)
+        if rivals:
+            phrases += rivals
+            embs.append(self.text.encode(rivals))
         if self.config.use_distractors:
             if self._class_emb is None:
                 self._class_emb = self.text.encode(list(self._class_phrases))

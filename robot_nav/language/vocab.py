@@ -136,3 +136,28 @@ def build_phrase_bank(names: tuple[str, ...], encoder, room: bool = False) -> Ph
         reps = np.resize(np.arange(len(ps)), p_max)
         out[c] = e[reps]
     return PhraseBank(tuple(names), phrases, out)
+
+
+# Colour words of the patch encoder's colour-attributed target: what `tasks.instructions.color_name` says of
+# an object's rgb ("dark", its word for dull dark colours, is never said in an instruction, so not here).
+COLOR_WORDS: tuple[str, ...] = (
+    "black", "white", "gray", "red", "brown", "orange", "yellow", "green", "blue", "purple", "pink",
+)  # fmt: skip
+
+
+def color_phrases(color: str, name: str) -> tuple[str, ...]:
+    """Phrasings of an object category with a colour: ('the blue rug', 'a blue rug')."""
+    text = category_text(name)
+    article = "an" if color[0] in "aeiou" else "a"
+    return (f"the {color} {text}", f"{article} {color} {text}")
+
+
+def build_color_bank(names: tuple[str, ...], encoder, colors: tuple[str, ...] = COLOR_WORDS) -> PhraseBank:
+    """Colour x category phrase bank: class index = object index * len(colors) + colour index."""
+    if not names or not colors:
+        raise ConfigError("build_color_bank needs at least one class name and one colour")
+    pairs = [(n, c) for n in names for c in colors]
+    phrases = tuple(color_phrases(c, n) for n, c in pairs)
+    embs = encoder.encode([p for ps in phrases for p in ps])  # (C * 2, D)
+    out = embs.reshape(len(pairs), 2, -1).astype(np.float32)
+    return PhraseBank(tuple(f"{c} {n}" for n, c in pairs), phrases, out)

@@ -5,6 +5,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from robot_nav.errors import ConfigError
 from robot_nav.language.data import (
     PatchDataset,
     load_dataset,
@@ -60,6 +61,23 @@ def test_remap_concat_and_cache_roundtrip(tmp_path):
     save_dataset(c, path)
     d = load_dataset(path)
     assert d.object_classes == c.object_classes and np.array_equal(d.object_labels, c.object_labels)
+    assert d.color_labels is None  # a part without colour labels: the concat has none
+
+
+def test_colour_labels_survive_remap_concat_and_cache(tmp_path):
+    a = synthetic_dataset(3, classes=3, rooms=2, size=32, grid=4, seed=0, colors=4)
+    assert a.color_labels is not None and a.color_labels.shape == a.object_labels.shape
+    assert set(np.unique(a.color_labels)) <= {-1, 0, 1, 2, 3} and (a.color_labels >= 0).any()
+    # colour only where an object (not the class-0 background) is
+    assert np.all(a.object_labels[a.color_labels >= 0] > 0)
+    c = PatchDataset.concat([a, a.remap(("class_2", "class_0", "class_1"), a.room_classes)])
+    assert np.array_equal(c.color_labels, np.concatenate([a.color_labels, a.color_labels]))
+    save_dataset(c, tmp_path / "c.npz")
+    assert np.array_equal(load_dataset(tmp_path / "c.npz").color_labels, c.color_labels)
+    with pytest.raises(ConfigError, match="color_labels"):
+        PatchDataset(
+            a.images, a.object_labels, a.room_labels, a.object_classes, a.room_classes, (), a.color_labels[:1]
+        )
 
 
 def test_render_views_of_a_procedural_scene():
@@ -74,6 +92,17 @@ def test_render_views_of_a_procedural_scene():
     assert "wall" in ds.object_classes or "floor" in ds.object_classes
     assert set(ds.room_classes) <= {r.type for r in spec.rooms}
     assert (ds.object_labels >= 0).mean() > 0.9 and (ds.room_labels >= 0).mean() > 0.5
+    # colour labels: the colour word of the spec object under the patch (walls/floors have none)
+    from robot_nav.language.vocab import COLOR_WORDS
+    from robot_nav.tasks.instructions import color_name
+
+    assert ds.color_labels is not None and ds.color_labels.shape == ds.object_labels.shape
+    labelled = ds.color_labels >= 0
+    assert labelled.any()
+    bg = [ds.object_classes.index(c) for c in ("wall", "floor", "ceiling") if c in ds.object_classes]
+    assert not np.isin(ds.object_labels[labelled], bg).any()
+    words = {COLOR_WORDS[k] for k in np.unique(ds.color_labels[labelled])}
+    assert words <= {color_name(o.color) for o in spec.objects}
 
 
 @pytest.mark.slow

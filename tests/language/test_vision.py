@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from robot_nav.errors import CheckpointError, ConfigError
-from robot_nav.language.data import synthetic_dataset
+from robot_nav.language.data import PatchDataset, synthetic_dataset
 from robot_nav.language.vision import (
     LanguageScorer,
     PatchEncoder,
@@ -179,3 +179,68 @@ def test_goal_margin_is_calibrated_against_the_best_rival(hash_encoder):
     # margin never exceeds the winner-take-all ratio r_goal (which is 1 for any win, however narrow)
     assert a.goal_margin_patch[0, :, 4:].min() > 0.5 and a.goal_margin_patch[0, :, :4].max() < 0.5
     assert np.all(a.goal_margin_patch <= a.goal_patch + 1e-6)
+
+
+def test_color_rivals_swap_the_colour_word_only():
+    from robot_nav.language.vision import color_rivals
+
+    assert color_rivals("blue rug", ("red", "blue", "green")) == ["red rug", "green rug"]
+    assert color_rivals("the rug", ("red", "blue")) == []
+    assert color_rivals("blue rug", ()) == []
+    assert color_rivals("big red sofa", ("red", "pink")) == ["big pink sofa"]
+
+
+def test_colour_trained_weights_ground_a_coloured_goal_against_its_other_colours(hash_encoder):
+    """The patch on the left shows a green rug, the right one the blue rug the instruction names: with
+    colour-trained weights the green rug loses to its own phrase (a rival); without, nothing says so."""
+    green, blue = hash_encoder.encode(["green rug", "blue rug"])
+    plain = ReasonerWeightsMeta(SMALL, ("rug", "wall"), ("kitchen",))
+    colored = ReasonerWeightsMeta(SMALL, ("rug", "wall"), ("kitchen",), "", ("green", "blue", "red"))
+    text = "walk into the kitchen and stop by the blue rug"
+    x = torch.rand(1, 3, 64, 64)
+    a0 = LanguageScorer(_FixedFeatures(green, blue), plain, hash_encoder).align(x, text)
+    a1 = LanguageScorer(_FixedFeatures(green, blue), colored, hash_encoder).align(x, text)
+    q = LanguageScorer(_FixedFeatures(green, blue), colored, hash_encoder).query(text)
+    assert "green rug" in q.phrases and "red rug" in q.phrases and q.phrases[0] == "blue rug"
+    assert a1.goal_margin_patch[0, :, :4].max() < 0.2  # the green rug: its own phrase wins
+    assert a0.goal_margin_patch[0, :, :4].min() > a1.goal_margin_patch[0, :, :4].max()
+    assert a1.goal_margin_patch[0, :, 4:].min() > 0.5  # the blue rug still grounds the goal
+
+
+def test_colour_term_learns_colour_given_the_class_and_leaves_a_colour_free_run_unchanged():
+    from robot_nav.language.train import TrainConfig, color_targets, evaluate_color, fit
+    from robot_nav.language.vocab import COLOR_WORDS
+
+    ds = synthetic_dataset(32, size=32, grid=4, seed=2, colors=3)
+    ob, rb = _random_bank(ds.object_classes), _random_bank(ds.room_classes, 1)
+    n = len(ds.object_classes) * len(COLOR_WORDS)
+    rng = np.random.default_rng(3)
+    e = rng.normal(size=(n, 2, 384)).astype(np.float32)
+    cb = PhraseBank(
+        tuple(f"c{i}" for i in range(n)),
+        tuple(("a", "b") for _ in range(n)),
+        e / np.linalg.norm(e, axis=-1, keepdims=True),
+    )
+    t = color_targets(ds)
+    assert np.all((t >= 0) == (ds.color_labels >= 0) & (ds.object_labels >= 0))
+    assert np.all(t[t >= 0] % len(COLOR_WORDS) == ds.color_labels[t >= 0])
+
+    def run(data, cfg, bank=None):
+        torch.manual_seed(0)
+        m = PatchEncoder(VisionConfig(image_size=32, width=16, blocks=1))
+        return m, fit(m, data, ob, rb, cfg, log=lambda s: None, color_bank=bank)[2]
+
+    base = TrainConfig(time_limit=600, max_steps=12, batch_size=8, threads=1)
+    no_color = PatchDataset(ds.images, ds.object_labels, ds.room_labels, ds.object_classes, ds.room_classes)
+    _, l_without = run(no_color, base)
+    _, l_with_labels = run(ds, base)
+    assert l_without == l_with_labels  # color_weight 0: same random stream, same run
+    m0 = PatchEncoder(VisionConfig(image_size=32, width=16, blocks=1))
+    acc0, n0 = evaluate_color(m0, ds, cb)
+    m, _ = run(ds, TrainConfig(time_limit=600, max_steps=80, batch_size=8, threads=1, color_weight=1.0), cb)
+    acc, n1 = evaluate_color(m, ds, cb)
+    assert n0 == n1 > 0 and acc > max(acc0, 0.6)  # chance among 11 colour words ~0.09
+    with pytest.raises(ConfigError, match="colour bank"):
+        fit(m, ds, ob, rb, TrainConfig(max_steps=1, color_weight=1.0), log=lambda s: None)
+    with pytest.raises(ConfigError, match="color_weight"):
+        TrainConfig(color_weight=-1.0)
