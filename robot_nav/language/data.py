@@ -165,9 +165,8 @@ def color_patch_labels(
     (`patch_labels` of obj_px). The majority is taken over (object, colour) pairs, so a patch half red
     chair, half dull rug is not a "red rug": -1 where the winning pair's object is not the patch's."""
     pair = torch.where((obj_px >= 0) & (col_px >= 0), obj_px * n_colors + col_px, -1)
-    n_pairs = (int(obj_px.max()) + 1) * n_colors if obj_px.numel() and int(obj_px.max()) >= 0 else n_colors
-    g = obj_patch.shape[1]
-    best = patch_labels(pair, g, max(n_pairs, 1), min_fraction).numpy()
+    n_pairs = (max(int(obj_px.max()), 0) + 1) * n_colors  # object indices run from 0 to obj_px.max()
+    best = patch_labels(pair, obj_patch.shape[1], n_pairs, min_fraction).numpy()
     ok = (best >= 0) & (best // n_colors == obj_patch)
     return np.where(ok, best % n_colors, -1).astype(np.int16)
 

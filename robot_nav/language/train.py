@@ -55,9 +55,7 @@ class TrainConfig:
     lr: float = 3e-3  # [-] AdamW peak learning rate (cosine decay over the time or step budget)
     weight_decay: float = 0.02  # [-]
     room_weight: float = 0.5  # [-] weight of the room-type InfoNCE term
-    color_weight: float = (
-        0.0  # [-] weight of the colour x category InfoNCE term (0 = off: the shipped weights)
-    )
+    color_weight: float = 0.0  # [-] weight of the colour x category InfoNCE term (0 = off, as shipped)
     balance_power: float = 0.5  # [-] class weights freq^-p in the loss (0 = none; wall/floor dominate)
     threads: int = 2  # [threads] torch intra-op threads
     render_workers: int = 2  # [processes] scenes rendered in parallel (the renders do not depend on it)
