@@ -14,7 +14,8 @@ import json
 from collections import defaultdict
 from pathlib import Path
 
-from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, read_results
+from compare_evals import ok_records  # benchmarks/compare_evals.py (this script's folder is on sys.path)
+
 from robot_nav.tasks.metrics import EpisodeMetrics, compare_paired
 
 NAMES = ("success", "spl", "ne", "osr", "collisions")
@@ -25,8 +26,7 @@ def pooled(dirs: list[Path], a: str, b: str) -> dict[str, dict[str, dict[str, fl
     ma: dict[str, list[EpisodeMetrics]] = defaultdict(list)
     mb: dict[str, list[EpisodeMetrics]] = defaultdict(list)
     for d in dirs:
-        recs = latest_by_key(read_results(Path(d) / RESULTS_FILE))
-        ok = {k: r for k, r in recs.items() if r.get("status") == "ok" and r.get("metrics")}
+        ok = ok_records(Path(d))
         for (episode, variant), r in sorted(ok.items()):
             if variant == a and (episode, b) in ok:
                 ma[r["task"]].append(EpisodeMetrics(**r["metrics"]))

@@ -190,8 +190,6 @@ def _fit(model, data, obj_bank, room_bank, config, log, color_bank):
             f"colour target: {int((yc_np >= 0).sum())} patches, "
             f"{len(color_bank.names)} colour x category pairs"
         )
-    else:  # same labels as the object term, unused: keeps the random stream of a colour-free run
-        yc_all = yo_all
     losses: list[float] = []
     accs: list[float] = []
     t0 = time.monotonic()
@@ -209,14 +207,15 @@ def _fit(model, data, obj_bank, room_bank, config, log, color_bank):
             g["lr"] = config.lr * warm * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * frac)))
         idx = torch.randint(0, len(data), (min(config.batch_size, len(data)),), generator=gen)
         x = prepare_images(images[idx], model.config.image_size)
-        x, yo, yr, yc = _augment(x, gen, yo_all[idx], yr_all[idx], yc_all[idx])
+        # the colour labels are flipped with the rest only when used (no extra random draws either way)
+        x, yo, yr, *yc = _augment(x, gen, yo_all[idx], yr_all[idx], *([yc_all[idx]] if use_color else []))
         feats = model(x)  # (B, D, g, g)
         scale = model.scale()
         lo, acc = patch_infonce(feats, yo, _draw_bank(obj_bank, gen), scale, w_obj)
         lr_, _ = patch_infonce(feats, yr, _draw_bank(room_bank, gen), scale, w_room)
         loss = lo + config.room_weight * lr_
         if use_color:
-            lc, _ = patch_infonce(feats, yc, _draw_bank(color_bank, gen), scale, w_col)
+            lc, _ = patch_infonce(feats, yc[0], _draw_bank(color_bank, gen), scale, w_col)
             loss = loss + config.color_weight * lc
         opt.zero_grad(set_to_none=True)
         loss.backward()
