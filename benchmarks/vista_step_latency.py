@@ -4,6 +4,7 @@
     python benchmarks/vista_step_latency.py --random-weights --threads 1       # no trained weights needed
     python benchmarks/vista_step_latency.py --sim --variant vista                 # PyBullet test room
     python benchmarks/vista_step_latency.py --compare-dtypes --steps 20   # fp32 vs bf16 frames and scores
+    python benchmarks/vista_step_latency.py --threads 2 --steps 15 --sample-steps 2   # fewer denoising steps
 
 K = 8 candidates (beam width), H = 4 model steps (8 planned actions, frame_stride 2 composed into 4), the
 shipped student (`weights/wm_student.pt`; bf16 where the CPU has bf16 hardware, else fp32: `--bf16`)
@@ -80,7 +81,13 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
     bf16 = {"auto": None, "on": True, "off": False}[args.bf16]
     term = build_score_term(
         args.variant,
-        ImaginationTermConfig(variant=args.variant, weights=str(weights), samples=args.samples, bf16=bf16),
+        ImaginationTermConfig(
+            variant=args.variant,
+            weights=str(weights),
+            samples=args.samples,
+            bf16=bf16,
+            sample_steps=args.sample_steps,
+        ),
     )
     if args.sim:
         from robot_nav.robot.spec import load_robot_spec
@@ -217,6 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--random-weights", action="store_true", help="time a random tiny student instead")
     ap.add_argument("--threads", type=int, default=2, help="torch threads")
     ap.add_argument("--samples", type=int, default=2, help="S rollouts per candidate")
+    ap.add_argument(
+        "--sample-steps", type=int, default=None, help="student denoising steps (default: the checkpoint's)"
+    )
     ap.add_argument("--steps", type=int, default=30, help="timed decisions")
     ap.add_argument("--warmup", type=int, default=3, help="decisions not timed")
     ap.add_argument("--sim", action="store_true", help="PyBullet test room instead of the analytic world")
@@ -244,6 +254,7 @@ def main(argv: list[str] | None = None) -> int:
             "weights": "random tiny student" if args.random_weights else str(weights),
             "threads": args.threads,
             "samples": args.samples,
+            "sample_steps": args.sample_steps or "checkpoint",
             "world": "sim test_room" if args.sim else "analytic two rooms 8x5 m",
             "machine": platform.processor() or platform.machine(),
             "cpu_bf16_hardware": bf16_is_fast(),

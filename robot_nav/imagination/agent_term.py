@@ -73,6 +73,8 @@ class ImaginationTermConfig:
     )
     head_weights: str | None = None  # I2V head; None = $ROBOT_NAV_I2V_WEIGHTS or weights/i2v_head.safetensors
     samples: int = 2  # S [rollouts] per candidate (different noise) for sigma_A and the spreads
+    sample_steps: int | None = None  # [denoising steps] of the student sampler; None = the checkpoint's
+    # (4 for the shipped student). 2 halves the rollout but weakens sigma_A (docs/value.md "Fewer steps")
     decode_every: int = 2  # [model steps] only every this-th predicted latent is decoded
     resolution: int = 64  # R [px] model frame size (observations are resized to it)
     top_k: int = 8  # K [candidates] of the final beam layer that are imagined
@@ -94,6 +96,11 @@ class ImaginationTermConfig:
             raise ConfigError(f"ImaginationTermConfig.bf16 must be True, False or None, got {self.bf16!r}")
         if not (isinstance(self.threads, int) and self.threads >= 0):
             raise ConfigError(f"ImaginationTermConfig.threads must be an int >= 0, got {self.threads!r}")
+        steps = self.sample_steps
+        if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
+            raise ConfigError(
+                f"ImaginationTermConfig.sample_steps must be None or an int >= 1, got {self.sample_steps!r}"
+            )
         for name in ("samples", "decode_every", "resolution", "top_k", "final_actions"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
@@ -409,7 +416,7 @@ def build_score_term(variant: str, config: ImaginationTermConfig | None = None) 
     from robot_nav.imagination.checkpoint import load_world_model
     from robot_nav.imagination.rollout import inference_dtype
 
-    wm = load_world_model(path, dtype=inference_dtype(cfg.bf16))
+    wm = load_world_model(path, sample_steps=cfg.sample_steps, dtype=inference_dtype(cfg.bf16))
     try:
         from robot_nav.language.text import shared_text_encoder
         from robot_nav.language.vision import LanguageScorer

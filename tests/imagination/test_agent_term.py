@@ -118,6 +118,8 @@ def test_missing_weights_and_unknown_variant(tmp_path: Path) -> None:
         ImaginationTermConfig(samples=0)
     with pytest.raises(ConfigError, match=r"bf16.*'yes'"):
         ImaginationTermConfig(bf16="yes")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match=r"sample_steps.*0"):
+        ImaginationTermConfig(sample_steps=0)
 
 
 def test_broken_head_weights_are_named(tiny_wm: Path, tmp_path: Path) -> None:
@@ -267,6 +269,9 @@ def test_build_score_term_with_real_language_scorer(tiny_wm: Path, monkeypatch: 
     agent, robot = make_agent(term)
     info = agent.step(robot.observe())
     assert info.mode is StepMode.PLAN and term.last_debug is not None
+    assert term.wm.sample_steps == load_world_model(tiny_wm).sample_steps  # the checkpoint's (2 here)
+    fewer = build_score_term("vistav2", ImaginationTermConfig(weights=str(tiny_wm), sample_steps=1))
+    assert fewer.wm.sample_steps == 1
 
 
 def test_recorder_logs_imagination(tiny_wm: Path, tmp_path: Path) -> None:
