@@ -1,16 +1,21 @@
 """Gating sweep of vistav2: SR, SPL and fallback rate against the gate percentile theta (issue 6, item 3).
 
-    OMP_NUM_THREADS=1 nice -n 10 python benchmarks/vista_theta_sweep.py --split val_seen --episodes 30 \\
-        --thetas 0.2 0.4 0.6 0.8 1.0 --json benchmarks/vista_theta_val_seen.json \\
-        --png benchmarks/vista_theta_val_seen.png
+    python benchmarks/vista_theta_sweep.py --split val_seen --episodes 30 --workers 2 \\
+        --thetas 0.2 0.4 0.6 0.8 1.0 --out benchmarks/theta_sweep/val_seen
     (the same with --split val_unseen for the report; tune theta on val_seen only)
 
-For every theta the shipped vistav2 term (`build_score_term`, `FusionConfig(theta=...)`) runs the first
-`--episodes` episodes of the split (evenly spread over its sorted episode ids, same seeds for every theta)
-closed loop through `robot_nav.agent.runner.execute_run`. Fallback rate = share of imagined candidates
-whose imagination term the gate dropped. SR / SPL get a 95 % normal-approximation CI over episodes.
-The PNG is drawn with OpenCV (no matplotlib here). Runs one process, sequentially: expect
-episodes x thetas x ~1-3 min on the loaded 2-core machine.
+Every theta is one `robot-nav eval` of vistav2 alone (`EvalConfig.gate_theta`, `--gate-theta` on the CLI)
+in `OUT/theta_<theta>/`: the same episodes and per-episode seeds for every theta, crash-safe and resumable
+(rerun the same command: finished pairs are skipped, a failed episode is recorded and the sweep goes on),
+parallel over `--workers`. Then, per theta, over all finished episodes of both tasks:
+
+- SR and SPL with 95 % percentile-bootstrap CIs (`tasks.metrics.aggregate`),
+- the paired difference against `--reference` (default 0.6, the shipped gate) on the episodes both have,
+- fallback rate = share of imagined candidates whose imagination term the gate dropped, and the share of
+  imagined decisions whose choice the imagination term changed (`RunResult.imagination`).
+
+Writes `OUT/sweep.json` and `OUT/sweep.png` (OpenCV; SR / SPL with CI bars, fallback rate).
+`--summary-only` re-reads the directories without running anything.
 """
 
 from __future__ import annotations
@@ -20,81 +25,60 @@ import itertools
 import json
 import math
 import sys
-import time
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
 
 
-def _ci(values: list[float]) -> tuple[float, float]:
-    v = np.asarray(values, dtype=np.float64)
-    if v.size == 0:
-        return math.nan, math.nan
-    half = 1.96 * float(v.std(ddof=1)) / math.sqrt(v.size) if v.size > 1 else math.nan
-    return float(v.mean()), half
+def theta_dir(out: Path, theta: float) -> Path:
+    return out / f"theta_{theta:.2f}"
 
 
-def run_theta(theta: float, episodes: list, args: argparse.Namespace) -> dict:
-    from robot_nav.agent import runner
-    from robot_nav.imagination.agent_term import ImaginationTermConfig, build_score_term
-    from robot_nav.value.fusion import FusionConfig
+def _stat(summary: Any, name: str) -> dict[str, float | None]:
+    s = next(m for m in summary.stats if m.name == name)
 
-    cfg = ImaginationTermConfig(
-        variant="vistav2", fusion=FusionConfig(theta=theta), threads=args.threads, weights=args.weights
-    )
-    term = build_score_term("vistav2", cfg)
-    counts = {"imagined": 0, "gated": 0}
-    orig = term.score
+    def f(x: float) -> float | None:
+        return float(x) if math.isfinite(x) else None
 
-    def score(candidates, context):
-        out = orig(candidates, context)
-        d = term.last_debug
-        if d is not None and d.step == context.step and len(d.candidates) and d.candidates[0] in candidates:
-            counts["imagined"] += len(d.keep)
-            counts["gated"] += int((~d.keep).sum())
-        return out
+    return {"mean": f(s.mean), "ci_low": f(s.ci_low), "ci_high": f(s.ci_high), "n": int(s.n)}
 
-    term.score = score  # type: ignore[method-assign]
-    runner._component_cache[("imagination", "vistav2")] = term
-    rows = []
-    for ep in episodes:
-        t = time.perf_counter()
-        config = runner.RunConfig(
-            split=args.split,
-            episode_id=ep.episode_id,
-            variant="vistav2",
-            max_steps=args.max_steps,
-            seed=args.seed,
-        )
-        res = runner.execute_run(config, ep, runner.split_scene_hash(args.split, ep.scene_id))
-        m = res.metrics
-        rows.append(
-            {
-                "episode_id": ep.episode_id,
-                "success": float(m.success) if m else math.nan,
-                "spl": float(m.spl) if m else math.nan,
-                "steps": res.steps,
-                "wall_s": round(time.perf_counter() - t, 1),
-            }
-        )
-        print(
-            f"theta {theta}: {ep.episode_id} success {rows[-1]['success']} spl {rows[-1]['spl']:.2f}",
-            flush=True,
-        )
-    sr, sr_ci = _ci([r["success"] for r in rows])
-    spl, spl_ci = _ci([r["spl"] for r in rows])
-    fallback = counts["gated"] / counts["imagined"] if counts["imagined"] else math.nan
-    return {
-        "theta": theta,
-        "sr": sr,
-        "sr_ci95": sr_ci,
-        "spl": spl,
-        "spl_ci95": spl_ci,
-        "fallback_rate": fallback,
-        "imagined_candidates": counts["imagined"],
-        "episodes": rows,
+
+def summarise_theta(out_dir: Path, theta: float, reference: dict[str, Any] | None) -> dict[str, Any]:
+    """SR / SPL (CIs), paired differences against `reference` records, fallback and changed-choice rates."""
+    from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, read_results
+    from robot_nav.tasks.metrics import EpisodeMetrics, aggregate, compare_paired
+
+    recs = latest_by_key(read_results(out_dir / RESULTS_FILE)) if (out_dir / RESULTS_FILE).is_file() else {}
+    ok = {
+        k[0]: r for k, r in recs.items() if k[1] == "vistav2" and r.get("status") == "ok" and r.get("metrics")
     }
+    failed = sum(1 for k, r in recs.items() if k[1] == "vistav2" and r.get("status") != "ok")
+    row: dict[str, Any] = {"theta": theta, "dir": str(out_dir), "episodes": len(ok), "failed": failed}
+    if not ok:
+        return row
+    metrics = [EpisodeMetrics(**r["metrics"]) for r in ok.values()]
+    summary = aggregate(metrics)
+    row["sr"], row["spl"] = _stat(summary, "success"), _stat(summary, "spl")
+    img = [r.get("imagination") or {} for r in ok.values()]
+    cand = sum(int(i.get("candidates") or 0) for i in img)
+    gated = sum(int(i.get("gated") or 0) for i in img)
+    dec = sum(int(i.get("decisions") or 0) for i in img)
+    changed = sum(int(i.get("changed_choice") or 0) for i in img)
+    row["fallback_rate"] = gated / cand if cand else None
+    row["changed_choice_rate"] = changed / dec if dec else None
+    row["imagined_decisions"] = dec
+    if reference is not None:
+        common = sorted(set(ok) & set(reference))
+        if common:
+            a = [EpisodeMetrics(**reference[e]["metrics"]) for e in common]
+            b = [EpisodeMetrics(**ok[e]["metrics"]) for e in common]
+            row["paired_vs_reference"] = {
+                d.name: {"diff": d.mean_diff, "ci_low": d.ci_low, "ci_high": d.ci_high, "n": d.n}
+                for d in compare_paired(a, b, names=("success", "spl"))
+            }
+    return row
 
 
 def plot(results: list[dict], path: Path, title: str) -> None:
@@ -124,7 +108,17 @@ def plot(results: list[dict], path: Path, title: str) -> None:
         ("fallback_rate", (60, 160, 60), "fallback"),
     )
     for i, (key, color, name) in enumerate(series):
-        pts = [pt(r["theta"], r[key]) for r in results if math.isfinite(r[key])]
+        pts = []
+        for r in results:
+            v = r.get(key)
+            mean = v.get("mean") if isinstance(v, dict) else v
+            if mean is None or not math.isfinite(mean):
+                continue
+            pts.append(pt(r["theta"], mean))
+            if isinstance(v, dict) and v.get("ci_low") is not None and v.get("ci_high") is not None:
+                dx = 4 * (i - 0.5)  # SR / SPL bars side by side
+                a, b = pt(r["theta"], v["ci_low"]), pt(r["theta"], v["ci_high"])
+                cv2.line(img, (int(a[0] + dx), a[1]), (int(b[0] + dx), b[1]), color, 1)
         for a, b in itertools.pairwise(pts):
             cv2.line(img, a, b, color, 2)
         for p in pts:
@@ -141,34 +135,79 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--split", default="val_seen")
     ap.add_argument("--episodes", type=int, default=30)
+    ap.add_argument(
+        "--task", choices=("r2r", "objectnav"), default=None, help="only this task (default both)"
+    )
     ap.add_argument("--thetas", type=float, nargs="+", default=[0.2, 0.4, 0.6, 0.8, 1.0])
+    ap.add_argument("--reference", type=float, default=0.6, help="theta the others are paired against")
     ap.add_argument("--max-steps", type=int, default=500)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--weights", default=None, help="world-model checkpoint (default weights/wm_student.pt)")
-    ap.add_argument("--json", default="vista_theta_sweep.json")
-    ap.add_argument("--png", default="vista_theta_sweep.png")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, required=True, help="sweep directory (one eval directory per theta)")
+    ap.add_argument("--summary-only", action="store_true", help="run nothing; summarise what is there")
     args = ap.parse_args(argv)
-    from robot_nav.agent.runner import load_split_episodes
+    from robot_nav.agent.evaluate import EvalConfig, run_eval
+    from robot_nav.errors import RobotNavError
 
-    eps = sorted(load_split_episodes(args.split), key=lambda e: e.episode_id)
-    if not eps:
-        print(f"split {args.split} has no available episodes", file=sys.stderr)
-        return 2
-    idx = np.linspace(0, len(eps) - 1, min(args.episodes, len(eps))).round().astype(int)
-    chosen = [eps[i] for i in dict.fromkeys(idx.tolist())]
-    results = [run_theta(t, chosen, args) for t in args.thetas]
+    thetas = sorted(dict.fromkeys(args.thetas))
+    order = ([args.reference] if args.reference in thetas else []) + [
+        t for t in thetas if t != args.reference
+    ]
+    for theta in order:  # the reference first: every later theta can be paired against it
+        try:
+            run_eval(
+                EvalConfig(
+                    split=args.split,
+                    variants=("vistav2",),
+                    episodes=args.episodes,
+                    out_dir=theta_dir(args.out, theta),
+                    workers=args.workers,
+                    seed=args.seed,
+                    max_steps=args.max_steps,
+                    task=args.task,
+                    gate_theta=theta,
+                    summary_only=args.summary_only,
+                    progress=False,
+                )
+            )
+        except RobotNavError as exc:  # e.g. nothing recorded yet with --summary-only: summarise the rest
+            print(f"theta {theta}: {exc}", file=sys.stderr)
+    from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, read_results
+
+    ref_path = theta_dir(args.out, args.reference) / RESULTS_FILE
+    reference = None
+    if ref_path.is_file():
+        reference = {
+            k[0]: r
+            for k, r in latest_by_key(read_results(ref_path)).items()
+            if k[1] == "vistav2" and r.get("status") == "ok" and r.get("metrics")
+        }
+    results = [summarise_theta(theta_dir(args.out, t), t, reference) for t in thetas]
     out = {
         "split": args.split,
-        "episodes": [e.episode_id for e in chosen],
+        "task": args.task,
+        "episodes_requested": args.episodes,
         "max_steps": args.max_steps,
         "seed": args.seed,
-        "command": " ".join(sys.argv),
+        "reference_theta": args.reference,
+        "command": " ".join(["python", "benchmarks/vista_theta_sweep.py", *(argv or sys.argv[1:])]),
         "results": results,
     }
-    Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
-    plot(results, Path(args.png), f"vistav2 gate sweep, {args.split}, {len(chosen)} episodes")
-    print(f"wrote {args.json} and {args.png}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "sweep.json").write_text(json.dumps(out, indent=1) + "\n")
+    n = min((r["episodes"] for r in results), default=0)
+    plot(
+        [r for r in results if r["episodes"]] or results,
+        args.out / "sweep.png",
+        f"vistav2 gate sweep, {args.split}, {n} episodes per theta",
+    )
+    for r in results:
+        sr, spl = r.get("sr") or {}, r.get("spl") or {}
+        print(
+            f"theta {r['theta']:.2f}: n {r['episodes']} (failed {r['failed']}) SR {sr.get('mean')} "
+            f"SPL {spl.get('mean')} fallback {r.get('fallback_rate')} changed {r.get('changed_choice_rate')}"
+        )
+    print(f"wrote {args.out / 'sweep.json'} and {args.out / 'sweep.png'}")
     return 0
 
 

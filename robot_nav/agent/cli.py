@@ -72,6 +72,17 @@ def _add_goal_signal_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_gate_theta_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--gate-theta",
+        type=float,
+        default=None,
+        metavar="THETA",
+        help="vistav2's sigma_A gate percentile in [0, 1] (default: the shipped 0.6; 1 = never gate); "
+        "other variants ignore it",
+    )
+
+
 def _run(args: argparse.Namespace) -> int:
     from robot_nav.agent.runner import RunConfig, run_episode_cli
     from robot_nav.robot.cli import robot_config_from_args
@@ -95,6 +106,7 @@ def _run(args: argparse.Namespace) -> int:
         guard=args.guard,
         goal_signal=args.goal_signal,
         localization=args.localization,
+        gate_theta=args.gate_theta,
     )
     r = run_episode_cli(cfg)
     head = f"run: {r.variant} on {r.episode_id or r.scene} ({r.steps} steps, stop: {r.stop_reason}"
@@ -157,6 +169,7 @@ def _eval_config(args: argparse.Namespace, sim: SimConfig) -> Any:
         goal_signal=args.goal_signal,
         selection=args.selection,
         localization=args.localization,
+        gate_theta=args.gate_theta,
     )
 
 
@@ -249,6 +262,7 @@ def _add_eval_args(e: argparse.ArgumentParser) -> None:
     e.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
     _add_goal_signal_arg(e)
     _add_localization_arg(e)
+    _add_gate_theta_arg(e)
     e.add_argument(
         "--selection",
         choices=("sources", "scenes"),
@@ -289,6 +303,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
     _add_goal_signal_arg(p)
     _add_localization_arg(p)
+    _add_gate_theta_arg(p)
     _add_fault_arg(p)
     p.set_defaults(func=_run)
 

@@ -94,6 +94,7 @@ _RESUME_KEYS: tuple[str, ...] = (
     "selection",
     "localization",
     "record_version",
+    "gate_theta",
 )
 # value of a resume key in an eval_config.json written before the key existed
 _RESUME_DEFAULTS: dict[str, Any] = {
@@ -101,6 +102,7 @@ _RESUME_DEFAULTS: dict[str, Any] = {
     "goal_signal": None,
     "selection": "scenes",
     "localization": "odometry",  # before scan matching existed (2026-12-17)
+    "gate_theta": None,  # the shipped gate percentile
 }
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in
 # proportion; "scenes" = interleave scenes in file order (before 2026-12-17: a small N drew procedural
@@ -132,12 +134,14 @@ class EvalConfig:
     goal_signal: str | None = None  # the reasoner's goal channel (--goal-signal); None = its default
     selection: str = "sources"  # [-] episode selection (SELECTIONS): "sources" mixes scene sources
     localization: str = "scan_match"  # [-] runner.LOCALIZATIONS: the pose the agent maps with
+    gate_theta: float | None = None  # [-] vistav2's sigma_A gate percentile (--gate-theta); None = shipped
 
     def __post_init__(self) -> None:
-        from robot_nav.agent.runner import check_goal_signal, check_localization
+        from robot_nav.agent.runner import check_gate_theta, check_goal_signal, check_localization
 
         check_goal_signal(self.goal_signal)
         check_localization(self.localization)
+        check_gate_theta(self.gate_theta)
         if self.selection not in SELECTIONS:
             raise ConfigError(f"--selection must be one of {', '.join(SELECTIONS)}, got {self.selection!r}")
         if self.backend not in BACKENDS:
@@ -384,6 +388,7 @@ def run_job(job: EvalJob) -> dict[str, Any]:
         "pose_error_m": result.pose_error_m,
         "pose_heading_error_rad": result.pose_heading_error_rad,
         "scan_match_rate": result.scan_match_rate,
+        "imagination": out.get("imagination"),
         "latency": out["latency"],
         "step_times": out["step_times"],
         "sim_time_s": result.sim_time_s,
@@ -528,9 +533,10 @@ def plan_eval(config: EvalConfig) -> EvalPlan:
                 guard=config.guard,
                 goal_signal=config.goal_signal,
                 localization=config.localization,
+                gate_theta=config.gate_theta,
             )
             jobs.append(EvalJob(ep, v, seed, run, hashes(ep.scene_id)))
-    _check_variants_runnable(config.variants, jobs, config.goal_signal)
+    _check_variants_runnable(config.variants, jobs, config.goal_signal, config.gate_theta)
     return EvalPlan(config, out, episodes, resolved, current, tuple(jobs), n_skipped)
 
 
@@ -684,7 +690,10 @@ def _mix_sources(
 
 
 def _check_variants_runnable(
-    variants: Sequence[str], jobs: Sequence[EvalJob], goal_signal: str | None = None
+    variants: Sequence[str],
+    jobs: Sequence[EvalJob],
+    goal_signal: str | None = None,
+    gate_theta: float | None = None,
 ) -> None:
     """Fail before any episode when a variant's required components are missing here (clear message); the
     reasoner is loaded with the eval's goal signal (the one in-process runs then reuse)."""
@@ -696,7 +705,7 @@ def _check_variants_runnable(
             continue
         for comp in variant_requirements(variant_config(v)):
             try:
-                load_component(comp, v, goal_signal)
+                load_component(comp, v, goal_signal, gate_theta)
             except RobotNavError as exc:
                 raise ConfigError(f"variant {v!r} cannot run here: {exc}") from None
 

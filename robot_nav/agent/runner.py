@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from robot_nav.agent.agent import VARIANTS, Agent, AgentConfig, StepInfo, variant_config
+from robot_nav.agent.agent import VARIANTS, Agent, AgentConfig, StepInfo, StepMode, variant_config
 from robot_nav.agent.cli import DEFAULT_SPLIT
 from robot_nav.agent.loop import run_episode
 from robot_nav.agent.planner import PlannerLimits
@@ -75,10 +75,14 @@ class RunConfig:
     # the reasoner's goal channel (language.prior.PriorConfig.goal_signal); None = its default
     goal_signal: str | None = None
     localization: str = "scan_match"  # [-] LOCALIZATIONS: pose the agent maps with
+    # [-] vistav2's sigma_A gate percentile (value.fusion.FusionConfig.theta); None = the shipped default.
+    # Variants without the gate ignore it
+    gate_theta: float | None = None
 
     def __post_init__(self) -> None:
         check_goal_signal(self.goal_signal)
         check_localization(self.localization)
+        check_gate_theta(self.gate_theta)
         if self.episode_id is not None and self.instruction is not None:
             raise ConfigError("give at most one of --episode ID and --instruction TEXT")
         if self.instruction is not None and (
@@ -125,6 +129,64 @@ class LatencySummary:
 
 
 @dataclass(frozen=True)
+class ImaginationStats:
+    """What the imagination term (vista / vistav2) did over one run: how often it ran, what the gate dropped,
+    and how often it changed the decision against the same candidates ranked without it."""
+
+    decisions: int  # [-] decisions the world model ran at (the final beam layer had candidates)
+    candidates: int  # [-] candidates imagined, summed over those decisions
+    gated: int  # [-] of them, dropped by the sigma_A gate (vistav2; 0 for vista)
+    fallback_rate: float  # [-] gated / candidates (nan when nothing was imagined)
+    changed_choice: int  # [-] decisions whose chosen candidate is not the best one without the term
+    changed_target: int  # [-] of them, where the two lead to different targets (another frontier / goal)
+    rollout_s: LatencySummary  # world-model rollout per imagined decision
+    i2v_s: LatencySummary  # I2V + splatting + fusion (vistav2) / frame scoring (vista) per imagined decision
+
+
+class ImaginationTally:
+    """Accumulates `ImaginationStats` from the `StepInfo` of every decision (`observe`, then `stats`)."""
+
+    def __init__(self, term_name: str = "imagination") -> None:
+        self.term_name = term_name
+        self.decisions = self.candidates = self.gated = self.changed_choice = self.changed_target = 0
+        self.rollout_s: list[float] = []
+        self.i2v_s: list[float] = []
+
+    def observe(self, info: StepInfo) -> None:
+        if self.term_name not in info.term_names:
+            return
+        i = info.term_names.index(self.term_name)
+        d = info.term_debug[i] if i < len(info.term_debug) else None
+        if d is None or getattr(d, "step", None) != info.step or not len(d.candidates):
+            return  # the term did not run at this decision (spin, search, an earlier beam layer)
+        self.decisions += 1
+        self.candidates += len(d.keep)
+        self.gated += int((~np.asarray(d.keep, dtype=bool)).sum())
+        self.rollout_s.append(float(d.rollout_s))
+        self.i2v_s.append(float(d.i2v_s))
+        plan = info.plan
+        if plan is None or info.mode is not StepMode.PLAN or not plan.candidates:
+            return
+        without = np.asarray(plan.total_scores, dtype=np.float64) - info.term_scores[i]
+        alt = int(np.argmax(without))
+        if without[alt] > without[0]:  # candidates[0] is the chosen (best fused) one
+            self.changed_choice += 1
+            self.changed_target += plan.candidates[alt].target != plan.candidates[0].target
+
+    def stats(self) -> ImaginationStats:
+        return ImaginationStats(
+            decisions=self.decisions,
+            candidates=self.candidates,
+            gated=self.gated,
+            fallback_rate=self.gated / self.candidates if self.candidates else math.nan,
+            changed_choice=self.changed_choice,
+            changed_target=self.changed_target,
+            rollout_s=LatencySummary.of(self.rollout_s),
+            i2v_s=LatencySummary.of(self.i2v_s),
+        )
+
+
+@dataclass(frozen=True)
 class RunResult:
     episode_id: str | None  # None for a free-text instruction
     scene: str
@@ -158,6 +220,7 @@ class RunResult:
     pose_error_m: float = 0.0  # [m] final |agent's pose estimate (what it mapped with) - ground truth|
     pose_heading_error_rad: float = 0.0  # [rad] final |estimate yaw - ground-truth yaw|
     scan_match_rate: float = 0.0  # [-] fraction of frames whose pose the scan matcher corrected
+    imagination: ImaginationStats | None = None  # vista / vistav2: what the imagination term did; else None
 
     def to_json(self) -> dict[str, Any]:
         from robot_nav.viz.jsonable import to_jsonable
@@ -187,15 +250,22 @@ def _load_reasoner(goal_signal: str | None = None) -> Any:
     return reasoner
 
 
-def _load_imagination(variant: str) -> Any:
-    """The world-model room's imagination ScoreTerm for `variant` (`robot_nav.imagination.agent_term`)."""
+def _load_imagination(variant: str, gate_theta: float | None = None) -> Any:
+    """The world-model room's imagination ScoreTerm for `variant` (`robot_nav.imagination.agent_term`);
+    `gate_theta` overrides vistav2's gate percentile (None: the shipped FusionConfig)."""
     try:
         from robot_nav.imagination import agent_term  # type: ignore[attr-defined]
     except ImportError as exc:
         raise RobotNavError(
             f"imagination term unavailable (robot_nav.imagination.agent_term: {exc})"
         ) from exc
-    term = agent_term.build_score_term(variant)
+    if gate_theta is None or variant != "vistav2":
+        term = agent_term.build_score_term(variant)
+    else:
+        from robot_nav.value.fusion import FusionConfig
+
+        cfg = agent_term.ImaginationTermConfig(variant=variant, fusion=FusionConfig(theta=gate_theta))
+        term = agent_term.build_score_term(variant, cfg)
     cfg = getattr(term, "config", None)
     shas: dict[str, str] = {}
     for name, getter in (("world_model", "weights_path"), ("i2v_head", "head_path")):
@@ -216,12 +286,21 @@ _loaded_weights: dict[str, str] = {}
 _term_weights: dict[str, dict[str, str]] = {}
 
 
-# Component loaders by name, called as loader(variant, goal_signal); each returns the component or raises
-# RobotNavError saying why it is missing.
-COMPONENT_LOADERS: dict[str, Callable[[str, str | None], Any]] = {
-    "reasoner": lambda variant, goal_signal: _load_reasoner(goal_signal),
-    "imagination": lambda variant, goal_signal: _load_imagination(variant),
+# Component loaders by name, called as loader(variant, goal_signal, gate_theta); each returns the component
+# or raises RobotNavError saying why it is missing.
+COMPONENT_LOADERS: dict[str, Callable[[str, str | None, float | None], Any]] = {
+    "reasoner": lambda variant, goal_signal, gate_theta: _load_reasoner(goal_signal),
+    "imagination": lambda variant, goal_signal, gate_theta: _load_imagination(variant, gate_theta),
 }
+
+
+def check_gate_theta(gate_theta: float | None) -> None:
+    """ConfigError unless `gate_theta` is None or a number in [0, 1] (a percentile of sigma_A)."""
+    if gate_theta is None:
+        return
+    number = isinstance(gate_theta, int | float) and not isinstance(gate_theta, bool)
+    if not number or not 0.0 <= gate_theta <= 1.0:  # NaN fails the range
+        raise ConfigError(f"--gate-theta must be a number in [0, 1] (sigma_A percentile), got {gate_theta!r}")
 
 
 # RunConfig.localization: "scan_match" = odometry corrected against the map (robot_nav.mapping.scan_match);
@@ -272,13 +351,21 @@ def variant_requirements(config: AgentConfig) -> tuple[str, ...]:
 _component_cache: dict[tuple[str, str], Any] = {}
 
 
-def load_component(name: str, variant: str, goal_signal: str | None = None) -> Any:
+def load_component(
+    name: str, variant: str, goal_signal: str | None = None, gate_theta: float | None = None
+) -> Any:
     """Load (once per process) component `name` for `variant` (the reasoner: shared by all variants, one per
-    `goal_signal`); raises RobotNavError if unavailable."""
-    key = (name, (goal_signal or "") if name == "reasoner" else variant)
+    `goal_signal`; the imagination term: one per variant and `gate_theta`); raises RobotNavError if
+    unavailable."""
+    if name == "reasoner":
+        key = (name, goal_signal or "")
+    elif gate_theta is not None and variant == "vistav2":
+        key = (name, f"{variant}@theta={float(gate_theta)!r}")
+    else:
+        key = (name, variant)
     if key not in _component_cache:
         try:
-            _component_cache[key] = COMPONENT_LOADERS[name](variant, goal_signal)
+            _component_cache[key] = COMPONENT_LOADERS[name](variant, goal_signal, gate_theta)
         except (RobotNavError, ImportError, OSError) as exc:
             _component_cache[key] = RobotNavError(f"{type(exc).__name__}: {exc}")
     value = _component_cache[key]
@@ -313,11 +400,12 @@ def build_agent(
     grounding: bool = True,
     goal_signal: str | None = None,
     localization: str = "scan_match",
+    gate_theta: float | None = None,
 ) -> tuple[Agent, str, tuple[str, ...]]:
     """(Agent of `variant`, grounding mode, notes). Required components must load (else RobotNavError); the
     reasoner (with goal channel `goal_signal`, None = its default) is also given to variants that do not
     score with it, for the shared stop rule. `localization` (LOCALIZATIONS): "odometry" turns the variant's
-    scan matching off."""
+    scan matching off; `gate_theta` overrides vistav2's gate percentile."""
     check_localization(localization)
     config = variant_config(variant)
     if localization == "odometry":
@@ -328,7 +416,7 @@ def build_agent(
     required = variant_requirements(config)
     for comp in required:
         try:
-            load_component(comp, variant, goal_signal)
+            load_component(comp, variant, goal_signal, gate_theta)
         except RobotNavError as exc:
             raise RobotNavError(f"variant {variant!r} cannot run here: {exc}") from None
     reasoner = None
@@ -341,7 +429,9 @@ def build_agent(
         notes.append(
             "goal grounding turned off (--no-grounding): the stop rule only has its step/frontier limits"
         )
-    imagination = load_component("imagination", variant) if config.use_imagination else None
+    imagination = (
+        load_component("imagination", variant, gate_theta=gate_theta) if config.use_imagination else None
+    )
     agent = Agent(config, limits, reasoner=reasoner, imagination=imagination)
     return agent, ("language" if reasoner is not None else "none"), tuple(notes)
 
@@ -956,7 +1046,7 @@ def execute_run(
         )
     limits = PlannerLimits.from_spec(spec, resolved.sim.control_dt)
     agent, grounding, agent_notes = build_agent(
-        variant, limits, config.grounding, config.goal_signal, config.localization
+        variant, limits, config.grounding, config.goal_signal, config.localization, config.gate_theta
     )
     notes.extend(agent_notes)
     if episode is not None:
@@ -982,8 +1072,11 @@ def execute_run(
             recorder.log_static(scene, spec, sim.odom_origin, episode)
         agent.reset(instruction)
         parts: dict[str, list[float]] = {"mapping": [], "reasoner": [], "planning": [], "scoring": []}
+        tally = ImaginationTally() if agent.config.use_imagination else None
 
         def on_step(info: StepInfo, profile: VelocityProfile | None) -> None:
+            if tally is not None:
+                tally.observe(info)
             t = info.timings
             for key, value in zip(parts, (t.mapping_s, t.reasoner_s, t.planning_s, t.scoring_s), strict=True):
                 parts[key].append(value)
@@ -1064,6 +1157,7 @@ def execute_run(
             pose_error_m=pose_err,
             pose_heading_error_rad=pose_yaw_err,
             scan_match_rate=match_rate,
+            imagination=tally.stats() if tally is not None else None,
         )
         if recorder is not None:
             recorder.log_result(result)
@@ -1088,11 +1182,14 @@ __all__ = [
     "COMPONENT_LOADERS",
     "DEFAULT_SPLIT",
     "VARIANT_PREFERENCE",
+    "ImaginationStats",
+    "ImaginationTally",
     "LatencySummary",
     "RunConfig",
     "RunResult",
     "best_available_variant",
     "build_agent",
+    "check_gate_theta",
     "default_episode",
     "episode_metrics",
     "episode_seed",

@@ -228,3 +228,19 @@ def test_localization_is_a_resume_key_and_old_directories_resume_as_odometry(
     del old["localization"]
     cfg_path.write_text(json.dumps(old))
     run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, localization="odometry"))
+
+
+def test_gate_theta_is_a_resume_key_old_directories_resume_at_the_default(tmp_path: Path, episodes) -> None:
+    run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
+    rec = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[0])
+    assert rec["imagination"] is None  # frontier has no imagination term
+    with pytest.raises(ConfigError, match="gate_theta: recorded None, now 0.4"):
+        run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, gate_theta=0.4))
+    cfg_path = tmp_path / "eval_config.json"
+    old = json.loads(cfg_path.read_text())
+    del old["gate_theta"]  # written before the key existed: the shipped gate
+    cfg_path.write_text(json.dumps(old))
+    run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
+    for bad in (1.5, -0.1, float("nan"), True, "0.5"):
+        with pytest.raises(ConfigError, match="--gate-theta"):
+            EvalConfig(gate_theta=bad)  # type: ignore[arg-type]

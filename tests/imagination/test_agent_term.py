@@ -332,3 +332,26 @@ def test_context_latents_are_cached_per_observation(tiny_wm: Path) -> None:
     # first call: 1 distinct (padded) frame; then only the newest frame of each decision is new
     assert encoded == [1] * 10
     assert sum(x is not None for x in term._latents) == len(term._history)
+
+
+def test_imagination_tally_counts_gate_and_changed_choices(tiny_wm: Path) -> None:
+    from robot_nav.agent.runner import ImaginationTally
+
+    term = make_term(tiny_wm)
+    agent, robot = make_agent(term)
+    tally = ImaginationTally()
+    changed = 0
+    for _ in range(3):
+        info = agent.step(robot.observe())
+        tally.observe(info)
+        without = info.plan.total_scores - info.term_scores[1]
+        changed += bool(without.max() > without[0])
+        robot.apply(info.action)
+    s = tally.stats()
+    assert s.decisions == 3 and s.rollout_s.n == 3 and s.i2v_s.n == 3
+    K = len(term.last_debug.candidates)
+    assert s.candidates == 3 * K and 0 < s.gated < s.candidates  # theta 0.6 drops some of every K
+    assert math.isclose(s.fallback_rate, s.gated / s.candidates)
+    assert s.changed_choice == changed and s.changed_target <= s.changed_choice
+    empty = ImaginationTally().stats()
+    assert empty.decisions == 0 and math.isnan(empty.fallback_rate)
