@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robot_nav.errors import ConfigError
+from robot_nav.tasks.instructions import COLOR_NAMES
 
 # Hand-written phrasings; the first entry is the canonical one.
 _PHRASES: dict[str, tuple[str, ...]] = {
@@ -139,10 +140,9 @@ def build_phrase_bank(names: tuple[str, ...], encoder, room: bool = False) -> Ph
 
 
 # Colour words of the patch encoder's colour-attributed target: what `tasks.instructions.color_name` says of
-# an object's rgb ("dark", its word for dull dark colours, is never said in an instruction, so not here).
-COLOR_WORDS: tuple[str, ...] = (
-    "black", "white", "gray", "red", "brown", "orange", "yellow", "green", "blue", "purple", "pink",
-)  # fmt: skip
+# an object's rgb (`COLOR_NAMES`, same order) but "dark", its word for dull dark colours, which is never said
+# in an instruction.
+COLOR_WORDS: tuple[str, ...] = tuple(w for w in COLOR_NAMES if w != "dark")
 
 
 def color_phrases(color: str, name: str) -> tuple[str, ...]:

@@ -379,8 +379,15 @@ def room_phrase(room_type: str) -> str:
     return ROOM_NAMES.get(room_type, (room_type.replace("_", " "),))[0]
 
 
-def color_name(rgb: Sequence[float]) -> str | None:
-    """A basic colour word for an rgb in [0, 1], or None when it is too dull to name."""
+# Every word `color_name` can return, in a fixed order (indices into it are stored by the language room's
+# colour labels: append, never reorder). "dark" is its word for dull dark colours.
+COLOR_NAMES: tuple[str, ...] = (
+    "black", "white", "gray", "red", "brown", "orange", "yellow", "green", "blue", "purple", "pink", "dark",
+)  # fmt: skip
+
+
+def color_name(rgb: Sequence[float]) -> str:
+    """A basic colour word (one of `COLOR_NAMES`) for an rgb in [0, 1]."""
     h, s, v = colorsys.rgb_to_hsv(*(float(c) for c in rgb[:3]))
     if v < 0.18:
         return "black"

@@ -89,6 +89,18 @@ def test_helpers():
     assert objectnav_instruction("washing_machine") == "find the washing machine"
 
 
+def test_color_names_list_every_word_color_name_says() -> None:
+    from robot_nav.language.vocab import COLOR_WORDS
+    from robot_nav.tasks.instructions import COLOR_NAMES
+
+    rng = np.random.default_rng(0)
+    said = {color_name(rgb) for rgb in rng.random((20000, 3))}
+    assert said == set(COLOR_NAMES)  # every listed word occurs, nothing else does
+    # the language room's colour labels index COLOR_WORDS: the same words and order, without "dark"
+    assert COLOR_WORDS == tuple(w for w in COLOR_NAMES if w != "dark")
+    assert COLOR_WORDS[:4] == ("black", "white", "gray", "red")  # the order colour-trained weights used
+
+
 def test_stats_and_overlap_hand_computed():
     gen = ["Turn left and stop.", "Turn right. Stop by the zorb."]
     st = instruction_stats(gen)
