@@ -234,7 +234,7 @@ def test_gate_theta_is_a_resume_key_old_directories_resume_at_the_default(tmp_pa
     run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
     rec = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[0])
     assert rec["imagination"] is None  # frontier has no imagination term
-    with pytest.raises(ConfigError, match="gate_theta: recorded None, now 0.4"):
+    with pytest.raises(ConfigError, match=r"gate_theta: recorded None, now 0\.4"):
         run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, gate_theta=0.4))
     cfg_path = tmp_path / "eval_config.json"
     old = json.loads(cfg_path.read_text())
