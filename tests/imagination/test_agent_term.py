@@ -344,6 +344,8 @@ def test_imagination_tally_counts_gate_and_changed_choices(tiny_wm: Path) -> Non
     for _ in range(3):
         info = agent.step(robot.observe())
         tally.observe(info)
+        # the fused total is S_base plus the terms' rows, so total minus the imagination row ranks without it
+        assert np.allclose(info.plan.total_scores, info.plan.base_scores + info.term_scores.sum(axis=0))
         without = info.plan.total_scores - info.term_scores[1]
         changed += bool(without.max() > without[0])
         robot.apply(info.action)
