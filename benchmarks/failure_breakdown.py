@@ -8,6 +8,10 @@ Categories per finished (episode, variant) record:
   passed_goal     any failure whose trajectory came within the radius (OSR = 1) — counted in addition
   error           the episode raised (recorded with its error)
 
+For imagination variants (records with `imagination`, since session 9) a second table: imagined decisions,
+the gate's fallback rate, and how often the imagination term changed the chosen candidate (and of those,
+how often to another target rather than another heading offset towards the same one).
+
     python benchmarks/failure_breakdown.py benchmarks/ablation/val_unseen_r2r/results.jsonl [--md]
 """
 
@@ -19,6 +23,7 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 CATEGORIES = ("success", "false_stop", "no_frontier", "step_limit", "other", "error")
+IMAGINATION_KEYS = ("decisions", "candidates", "gated", "changed_choice", "changed_target")
 
 
 def categorise(rec: dict) -> str:
@@ -52,6 +57,9 @@ def breakdown(path: Path) -> dict[str, dict[str, dict[str, int]]]:
         c["n"] += 1
         if cat != "success" and rec.get("metrics") and rec["metrics"].get("osr", 0.0) >= 1.0:
             c["passed_goal"] += 1
+        img = rec.get("imagination") or {}
+        for key in IMAGINATION_KEYS:
+            c[f"img_{key}"] += int(img.get(key) or 0)
     return {t: {v: dict(c) for v, c in vs.items()} for t, vs in out.items()}
 
 
@@ -68,6 +76,20 @@ def markdown(bd: dict[str, dict[str, dict[str, int]]]) -> str:
             cells = " | ".join(str(c.get(k, 0)) for k in CATEGORIES)
             lines.append(f"| {v} | {c['n']} | {cells} | {c.get('passed_goal', 0)} |")
         lines.append("")
+        img = {v: c for v, c in sorted(vs.items()) if c.get("img_decisions")}
+        if img:
+            lines += [
+                "| variant | imagined decisions | fallback rate | choice changed by the term | of those, "
+                "another target |",
+                "|---|---|---|---|---|",
+            ]
+            for v, c in img.items():
+                d, n = c["img_decisions"], c["img_candidates"]
+                changed = c["img_changed_choice"]
+                fallback = f"{c['img_gated'] / n:.2f}" if n else "-"
+                other = f"{c['img_changed_target'] / changed:.2f}" if changed else "-"
+                lines.append(f"| {v} | {d} | {fallback} | {changed / d:.2f} | {other} |")
+            lines.append("")
     return "\n".join(lines)
 
 
