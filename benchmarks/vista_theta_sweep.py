@@ -4,7 +4,7 @@
         --thetas 0.2 0.4 0.6 0.8 1.0 --out benchmarks/theta_sweep/val_seen
     (the same with --split val_unseen for the report; tune theta on val_seen only)
 
-Every theta is one `robot-nav eval` of vistav2 alone (`EvalConfig.gate_theta`, `--gate-theta` on the CLI)
+Every theta is one `robot-nav eval` of vistav2 alone (`--gate-theta`, `ImaginationOptions.gate_theta`)
 in `OUT/theta_<theta>/`: the same episodes and per-episode seeds for every theta, crash-safe and resumable
 (rerun the same command: finished pairs are skipped, a failed episode is recorded and the sweep goes on),
 parallel over `--workers`. Then, per theta, over all finished episodes of both tasks:
@@ -147,6 +147,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--summary-only", action="store_true", help="run nothing; summarise what is there")
     args = ap.parse_args(argv)
     from robot_nav.agent.evaluate import EvalConfig, run_eval
+    from robot_nav.agent.runner import ImaginationOptions
     from robot_nav.errors import RobotNavError
 
     thetas = sorted(dict.fromkeys(args.thetas))
@@ -165,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
                     seed=args.seed,
                     max_steps=args.max_steps,
                     task=args.task,
-                    gate_theta=theta,
+                    imagination_options=ImaginationOptions(gate_theta=theta),
                     summary_only=args.summary_only,
                     progress=False,
                 )

@@ -51,6 +51,9 @@ GOAL_SIGNAL_CHOICES: tuple[str, ...] = ("margin", "ratio", "typed")
 # = robot_nav.agent.runner.LOCALIZATIONS (tests/agent/test_cli_run.py checks they agree)
 LOCALIZATION_CHOICES: tuple[str, ...] = ("scan_match", "odometry")
 
+# = robot_nav.agent.runner.IMAGINATION_SELECTIONS = imagination.agent_term.SELECTIONS (tests check they agree)
+IMAGINATION_SELECTION_CHOICES: tuple[str, ...] = ("top", "per_target")
+
 
 def _add_localization_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -72,14 +75,36 @@ def _add_goal_signal_arg(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_gate_theta_arg(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
+def _add_imagination_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("imagination term overrides (vista / vistav2; other variants ignore them)")
+    g.add_argument(
         "--gate-theta",
         type=float,
         default=None,
         metavar="THETA",
-        help="vistav2's sigma_A gate percentile in [0, 1] (default: the shipped 0.6; 1 = never gate); "
-        "other variants ignore it",
+        help="vistav2's sigma_A gate percentile in [0, 1] (default: the shipped 0.6; 1 = never gate)",
+    )
+    g.add_argument(
+        "--imagination-selection",
+        choices=IMAGINATION_SELECTION_CHOICES,
+        default=None,
+        help="which final-layer candidates are imagined: top = the K best by S_base + prior (default), "
+        "per_target = the best of every target first (docs/value.md)",
+    )
+    g.add_argument(
+        "--imagination-l1",
+        type=float,
+        default=None,
+        metavar="L1",
+        help="weight of the imagination term in the fused score (default: the shipped 1.0)",
+    )
+
+
+def _imagination_options(args: argparse.Namespace) -> Any:
+    from robot_nav.agent.runner import ImaginationOptions
+
+    return ImaginationOptions(
+        gate_theta=args.gate_theta, selection=args.imagination_selection, l1=args.imagination_l1
     )
 
 
@@ -106,7 +131,7 @@ def _run(args: argparse.Namespace) -> int:
         guard=args.guard,
         goal_signal=args.goal_signal,
         localization=args.localization,
-        gate_theta=args.gate_theta,
+        imagination_options=_imagination_options(args),
     )
     r = run_episode_cli(cfg)
     head = f"run: {r.variant} on {r.episode_id or r.scene} ({r.steps} steps, stop: {r.stop_reason}"
@@ -169,7 +194,7 @@ def _eval_config(args: argparse.Namespace, sim: SimConfig) -> Any:
         goal_signal=args.goal_signal,
         selection=args.selection,
         localization=args.localization,
-        gate_theta=args.gate_theta,
+        imagination_options=_imagination_options(args),
     )
 
 
@@ -262,7 +287,7 @@ def _add_eval_args(e: argparse.ArgumentParser) -> None:
     e.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
     _add_goal_signal_arg(e)
     _add_localization_arg(e)
-    _add_gate_theta_arg(e)
+    _add_imagination_args(e)
     e.add_argument(
         "--selection",
         choices=("sources", "scenes"),
@@ -303,7 +328,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
     _add_goal_signal_arg(p)
     _add_localization_arg(p)
-    _add_gate_theta_arg(p)
+    _add_imagination_args(p)
     _add_fault_arg(p)
     p.set_defaults(func=_run)
 

@@ -47,6 +47,7 @@ import numpy as np
 from robot_nav.agent.agent import VARIANTS, variant_config
 from robot_nav.agent.runner import (
     DEFAULT_SPLIT,
+    ImaginationOptions,
     LatencySummary,
     RunConfig,
     episode_seed,
@@ -94,7 +95,7 @@ _RESUME_KEYS: tuple[str, ...] = (
     "selection",
     "localization",
     "record_version",
-    "gate_theta",
+    "imagination_options",
 )
 # value of a resume key in an eval_config.json written before the key existed
 _RESUME_DEFAULTS: dict[str, Any] = {
@@ -102,7 +103,7 @@ _RESUME_DEFAULTS: dict[str, Any] = {
     "goal_signal": None,
     "selection": "scenes",
     "localization": "odometry",  # before scan matching existed (2026-12-17)
-    "gate_theta": None,  # the shipped gate percentile
+    "imagination_options": {"gate_theta": None, "selection": None, "l1": None},  # the shipped term
 }
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in
 # proportion; "scenes" = interleave scenes in file order (before 2026-12-17: a small N drew procedural
@@ -134,14 +135,19 @@ class EvalConfig:
     goal_signal: str | None = None  # the reasoner's goal channel (--goal-signal); None = its default
     selection: str = "sources"  # [-] episode selection (SELECTIONS): "sources" mixes scene sources
     localization: str = "scan_match"  # [-] runner.LOCALIZATIONS: the pose the agent maps with
-    gate_theta: float | None = None  # [-] vistav2's sigma_A gate percentile (--gate-theta); None = shipped
+    # overrides of the imagination term (--gate-theta, --imagination-selection, --imagination-l1)
+    imagination_options: ImaginationOptions = field(default_factory=lambda: ImaginationOptions())
 
     def __post_init__(self) -> None:
-        from robot_nav.agent.runner import check_gate_theta, check_goal_signal, check_localization
+        from robot_nav.agent.runner import check_goal_signal, check_localization
 
         check_goal_signal(self.goal_signal)
         check_localization(self.localization)
-        check_gate_theta(self.gate_theta)
+        if not isinstance(self.imagination_options, ImaginationOptions):
+            raise ConfigError(
+                "EvalConfig.imagination_options must be an ImaginationOptions, got "
+                f"{type(self.imagination_options).__name__}"
+            )
         if self.selection not in SELECTIONS:
             raise ConfigError(f"--selection must be one of {', '.join(SELECTIONS)}, got {self.selection!r}")
         if self.backend not in BACKENDS:
@@ -533,10 +539,10 @@ def plan_eval(config: EvalConfig) -> EvalPlan:
                 guard=config.guard,
                 goal_signal=config.goal_signal,
                 localization=config.localization,
-                gate_theta=config.gate_theta,
+                imagination_options=config.imagination_options,
             )
             jobs.append(EvalJob(ep, v, seed, run, hashes(ep.scene_id)))
-    _check_variants_runnable(config.variants, jobs, config.goal_signal, config.gate_theta)
+    _check_variants_runnable(config.variants, jobs, config.goal_signal, config.imagination_options)
     return EvalPlan(config, out, episodes, resolved, current, tuple(jobs), n_skipped)
 
 
@@ -693,7 +699,7 @@ def _check_variants_runnable(
     variants: Sequence[str],
     jobs: Sequence[EvalJob],
     goal_signal: str | None = None,
-    gate_theta: float | None = None,
+    imagination: ImaginationOptions | None = None,
 ) -> None:
     """Fail before any episode when a variant's required components are missing here (clear message); the
     reasoner is loaded with the eval's goal signal (the one in-process runs then reuse)."""
@@ -705,7 +711,7 @@ def _check_variants_runnable(
             continue
         for comp in variant_requirements(variant_config(v)):
             try:
-                load_component(comp, v, goal_signal, gate_theta)
+                load_component(comp, v, goal_signal, imagination)
             except RobotNavError as exc:
                 raise ConfigError(f"variant {v!r} cannot run here: {exc}") from None
 

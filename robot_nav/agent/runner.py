@@ -75,14 +75,17 @@ class RunConfig:
     # the reasoner's goal channel (language.prior.PriorConfig.goal_signal); None = its default
     goal_signal: str | None = None
     localization: str = "scan_match"  # [-] LOCALIZATIONS: pose the agent maps with
-    # [-] vistav2's sigma_A gate percentile (value.fusion.FusionConfig.theta); None = the shipped default.
-    # Variants without the gate ignore it
-    gate_theta: float | None = None
+    # overrides of the imagination term (vista / vistav2) for sweeps and tuning; other variants ignore them
+    imagination_options: ImaginationOptions = field(default_factory=lambda: ImaginationOptions())
 
     def __post_init__(self) -> None:
         check_goal_signal(self.goal_signal)
         check_localization(self.localization)
-        check_gate_theta(self.gate_theta)
+        if not isinstance(self.imagination_options, ImaginationOptions):
+            raise ConfigError(
+                "RunConfig.imagination_options must be an ImaginationOptions, got "
+                f"{type(self.imagination_options).__name__}"
+            )
         if self.episode_id is not None and self.instruction is not None:
             raise ConfigError("give at most one of --episode ID and --instruction TEXT")
         if self.instruction is not None and (
@@ -139,6 +142,10 @@ class ImaginationStats:
     fallback_rate: float  # [-] gated / candidates (nan when nothing was imagined)
     changed_choice: int  # [-] decisions whose chosen candidate is not the best one without the term
     changed_target: int  # [-] of them, where the two lead to different targets (another frontier / goal)
+    final_targets: float  # [-] mean distinct targets among the final-layer candidates the term was given
+    imagined_targets: float  # [-] mean distinct targets among the imagined candidates
+    target_gap: float  # median pre-score gap between the best and the second-best target (nan: one target)
+    term_spread: float  # median of max - min of the term's scores over an imagined decision's candidates
     rollout_s: LatencySummary  # world-model rollout per imagined decision
     i2v_s: LatencySummary  # I2V + splatting + fusion (vistav2) / frame scoring (vista) per imagined decision
 
@@ -151,6 +158,10 @@ class ImaginationTally:
         self.decisions = self.candidates = self.gated = self.changed_choice = self.changed_target = 0
         self.rollout_s: list[float] = []
         self.i2v_s: list[float] = []
+        self.final_targets: list[int] = []
+        self.imagined_targets: list[int] = []
+        self.target_gap: list[float] = []
+        self.term_spread: list[float] = []
 
     def observe(self, info: StepInfo) -> None:
         if self.term_name not in info.term_names:
@@ -164,6 +175,13 @@ class ImaginationTally:
         self.gated += int((~np.asarray(d.keep, dtype=bool)).sum())
         self.rollout_s.append(float(d.rollout_s))
         self.i2v_s.append(float(d.i2v_s))
+        self.final_targets.append(int(getattr(d, "final_targets", 0)))
+        self.imagined_targets.append(len({c.target for c in d.candidates}))
+        gap = float(getattr(d, "target_gap", math.nan))
+        if math.isfinite(gap):
+            self.target_gap.append(gap)
+        scores = np.asarray(d.scores, dtype=np.float64)
+        self.term_spread.append(float(scores.max() - scores.min()) if scores.size else 0.0)
         plan = info.plan
         if plan is None or info.mode is not StepMode.PLAN or not plan.candidates:
             return
@@ -181,6 +199,10 @@ class ImaginationTally:
             fallback_rate=self.gated / self.candidates if self.candidates else math.nan,
             changed_choice=self.changed_choice,
             changed_target=self.changed_target,
+            final_targets=float(np.mean(self.final_targets)) if self.final_targets else math.nan,
+            imagined_targets=float(np.mean(self.imagined_targets)) if self.imagined_targets else math.nan,
+            target_gap=float(np.median(self.target_gap)) if self.target_gap else math.nan,
+            term_spread=float(np.median(self.term_spread)) if self.term_spread else math.nan,
             rollout_s=LatencySummary.of(self.rollout_s),
             i2v_s=LatencySummary.of(self.i2v_s),
         )
@@ -250,22 +272,20 @@ def _load_reasoner(goal_signal: str | None = None) -> Any:
     return reasoner
 
 
-def _load_imagination(variant: str, gate_theta: float | None = None) -> Any:
-    """The world-model room's imagination ScoreTerm for `variant` (`robot_nav.imagination.agent_term`);
-    `gate_theta` overrides vistav2's gate percentile (None: the shipped FusionConfig)."""
+def _load_imagination(variant: str, options: ImaginationOptions | None = None) -> Any:
+    """The world-model room's imagination ScoreTerm for `variant` (`robot_nav.imagination.agent_term`),
+    with `options` (None / defaults: the shipped term config) applied."""
     try:
         from robot_nav.imagination import agent_term  # type: ignore[attr-defined]
     except ImportError as exc:
         raise RobotNavError(
             f"imagination term unavailable (robot_nav.imagination.agent_term: {exc})"
         ) from exc
-    if gate_theta is None or variant != "vistav2":
+    if options is None or options.is_default():
         term = agent_term.build_score_term(variant)
     else:
-        from robot_nav.value.fusion import FusionConfig
-
-        cfg = agent_term.ImaginationTermConfig(variant=variant, fusion=FusionConfig(theta=gate_theta))
-        term = agent_term.build_score_term(variant, cfg)
+        base = agent_term.default_term_config(variant)
+        term = agent_term.build_score_term(variant, options.apply(base, variant))
     cfg = getattr(term, "config", None)
     shas: dict[str, str] = {}
     for name, getter in (("world_model", "weights_path"), ("i2v_head", "head_path")):
@@ -286,21 +306,64 @@ _loaded_weights: dict[str, str] = {}
 _term_weights: dict[str, dict[str, str]] = {}
 
 
-# Component loaders by name, called as loader(variant, goal_signal, gate_theta); each returns the component
-# or raises RobotNavError saying why it is missing.
-COMPONENT_LOADERS: dict[str, Callable[[str, str | None, float | None], Any]] = {
-    "reasoner": lambda variant, goal_signal, gate_theta: _load_reasoner(goal_signal),
-    "imagination": lambda variant, goal_signal, gate_theta: _load_imagination(variant, gate_theta),
+# Component loaders by name, called as loader(variant, goal_signal, imagination_options); each returns the
+# component or raises RobotNavError saying why it is missing.
+COMPONENT_LOADERS: dict[str, Callable[[str, str | None, ImaginationOptions | None], Any]] = {
+    "reasoner": lambda variant, goal_signal, options: _load_reasoner(goal_signal),
+    "imagination": lambda variant, goal_signal, options: _load_imagination(variant, options),
 }
 
+IMAGINATION_SELECTIONS = ("top", "per_target")  # = imagination.agent_term.SELECTIONS (tested)
 
-def check_gate_theta(gate_theta: float | None) -> None:
-    """ConfigError unless `gate_theta` is None or a number in [0, 1] (a percentile of sigma_A)."""
-    if gate_theta is None:
-        return
-    number = isinstance(gate_theta, int | float) and not isinstance(gate_theta, bool)
-    if not number or not 0.0 <= gate_theta <= 1.0:  # NaN fails the range
-        raise ConfigError(f"--gate-theta must be a number in [0, 1] (sigma_A percentile), got {gate_theta!r}")
+
+@dataclass(frozen=True)
+class ImaginationOptions:
+    """Overrides of the imagination term's config for `run` / `eval` (sweeps, val_seen tuning). None = the
+    shipped value. Variants without an imagination term ignore them; vista ignores the gate."""
+
+    gate_theta: float | None = None  # [-] vistav2's sigma_A gate percentile (FusionConfig.theta), in [0, 1]
+    selection: str | None = None  # [-] which candidates are imagined (ImaginationTermConfig.selection)
+    l1: float | None = None  # [-] weight of the imagination term (FusionConfig.l1), >= 0
+
+    def __post_init__(self) -> None:
+        theta = self.gate_theta
+        if theta is not None:
+            number = isinstance(theta, int | float) and not isinstance(theta, bool)
+            if not number or not 0.0 <= theta <= 1.0:  # NaN fails the range
+                raise ConfigError(f"--gate-theta must be a number in [0, 1] (a percentile), got {theta!r}")
+        if self.selection is not None and self.selection not in IMAGINATION_SELECTIONS:
+            raise ConfigError(
+                f"--imagination-selection must be one of {', '.join(IMAGINATION_SELECTIONS)}, "
+                f"got {self.selection!r}"
+            )
+        l1 = self.l1
+        if l1 is not None:
+            number = isinstance(l1, int | float) and not isinstance(l1, bool)
+            if not number or not (math.isfinite(l1) and l1 >= 0.0):
+                raise ConfigError(f"--imagination-l1 must be a finite number >= 0, got {l1!r}")
+
+    def is_default(self) -> bool:
+        return self == ImaginationOptions()
+
+    def for_variant(self, variant: str) -> ImaginationOptions:
+        """Only the overrides `variant` uses (vista has no gate)."""
+        return self if variant == "vistav2" else dataclasses.replace(self, gate_theta=None)
+
+    def key(self) -> str:
+        """A stable text form of the overrides set (component cache key)."""
+        return ",".join(f"{k}={v!r}" for k, v in sorted(dataclasses.asdict(self).items()) if v is not None)
+
+    def apply(self, config: Any, variant: str) -> Any:
+        """`config` (an ImaginationTermConfig) with these overrides applied (the gate only for vistav2)."""
+        fusion = config.fusion
+        if self.gate_theta is not None and variant == "vistav2":
+            fusion = dataclasses.replace(fusion, theta=float(self.gate_theta))
+        if self.l1 is not None:
+            fusion = dataclasses.replace(fusion, l1=float(self.l1))
+        out = dataclasses.replace(config, fusion=fusion)
+        if self.selection is not None:
+            out = dataclasses.replace(out, selection=self.selection)
+        return out
 
 
 # RunConfig.localization: "scan_match" = odometry corrected against the map (robot_nav.mapping.scan_match);
@@ -352,20 +415,21 @@ _component_cache: dict[tuple[str, str], Any] = {}
 
 
 def load_component(
-    name: str, variant: str, goal_signal: str | None = None, gate_theta: float | None = None
+    name: str, variant: str, goal_signal: str | None = None, imagination: ImaginationOptions | None = None
 ) -> Any:
     """Load (once per process) component `name` for `variant` (the reasoner: shared by all variants, one per
-    `goal_signal`; the imagination term: one per variant and `gate_theta`); raises RobotNavError if
+    `goal_signal`; the imagination term: one per variant and `imagination` options); raises RobotNavError if
     unavailable."""
     if name == "reasoner":
         key = (name, goal_signal or "")
-    elif gate_theta is not None and variant == "vistav2":
-        key = (name, f"{variant}@theta={float(gate_theta)!r}")
+    elif imagination is not None and not imagination.for_variant(variant).is_default():
+        imagination = imagination.for_variant(variant)
+        key = (name, f"{variant}@{imagination.key()}")
     else:
         key = (name, variant)
     if key not in _component_cache:
         try:
-            _component_cache[key] = COMPONENT_LOADERS[name](variant, goal_signal, gate_theta)
+            _component_cache[key] = COMPONENT_LOADERS[name](variant, goal_signal, imagination)
         except (RobotNavError, ImportError, OSError) as exc:
             _component_cache[key] = RobotNavError(f"{type(exc).__name__}: {exc}")
     value = _component_cache[key]
@@ -400,12 +464,12 @@ def build_agent(
     grounding: bool = True,
     goal_signal: str | None = None,
     localization: str = "scan_match",
-    gate_theta: float | None = None,
+    imagination: ImaginationOptions | None = None,
 ) -> tuple[Agent, str, tuple[str, ...]]:
     """(Agent of `variant`, grounding mode, notes). Required components must load (else RobotNavError); the
     reasoner (with goal channel `goal_signal`, None = its default) is also given to variants that do not
     score with it, for the shared stop rule. `localization` (LOCALIZATIONS): "odometry" turns the variant's
-    scan matching off; `gate_theta` overrides vistav2's gate percentile."""
+    scan matching off; `imagination` overrides the imagination term's config."""
     check_localization(localization)
     config = variant_config(variant)
     if localization == "odometry":
@@ -416,7 +480,7 @@ def build_agent(
     required = variant_requirements(config)
     for comp in required:
         try:
-            load_component(comp, variant, goal_signal, gate_theta)
+            load_component(comp, variant, goal_signal, imagination)
         except RobotNavError as exc:
             raise RobotNavError(f"variant {variant!r} cannot run here: {exc}") from None
     reasoner = None
@@ -430,7 +494,7 @@ def build_agent(
             "goal grounding turned off (--no-grounding): the stop rule only has its step/frontier limits"
         )
     imagination = (
-        load_component("imagination", variant, gate_theta=gate_theta) if config.use_imagination else None
+        load_component("imagination", variant, imagination=imagination) if config.use_imagination else None
     )
     agent = Agent(config, limits, reasoner=reasoner, imagination=imagination)
     return agent, ("language" if reasoner is not None else "none"), tuple(notes)
@@ -1046,7 +1110,12 @@ def execute_run(
         )
     limits = PlannerLimits.from_spec(spec, resolved.sim.control_dt)
     agent, grounding, agent_notes = build_agent(
-        variant, limits, config.grounding, config.goal_signal, config.localization, config.gate_theta
+        variant,
+        limits,
+        config.grounding,
+        config.goal_signal,
+        config.localization,
+        config.imagination_options,
     )
     notes.extend(agent_notes)
     if episode is not None:
@@ -1181,7 +1250,9 @@ def execute_run(
 __all__ = [
     "COMPONENT_LOADERS",
     "DEFAULT_SPLIT",
+    "IMAGINATION_SELECTIONS",
     "VARIANT_PREFERENCE",
+    "ImaginationOptions",
     "ImaginationStats",
     "ImaginationTally",
     "LatencySummary",
@@ -1189,7 +1260,6 @@ __all__ = [
     "RunResult",
     "best_available_variant",
     "build_agent",
-    "check_gate_theta",
     "default_episode",
     "episode_metrics",
     "episode_seed",

@@ -61,6 +61,7 @@ from robot_nav.value.head import CueConfig, I2VHead, default_head_path, dense_cu
 from robot_nav.value.projection import EgoGridConfig, ego_from_map, relative_poses, scale_intrinsics, splat
 
 TERM_VARIANTS = ("vista", "vistav2")
+SELECTIONS = ("top", "per_target")  # ImaginationTermConfig.selection
 WM_WEIGHTS_ENV = "ROBOT_NAV_WM_WEIGHTS"
 HEAD_WEIGHTS_ENV = "ROBOT_NAV_I2V_WEIGHTS"
 
@@ -78,6 +79,10 @@ class ImaginationTermConfig:
     decode_every: int = 2  # [model steps] only every this-th predicted latent is decoded
     resolution: int = 64  # R [px] model frame size (observations are resized to it)
     top_k: int = 8  # K [candidates] of the final beam layer that are imagined
+    # which K: "top" = the K best by S_base + V_prior (in practice heading offsets towards one target:
+    # 1.04 distinct targets per decision measured, docs/value.md "What the term can change"); "per_target"
+    # = round robin over the targets, best candidate of every target first, then every target's second, ...
+    selection: str = "top"
     final_actions: int = 8  # [actions] candidates with at least this many actions are the final layer
     bf16: bool | None = None  # bf16 (True) / fp32 (False) world model; None = bf16 only where the CPU
     # has bf16 hardware (AMX / AVX512-BF16; `rollout.inference_dtype`). Sampler arithmetic stays fp32.
@@ -105,6 +110,10 @@ class ImaginationTermConfig:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"ImaginationTermConfig.{name} must be an int >= 1, got {value!r}")
+        if self.selection not in SELECTIONS:
+            raise ConfigError(
+                f"ImaginationTermConfig.selection must be one of {SELECTIONS}, got {self.selection!r}"
+            )
         if self.resolution < 8:
             raise ConfigError(f"ImaginationTermConfig.resolution must be >= 8 px, got {self.resolution}")
 
@@ -149,6 +158,9 @@ class ImaginationDebug:
     total_s: float  # [s] the whole term call
     config: ImaginationTermConfig | None = None  # the resolved term config (logged once per recording)
     head: str = ""  # where the I2V head's parameters came from (fitted file / defaults)
+    final_targets: int = 0  # [-] distinct targets among all final-layer candidates the term was given
+    target_gap: float = math.nan  # S_base + V_prior of the best candidate of the best target minus that of
+    #                               the second-best target (what the term must overcome to change target)
 
 
 class ImaginationTerm:
@@ -249,7 +261,12 @@ class ImaginationTerm:
         pre = np.array([c.S_base for c in candidates], dtype=np.float64)
         if self.prior_term is not None:
             pre = pre + self.prior_term.score(candidates, context)
-        top = np.argsort(-pre, kind="stable")[: cfg.top_k]
+        top = select_candidates(pre, [c.target for c in candidates], cfg.top_k, cfg.selection)
+        best_per_target: dict[tuple[float, float], float] = {}
+        for c, p in zip(candidates, pre, strict=True):
+            best_per_target[c.target] = max(p, best_per_target.get(c.target, -math.inf))
+        ranked = sorted(best_per_target.values(), reverse=True)
+        target_gap = ranked[0] - ranked[1] if len(ranked) > 1 else math.nan
         chosen = [candidates[i] for i in top]
         actions, steps = self.model_actions(chosen)
         if steps < 1:
@@ -325,6 +342,8 @@ class ImaginationTerm:
             total_s=t_end - t0,
             config=cfg,
             head=self.head.source if cfg.variant == "vistav2" else "",
+            final_targets=len(best_per_target),
+            target_gap=float(target_gap),
         )
         return out
 
@@ -394,6 +413,34 @@ class ImaginationTerm:
         return ValueConcentration(mass_near=mass)
 
 
+def select_candidates(
+    pre: np.ndarray, targets: Sequence[object], k: int, selection: str = "top"
+) -> np.ndarray:
+    """Indices of the K candidates to imagine. pre (N,) pre-scores (higher first), targets (N,) hashable.
+
+    "top": the K highest pre-scores. "per_target": rank candidates within their target by pre-score, then
+    take rank 0 of every target (best target first), rank 1 of every target, ... until K.
+    """
+    order = np.argsort(-np.asarray(pre, dtype=np.float64), kind="stable")
+    if selection == "top":
+        return order[:k]
+    if selection != "per_target":
+        raise ConfigError(f"selection must be one of {SELECTIONS}, got {selection!r}")
+    seen: dict[object, int] = {}
+    rank = np.empty(len(order), dtype=np.int64)
+    for i in order:
+        rank[i] = seen.get(targets[i], 0)
+        seen[targets[i]] = rank[i] + 1
+    # stable sort of the pre-score order by within-target rank: rank-0s in pre-score order, then rank-1s, ...
+    return order[np.argsort(rank[order], kind="stable")][:k]
+
+
+def default_term_config(variant: str) -> ImaginationTermConfig:
+    """The shipped term config of `variant` (what `build_score_term(variant)` uses)."""
+    # vista uses no uncertainty (no gate, no spread cue): one sample per candidate is all it needs
+    return ImaginationTermConfig(variant=variant, samples=1 if variant == "vista" else 2)
+
+
 def build_score_term(variant: str, config: ImaginationTermConfig | None = None) -> ImaginationTerm:
     """The imagination ScoreTerm of `variant` ("vista" / "vistav2") with the shipped weights.
 
@@ -404,8 +451,7 @@ def build_score_term(variant: str, config: ImaginationTermConfig | None = None) 
 
     if variant not in TERM_VARIANTS:
         raise ConfigError(f"no imagination term for variant {variant!r}; known: {', '.join(TERM_VARIANTS)}")
-    # vista uses no uncertainty (no gate, no spread cue): one sample per candidate is all it needs
-    cfg = config or ImaginationTermConfig(variant=variant, samples=1 if variant == "vista" else 2)
+    cfg = config or default_term_config(variant)
     if cfg.variant != variant:
         raise ConfigError(f"ImaginationTermConfig.variant {cfg.variant!r} != requested {variant!r}")
     path = cfg.weights_path()
@@ -447,8 +493,11 @@ def _replace(cfg: ImaginationTermConfig, **kw: object) -> ImaginationTermConfig:
 
 
 __all__ = [
+    "SELECTIONS",
     "ImaginationDebug",
     "ImaginationTerm",
     "ImaginationTermConfig",
     "build_score_term",
+    "default_term_config",
+    "select_candidates",
 ]

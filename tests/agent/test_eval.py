@@ -230,17 +230,22 @@ def test_localization_is_a_resume_key_and_old_directories_resume_as_odometry(
     run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, localization="odometry"))
 
 
-def test_gate_theta_is_a_resume_key_old_directories_resume_at_the_default(tmp_path: Path, episodes) -> None:
+def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_default(
+    tmp_path: Path, episodes
+) -> None:
+    from robot_nav.agent.runner import ImaginationOptions
+
     run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
     rec = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[0])
     assert rec["imagination"] is None  # frontier has no imagination term
-    with pytest.raises(ConfigError, match=r"gate_theta: recorded None, now 0\.4"):
-        run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, gate_theta=0.4))
+    swept = ImaginationOptions(gate_theta=0.4)
+    with pytest.raises(ConfigError, match="imagination_options"):
+        run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, imagination_options=swept))
     cfg_path = tmp_path / "eval_config.json"
     old = json.loads(cfg_path.read_text())
-    del old["gate_theta"]  # written before the key existed: the shipped gate
+    assert old["imagination_options"] == {"gate_theta": None, "selection": None, "l1": None}
+    del old["imagination_options"]  # written before the key existed: the shipped term
     cfg_path.write_text(json.dumps(old))
     run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
-    for bad in (1.5, -0.1, float("nan"), True, "0.5"):
-        with pytest.raises(ConfigError, match="--gate-theta"):
-            EvalConfig(gate_theta=bad)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="ImaginationOptions"):
+        EvalConfig(imagination_options={"gate_theta": 0.4})  # type: ignore[arg-type]

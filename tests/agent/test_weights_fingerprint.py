@@ -31,14 +31,41 @@ def test_imagination_variants_fingerprint_world_model_and_head(variant: str) -> 
     assert "world_model" not in weights_fingerprint(None, "vlfm")  # no imagination, no world-model weights
 
 
-def test_gate_theta_gives_vistav2_its_own_term_and_the_others_ignore_it() -> None:
-    from robot_nav.agent.runner import RunConfig
+def test_imagination_options_give_their_own_term_and_are_validated() -> None:
+    from robot_nav.agent.cli import IMAGINATION_SELECTION_CHOICES
+    from robot_nav.agent.runner import IMAGINATION_SELECTIONS, ImaginationOptions, RunConfig
     from robot_nav.errors import ConfigError
+    from robot_nav.imagination.agent_term import SELECTIONS
 
+    assert IMAGINATION_SELECTION_CHOICES == IMAGINATION_SELECTIONS == SELECTIONS
     default = load_component("imagination", "vistav2")
-    swept = load_component("imagination", "vistav2", gate_theta=0.3)
-    assert swept is not default and swept is load_component("imagination", "vistav2", gate_theta=0.3)
-    assert swept.config.fusion.theta == 0.3 and default.config.fusion.theta == 0.6
-    assert load_component("imagination", "vista", gate_theta=0.3) is load_component("imagination", "vista")
-    with pytest.raises(ConfigError, match=r"--gate-theta.*1\.2"):
-        RunConfig(gate_theta=1.2)
+    opts = ImaginationOptions(gate_theta=0.3, selection="per_target", l1=4.0)
+    swept = load_component("imagination", "vistav2", imagination=opts)
+    assert swept is not default and swept is load_component("imagination", "vistav2", imagination=opts)
+    assert (swept.config.fusion.theta, swept.config.selection, swept.config.fusion.l1) == (
+        0.3,
+        "per_target",
+        4.0,
+    )
+    assert (default.config.fusion.theta, default.config.selection, default.config.fusion.l1) == (
+        0.6,
+        "top",
+        1.0,
+    )
+    assert swept.config.fusion.beta == default.config.fusion.beta  # the rest stays the shipped config
+    gate_only = ImaginationOptions(gate_theta=0.3)  # vista has no gate: its shipped term
+    assert load_component("imagination", "vista", imagination=gate_only) is load_component(
+        "imagination", "vista"
+    )
+    for bad in (
+        {"gate_theta": 1.2},
+        {"gate_theta": float("nan")},
+        {"gate_theta": True},
+        {"selection": "best"},
+        {"l1": -1.0},
+        {"l1": float("inf")},
+    ):
+        with pytest.raises(ConfigError, match=r"--gate-theta|--imagination-"):
+            ImaginationOptions(**bad)
+    with pytest.raises(ConfigError, match="imagination_options"):
+        RunConfig(imagination_options=0.3)  # type: ignore[arg-type]

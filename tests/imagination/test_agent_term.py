@@ -355,5 +355,39 @@ def test_imagination_tally_counts_gate_and_changed_choices(tiny_wm: Path) -> Non
     assert s.candidates == 3 * K and 0 < s.gated < s.candidates  # theta 0.6 drops some of every K
     assert math.isclose(s.fallback_rate, s.gated / s.candidates)
     assert s.changed_choice == changed and s.changed_target <= s.changed_choice
+    assert 1 <= s.imagined_targets <= s.final_targets and s.term_spread >= 0.0
     empty = ImaginationTally().stats()
     assert empty.decisions == 0 and math.isnan(empty.fallback_rate)
+
+
+def test_select_candidates_top_and_per_target() -> None:
+    from robot_nav.imagination.agent_term import select_candidates
+
+    pre = np.array([5.0, 4.9, 4.8, 3.0, 2.9, 1.0, 0.5])
+    targets = ["A", "A", "A", "B", "B", "C", "A"]
+    assert select_candidates(pre, targets, 4, "top").tolist() == [0, 1, 2, 3]  # all but one go to A
+    # the best of every target (A, B, C in pre-score order), then every target's second best, ...
+    assert select_candidates(pre, targets, 4, "per_target").tolist() == [0, 3, 5, 1]
+    assert select_candidates(pre, targets, 10, "per_target").tolist() == [0, 3, 5, 1, 4, 2, 6]
+    with pytest.raises(ConfigError, match="selection"):
+        select_candidates(pre, targets, 4, "best")
+    with pytest.raises(ConfigError, match="selection"):
+        ImaginationTermConfig(selection="best")
+
+
+def test_per_target_selection_imagines_every_target(tiny_wm: Path) -> None:
+    from robot_nav.agent.runner import ImaginationTally
+
+    term = make_term(tiny_wm, selection="per_target")
+    agent, robot = make_agent(term)
+    tally = ImaginationTally()
+    for _ in range(2):
+        info = agent.step(robot.observe())
+        tally.observe(info)
+        d = term.last_debug
+        imagined = len({c.target for c in d.candidates})
+        assert d.final_targets >= 1 and imagined == min(d.final_targets, len(d.keep))
+        robot.apply(info.action)
+    s = tally.stats()
+    assert s.imagined_targets == s.final_targets  # every target of the final layer (fewer than K = 8 here)
+    assert s.term_spread >= 0.0
