@@ -345,8 +345,9 @@ def _worker_init() -> None:
         pass
 
 
-def run_job(job: EvalJob) -> dict[str, Any]:
-    """Run one pair; never raises for a failing episode: the error (type + message) is the record."""
+def run_job(job: EvalJob, step_hook: Callable[[Any, Any, Any], None] | None = None) -> dict[str, Any]:
+    """Run one pair; never raises for a failing episode: the error (type + message) is the record.
+    `step_hook(sim, agent, info)` is called after every decision (benchmarks that probe decisions)."""
     t0 = time.perf_counter()
     base = {
         "version": RECORD_VERSION,
@@ -361,7 +362,7 @@ def run_job(job: EvalJob) -> dict[str, Any]:
         "code_sha": code_fingerprint(),
     }
     try:
-        result = execute_run(job.run, job.episode, job.scene_hash)
+        result = execute_run(job.run, job.episode, job.scene_hash, step_hook=step_hook)
     except Exception as exc:  # recorded, the eval goes on
         tb = traceback.extract_tb(exc.__traceback__)
         where = f"{Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""

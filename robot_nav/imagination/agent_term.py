@@ -158,6 +158,7 @@ class ImaginationDebug:
     total_s: float  # [s] the whole term call
     config: ImaginationTermConfig | None = None  # the resolved term config (logged once per recording)
     head: str = ""  # where the I2V head's parameters came from (fitted file / defaults)
+    pre_scores: np.ndarray | None = None  # (K,) S_base + V_prior term of the imagined candidates (pre-rank)
     final_targets: int = 0  # [-] distinct targets among all final-layer candidates the term was given
     target_gap: float = math.nan  # S_base + V_prior of the best candidate of the best target minus that of
     #                               the second-best target (what the term must overcome to change target)
@@ -342,6 +343,7 @@ class ImaginationTerm:
             total_s=t_end - t0,
             config=cfg,
             head=self.head.source if cfg.variant == "vistav2" else "",
+            pre_scores=pre[top],
             final_targets=len(best_per_target),
             target_gap=float(target_gap),
         )

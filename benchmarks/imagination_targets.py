@@ -1,0 +1,277 @@
+"""Can the imagination term pick the better target? Decision-level oracle check of vistav2 (issue 6).
+
+    python benchmarks/imagination_targets.py --split val_seen --episodes 6 --max-steps 200 --workers 2 \\
+        --out benchmarks/imagination_targets/val_seen
+    python benchmarks/imagination_targets.py --out benchmarks/imagination_targets/val_seen --summary-only
+
+Closed-loop SR needs hundreds of episodes to show a small effect; this asks the sharper question at every
+decision. vistav2 runs with `--imagination-selection per_target` (the best candidate of every target is
+imagined; at the shipped l1 = 1 the term almost never changes the target, so the robot drives like vlfm)
+through the ordinary eval machinery (`plan_eval` / `run_job`: same episodes and seeds as `robot-nav eval`,
+results.jsonl with the usual records, resumable). A step hook records, per imagined decision and per target
+the term saw: the pre-score (S_base + V_prior, best candidate of the target), the imagination term's raw
+value and gate of each of its imagined candidates, the planner's path length to the target, and the
+ground-truth geodesic distance from the target to the goal (the target mapped from the agent's frame into
+the world through the robot's true pose). Oracle cost of a target = path length + geodesic to goal.
+
+Reported over decisions with >= 2 targets whose geodesic is defined: regret [m] (oracle cost of the chosen
+target minus the best target's) and top-1 agreement with the oracle for choosing by
+  - pre-score alone (what vlfm would choose among these targets),
+  - the imagination term alone (best raw value among kept candidates),
+  - the fused score pre + l1 * (raw - mean raw of the kept) for a sweep of l1 (gated candidates: pre only),
+  - a uniformly random target (expected value),
+with 95 % bootstrap CIs over episodes (decisions within an episode are not independent).
+Writes OUT/decisions.jsonl (one line per episode) and OUT/targets.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+L1_SWEEP = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
+DECISIONS_FILE = "decisions.jsonl"
+
+
+@lru_cache(maxsize=4)
+def _metric_grid(scene: str) -> Any:
+    from robot_nav.scenes.navgrid import build_navgrid
+    from robot_nav.scenes.registry import resolve_spec
+    from robot_nav.tasks.generate import GenerationConfig
+
+    gen = GenerationConfig()
+    return build_navgrid(resolve_spec(scene), gen.robot_radius, gen.grid_resolution)
+
+
+def _path_length(path: np.ndarray) -> float:
+    p = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+
+
+def probe(sim: Any, info: Any, dist_fn: Any) -> dict[str, Any] | None:
+    """One imagined decision -> {step, chosen, targets: [{pre, path_m, d_goal_m, cands: [[pre, raw, keep]]}]}
+    (None when the term did not run)."""
+    from robot_nav.robot.types import Pose2D
+
+    if "imagination" not in info.term_names:
+        return None
+    d = info.term_debug[info.term_names.index("imagination")]
+    if d is None or d.step != info.step or not len(d.candidates) or d.pre_scores is None:
+        return None
+    gt, est = sim.ground_truth_pose(), info.map_state.pose
+    groups: dict[tuple[float, float], list[int]] = {}
+    for k, c in enumerate(d.candidates):
+        groups.setdefault(c.target, []).append(k)
+    targets = []
+    for t, ks in groups.items():
+        best = max(ks, key=lambda k: d.pre_scores[k])
+        w = gt.compose(Pose2D(float(t[0]), float(t[1]), 0.0).relative_to(est))
+        dg = float(dist_fn(np.array([[w.x, w.y]]))[0])
+        targets.append(
+            {
+                "pre": float(d.pre_scores[best]),
+                "path_m": _path_length(d.candidates[best].path),
+                "d_goal_m": dg if math.isfinite(dg) else None,
+                "cands": [[float(d.pre_scores[k]), float(d.raw[k]), bool(d.keep[k])] for k in ks],
+            }
+        )
+    chosen = info.plan.best.target if info.plan is not None and info.plan.best is not None else None
+    return {"step": int(info.step), "chosen": list(groups).index(chosen) if chosen in groups else None,
+            "targets": targets}  # fmt: skip
+
+
+def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """One episode in a worker: the eval record and the probed decisions."""
+    from robot_nav.agent.evaluate import run_job
+    from robot_nav.tasks.metrics import goal_distance_fn
+
+    rows: list[dict[str, Any]] = []
+    dist_fn = goal_distance_fn(_metric_grid(job.episode.scene_id), job.episode.goals_xy())
+
+    def hook(sim: Any, agent: Any, info: Any) -> None:
+        row = probe(sim, info, dist_fn)
+        if row is not None:
+            rows.append(row)
+
+    return run_job(job, step_hook=hook), rows
+
+
+def _init() -> None:
+    import os
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    import torch
+
+    torch.set_num_threads(1)
+
+
+# ------------------------------------------------------------------------------------------ analysis
+def decision_choices(row: dict[str, Any], l1s: tuple[float, ...]) -> dict[str, Any] | None:
+    """Per rule: (regret [m], agrees with the oracle) at one decision; None with < 2 usable targets."""
+    ts = [t for t in row["targets"] if t["d_goal_m"] is not None]
+    if len(ts) < 2:
+        return None
+    cost = np.array([t["path_m"] + t["d_goal_m"] for t in ts])
+    best = float(cost.min())
+
+    def res(i: int) -> tuple[float, bool]:
+        return float(cost[i] - best), bool(cost[i] <= best + 1e-9)
+
+    out: dict[str, Any] = {"pre": res(int(np.argmax([t["pre"] for t in ts])))}
+    kept = [(i, c) for i, t in enumerate(ts) for c in t["cands"] if c[2]]
+    if len({i for i, _ in kept}) >= 2:
+        raw_best: dict[int, float] = {}
+        for i, c in kept:
+            raw_best[i] = max(c[1], raw_best.get(i, -math.inf))
+        out["imagination"] = res(max(raw_best, key=raw_best.get))
+    mean_raw = float(np.mean([c[1] for _, c in kept])) if kept else 0.0
+    for l1 in l1s:
+        fused = [max(c[0] + (l1 * (c[1] - mean_raw) if c[2] else 0.0) for c in t["cands"]) for t in ts]
+        out[f"fused_l1={l1:g}"] = res(int(np.argmax(fused)))
+    out["random"] = (float((cost - best).mean()), float(1.0 / len(ts)))
+    return out
+
+
+def summarise(episodes: list[dict[str, Any]], l1s: tuple[float, ...] = L1_SWEEP, seed: int = 0) -> dict:
+    """Mean regret and agreement per rule, each with a bootstrap CI over episodes (resampling episodes)."""
+    per_ep: list[dict[str, list[tuple[float, float]]]] = []
+    n_dec = n_used = 0
+    for ep in episodes:
+        acc: dict[str, list[tuple[float, float]]] = {}
+        for row in ep["decisions"]:
+            n_dec += 1
+            ch = decision_choices(row, l1s)
+            if ch is None:
+                continue
+            n_used += 1
+            for rule, (regret, agree) in ch.items():
+                acc.setdefault(rule, []).append((regret, float(agree)))
+        if acc:
+            per_ep.append(acc)
+
+    def order(rule: str) -> tuple[int, float]:
+        if rule.startswith("fused_l1="):
+            return 2, float(rule.split("=")[1])
+        return {"random": 0, "pre": 1, "imagination": 3}.get(rule, 4), 0.0
+
+    rules = sorted({r for acc in per_ep for r in acc}, key=order)
+    rng = np.random.default_rng(seed)
+    out: dict[str, Any] = {"episodes": len(per_ep), "decisions": n_dec, "decisions_with_2_targets": n_used}
+    table = {}
+    for rule in rules:
+        eps = [np.asarray(acc[rule]) for acc in per_ep if rule in acc]
+        if not eps:
+            continue
+        allv = np.concatenate(eps)
+        boots = []
+        for _ in range(2000):
+            pick = rng.integers(0, len(eps), len(eps))
+            boots.append(np.concatenate([eps[i] for i in pick]).mean(axis=0))
+        lo, hi = np.percentile(np.asarray(boots), [2.5, 97.5], axis=0)
+        table[rule] = {
+            "n": len(allv),
+            "regret_m": float(allv[:, 0].mean()),
+            "regret_ci": [float(lo[0]), float(hi[0])],
+            "agree": float(allv[:, 1].mean()),
+            "agree_ci": [float(lo[1]), float(hi[1])],
+        }
+    out["rules"] = table
+    return out
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    lines = [
+        f"{summary['episodes']} episodes, {summary['decisions']} imagined decisions, "
+        f"{summary['decisions_with_2_targets']} with >= 2 targets of known geodesic",
+        "",
+        "| choose the target by | decisions | regret [m] (95 % CI) | agrees with the oracle (95 % CI) |",
+        "|---|---|---|---|",
+    ]
+    for rule, r in summary["rules"].items():
+        lines.append(
+            f"| {rule} | {r['n']} | {r['regret_m']:.2f} [{r['regret_ci'][0]:.2f}, {r['regret_ci'][1]:.2f}] | "
+            f"{r['agree']:.2f} [{r['agree_ci'][0]:.2f}, {r['agree_ci'][1]:.2f}] |"
+        )
+    return "\n".join(lines)
+
+
+def read_decisions(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    out: dict[str, dict[str, Any]] = {}
+    for line in path.read_text().splitlines():
+        try:
+            ep = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a torn last line of an interrupted run
+        out[ep["episode_id"]] = ep  # a rerun episode: its last run
+    return list(out.values())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--split", default="val_seen")
+    ap.add_argument("--episodes", type=int, default=6)
+    ap.add_argument("--task", choices=("r2r", "objectnav"), default=None)
+    ap.add_argument("--max-steps", type=int, default=200)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--summary-only", action="store_true")
+    args = ap.parse_args(argv)
+    out = args.out
+    dec_path = out / DECISIONS_FILE
+    if not args.summary_only:
+        from robot_nav.agent.evaluate import EvalConfig, ResultWriter, finish_eval, plan_eval
+        from robot_nav.agent.runner import ImaginationOptions
+
+        config = EvalConfig(
+            split=args.split,
+            variants=("vistav2",),
+            episodes=args.episodes,
+            out_dir=out,
+            workers=args.workers,
+            seed=args.seed,
+            max_steps=args.max_steps,
+            task=args.task,
+            imagination_options=ImaginationOptions(selection="per_target"),
+            progress=False,
+        )
+        plan = plan_eval(config)
+        jobs = list(plan.jobs)  # pairs without a record (their decisions, if any, are replaced)
+        writer = ResultWriter(plan.results_path)
+        t0 = time.perf_counter()
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=max(1, args.workers), mp_context=ctx, initializer=_init) as pool:
+            pending = {pool.submit(work, j): j for j in jobs}
+            while pending:
+                finished, _ = wait(set(pending), return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    job = pending.pop(fut)
+                    rec, rows = fut.result()
+                    with dec_path.open("a") as f:  # before the record: a pair is skipped only once both exist
+                        f.write(json.dumps({"episode_id": job.episode.episode_id, "decisions": rows}) + "\n")
+                    writer.write(rec)
+                    print(f"{job.episode.episode_id}: {rec.get('status')} {len(rows)} decisions", flush=True)
+        writer.close()
+        finish_eval(plan, len(jobs), t0)
+    summary = summarise(read_decisions(dec_path))
+    summary["command"] = " ".join(["python", "benchmarks/imagination_targets.py", *(argv or sys.argv[1:])])
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "targets.json").write_text(json.dumps(summary, indent=1) + "\n")
+    print(markdown(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
