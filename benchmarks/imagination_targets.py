@@ -142,48 +142,62 @@ def decision_choices(row: dict[str, Any], l1s: tuple[float, ...]) -> dict[str, A
     return out
 
 
+def _boot_mean(
+    eps: list[np.ndarray], rng: np.random.Generator, n: int = 2000
+) -> tuple[np.ndarray, np.ndarray]:
+    """95 % percentile-bootstrap CI of the pooled mean, resampling whole episodes: (low, high) per column."""
+    boots = []
+    for _ in range(n):
+        pick = rng.integers(0, len(eps), len(eps))
+        boots.append(np.concatenate([eps[i] for i in pick]).mean(axis=0))
+    lo, hi = np.percentile(np.asarray(boots), [2.5, 97.5], axis=0)
+    return lo, hi
+
+
 def summarise(episodes: list[dict[str, Any]], l1s: tuple[float, ...] = L1_SWEEP, seed: int = 0) -> dict:
-    """Mean regret and agreement per rule, each with a bootstrap CI over episodes (resampling episodes)."""
-    per_ep: list[dict[str, list[tuple[float, float]]]] = []
+    """Mean regret and agreement per rule, and the paired regret difference rule - pre on the same decisions,
+    each with a bootstrap CI over episodes (resampling episodes)."""
+    per_ep: list[list[dict[str, tuple[float, bool]]]] = []
     n_dec = n_used = 0
     for ep in episodes:
-        acc: dict[str, list[tuple[float, float]]] = {}
+        rows = []
         for row in ep["decisions"]:
             n_dec += 1
             ch = decision_choices(row, l1s)
-            if ch is None:
-                continue
-            n_used += 1
-            for rule, (regret, agree) in ch.items():
-                acc.setdefault(rule, []).append((regret, float(agree)))
-        if acc:
-            per_ep.append(acc)
+            if ch is not None:
+                rows.append(ch)
+        n_used += len(rows)
+        if rows:
+            per_ep.append(rows)
 
     def order(rule: str) -> tuple[int, float]:
         if rule.startswith("fused_l1="):
             return 2, float(rule.split("=")[1])
         return {"random": 0, "pre": 1, "imagination": 3}.get(rule, 4), 0.0
 
-    rules = sorted({r for acc in per_ep for r in acc}, key=order)
+    rules = sorted({r for rows in per_ep for ch in rows for r in ch}, key=order)
     rng = np.random.default_rng(seed)
     out: dict[str, Any] = {"episodes": len(per_ep), "decisions": n_dec, "decisions_with_2_targets": n_used}
     table = {}
     for rule in rules:
-        eps = [np.asarray(acc[rule]) for acc in per_ep if rule in acc]
-        if not eps:
-            continue
+        eps = [np.array([ch[rule] for ch in rows if rule in ch], dtype=np.float64) for rows in per_ep]
+        eps = [e for e in eps if len(e)]
+        diffs = [
+            np.array([[ch[rule][0] - ch["pre"][0]] for ch in rows if rule in ch], dtype=np.float64)
+            for rows in per_ep
+        ]
+        diffs = [d for d in diffs if len(d)]
         allv = np.concatenate(eps)
-        boots = []
-        for _ in range(2000):
-            pick = rng.integers(0, len(eps), len(eps))
-            boots.append(np.concatenate([eps[i] for i in pick]).mean(axis=0))
-        lo, hi = np.percentile(np.asarray(boots), [2.5, 97.5], axis=0)
+        lo, hi = _boot_mean(eps, rng)
+        dlo, dhi = _boot_mean(diffs, rng)
         table[rule] = {
             "n": len(allv),
             "regret_m": float(allv[:, 0].mean()),
             "regret_ci": [float(lo[0]), float(hi[0])],
             "agree": float(allv[:, 1].mean()),
             "agree_ci": [float(lo[1]), float(hi[1])],
+            "regret_minus_pre_m": float(np.concatenate(diffs).mean()),
+            "regret_minus_pre_ci": [float(dlo[0]), float(dhi[0])],
         }
     out["rules"] = table
     return out
@@ -194,12 +208,15 @@ def markdown(summary: dict[str, Any]) -> str:
         f"{summary['episodes']} episodes, {summary['decisions']} imagined decisions, "
         f"{summary['decisions_with_2_targets']} with >= 2 targets of known geodesic",
         "",
-        "| choose the target by | decisions | regret [m] (95 % CI) | agrees with the oracle (95 % CI) |",
-        "|---|---|---|---|",
+        "| choose the target by | decisions | regret [m] (95 % CI) | regret - pre, paired [m] | "
+        "agrees with the oracle (95 % CI) |",
+        "|---|---|---|---|---|",
     ]
     for rule, r in summary["rules"].items():
+        d, dci = r["regret_minus_pre_m"], r["regret_minus_pre_ci"]
         lines.append(
             f"| {rule} | {r['n']} | {r['regret_m']:.2f} [{r['regret_ci'][0]:.2f}, {r['regret_ci'][1]:.2f}] | "
+            f"{d:+.2f} [{dci[0]:+.2f}, {dci[1]:+.2f}] | "
             f"{r['agree']:.2f} [{r['agree_ci'][0]:.2f}, {r['agree_ci'][1]:.2f}] |"
         )
     return "\n".join(lines)
@@ -228,6 +245,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--summary-only", action="store_true")
+    ap.add_argument(
+        "--selection",
+        choices=("top", "per_target"),
+        default="per_target",
+        help="which candidates are imagined; with the shipped 'top' most decisions see one target only",
+    )
     args = ap.parse_args(argv)
     out = args.out
     dec_path = out / DECISIONS_FILE
@@ -244,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             max_steps=args.max_steps,
             task=args.task,
-            imagination_options=ImaginationOptions(selection="per_target"),
+            imagination_options=ImaginationOptions(selection=args.selection),
             progress=False,
         )
         plan = plan_eval(config)

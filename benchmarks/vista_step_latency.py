@@ -87,6 +87,7 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
             samples=args.samples,
             bf16=bf16,
             sample_steps=args.sample_steps,
+            selection=args.selection,
         ),
     )
     if args.sim:
@@ -111,6 +112,7 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
     infos: list[StepInfo] = []
     rolls: list[float] = []
     i2v: list[float] = []
+    targets: list[tuple[int, int, float, float]] = []  # final-layer targets, imagined targets, gap, spread
 
     def on_step(info: StepInfo, _profile: object) -> None:
         infos.append(info)
@@ -118,6 +120,8 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
         if d is not None and d.step == info.step:
             rolls.append(d.rollout_s)
             i2v.append(d.i2v_s)
+            spread = float(np.ptp(d.scores)) if len(d.scores) else 0.0
+            targets.append((d.final_targets, len({c.target for c in d.candidates}), d.target_gap, spread))
 
     run_episode(robot, agent, args.steps + args.warmup, on_step=on_step)
     if args.sim:
@@ -135,6 +139,13 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
         "scoring_all_terms": stats(other_terms),
         "total": stats([x.total_s for x in t]),
         "imagined_decisions": len(rolls),
+        # what the term can change (benchmarks/imagination_targets/README.md): distinct targets among the
+        # final-layer candidates and among the imagined ones, pre-score gap best vs second target, spread of
+        # the term's scores (max - min), means over imagined decisions
+        "targets": {
+            name: float(np.nanmean([t[i] for t in targets])) if targets else None
+            for i, name in enumerate(("final_targets", "imagined_targets", "target_gap", "term_spread"))
+        },
         "wm_dtype": str(term.wm.dtype).removeprefix("torch."),
     }
 
@@ -227,6 +238,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--sample-steps", type=int, default=None, help="student denoising steps (default: the checkpoint's)"
     )
+    ap.add_argument(
+        "--selection", choices=("top", "per_target"), default="top", help="which candidates are imagined"
+    )
     ap.add_argument("--steps", type=int, default=30, help="timed decisions")
     ap.add_argument("--warmup", type=int, default=3, help="decisions not timed")
     ap.add_argument("--sim", action="store_true", help="PyBullet test room instead of the analytic world")
@@ -255,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
             "threads": args.threads,
             "samples": args.samples,
             "sample_steps": args.sample_steps or "checkpoint",
+            "selection": args.selection,
             "world": "sim test_room" if args.sim else "analytic two rooms 8x5 m",
             "machine": platform.processor() or platform.machine(),
             "cpu_bf16_hardware": bf16_is_fast(),
