@@ -69,7 +69,7 @@ def trace(
     orig_run_episode = runner.run_episode
     with out.open("w") as fh:
         for ep in eps:
-            dist_fn = goal_distance_fn(runner._metric_grid(ep.scene_id), ep.goals_xy())
+            dist_fn = goal_distance_fn(runner.metric_grid(ep.scene_id), ep.goals_xy())
             goals = ep.goals_xy()
             rows: list[dict] = []
             meta: dict = {}

@@ -345,7 +345,7 @@ def main(argv: list[str] | None = None) -> int:
 
             origin = final["origin"]
             gt_xy = np.asarray(final.get("gt", (0.0, 0.0)))
-            grid = runner._metric_grid(ep.scene_id)
+            grid = runner.metric_grid(ep.scene_id)
             fy, fx = np.nonzero(grid.free)
             free_world = grid.cell_to_world(np.stack([fx, fy], axis=-1))  # (N, 2)
             c, s_ = math.cos(origin.yaw), math.sin(origin.yaw)

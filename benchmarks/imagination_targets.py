@@ -29,11 +29,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import multiprocessing
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -41,16 +38,6 @@ import numpy as np
 
 L1_SWEEP = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 DECISIONS_FILE = "decisions.jsonl"
-
-
-@lru_cache(maxsize=4)
-def _metric_grid(scene: str) -> Any:
-    from robot_nav.scenes.navgrid import build_navgrid
-    from robot_nav.scenes.registry import resolve_spec
-    from robot_nav.tasks.generate import GenerationConfig
-
-    gen = GenerationConfig()
-    return build_navgrid(resolve_spec(scene), gen.robot_radius, gen.grid_resolution)
 
 
 def _path_length(path: np.ndarray) -> float:
@@ -93,10 +80,11 @@ def probe(sim: Any, info: Any, dist_fn: Any) -> dict[str, Any] | None:
 def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """One episode in a worker: the eval record and the probed decisions."""
     from robot_nav.agent.evaluate import run_job
+    from robot_nav.agent.runner import metric_grid
     from robot_nav.tasks.metrics import goal_distance_fn
 
     rows: list[dict[str, Any]] = []
-    dist_fn = goal_distance_fn(_metric_grid(job.episode.scene_id), job.episode.goals_xy())
+    dist_fn = goal_distance_fn(metric_grid(job.episode.scene_id), job.episode.goals_xy())
 
     def hook(sim: Any, agent: Any, info: Any) -> None:
         row = probe(sim, info, dist_fn)
@@ -104,15 +92,6 @@ def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
             rows.append(row)
 
     return run_job(job, step_hook=hook), rows
-
-
-def _init() -> None:
-    import os
-
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    import torch
-
-    torch.set_num_threads(1)
 
 
 # ------------------------------------------------------------------------------------------ analysis
@@ -255,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out
     dec_path = out / DECISIONS_FILE
     if not args.summary_only:
-        from robot_nav.agent.evaluate import EvalConfig, ResultWriter, finish_eval, plan_eval
+        from robot_nav.agent.evaluate import EvalConfig, ResultWriter, execute_jobs, finish_eval, plan_eval
         from robot_nav.agent.runner import ImaginationOptions
 
         config = EvalConfig(
@@ -274,18 +253,11 @@ def main(argv: list[str] | None = None) -> int:
         jobs = list(plan.jobs)  # pairs without a record (their decisions, if any, are replaced)
         writer = ResultWriter(plan.results_path)
         t0 = time.perf_counter()
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=max(1, args.workers), mp_context=ctx, initializer=_init) as pool:
-            pending = {pool.submit(work, j): j for j in jobs}
-            while pending:
-                finished, _ = wait(set(pending), return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    job = pending.pop(fut)
-                    rec, rows = fut.result()
-                    with dec_path.open("a") as f:  # before the record: a pair is skipped only once both exist
-                        f.write(json.dumps({"episode_id": job.episode.episode_id, "decisions": rows}) + "\n")
-                    writer.write(rec)
-                    print(f"{job.episode.episode_id}: {rec.get('status')} {len(rows)} decisions", flush=True)
+        for job, (rec, rows) in execute_jobs(jobs, config, plan.results_path, worker=work):
+            with dec_path.open("a") as f:  # before the record: a pair is skipped only once both exist
+                f.write(json.dumps({"episode_id": job.episode.episode_id, "decisions": rows}) + "\n")
+            writer.write(rec)
+            print(f"{job.episode.episode_id}: {rec.get('status')} {len(rows)} decisions", flush=True)
         writer.close()
         finish_eval(plan, len(jobs), t0)
     summary = summarise(read_decisions(dec_path))

@@ -90,7 +90,7 @@ def load_traces(paths: list[Path]) -> list[Trace]:
             raise SystemExit(f"{variant} {eid}: trace steps are not 0..n-1")
         ep = episodes[eid]
         xy = np.array([r["robot_xy"] for r in rs], dtype=float)
-        d = np.asarray(goal_distance_fn(runner._metric_grid(ep.scene_id), ep.goals_xy())(xy), dtype=float)
+        d = np.asarray(goal_distance_fn(runner.metric_grid(ep.scene_id), ep.goals_xy())(xy), dtype=float)
         seg = np.r_[0.0, np.linalg.norm(np.diff(xy, axis=0), axis=1)]  # metrics.path_length, per prefix
         inputs = tuple(
             StopInputs(

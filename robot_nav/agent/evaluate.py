@@ -548,23 +548,30 @@ def plan_eval(config: EvalConfig) -> EvalPlan:
 
 
 def execute_jobs(
-    jobs: Sequence[EvalJob], config: EvalConfig, where: Path
-) -> Iterable[tuple[EvalJob, dict[str, Any]]]:
-    """Run `jobs` on `config`'s backend / workers and yield (job, record) as each finishes (any order).
-    `where` names the results in the error raised when a worker process dies."""
+    jobs: Sequence[EvalJob],
+    config: EvalConfig,
+    where: Path,
+    worker: Callable[[EvalJob], Any] = run_job,
+) -> Iterable[tuple[EvalJob, Any]]:
+    """Run `jobs` on `config`'s backend / workers and yield (job, worker(job)) as each finishes (any order;
+    the default worker returns the record). `where` names the results in the error raised when a worker
+    process dies. Another `worker` (a picklable module-level function, e.g. one that calls `run_job` with a
+    step hook) runs on the local backend only."""
     if not jobs:
         return
     if config.backend == "ray":
+        if worker is not run_job:
+            raise ConfigError("a custom eval worker runs on the local backend only")
         yield from _run_ray(jobs, config, where)
     elif config.workers == 0:
         for job in jobs:
-            yield job, run_job(job)
+            yield job, worker(job)
     else:
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(
             max_workers=min(config.workers, len(jobs)), mp_context=ctx, initializer=_worker_init
         ) as pool:
-            pending: dict[Future, EvalJob] = {pool.submit(run_job, job): job for job in jobs}
+            pending: dict[Future, EvalJob] = {pool.submit(worker, job): job for job in jobs}
             while pending:
                 finished, _ = wait(set(pending), return_when=FIRST_COMPLETED)
                 for fut in finished:

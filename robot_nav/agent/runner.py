@@ -575,7 +575,7 @@ def resolve_scene_and_spec(name: str) -> tuple[Any, Any]:
 
 
 @lru_cache(maxsize=8)
-def _metric_grid(scene: str) -> Any:
+def metric_grid(scene: str) -> Any:
     """The navigable grid the episodes' geodesics were generated on (same radius and resolution)."""
     from robot_nav.scenes.navgrid import build_navgrid
     from robot_nav.scenes.registry import resolve_spec
@@ -589,7 +589,7 @@ def episode_metrics(episode: Episode, positions: np.ndarray, stopped: bool, coll
     """habitat-lab / VLN-CE metrics of ground-truth positions (N, 2) [m] on `episode`."""
     from robot_nav.tasks.metrics import Trajectory, evaluate_episode, goal_distance_fn
 
-    dist = goal_distance_fn(_metric_grid(episode.scene_id), episode.goals_xy())
+    dist = goal_distance_fn(metric_grid(episode.scene_id), episode.goals_xy())
     traj = Trajectory(positions=positions, stop_called=stopped, collisions=collisions, steps=steps)
     return evaluate_episode(episode, traj, dist)
 
@@ -1266,6 +1266,7 @@ __all__ = [
     "execute_run",
     "find_episode",
     "load_split_episodes",
+    "metric_grid",
     "preferred_variants",
     "run_episode_cli",
     "split_scene_hash",

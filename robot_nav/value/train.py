@@ -172,7 +172,7 @@ def render_views(cfg: I2VFitConfig, deadline: float, log=print) -> tuple[list[Vi
     imagines the next H model steps along the path, and every decoded imagined frame (sample mean, with
     the per-pixel spreads) is a sample whose targets use the imagined depth at the true future pose.
     """
-    from robot_nav.agent.runner import _metric_grid, resolve_scene_and_spec
+    from robot_nav.agent.runner import metric_grid, resolve_scene_and_spec
     from robot_nav.language.vision import LanguageScorer
     from robot_nav.robot.spec import load_robot_spec
     from robot_nav.sim.config import SimConfig
@@ -213,7 +213,7 @@ def render_views(cfg: I2VFitConfig, deadline: float, log=print) -> tuple[list[Vi
             log(f"time limit reached after {si} scenes")
             break
         scene, _ = resolve_scene_and_spec(name)
-        grid = _metric_grid(name)
+        grid = metric_grid(name)
         sim = SimRobot(spec, scene, SimConfig(seed=cfg.seed))
         try:
             sim.connect()
