@@ -37,7 +37,7 @@ def theta_dir(out: Path, theta: float) -> Path:
 
 
 def _stat(summary: Any, name: str) -> dict[str, float | None]:
-    s = next(m for m in summary.stats if m.name == name)
+    s = summary.get(name)
 
     def f(x: float) -> float | None:
         return float(x) if math.isfinite(x) else None
@@ -45,16 +45,28 @@ def _stat(summary: Any, name: str) -> dict[str, float | None]:
     return {"mean": f(s.mean), "ci_low": f(s.ci_low), "ci_high": f(s.ci_high), "n": int(s.n)}
 
 
+def vistav2_records(out_dir: Path) -> tuple[dict[str, dict[str, Any]], int]:
+    """(episode_id -> latest successful vistav2 record, failed vistav2 pairs) of an eval directory."""
+    from compare_evals import ok_records  # benchmarks/compare_evals.py (this script's folder is on sys.path)
+
+    from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, read_results
+
+    path = out_dir / RESULTS_FILE
+    if not path.is_file():
+        return {}, 0
+    failed = sum(
+        1
+        for (_, v), r in latest_by_key(read_results(path)).items()
+        if v == "vistav2" and r.get("status") != "ok"
+    )
+    return {e: r for (e, v), r in ok_records(out_dir).items() if v == "vistav2"}, failed
+
+
 def summarise_theta(out_dir: Path, theta: float, reference: dict[str, Any] | None) -> dict[str, Any]:
     """SR / SPL (CIs), paired differences against `reference` records, fallback and changed-choice rates."""
-    from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, read_results
     from robot_nav.tasks.metrics import EpisodeMetrics, aggregate, compare_paired
 
-    recs = latest_by_key(read_results(out_dir / RESULTS_FILE)) if (out_dir / RESULTS_FILE).is_file() else {}
-    ok = {
-        k[0]: r for k, r in recs.items() if k[1] == "vistav2" and r.get("status") == "ok" and r.get("metrics")
-    }
-    failed = sum(1 for k, r in recs.items() if k[1] == "vistav2" and r.get("status") != "ok")
+    ok, failed = vistav2_records(out_dir)
     row: dict[str, Any] = {"theta": theta, "dir": str(out_dir), "episodes": len(ok), "failed": failed}
     if not ok:
         return row
@@ -173,16 +185,7 @@ def main(argv: list[str] | None = None) -> int:
             )
         except RobotNavError as exc:  # e.g. nothing recorded yet with --summary-only: summarise the rest
             print(f"theta {theta}: {exc}", file=sys.stderr)
-    from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, read_results
-
-    ref_path = theta_dir(args.out, args.reference) / RESULTS_FILE
-    reference = None
-    if ref_path.is_file():
-        reference = {
-            k[0]: r
-            for k, r in latest_by_key(read_results(ref_path)).items()
-            if k[1] == "vistav2" and r.get("status") == "ok" and r.get("metrics")
-        }
+    reference = vistav2_records(theta_dir(args.out, args.reference))[0] or None
     results = [summarise_theta(theta_dir(args.out, t), t, reference) for t in thetas]
     out = {
         "split": args.split,
