@@ -2,12 +2,15 @@
 
     python benchmarks/wm_latency.py --threads 2 --json wm_latency.json
     python benchmarks/wm_latency.py --ckpt weights/wm_student.pt   # a trained checkpoint, not random weights
+    python benchmarks/wm_latency.py --sizes tiny,96x4x2,64x4x2 --student-steps 2 --no-train --fp32-only
 
 Latency does not depend on the weights' values, so without --ckpt the registry's tiny/small CDiT (64x64
-frames, 16x16x4 latents) and the default VAE are timed with random weights. Each configuration is timed
-`--reps` times after a warm-up; the median is reported. Achieved FLOP/s use FLOPs counted by
-torch.utils.flop_counter for one rollout, against a dense matmul peak measured in the same run (fp32 and
-bf16, 2048^3). Also times one training step fp32 vs bf16 autocast (the basis of the --bf16 choice).
+frames, 16x16x4 latents) and a VAE of `--vae-channels` (16 = the shipped one's width) are timed with
+random weights. Each configuration is timed `--reps` times after a warm-up; the median is reported. A size
+is a registry name or a custom shape `HIDDENxDEPTHxHEADS` (e.g. 64x4x2: the tiny CDiT's layout, narrower),
+to see what shrinking the model buys. Achieved FLOP/s use FLOPs counted by torch.utils.flop_counter for
+one rollout, against a dense matmul peak measured in the same run (fp32 and bf16, 2048^3). Also times one
+training step fp32 vs bf16 autocast (the basis of the --bf16 choice).
 """
 
 from __future__ import annotations
@@ -20,10 +23,19 @@ import time
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from robot_nav.imagination.cdit import CDiT, cdit_config
+from robot_nav.imagination.cdit import CDiT, CDiTConfig, cdit_config
 from robot_nav.imagination.data import ActionStats
 from robot_nav.imagination.rollout import WorldModel
-from robot_nav.imagination.vae import VAE
+from robot_nav.imagination.vae import VAE, VAEConfig
+
+
+def size_config(size: str) -> CDiTConfig:
+    """A registry size ("tiny") or a custom shape "HIDDENxDEPTHxHEADS" ("64x4x2")."""
+    parts = size.split("x")
+    if len(parts) == 3 and all(p.isdigit() for p in parts):
+        hidden, depth, heads = map(int, parts)
+        return cdit_config("tiny", hidden_size=hidden, depth=depth, num_heads=heads)
+    return cdit_config(size)
 
 
 def matmul_peak(dtype: torch.dtype, n: int = 2048, reps: int = 5) -> float:
@@ -90,7 +102,7 @@ def train_step_time(size: str, bf16: bool, batch: int = 32, reps: int = 3) -> fl
     from robot_nav.imagination.cdit import Conditioning
     from robot_nav.imagination.diffusion import diffusion_loss
 
-    m = CDiT(cdit_config(size))
+    m = CDiT(size_config(size))
     opt = torch.optim.AdamW(m.parameters(), 1e-4)
     x, ctx = torch.randn(batch, 4, 16, 16), torch.randn(batch, 4, 4, 16, 16)
     cond = Conditioning(
@@ -116,7 +128,7 @@ def train_step_time(size: str, bf16: bool, batch: int = 32, reps: int = 3) -> fl
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--sizes", default="tiny,small")
+    ap.add_argument("--sizes", default="tiny,small", help="registry names or HIDDENxDEPTHxHEADS shapes")
     ap.add_argument("--K", type=int, default=8)
     ap.add_argument("--H", type=int, default=4)
     ap.add_argument("--student-steps", type=int, default=4)
@@ -124,6 +136,8 @@ def main() -> None:
     ap.add_argument("--reps", type=int, default=7)
     ap.add_argument("--ckpt", default="", help="time a trained world-model/student checkpoint instead")
     ap.add_argument("--no-train", action="store_true", help="skip the training-step timing")
+    ap.add_argument("--fp32-only", action="store_true", help="skip bf16 (no bf16 units: slower)")
+    ap.add_argument("--vae-channels", type=int, default=16, help="VAE base width (shipped: 16)")
     ap.add_argument("--json", default="")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
@@ -141,13 +155,14 @@ def main() -> None:
     results = {}
     sizes = ["ckpt"] if a.ckpt else a.sizes.split(",")
     for size in sizes:
-        for dtype in (torch.float32, torch.bfloat16):
+        for dtype in (torch.float32,) if a.fp32_only else (torch.float32, torch.bfloat16):
             if a.ckpt:
                 from robot_nav.imagination.checkpoint import load_world_model
 
                 wm = load_world_model(a.ckpt, dtype=dtype)
             else:
-                wm = WorldModel(VAE(), CDiT(cdit_config(size)), ActionStats.default(), a.student_steps, dtype)
+                vae = VAE(VAEConfig(base_channels=a.vae_channels))
+                wm = WorldModel(vae, CDiT(size_config(size)), ActionStats.default(), a.student_steps, dtype)
             dn = "bf16" if dtype == torch.bfloat16 else "fp32"
             peak = out["peak_flops"][dn]
             for S in (1, 2):
