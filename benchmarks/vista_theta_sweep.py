@@ -3,6 +3,8 @@
     python benchmarks/vista_theta_sweep.py --split val_seen --episodes 30 --workers 2 \\
         --thetas 0.2 0.4 0.6 0.8 1.0 --out benchmarks/theta_sweep/val_seen
     (the same with --split val_unseen for the report; tune theta on val_seen only)
+    python benchmarks/vista_theta_sweep.py --split val_unseen --episodes 8 --workers 2 \
+        --reference-dir benchmarks/ablation/encoder_v3_val_unseen --out benchmarks/theta_sweep/val_unseen
 
 Every theta is one `robot-nav eval` of vistav2 alone (`--gate-theta`, `ImaginationOptions.gate_theta`)
 in `OUT/theta_<theta>/`: the same episodes and per-episode seeds for every theta, crash-safe and resumable
@@ -13,6 +15,12 @@ parallel over `--workers`. Then, per theta, over all finished episodes of both t
 - the paired difference against `--reference` (default 0.6, the shipped gate) on the episodes both have,
 - fallback rate = share of imagined candidates whose imagination term the gate dropped, and the share of
   imagined decisions whose choice the imagination term changed (`RunResult.imagination`).
+
+`--reference-dir DIR` reads the reference theta from an existing eval directory instead of running it:
+vistav2 records of the shipped gate on the same split, seed and step limit (e.g. the ablation's
+`benchmarks/ablation/encoder_v3_val_unseen`: the shipped gate is theta 0.6, and per-episode seeds depend only
+on split, episode, variant and seed, so those records are what the sweep would compute). Episodes are paired
+by id; sweep episodes the directory lacks are simply not paired.
 
 Writes `OUT/sweep.json` and `OUT/sweep.png` (OpenCV; SR / SPL with CI bars, fallback rate).
 `--summary-only` re-reads the directories without running anything.
@@ -60,6 +68,26 @@ def vistav2_records(out_dir: Path) -> tuple[dict[str, dict[str, Any]], int]:
         if v == "vistav2" and r.get("status") != "ok"
     )
     return {e: r for (e, v), r in ok_records(out_dir).items() if v == "vistav2"}, failed
+
+
+def check_reference_dir(path: Path, split: str, seed: int, max_steps: int) -> None:
+    """Raise ConfigError unless `path` is an eval directory of the shipped vistav2 on the same protocol."""
+    from robot_nav.agent.evaluate import CONFIG_FILE
+    from robot_nav.errors import ConfigError
+
+    cfg_path = path / CONFIG_FILE
+    if not cfg_path.is_file():
+        raise ConfigError(f"--reference-dir {path}: no {CONFIG_FILE} (not an eval directory)")
+    cfg = json.loads(cfg_path.read_text())
+    want = {"split": split, "seed": seed, "max_steps": max_steps}
+    bad = [f"{k} {cfg.get(k)!r} (sweep: {v!r})" for k, v in want.items() if cfg.get(k) != v]
+    if "vistav2" not in cfg.get("variants", []):
+        bad.append(f"variants {cfg.get('variants')} lack vistav2")
+    options = cfg.get("imagination_options") or {}
+    if any(v is not None for v in options.values()):
+        bad.append(f"imagination_options {options} are not the shipped term")
+    if bad:
+        raise ConfigError(f"--reference-dir {path} does not match the sweep: {'; '.join(bad)}")
 
 
 def summarise_theta(out_dir: Path, theta: float, reference: dict[str, Any] | None) -> dict[str, Any]:
@@ -152,6 +180,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--thetas", type=float, nargs="+", default=[0.2, 0.4, 0.6, 0.8, 1.0])
     ap.add_argument("--reference", type=float, default=0.6, help="theta the others are paired against")
+    ap.add_argument(
+        "--reference-dir",
+        type=Path,
+        default=None,
+        help="eval directory whose vistav2 records (shipped gate) are the reference theta: not rerun",
+    )
     ap.add_argument("--max-steps", type=int, default=500)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
@@ -160,13 +194,31 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     from robot_nav.agent.evaluate import EvalConfig, run_eval
     from robot_nav.agent.runner import ImaginationOptions
-    from robot_nav.errors import RobotNavError
+    from robot_nav.errors import ConfigError, RobotNavError
+    from robot_nav.value.fusion import FusionConfig
 
     thetas = sorted(dict.fromkeys(args.thetas))
+    dirs = {t: theta_dir(args.out, t) for t in thetas}
+    if args.reference_dir is not None:
+        shipped = FusionConfig().theta
+        if args.reference != shipped:
+            print(
+                f"error: --reference-dir holds the shipped gate {shipped}, not --reference {args.reference}",
+                file=sys.stderr,
+            )
+            return 2
+        try:
+            check_reference_dir(args.reference_dir, args.split, args.seed, args.max_steps)
+        except ConfigError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        dirs[args.reference] = args.reference_dir
     order = ([args.reference] if args.reference in thetas else []) + [
         t for t in thetas if t != args.reference
     ]
     for theta in order:  # the reference first: every later theta can be paired against it
+        if dirs.get(theta) == args.reference_dir:
+            continue
         try:
             run_eval(
                 EvalConfig(
@@ -185,8 +237,8 @@ def main(argv: list[str] | None = None) -> int:
             )
         except RobotNavError as exc:  # e.g. nothing recorded yet with --summary-only: summarise the rest
             print(f"theta {theta}: {exc}", file=sys.stderr)
-    reference = vistav2_records(theta_dir(args.out, args.reference))[0] or None
-    results = [summarise_theta(theta_dir(args.out, t), t, reference) for t in thetas]
+    reference = vistav2_records(dirs.get(args.reference, theta_dir(args.out, args.reference)))[0] or None
+    results = [summarise_theta(dirs[t], t, reference) for t in thetas]
     out = {
         "split": args.split,
         "task": args.task,
