@@ -74,7 +74,25 @@ def probe(sim: Any, info: Any, dist_fn: Any) -> dict[str, Any] | None:
         )
     chosen = info.plan.best.target if info.plan is not None and info.plan.best is not None else None
     return {"step": int(info.step), "chosen": list(groups).index(chosen) if chosen in groups else None,
-            "targets": targets}  # fmt: skip
+            "targets": targets, **novelty(d, info.map_state)}  # fmt: skip
+
+
+def novelty(d: Any, map_state: Any) -> dict[str, Any]:
+    """How much of what the imagined frames saw the agent's map had not seen yet (vistav2 only): cells of
+    the egocentric grid observed by any imagined frame of any candidate, and of those the ones not yet
+    explored in the map (which already holds this decision's real frame). {} without the term's maps."""
+    from robot_nav.value.projection import ego_from_map
+
+    if d.observed is None or map_state is None:
+        return {}
+    seen = np.asarray(d.observed, dtype=bool).any(axis=0)  # (G, G)
+    explored = ego_from_map(map_state.explored.astype(np.float32), map_state, d.ego, d.grid) > 0.5
+    ahead = [
+        np.hypot(c.poses[i][0] - d.ego.x, c.poses[i][1] - d.ego.y) for c in d.candidates for i in d.pose_index
+    ]
+    far = float(max(ahead, default=0.0))  # [m] the farthest imagined camera pose c_tau from the robot
+    return {"imagined_cells": int(seen.sum()), "novel_cells": int((seen & ~explored).sum()),
+            "camera_ahead_m": far}  # fmt: skip
 
 
 def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
@@ -179,7 +197,31 @@ def summarise(episodes: list[dict[str, Any]], l1s: tuple[float, ...] = L1_SWEEP,
             "regret_minus_pre_ci": [float(dlo[0]), float(dhi[0])],
         }
     out["rules"] = table
+    out["novelty"] = summarise_novelty(episodes, rng)
     return out
+
+
+def summarise_novelty(episodes: list[dict[str, Any]], rng: np.random.Generator) -> dict[str, Any] | None:
+    """Per decision: share of the imagined cells the map had not explored, and how far ahead the farthest
+    imagined camera was; means with 95 % bootstrap CIs over episodes. None for runs recorded without it."""
+    eps = [
+        np.array([[r["novel_cells"] / r["imagined_cells"], r["camera_ahead_m"]]
+                  for r in ep["decisions"] if r.get("imagined_cells")], dtype=np.float64)
+        for ep in episodes
+    ]  # fmt: skip
+    eps = [e for e in eps if len(e)]
+    if not eps:
+        return None
+    allv = np.concatenate(eps)
+    lo, hi = _boot_mean(eps, rng)
+    return {
+        "decisions": len(allv),
+        "novel_fraction": float(allv[:, 0].mean()),
+        "novel_fraction_ci": [float(lo[0]), float(hi[0])],
+        "decisions_with_no_novel_cell": float((allv[:, 0] == 0).mean()),
+        "camera_ahead_m": float(allv[:, 1].mean()),
+        "camera_ahead_ci": [float(lo[1]), float(hi[1])],
+    }
 
 
 def markdown(summary: dict[str, Any]) -> str:
@@ -198,6 +240,16 @@ def markdown(summary: dict[str, Any]) -> str:
             f"{d:+.2f} [{dci[0]:+.2f}, {dci[1]:+.2f}] | "
             f"{r['agree']:.2f} [{r['agree_ci'][0]:.2f}, {r['agree_ci'][1]:.2f}] |"
         )
+    nov = summary.get("novelty")
+    if nov:
+        ci, ca = nov["novel_fraction_ci"], nov["camera_ahead_ci"]
+        lines += [
+            "",
+            f"What the imagined frames saw that the map had not ({nov['decisions']} decisions): "
+            f"{nov['novel_fraction']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}] of the imagined cells were unexplored "
+            f"(not one new cell at {nov['decisions_with_no_novel_cell']:.0%} of decisions); the farthest "
+            f"imagined camera {nov['camera_ahead_m']:.2f} m ahead [{ca[0]:.2f}, {ca[1]:.2f}].",
+        ]
     return "\n".join(lines)
 
 
@@ -261,7 +313,12 @@ def main(argv: list[str] | None = None) -> int:
         writer.close()
         finish_eval(plan, len(jobs), t0)
     summary = summarise(read_decisions(dec_path))
-    summary["command"] = " ".join(["python", "benchmarks/imagination_targets.py", *(argv or sys.argv[1:])])
+    command = " ".join(["python", "benchmarks/imagination_targets.py", *(argv or sys.argv[1:])])
+    old_path = out / "targets.json"
+    if args.summary_only and old_path.is_file():  # keep the command that ran the episodes
+        summary["command"] = json.loads(old_path.read_text()).get("command", command)
+    else:
+        summary["command"] = command
     out.mkdir(parents=True, exist_ok=True)
     (out / "targets.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(markdown(summary))
