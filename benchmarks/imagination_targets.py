@@ -20,6 +20,8 @@ target minus the best target's) and top-1 agreement with the oracle for choosing
   - the imagination term alone (best raw value among kept candidates),
   - the fused score pre + l1 * (raw - mean raw of the kept) for a sweep of l1 (gated candidates: pre only),
   - a uniformly random target (expected value),
+  - the imagination term alone under other gates: the recorded sigma_A re-gated at theta in THETA_SWEEP
+    (a decision-level replay of the gate sweep: same states, other gates; plus the fallback rate per theta),
 with 95 % bootstrap CIs over episodes (decisions within an episode are not independent).
 Writes OUT/decisions.jsonl (one line per episode) and OUT/targets.json.
 """
@@ -37,6 +39,7 @@ from typing import Any
 import numpy as np
 
 L1_SWEEP = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
+THETA_SWEEP = (0.2, 0.4, 0.6, 0.8, 1.0)  # gate percentiles replayed on the recorded sigma_A (decision level)
 DECISIONS_FILE = "decisions.jsonl"
 
 
@@ -45,7 +48,7 @@ def _path_length(path: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
 
 
-def probe(sim: Any, info: Any, dist_fn: Any) -> dict[str, Any] | None:
+def probe(sim: Any, info: Any, dist_fn: Any, map_range: float = math.inf) -> dict[str, Any] | None:
     """One imagined decision -> {step, chosen, targets: [{pre, path_m, d_goal_m, cands: [[pre, raw, keep]]}]}
     (None when the term did not run)."""
     from robot_nav.robot.types import Pose2D
@@ -69,18 +72,23 @@ def probe(sim: Any, info: Any, dist_fn: Any) -> dict[str, Any] | None:
                 "pre": float(d.pre_scores[best]),
                 "path_m": _path_length(d.candidates[best].path),
                 "d_goal_m": dg if math.isfinite(dg) else None,
-                "cands": [[float(d.pre_scores[k]), float(d.raw[k]), bool(d.keep[k])] for k in ks],
+                "cands": [
+                    [float(d.pre_scores[k]), float(d.raw[k]), bool(d.keep[k]), float(d.sigma[k])] for k in ks
+                ],
             }
         )
     chosen = info.plan.best.target if info.plan is not None and info.plan.best is not None else None
     return {"step": int(info.step), "chosen": list(groups).index(chosen) if chosen in groups else None,
-            "targets": targets, **novelty(d, info.map_state)}  # fmt: skip
+            "targets": targets, **novelty(d, info.map_state, map_range)}  # fmt: skip
 
 
-def novelty(d: Any, map_state: Any) -> dict[str, Any]:
+def novelty(d: Any, map_state: Any, map_range: float = math.inf) -> dict[str, Any]:
     """How much of what the imagined frames saw the agent's map had not seen yet (vistav2 only): cells of
     the egocentric grid observed by any imagined frame of any candidate, and of those the ones not yet
-    explored in the map (which already holds this decision's real frame). {} without the term's maps."""
+    explored in the map (which already holds this decision's real frame); the same within `map_range` of
+    the robot (the mapper's depth range: farther cells are unexplored only because the map ignores depth
+    that far, while imagined frames are splatted up to `EgoGridConfig.max_range` from c_tau). {} without
+    the term's maps."""
     from robot_nav.value.projection import ego_from_map
 
     if d.observed is None or map_state is None:
@@ -91,8 +99,10 @@ def novelty(d: Any, map_state: Any) -> dict[str, Any]:
         np.hypot(c.poses[i][0] - d.ego.x, c.poses[i][1] - d.ego.y) for c in d.candidates for i in d.pose_index
     ]
     far = float(max(ahead, default=0.0))  # [m] the farthest imagined camera pose c_tau from the robot
+    near = np.linalg.norm(d.grid.cell_centres(), axis=-1) <= map_range  # (G, G) ego cells within range
     return {"imagined_cells": int(seen.sum()), "novel_cells": int((seen & ~explored).sum()),
-            "camera_ahead_m": far}  # fmt: skip
+            "imagined_cells_in_range": int((seen & near).sum()),
+            "novel_cells_in_range": int((seen & near & ~explored).sum()), "camera_ahead_m": far}  # fmt: skip
 
 
 def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
@@ -105,7 +115,7 @@ def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     dist_fn = goal_distance_fn(metric_grid(job.episode.scene_id), job.episode.goals_xy())
 
     def hook(sim: Any, agent: Any, info: Any) -> None:
-        row = probe(sim, info, dist_fn)
+        row = probe(sim, info, dist_fn, agent.mapper.config.max_range)
         if row is not None:
             rows.append(row)
 
@@ -136,6 +146,29 @@ def decision_choices(row: dict[str, Any], l1s: tuple[float, ...]) -> dict[str, A
         fused = [max(c[0] + (l1 * (c[1] - mean_raw) if c[2] else 0.0) for c in t["cands"]) for t in ts]
         out[f"fused_l1={l1:g}"] = res(int(np.argmax(fused)))
     out["random"] = (float((cost - best).mean()), float(1.0 / len(ts)))
+    out.update(theta_choices(ts, res))
+    return out
+
+
+def theta_choices(ts: list[dict[str, Any]], res: Any) -> dict[str, Any]:
+    """The imagination term alone under other gates: the recorded sigma_A of every imagined candidate of
+    this decision re-gated at each theta of THETA_SWEEP (`value.fusion.gate`, as the term does), the best
+    raw value among the kept candidates picks the target. Rules `imagination_theta=X` where >= 2 targets
+    keep a candidate; runs recorded before sigma_A was (3-field candidates) give none."""
+    from robot_nav.value.fusion import gate
+
+    flat = [(i, c) for i, t in enumerate(ts) for c in t["cands"]]
+    if not flat or any(len(c) < 4 for _, c in flat):
+        return {}
+    out = {}
+    for theta in THETA_SWEEP:
+        keep, _ = gate(np.array([c[3] for _, c in flat]), theta)
+        best: dict[int, float] = {}
+        for (i, c), k in zip(flat, keep, strict=True):
+            if k:
+                best[i] = max(c[1], best.get(i, -math.inf))
+        if len(best) >= 2:
+            out[f"imagination_theta={theta:g}"] = res(max(best, key=best.get))
     return out
 
 
@@ -170,7 +203,9 @@ def summarise(episodes: list[dict[str, Any]], l1s: tuple[float, ...] = L1_SWEEP,
     def order(rule: str) -> tuple[int, float]:
         if rule.startswith("fused_l1="):
             return 2, float(rule.split("=")[1])
-        return {"random": 0, "pre": 1, "imagination": 3}.get(rule, 4), 0.0
+        if rule.startswith("imagination_theta="):
+            return 4, float(rule.split("=")[1])
+        return {"random": 0, "pre": 1, "imagination": 3}.get(rule, 5), 0.0
 
     rules = sorted({r for rows in per_ep for ch in rows for r in ch}, key=order)
     rng = np.random.default_rng(seed)
@@ -198,15 +233,35 @@ def summarise(episodes: list[dict[str, Any]], l1s: tuple[float, ...] = L1_SWEEP,
         }
     out["rules"] = table
     out["novelty"] = summarise_novelty(episodes, rng)
+    out["fallback_by_theta"] = replay_fallback(episodes)
     return out
+
+
+def replay_fallback(episodes: list[dict[str, Any]]) -> dict[str, float] | None:
+    """Share of imagined candidates the gate drops at each theta of THETA_SWEEP (recorded sigma_A)."""
+    from robot_nav.value.fusion import gate
+
+    sigmas = [
+        np.array([c[3] for t in row["targets"] for c in t["cands"]])
+        for ep in episodes
+        for row in ep["decisions"]
+        if all(len(c) >= 4 for t in row["targets"] for c in t["cands"])
+    ]
+    sigmas = [x for x in sigmas if x.size]
+    if not sigmas:
+        return None
+    n = sum(x.size for x in sigmas)
+    return {f"{th:g}": float(sum((~gate(x, th)[0]).sum() for x in sigmas) / n) for th in THETA_SWEEP}
 
 
 def summarise_novelty(episodes: list[dict[str, Any]], rng: np.random.Generator) -> dict[str, Any] | None:
     """Per decision: share of the imagined cells the map had not explored, and how far ahead the farthest
     imagined camera was; means with 95 % bootstrap CIs over episodes. None for runs recorded without it."""
     eps = [
-        np.array([[r["novel_cells"] / r["imagined_cells"], r["camera_ahead_m"]]
-                  for r in ep["decisions"] if r.get("imagined_cells")], dtype=np.float64)
+        np.array([[r["novel_cells"] / r["imagined_cells"], r["camera_ahead_m"],
+                   r["novel_cells_in_range"] / max(r["imagined_cells_in_range"], 1)]
+                  for r in ep["decisions"] if r.get("imagined_cells") and "novel_cells_in_range" in r],
+                 dtype=np.float64).reshape(-1, 3)
         for ep in episodes
     ]  # fmt: skip
     eps = [e for e in eps if len(e)]
@@ -219,6 +274,8 @@ def summarise_novelty(episodes: list[dict[str, Any]], rng: np.random.Generator) 
         "novel_fraction": float(allv[:, 0].mean()),
         "novel_fraction_ci": [float(lo[0]), float(hi[0])],
         "decisions_with_no_novel_cell": float((allv[:, 0] == 0).mean()),
+        "novel_fraction_in_map_range": float(allv[:, 2].mean()),
+        "novel_fraction_in_map_range_ci": [float(lo[2]), float(hi[2])],
         "camera_ahead_m": float(allv[:, 1].mean()),
         "camera_ahead_ci": [float(lo[1]), float(hi[1])],
     }
@@ -240,14 +297,20 @@ def markdown(summary: dict[str, Any]) -> str:
             f"{d:+.2f} [{dci[0]:+.2f}, {dci[1]:+.2f}] | "
             f"{r['agree']:.2f} [{r['agree_ci'][0]:.2f}, {r['agree_ci'][1]:.2f}] |"
         )
+    fb = summary.get("fallback_by_theta")
+    if fb:
+        lines += ["", "Gate replayed on the recorded sigma_A, fallback rate: "
+                  + ", ".join(f"theta {k}: {v:.2f}" for k, v in fb.items())]  # fmt: skip
     nov = summary.get("novelty")
     if nov:
-        ci, ca = nov["novel_fraction_ci"], nov["camera_ahead_ci"]
+        ci, ca, cr = nov["novel_fraction_ci"], nov["camera_ahead_ci"], nov["novel_fraction_in_map_range_ci"]
         lines += [
             "",
             f"What the imagined frames saw that the map had not ({nov['decisions']} decisions): "
             f"{nov['novel_fraction']:.3f} [{ci[0]:.3f}, {ci[1]:.3f}] of the imagined cells were unexplored "
-            f"(not one new cell at {nov['decisions_with_no_novel_cell']:.0%} of decisions); the farthest "
+            f"(not one new cell at {nov['decisions_with_no_novel_cell']:.0%} of decisions), "
+            f"{nov['novel_fraction_in_map_range']:.3f} [{cr[0]:.3f}, {cr[1]:.3f}] within the mapper's depth "
+            "range; the farthest "
             f"imagined camera {nov['camera_ahead_m']:.2f} m ahead [{ca[0]:.2f}, {ca[1]:.2f}].",
         ]
     return "\n".join(lines)
