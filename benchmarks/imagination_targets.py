@@ -146,26 +146,29 @@ def decision_choices(row: dict[str, Any], l1s: tuple[float, ...]) -> dict[str, A
         fused = [max(c[0] + (l1 * (c[1] - mean_raw) if c[2] else 0.0) for c in t["cands"]) for t in ts]
         out[f"fused_l1={l1:g}"] = res(int(np.argmax(fused)))
     out["random"] = (float((cost - best).mean()), float(1.0 / len(ts)))
-    out.update(theta_choices(ts, res))
+    out.update(theta_choices(row["targets"], ts, res))
     return out
 
 
-def theta_choices(ts: list[dict[str, Any]], res: Any) -> dict[str, Any]:
+def theta_choices(targets: list[dict[str, Any]], ts: list[dict[str, Any]], res: Any) -> dict[str, Any]:
     """The imagination term alone under other gates: the recorded sigma_A of every imagined candidate of
-    this decision re-gated at each theta of THETA_SWEEP (`value.fusion.gate`, as the term does), the best
-    raw value among the kept candidates picks the target. Rules `imagination_theta=X` where >= 2 targets
-    keep a candidate; runs recorded before sigma_A was (3-field candidates) give none."""
+    this decision (`targets`: all of the row's, as the term gated them) re-gated at each theta of
+    THETA_SWEEP (`value.fusion.gate`), the best raw value among the kept candidates of the usable targets
+    `ts` picks the target. Rules `imagination_theta=X` where >= 2 usable targets keep a candidate; runs
+    recorded before sigma_A was (3-field candidates) give none."""
     from robot_nav.value.fusion import gate
 
-    flat = [(i, c) for i, t in enumerate(ts) for c in t["cands"]]
+    flat = [(t, c) for t in targets for c in t["cands"]]
     if not flat or any(len(c) < 4 for _, c in flat):
         return {}
+    index = {id(t): i for i, t in enumerate(ts)}
     out = {}
     for theta in THETA_SWEEP:
         keep, _ = gate(np.array([c[3] for _, c in flat]), theta)
         best: dict[int, float] = {}
-        for (i, c), k in zip(flat, keep, strict=True):
-            if k:
+        for (t, c), k in zip(flat, keep, strict=True):
+            if k and id(t) in index:
+                i = index[id(t)]
                 best[i] = max(c[1], best.get(i, -math.inf))
         if len(best) >= 2:
             out[f"imagination_theta={theta:g}"] = res(max(best, key=best.get))
