@@ -123,6 +123,7 @@ def summarise_theta(out_dir: Path, theta: float, reference: dict[str, Any] | Non
 
 def plot(results: list[dict], path: Path, title: str) -> None:
     W, H, m = 720, 420, 60
+    pad = 30  # [px] keeps the end thetas' points and CI bars off the frame
     img = np.full((H, W, 3), 255, np.uint8)
     cv2.rectangle(img, (m, m // 2), (W - m, H - m), (0, 0, 0), 1)
     thetas = [r["theta"] for r in results]
@@ -131,7 +132,7 @@ def plot(results: list[dict], path: Path, title: str) -> None:
 
     def pt(x: float, y: float) -> tuple[int, int]:
         return (
-            int(m + (x - lo) / span * (W - 2 * m)),
+            int(m + pad + (x - lo) / span * (W - 2 * m - 2 * pad)),
             int(H - m - np.clip(y, 0, 1) * (H - 1.5 * m)),
         )
 
@@ -156,9 +157,12 @@ def plot(results: list[dict], path: Path, title: str) -> None:
                 continue
             pts.append(pt(r["theta"], mean))
             if isinstance(v, dict) and v.get("ci_low") is not None and v.get("ci_high") is not None:
-                dx = 4 * (i - 0.5)  # SR / SPL bars side by side
+                dx = int(8 * (i - 0.5))  # SR / SPL bars side by side
                 a, b = pt(r["theta"], v["ci_low"]), pt(r["theta"], v["ci_high"])
-                cv2.line(img, (int(a[0] + dx), a[1]), (int(b[0] + dx), b[1]), color, 1)
+                x = a[0] + dx
+                cv2.line(img, (x, a[1]), (x, b[1]), color, 2)
+                for y in (a[1], b[1]):  # caps
+                    cv2.line(img, (x - 4, y), (x + 4, y), color, 2)
         for a, b in itertools.pairwise(pts):
             cv2.line(img, a, b, color, 2)
         for p in pts:
@@ -255,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     plot(
         [r for r in results if r["episodes"]] or results,
         args.out / "sweep.png",
-        f"vistav2 gate sweep, {args.split}, {n} episodes per theta",
+        f"vistav2 gate sweep, {args.split}, {args.task or 'r2r + objectnav'}, {n} episodes per theta",
     )
     for r in results:
         sr, spl = r.get("sr") or {}, r.get("spl") or {}
