@@ -33,6 +33,7 @@ import itertools
 import json
 import math
 import sys
+from collections import Counter
 from pathlib import Path
 from typing import Any
 
@@ -53,8 +54,10 @@ def _stat(summary: Any, name: str) -> dict[str, float | None]:
     return {"mean": f(s.mean), "ci_low": f(s.ci_low), "ci_high": f(s.ci_high), "n": int(s.n)}
 
 
-def vistav2_records(out_dir: Path) -> tuple[dict[str, dict[str, Any]], int]:
-    """(episode_id -> latest successful vistav2 record, failed vistav2 pairs) of an eval directory."""
+def vistav2_records(out_dir: Path, wanted: set[str] | None = None) -> tuple[dict[str, dict[str, Any]], int]:
+    """(episode_id -> latest successful vistav2 record, failed vistav2 pairs) of an eval directory, over the
+    episode ids in `wanted` (the sweep's selection; None = all). The filter matters for `--reference-dir`,
+    which may hold other episodes and tasks than the sweep."""
     from compare_evals import ok_records  # benchmarks/compare_evals.py (this script's folder is on sys.path)
 
     from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, read_results
@@ -62,12 +65,11 @@ def vistav2_records(out_dir: Path) -> tuple[dict[str, dict[str, Any]], int]:
     path = out_dir / RESULTS_FILE
     if not path.is_file():
         return {}, 0
+    keep = lambda e, v: v == "vistav2" and (wanted is None or e in wanted)  # noqa: E731
     failed = sum(
-        1
-        for (_, v), r in latest_by_key(read_results(path)).items()
-        if v == "vistav2" and r.get("status") != "ok"
+        1 for (e, v), r in latest_by_key(read_results(path)).items() if keep(e, v) and r.get("status") != "ok"
     )
-    return {e: r for (e, v), r in ok_records(out_dir).items() if v == "vistav2"}, failed
+    return {e: r for (e, v), r in ok_records(out_dir).items() if keep(e, v)}, failed
 
 
 def check_reference_dir(path: Path, split: str, seed: int, max_steps: int) -> None:
@@ -90,11 +92,18 @@ def check_reference_dir(path: Path, split: str, seed: int, max_steps: int) -> No
         raise ConfigError(f"--reference-dir {path} does not match the sweep: {'; '.join(bad)}")
 
 
-def summarise_theta(out_dir: Path, theta: float, reference: dict[str, Any] | None) -> dict[str, Any]:
-    """SR / SPL (CIs), paired differences against `reference` records, fallback and changed-choice rates."""
+def summarise_theta(
+    out_dir: Path,
+    theta: float,
+    reference: dict[str, Any] | None,
+    wanted: set[str] | None = None,
+    near_miss_m: float = 2.0,
+) -> dict[str, Any]:
+    """SR / SPL (CIs), paired differences against `reference` records, fallback and changed-choice rates,
+    stop reasons, and near misses (failed grounded stops with NE <= `near_miss_m` [m])."""
     from robot_nav.tasks.metrics import EpisodeMetrics, aggregate, compare_paired
 
-    ok, failed = vistav2_records(out_dir)
+    ok, failed = vistav2_records(out_dir, wanted)
     row: dict[str, Any] = {"theta": theta, "dir": str(out_dir), "episodes": len(ok), "failed": failed}
     if not ok:
         return row
@@ -109,6 +118,15 @@ def summarise_theta(out_dir: Path, theta: float, reference: dict[str, Any] | Non
     row["fallback_rate"] = gated / cand if cand else None
     row["changed_choice_rate"] = changed / dec if dec else None
     row["imagined_decisions"] = dec
+    row["stop_reasons"] = dict(sorted(Counter(str(r.get("stop_reason")) for r in ok.values()).items()))
+    row["near_misses"] = sum(
+        1
+        for r in ok.values()
+        if not r["metrics"]["success"]
+        and r.get("stop_reason") == "goal_grounded"
+        and r["metrics"].get("ne") is not None
+        and r["metrics"]["ne"] <= near_miss_m
+    )
     if reference is not None:
         common = sorted(set(ok) & set(reference))
         if common:
@@ -191,12 +209,18 @@ def main(argv: list[str] | None = None) -> int:
         help="eval directory whose vistav2 records (shipped gate) are the reference theta: not rerun",
     )
     ap.add_argument("--max-steps", type=int, default=500)
+    ap.add_argument(
+        "--near-miss-m",
+        type=float,
+        default=2.0,
+        help="[m] NE of a failed grounded stop counted as a near miss",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True, help="sweep directory (one eval directory per theta)")
     ap.add_argument("--summary-only", action="store_true", help="run nothing; summarise what is there")
     args = ap.parse_args(argv)
-    from robot_nav.agent.evaluate import EvalConfig, run_eval
+    from robot_nav.agent.evaluate import EvalConfig, run_eval, selected_episodes
     from robot_nav.agent.runner import ImaginationOptions
     from robot_nav.errors import ConfigError, RobotNavError
     from robot_nav.value.fusion import FusionConfig
@@ -241,8 +265,13 @@ def main(argv: list[str] | None = None) -> int:
             )
         except RobotNavError as exc:  # e.g. nothing recorded yet with --summary-only: summarise the rest
             print(f"theta {theta}: {exc}", file=sys.stderr)
-    reference = vistav2_records(dirs.get(args.reference, theta_dir(args.out, args.reference)))[0] or None
-    results = [summarise_theta(dirs[t], t, reference) for t in thetas]
+    selection = EvalConfig(
+        split=args.split, variants=("vistav2",), episodes=args.episodes, out_dir=args.out, task=args.task
+    )
+    wanted = {e.episode_id for e in selected_episodes(selection)}
+    ref_dir = dirs.get(args.reference, theta_dir(args.out, args.reference))
+    reference = vistav2_records(ref_dir, wanted)[0] or None
+    results = [summarise_theta(dirs[t], t, reference, wanted, args.near_miss_m) for t in thetas]
     out = {
         "split": args.split,
         "task": args.task,
@@ -265,7 +294,8 @@ def main(argv: list[str] | None = None) -> int:
         sr, spl = r.get("sr") or {}, r.get("spl") or {}
         print(
             f"theta {r['theta']:.2f}: n {r['episodes']} (failed {r['failed']}) SR {sr.get('mean')} "
-            f"SPL {spl.get('mean')} fallback {r.get('fallback_rate')} changed {r.get('changed_choice_rate')}"
+            f"SPL {spl.get('mean')} fallback {r.get('fallback_rate')} changed {r.get('changed_choice_rate')} "
+            f"stops {r.get('stop_reasons')} near misses {r.get('near_misses')}"
         )
     print(f"wrote {args.out / 'sweep.json'} and {args.out / 'sweep.png'}")
     return 0

@@ -497,13 +497,19 @@ class EvalPlan:
         ]
 
 
+def selected_episodes(config: EvalConfig) -> tuple[Episode, ...]:
+    """The episodes `config` evaluates: its episode list or split, `select_episodes` with its N, task and
+    selection (deterministic; what `plan_eval` plans and what a summary over several directories pairs)."""
+    pool_eps = config.episode_list if config.episode_list is not None else load_split_episodes(config.split)
+    source_of = _scene_source if config.selection == "sources" else None
+    return select_episodes(pool_eps, config.episodes, config.task, source_of)
+
+
 def plan_eval(config: EvalConfig) -> EvalPlan:
     """Select the episodes, check `out_dir` can be resumed under `config`, and list the pending pairs."""
     out = Path(config.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    pool_eps = config.episode_list if config.episode_list is not None else load_split_episodes(config.split)
-    source_of = _scene_source if config.selection == "sources" else None
-    episodes = select_episodes(pool_eps, config.episodes, config.task, source_of)
+    episodes = selected_episodes(config)
     resolved = _resolved_config(config, episodes)
     if config.summary_only and not (out / CONFIG_FILE).is_file():
         raise ConfigError(f"{out} has no eval results to summarise")

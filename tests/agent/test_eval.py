@@ -18,9 +18,11 @@ from robot_nav.agent.evaluate import (
     SUMMARY_FILE,
     TABLE_FILE,
     EvalConfig,
+    plan_eval,
     read_results,
     run_eval,
     select_episodes,
+    selected_episodes,
 )
 from robot_nav.agent.runner import load_split_episodes
 from robot_nav.errors import ConfigError
@@ -204,6 +206,17 @@ def test_select_episodes_mixes_scene_sources_in_proportion() -> None:
     assert sorted(e.episode_id for e in full) == sorted(e.episode_id for e in eps)  # a permutation
     assert len({e.scene_id for e in full[:9]}) == 9  # still one per scene before a second
     assert select_episodes(eps, 3, source_of=lambda sc: "same") == plain  # one source: file order
+
+
+def test_selected_episodes_is_what_plan_eval_plans(tmp_path: Path, episodes) -> None:
+    cfg = EvalConfig(split="val_unseen", episodes=5, task="objectnav", out_dir=tmp_path, progress=False)
+    chosen = selected_episodes(cfg)
+    assert len(chosen) == 5 and all(e.task == "objectnav" for e in chosen)
+    assert plan_eval(cfg).episodes == chosen
+    scenes = dataclasses.replace(cfg, selection="scenes")  # file order per task, no source mixing
+    assert selected_episodes(scenes) == select_episodes(load_split_episodes("val_unseen"), 5, "objectnav")
+    listed = dataclasses.replace(cfg, episode_list=episodes, episodes=2, task=None)
+    assert selected_episodes(listed) == select_episodes(episodes, 2)  # the list, not the split
 
 
 def test_selection_is_a_resume_key(tmp_path: Path, episodes) -> None:
