@@ -328,7 +328,9 @@ def test_context_latents_are_cached_per_observation(tiny_wm: Path) -> None:
     for i in range(10):
         term._observe(dataclasses.replace(obs, stamp=float(i), depth=np.full_like(obs.depth, 0.3 * i)))
         z = term.context_latents()
-        torch.testing.assert_close(z, orig(term.context_frames()), atol=1e-5, rtol=1e-4)
+        # fp32 convs batched differently (the newest frame alone vs the whole stack) differ by up to ~2e-5
+        # at 1 thread on an AMD EPYC (oneDNN kernel choice); a stale or misplaced latent differs by >= 0.07
+        torch.testing.assert_close(z, orig(term.context_frames()), atol=1e-4, rtol=1e-3)
     # first call: 1 distinct (padded) frame; then only the newest frame of each decision is new
     assert encoded == [1] * 10
     assert sum(x is not None for x in term._latents) == len(term._history)
