@@ -29,6 +29,7 @@ Writes `OUT/sweep.json` and `OUT/sweep.png` (OpenCV; SR / SPL with CI bars, fall
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import json
 import math
@@ -65,7 +66,10 @@ def vistav2_records(out_dir: Path, wanted: set[str] | None = None) -> tuple[dict
     path = out_dir / RESULTS_FILE
     if not path.is_file():
         return {}, 0
-    keep = lambda e, v: v == "vistav2" and (wanted is None or e in wanted)  # noqa: E731
+
+    def keep(episode_id: str, variant: str) -> bool:
+        return variant == "vistav2" and (wanted is None or episode_id in wanted)
+
     failed = sum(
         1 for (e, v), r in latest_by_key(read_results(path)).items() if keep(e, v) and r.get("status") != "ok"
     )
@@ -241,6 +245,18 @@ def main(argv: list[str] | None = None) -> int:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         dirs[args.reference] = args.reference_dir
+    base = EvalConfig(  # every theta's eval differs from this only in out_dir and the gate
+        split=args.split,
+        variants=("vistav2",),
+        episodes=args.episodes,
+        out_dir=args.out,
+        workers=args.workers,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        task=args.task,
+        summary_only=args.summary_only,
+        progress=False,
+    )
     order = ([args.reference] if args.reference in thetas else []) + [
         t for t in thetas if t != args.reference
     ]
@@ -249,26 +265,15 @@ def main(argv: list[str] | None = None) -> int:
             continue
         try:
             run_eval(
-                EvalConfig(
-                    split=args.split,
-                    variants=("vistav2",),
-                    episodes=args.episodes,
+                dataclasses.replace(
+                    base,
                     out_dir=theta_dir(args.out, theta),
-                    workers=args.workers,
-                    seed=args.seed,
-                    max_steps=args.max_steps,
-                    task=args.task,
                     imagination_options=ImaginationOptions(gate_theta=theta),
-                    summary_only=args.summary_only,
-                    progress=False,
                 )
             )
         except RobotNavError as exc:  # e.g. nothing recorded yet with --summary-only: summarise the rest
             print(f"theta {theta}: {exc}", file=sys.stderr)
-    selection = EvalConfig(
-        split=args.split, variants=("vistav2",), episodes=args.episodes, out_dir=args.out, task=args.task
-    )
-    wanted = {e.episode_id for e in selected_episodes(selection)}
+    wanted = {e.episode_id for e in selected_episodes(base)}
     ref_dir = dirs.get(args.reference, theta_dir(args.out, args.reference))
     reference = vistav2_records(ref_dir, wanted)[0] or None
     results = [summarise_theta(dirs[t], t, reference, wanted, args.near_miss_m) for t in thetas]
