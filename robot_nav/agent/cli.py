@@ -98,13 +98,24 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         metavar="L1",
         help="weight of the imagination term in the fused score (default: the shipped 1.0)",
     )
+    g.add_argument(
+        "--sample-steps",
+        type=int,
+        default=None,
+        metavar="N",
+        help="denoising steps of the world model's student sampler (default: the checkpoint's; "
+        "fewer = faster rollouts, docs/value.md)",
+    )
 
 
 def _imagination_options(args: argparse.Namespace) -> Any:
     from robot_nav.agent.runner import ImaginationOptions
 
     return ImaginationOptions(
-        gate_theta=args.gate_theta, selection=args.imagination_selection, l1=args.imagination_l1
+        gate_theta=args.gate_theta,
+        selection=args.imagination_selection,
+        l1=args.imagination_l1,
+        sample_steps=args.sample_steps,
     )
 
 

@@ -103,7 +103,8 @@ _RESUME_DEFAULTS: dict[str, Any] = {
     "goal_signal": None,
     "selection": "scenes",
     "localization": "odometry",  # before scan matching existed (2026-12-17)
-    "imagination_options": {"gate_theta": None, "selection": None, "l1": None},  # the shipped term
+    # the shipped term; a directory written before a field existed has the field's default (None)
+    "imagination_options": {"gate_theta": None, "selection": None, "l1": None, "sample_steps": None},
 }
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in
 # proportion; "scenes" = interleave scenes in file order (before 2026-12-17: a small N drew procedural
@@ -135,7 +136,7 @@ class EvalConfig:
     goal_signal: str | None = None  # the reasoner's goal channel (--goal-signal); None = its default
     selection: str = "sources"  # [-] episode selection (SELECTIONS): "sources" mixes scene sources
     localization: str = "scan_match"  # [-] runner.LOCALIZATIONS: the pose the agent maps with
-    # overrides of the imagination term (--gate-theta, --imagination-selection, --imagination-l1)
+    # imagination term overrides (--gate-theta, --imagination-selection, --imagination-l1, --sample-steps)
     imagination_options: ImaginationOptions = field(default_factory=lambda: ImaginationOptions())
 
     def __post_init__(self) -> None:
@@ -428,6 +429,8 @@ def _check_resume(out: Path, resolved: dict[str, Any], write: bool = True) -> No
     diff = []
     for k in _RESUME_KEYS:
         was, now = old.get(k, _RESUME_DEFAULTS.get(k)), resolved.get(k)
+        if isinstance(was, dict) and isinstance(_RESUME_DEFAULTS.get(k), dict):
+            was = {**_RESUME_DEFAULTS[k], **was}  # fields added since it was written
         if was != now:  # scalars are named with both values (e.g. --selection scenes resumes old results)
             scalar = isinstance(was, str | int | float | bool | None) and isinstance(now, str | int | float)
             diff.append(f"{k}: recorded {was!r}, now {now!r}" if scalar else k)

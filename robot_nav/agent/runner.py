@@ -324,6 +324,9 @@ class ImaginationOptions:
     gate_theta: float | None = None  # [-] vistav2's sigma_A gate percentile (FusionConfig.theta), in [0, 1]
     selection: str | None = None  # [-] which candidates are imagined (ImaginationTermConfig.selection)
     l1: float | None = None  # [-] weight of the imagination term (FusionConfig.l1), >= 0
+    sample_steps: int | None = (
+        None  # [denoising steps] of the student sampler, >= 1 (None = the checkpoint's)
+    )
 
     def __post_init__(self) -> None:
         theta = self.gate_theta
@@ -341,6 +344,9 @@ class ImaginationOptions:
             number = isinstance(l1, int | float) and not isinstance(l1, bool)
             if not number or not (math.isfinite(l1) and l1 >= 0.0):
                 raise ConfigError(f"--imagination-l1 must be a finite number >= 0, got {l1!r}")
+        steps = self.sample_steps
+        if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
+            raise ConfigError(f"--sample-steps must be an int >= 1, got {steps!r}")
 
     def is_default(self) -> bool:
         return self == ImaginationOptions()
@@ -363,6 +369,8 @@ class ImaginationOptions:
         out = dataclasses.replace(config, fusion=fusion)
         if self.selection is not None:
             out = dataclasses.replace(out, selection=self.selection)
+        if self.sample_steps is not None:
+            out = dataclasses.replace(out, sample_steps=self.sample_steps)
         return out
 
 

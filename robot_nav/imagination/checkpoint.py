@@ -84,7 +84,10 @@ def vae_from_checkpoint(ck: dict[str, Any], path: str | Path, embedded: bool = F
 
 
 def load_vae(path: str | Path) -> VAE:
-    ck = load_checkpoint(path, ("vae",))
+    """The VAE of a "vae" checkpoint, or the one embedded in a world-model / student checkpoint."""
+    ck = load_checkpoint(path)
+    if ck["kind"] != "vae":
+        return vae_from_checkpoint(ck, path, embedded=True)
     vae = vae_from_checkpoint(ck, path)
     if "ema" in ck:
         load_state(vae, ck["ema"], path, "VAE EMA")

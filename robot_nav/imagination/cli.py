@@ -172,7 +172,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = tsub.add_parser("distill", help="progressive distillation of a teacher into a <= 4-step student")
     _optim_args(p, "optimizer steps per distillation stage")
-    p.add_argument("--teacher", required=True, help="world-model checkpoint")
+    p.add_argument(
+        "--teacher",
+        required=True,
+        help="world-model checkpoint, or a student to distil further (--teacher-steps = its steps)",
+    )
     p.add_argument("--teacher-steps", type=int, default=64)
     p.add_argument("--final-steps", type=int, default=4)
     p.add_argument("--latents", default="", help="latent cache made with the teacher's VAE")
@@ -180,7 +184,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = tsub.add_parser("cache-latents", help="encode a data directory once with a VAE (speeds up training)")
     p.add_argument("--data", required=True)
-    p.add_argument("--vae", required=True, help="VAE checkpoint")
+    p.add_argument("--vae", required=True, help="VAE checkpoint (or a world-model / student: its VAE)")
     p.add_argument("--out", required=True, help="latent cache directory")
     p.set_defaults(func=_cmd_cache)
 

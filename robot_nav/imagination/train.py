@@ -129,7 +129,8 @@ class WorldModelTrainConfig(OptimConfig):
 
 @dataclass(frozen=True)
 class DistillTrainConfig(OptimConfig):
-    teacher: str = "checkpoints/wm.pt"  # world-model checkpoint (its EMA weights are the first teacher)
+    teacher: str = "checkpoints/wm.pt"  # world-model checkpoint (its EMA weights are the first teacher), or a
+    # student (exported or not) to distil further, with teacher_steps = its sample_steps
     teacher_steps: int = 64  # DDIM steps of the original teacher
     final_steps: int = 4  # student steps after the last stage
     context: int = 4
@@ -580,7 +581,13 @@ def train_distill(cfg: DistillTrainConfig) -> list[float]:
     """Runs the remaining stages of 64 -> 32 -> ... -> final_steps; `steps` optimizer steps per stage."""
     torch.manual_seed(cfg.seed)
     stages = distill_schedule(cfg.teacher_steps, cfg.final_steps)
-    tck = load_checkpoint(cfg.teacher, ("world_model",))
+    tck = load_checkpoint(cfg.teacher, ("world_model", "student"))
+    if tck["kind"] == "student" and int(tck.get("sample_steps", 0)) != cfg.teacher_steps:
+        # a further stage from a distilled student (e.g. 4 -> 2): its own step count is the teacher's
+        raise ConfigError(
+            f"--teacher {cfg.teacher} is a {tck.get('sample_steps')}-step student; "
+            f"--teacher-steps must be {tck.get('sample_steps')}, got {cfg.teacher_steps}"
+        )
     vae = vae_from_checkpoint(tck, cfg.teacher, embedded=True).requires_grad_(False)
     stats = action_stats_from_checkpoint(tck, cfg.teacher)
     teacher = cdit_from_checkpoint(tck, cfg.teacher, ema=True).requires_grad_(False)

@@ -131,6 +131,11 @@ def test_episode_seed_depends_on_all_parts() -> None:
         (["run", "--scene", "no_such_scene", "--instruction", "go", "--max-steps", "1"], "no_such_scene"),
         (["run", "--episode", "no_such_episode", "--max-steps", "1"], "no_such_episode"),
         (["eval", "--variants", "frontier,nope", "--episodes", "1", "--out", "x"], "nope"),
+        (["run", "--sample-steps", "0", "--max-steps", "1"], "--sample-steps"),
+        (
+            ["eval", "--variants", "vistav2", "--sample-steps", "0", "--episodes", "1", "--out", "x"],
+            "--sample-steps",
+        ),
     ],
 )
 def test_bad_input_exits_2_with_one_line(

@@ -256,9 +256,23 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
         run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, imagination_options=swept))
     cfg_path = tmp_path / "eval_config.json"
     old = json.loads(cfg_path.read_text())
-    assert old["imagination_options"] == {"gate_theta": None, "selection": None, "l1": None}
+    assert old["imagination_options"] == {
+        "gate_theta": None,
+        "selection": None,
+        "l1": None,
+        "sample_steps": None,
+    }
     del old["imagination_options"]  # written before the key existed: the shipped term
     cfg_path.write_text(json.dumps(old))
     run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
+    # written before sample_steps existed: resumes at the shipped sampler, not at a swept one
+    old["imagination_options"] = {"gate_theta": None, "selection": None, "l1": None}
+    cfg_path.write_text(json.dumps(old))
+    run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
+    steps2 = ImaginationOptions(sample_steps=2)
+    with pytest.raises(ConfigError, match="imagination_options"):
+        run_eval(
+            _cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, imagination_options=steps2)
+        )
     with pytest.raises(ConfigError, match="ImaginationOptions"):
         EvalConfig(imagination_options={"gate_theta": 0.4})  # type: ignore[arg-type]

@@ -53,6 +53,9 @@ def test_imagination_options_give_their_own_term_and_are_validated() -> None:
         1.0,
     )
     assert swept.config.fusion.beta == default.config.fusion.beta  # the rest stays the shipped config
+    assert swept.config.sample_steps is None and swept.wm.sample_steps == default.wm.sample_steps == 4
+    fast = load_component("imagination", "vistav2", imagination=ImaginationOptions(sample_steps=2))
+    assert fast.config.sample_steps == 2 and fast.wm.sample_steps == 2
     gate_only = ImaginationOptions(gate_theta=0.3)  # vista has no gate: its shipped term
     assert load_component("imagination", "vista", imagination=gate_only) is load_component(
         "imagination", "vista"
@@ -64,8 +67,11 @@ def test_imagination_options_give_their_own_term_and_are_validated() -> None:
         {"selection": "best"},
         {"l1": -1.0},
         {"l1": float("inf")},
+        {"sample_steps": 0},
+        {"sample_steps": 2.0},
+        {"sample_steps": True},
     ):
-        with pytest.raises(ConfigError, match=r"--gate-theta|--imagination-"):
+        with pytest.raises(ConfigError, match=r"--gate-theta|--imagination-|--sample-steps"):
             ImaginationOptions(**bad)
     with pytest.raises(ConfigError, match="imagination_options"):
         RunConfig(imagination_options=0.3)  # type: ignore[arg-type]

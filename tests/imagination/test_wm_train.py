@@ -116,6 +116,28 @@ def test_distill_runs_and_resumes(wm_ckpt, syn_dir, tmp_path):
         DistillTrainConfig(teacher_steps=48, final_steps=5)
 
 
+def test_distill_continues_from_an_exported_student(wm_ckpt, syn_dir, tmp_path):
+    """A further stage (here 2 -> 1) from a shipped student: its VAE makes the latent cache, its step count
+    must be --teacher-steps."""
+    from robot_nav.imagination.train import cache_latents
+
+    base = dict(data=str(syn_dir), steps=1, batch_size=2, warmup=1, checkpoint_every=1, log_every=1)
+    first = tmp_path / "st4.pt"
+    train_distill(
+        DistillTrainConfig(out=str(first), teacher=str(wm_ckpt), teacher_steps=4, final_steps=2, **base)
+    )
+    shipped = tmp_path / "st4_slim.pt"
+    export_checkpoint(first, shipped)  # fp16 EMA weights, no optimizer state
+    cache_latents(syn_dir, shipped, tmp_path / "lat")  # the student's embedded VAE
+    out = tmp_path / "st1.pt"
+    cfg = dict(teacher=str(shipped), latents=str(tmp_path / "lat"), final_steps=1, **base)
+    losses = train_distill(DistillTrainConfig(out=str(out), teacher_steps=2, **cfg))
+    assert len(losses) == 1 and torch.isfinite(torch.tensor(losses)).all()
+    assert load_world_model(out).sample_steps == 1
+    with pytest.raises(ConfigError, match="2-step student; --teacher-steps must be 2, got 4"):
+        train_distill(DistillTrainConfig(out=str(tmp_path / "bad.pt"), teacher_steps=4, **cfg))
+
+
 def test_manifest_stats_used(wm_ckpt, syn_dir):
     wm = load_world_model(wm_ckpt)
     assert wm.action_stats == load_manifest(syn_dir).action_stats
