@@ -7,6 +7,10 @@ the config's alone. Prints, per task and variant, mean A, mean B and B - A with 
 the episodes both finished, plus how many episodes differ at all.
 
     python benchmarks/compare_evals.py /tmp/vs_margin /tmp/vs_typed --json cmp.json
+
+`--variant-a NAME` pairs A's NAME records with every variant of B on the same episodes instead (e.g. vlfm
+in an ablation directory against vistav2 run with `--sample-steps 2` elsewhere); the seeds then differ by
+variant, as in `robot-nav eval`'s own paired differences against its first variant.
 """
 
 from __future__ import annotations
@@ -29,32 +33,38 @@ def ok_records(out_dir: Path) -> dict[tuple[str, str], dict[str, Any]]:
     return {k: r for k, r in recs.items() if r.get("status") == "ok" and r.get("metrics")}
 
 
-def compare_dirs(a_dir: Path, b_dir: Path) -> list[dict[str, Any]]:
-    """One row per (task, variant): n, episodes that differ, stop reasons and paired B - A per metric."""
+def compare_dirs(a_dir: Path, b_dir: Path, variant_a: str | None = None) -> list[dict[str, Any]]:
+    """One row per (task, variant of B): n, episodes that differ, stop reasons and paired B - A per metric.
+    A's record of a pair is the same (episode, variant), or with `variant_a` A's (episode, variant_a)."""
     a, b = ok_records(a_dir), ok_records(b_dir)
     groups: dict[tuple[str, str], list[tuple[str, str]]] = defaultdict(list)
-    for key in sorted(set(a) & set(b)):
-        if a[key].get("episode_sha") != b[key].get("episode_sha"):
-            continue  # different versions of the episode: not a pair
-        groups[(str(a[key].get("task")), key[1])].append(key)
+    pair: dict[tuple[str, str], tuple[str, str]] = {}  # B key -> A key
+    for key in sorted(b):
+        akey = key if variant_a is None else (key[0], variant_a)
+        if akey not in a or a[akey].get("episode_sha") != b[key].get("episode_sha"):
+            continue  # not run in A, or different versions of the episode: not a pair
+        pair[key] = akey
+        groups[(str(a[akey].get("task")), key[1])].append(key)
     rows = []
     for (task, variant), keys in sorted(groups.items()):
-        ma = [EpisodeMetrics(**a[k]["metrics"]) for k in keys]
-        mb = [EpisodeMetrics(**b[k]["metrics"]) for k in keys]
+        ra, rb = [a[pair[k]] for k in keys], [b[k] for k in keys]
+        ma = [EpisodeMetrics(**r["metrics"]) for r in ra]
+        mb = [EpisodeMetrics(**r["metrics"]) for r in rb]
         diffs = compare_paired(ma, mb, names=NAMES)
-        changed = [k[0] for k in keys if a[k]["metrics"] != b[k]["metrics"]]
+        changed = [k[0] for k, x, y in zip(keys, ra, rb, strict=True) if x["metrics"] != y["metrics"]]
         rows.append(
             {
                 "task": task,
                 "variant": variant,
+                "variant_a": variant if variant_a is None else variant_a,
                 "n": len(keys),
                 "episodes_changed": changed,
-                "stop_reasons_a": _count(a[k]["stop_reason"] for k in keys),
-                "stop_reasons_b": _count(b[k]["stop_reason"] for k in keys),
+                "stop_reasons_a": _count(r["stop_reason"] for r in ra),
+                "stop_reasons_b": _count(r["stop_reason"] for r in rb),
                 # median final error of the pose the agent mapped with [m], [rad] (raw odometry before
                 # --localization existed)
-                "pose_error_a": pose_error_medians([a[k] for k in keys]),
-                "pose_error_b": pose_error_medians([b[k] for k in keys]),
+                "pose_error_a": pose_error_medians(ra),
+                "pose_error_b": pose_error_medians(rb),
                 "paired": {
                     d.name: {
                         "mean_a": d.mean_a,
@@ -96,8 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("a", type=Path, help="eval directory A (the reference)")
     p.add_argument("b", type=Path, help="eval directory B")
     p.add_argument("--json", type=Path, default=None, help="write the rows here")
+    p.add_argument(
+        "--variant-a", default=None, metavar="NAME", help="pair A's NAME records with every variant of B"
+    )
     args = p.parse_args(argv)
-    rows = compare_dirs(args.a, args.b)
+    rows = compare_dirs(args.a, args.b, args.variant_a)
     if not rows:
         raise SystemExit(f"no (episode, variant) pair finished in both {args.a} and {args.b}")
     print(markdown(rows, args.a.name, args.b.name))
@@ -105,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['task']}/{r['variant']}: stop reasons A {r['stop_reasons_a']}, B {r['stop_reasons_b']}")
         print(f"{r['task']}/{r['variant']}: pose error A {r['pose_error_a']}, B {r['pose_error_b']}")
     if args.json is not None:
-        args.json.write_text(json.dumps({"a": str(args.a), "b": str(args.b), "rows": rows}, indent=2) + "\n")
+        out = {"a": str(args.a), "b": str(args.b), "variant_a": args.variant_a, "rows": rows}
+        args.json.write_text(json.dumps(out, indent=2) + "\n")
     return 0
 
 
