@@ -140,7 +140,7 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     cfg = EvalConfig(
         data=a.data or default_data_dir(a.split), ckpt=a.ckpt, teacher=a.teacher or "", split=a.split,
         windows=a.windows, samples=a.samples, json_out=a.json or "", seed=a.seed,
-        teacher_steps=a.teacher_steps, rrd=a.rrd or "", rrd_windows=a.rrd_windows,
+        teacher_steps=a.teacher_steps, ckpt_steps=a.ckpt_steps, rrd=a.rrd or "", rrd_windows=a.rrd_windows,
     )  # fmt: skip
     res = run_eval_wm(cfg)
     if not a.json:
@@ -216,6 +216,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--ckpt", default=str(Path("weights") / "wm_student.pt"))
     p.add_argument("--teacher", default="")
     p.add_argument("--teacher-steps", type=int, default=50)
+    p.add_argument(
+        "--ckpt-steps",
+        type=int,
+        default=None,
+        help="DDIM steps of --ckpt (default: the checkpoint's; the same --seed gives every run the same "
+        "windows and noise, so runs that differ only here are paired)",
+    )
     p.add_argument("--windows", type=int, default=64)
     p.add_argument("--samples", type=int, default=2)
     p.add_argument("--seed", type=int, default=0)

@@ -201,6 +201,7 @@ class EvalConfig:
     ckpt: str = "weights/wm_student.pt"  # student (or any world-model) checkpoint
     teacher: str = ""  # optional teacher checkpoint, evaluated with teacher_steps DDIM steps
     teacher_steps: int = 50
+    ckpt_steps: int | None = None  # DDIM steps of `ckpt`; None = the checkpoint's own (shipped student: 4)
     split: str = "val_unseen"  # label written into the JSON
     windows: int = 64  # number of evaluation windows
     samples: int = 2  # S noise samples per rollout (sigma_A)
@@ -213,6 +214,8 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if self.windows < 2 or self.samples < 1 or self.teacher_steps < 1:
             raise ConfigError(f"windows >= 2, samples >= 1, teacher_steps >= 1 required, got {self}")
+        if self.ckpt_steps is not None and self.ckpt_steps < 1:
+            raise ConfigError(f"ckpt_steps must be None or >= 1, got {self.ckpt_steps}")
 
 
 def _predict(wm, frames: torch.Tensor, actions: torch.Tensor, text: torch.Tensor, S: int, steps: int, gen):
@@ -257,7 +260,7 @@ def run_eval_wm(cfg: EvalConfig) -> dict:
 
     man = load_manifest(cfg.data)
     dtype = inference_dtype(cfg.bf16)
-    student = load_world_model(cfg.ckpt, dtype=dtype)
+    student = load_world_model(cfg.ckpt, sample_steps=cfg.ckpt_steps, dtype=dtype)
     m, H = student.m, student.cdit.config.horizon
     ds = WindowDataset(cfg.data, m, H, seed=cfg.seed, epochs=1, stride=student.cdit.config.frame_stride)
     wins = [w for _, w in zip(range(cfg.windows), ds, strict=False)]

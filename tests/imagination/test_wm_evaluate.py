@@ -1,10 +1,12 @@
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
+from robot_nav.errors import ConfigError
 from robot_nav.imagination.data import CameraInfo
 from robot_nav.imagination.evaluate import (
     EvalConfig,
@@ -106,3 +108,15 @@ def test_eval_wm_end_to_end(wm_ckpt, syn_dir, tmp_path):
     assert res["tau"] == [1, 2, 3, 4] and len(res["model"]["student"]) == 4 and "teacher" in res["model"]
     assert set(res["baselines"]) == {"copy_last", "reprojection"}
     assert set(res["baselines"]["copy_last"][0]) == {"psnr", "ssim", "abs_rel", "delta_125"}
+
+
+def test_eval_wm_ckpt_steps_pairs_runs(wm_ckpt, syn_dir):
+    """The same seed gives the same windows and noise: a rerun is identical, another --ckpt-steps is not."""
+    cfg = EvalConfig(data=str(syn_dir), ckpt=str(wm_ckpt), windows=4, samples=2, bf16=False)
+    a, b = run_eval_wm(cfg), run_eval_wm(cfg)
+    assert a["model"] == b["model"] and a["sigma_error_correlation"] == b["sigma_error_correlation"]
+    c = run_eval_wm(dataclasses.replace(cfg, ckpt_steps=1))
+    assert c["latency"]["student"]["steps"] == 1 and a["latency"]["student"]["steps"] != 1
+    assert c["model"] != a["model"] and c["baselines"] == a["baselines"]  # same windows, other sampler
+    with pytest.raises(ConfigError, match="ckpt_steps"):
+        EvalConfig(ckpt_steps=0)
