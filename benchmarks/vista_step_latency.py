@@ -7,7 +7,8 @@
     python benchmarks/vista_step_latency.py --threads 2 --steps 15 --sample-steps 2   # fewer denoising steps
 
 K = 8 candidates (beam width), H = 4 model steps (8 planned actions, frame_stride 2 composed into 4), the
-shipped student (`weights/wm_student.pt`; bf16 where the CPU has bf16 hardware, else fp32: `--bf16`)
+shipped 2-step student (`weights/wm_student_2step.pt`; bf16 where the CPU has bf16 hardware, else fp32:
+`--bf16`)
 or, with --random-weights, a random-weight tiny student of the same size (latency does not depend on the
 weights' values). The language reasoner is the shipped one (real `prior` cost). The initial spin is off,
 so every decision plans. Reported per decision: median and p95 of
@@ -231,7 +232,9 @@ def compare_dtypes(args: argparse.Namespace, weights: Path) -> dict:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--variant", choices=("vista", "vistav2"), default="vistav2")
-    ap.add_argument("--weights", default="weights/wm_student.pt", help="world-model student checkpoint")
+    ap.add_argument(
+        "--weights", default="weights/wm_student_2step.pt", help="world-model checkpoint (the agent's)"
+    )
     ap.add_argument("--random-weights", action="store_true", help="time a random tiny student instead")
     ap.add_argument("--threads", type=int, default=2, help="torch threads")
     ap.add_argument("--samples", type=int, default=2, help="S rollouts per candidate")

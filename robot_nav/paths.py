@@ -46,5 +46,11 @@ def weights_dir() -> Path:
     return repo_root() / "weights"
 
 
+def default_wm_weights() -> Path:
+    """The world model the imagination variants load: the 2-step student, one progressive-distillation
+    stage beyond `wm_student.pt` (the 4-step student it was distilled from; docs/world_model.md)."""
+    return weights_dir() / "wm_student_2step.pt"
+
+
 def default_robot_urdf() -> Path:
     return robots_dir() / "rn_diffbot" / "rn_diffbot.urdf"

@@ -1,7 +1,7 @@
 """The imagination score term of the `vista` / `vistav2` agent variants (VISTAv2's re-ranking).
 
-`build_score_term(variant)` loads the shipped world model (`weights/wm_student.pt`; bf16 where the CPU has
-bf16 hardware, else fp32: `rollout.inference_dtype`; the env
+`build_score_term(variant)` loads the shipped world model (`weights/wm_student_2step.pt`; bf16 where the CPU
+has bf16 hardware, else fp32: `rollout.inference_dtype`; the env
 `ROBOT_NAV_WM_WEIGHTS` or `ImaginationTermConfig.weights` override the path), the language scorer (per-pixel
 alignment of imagined RGB) and, for `vistav2`, the I2V head (`weights/i2v_head.safetensors`; the default
 head parameters when it is missing), and returns an `ImaginationTerm` — a `robot_nav.agent.interfaces`
@@ -70,12 +70,12 @@ HEAD_WEIGHTS_ENV = "ROBOT_NAV_I2V_WEIGHTS"
 class ImaginationTermConfig:
     variant: str = "vistav2"  # "vista" (frame-level scores) or "vistav2" (I2V value map + fusion + gate)
     weights: str | None = (
-        None  # world-model checkpoint; None = $ROBOT_NAV_WM_WEIGHTS or weights/wm_student.pt
+        None  # world-model checkpoint; None = $ROBOT_NAV_WM_WEIGHTS or weights/wm_student_2step.pt
     )
     head_weights: str | None = None  # I2V head; None = $ROBOT_NAV_I2V_WEIGHTS or weights/i2v_head.safetensors
     samples: int = 2  # S [rollouts] per candidate (different noise) for sigma_A and the spreads
     sample_steps: int | None = None  # [denoising steps] of the student sampler; None = the checkpoint's
-    # (4 for the shipped student). 2 halves the rollout but weakens sigma_A (docs/value.md "Fewer steps")
+    # (2 for the shipped 2-step student, 4 for weights/wm_student.pt; docs/value.md "Fewer denoising steps")
     decode_every: int = 2  # [model steps] only every this-th predicted latent is decoded
     resolution: int = 64  # R [px] model frame size (observations are resized to it)
     top_k: int = 8  # K [candidates] of the final beam layer that are imagined
@@ -118,9 +118,9 @@ class ImaginationTermConfig:
             raise ConfigError(f"ImaginationTermConfig.resolution must be >= 8 px, got {self.resolution}")
 
     def weights_path(self) -> Path:
-        from robot_nav.paths import weights_dir
+        from robot_nav.paths import default_wm_weights
 
-        return Path(self.weights or os.environ.get(WM_WEIGHTS_ENV) or weights_dir() / "wm_student.pt")
+        return Path(self.weights or os.environ.get(WM_WEIGHTS_ENV) or default_wm_weights())
 
     def head_path(self) -> Path:
         return Path(self.head_weights or os.environ.get(HEAD_WEIGHTS_ENV) or default_head_path())

@@ -213,7 +213,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("eval-wm", help="evaluate the world model against simulator ground truth")
     p.add_argument("--split", default="val_unseen")
     p.add_argument("--data", default="", help="data directory (default data/wm/<split>)")
-    p.add_argument("--ckpt", default=str(Path("weights") / "wm_student.pt"))
+    p.add_argument("--ckpt", default=str(Path("weights") / "wm_student_2step.pt"))  # the agent's
     p.add_argument("--teacher", default="")
     p.add_argument("--teacher-steps", type=int, default=50)
     p.add_argument(

@@ -1,6 +1,7 @@
 """World-model evaluation against ground truth: metrics, baselines and `robot-nav eval-wm`.
 
-    robot-nav eval-wm --data data/val_unseen --ckpt weights/wm_student.pt --teacher wm.pt --json wm_eval.json
+    robot-nav eval-wm --data data/val_unseen --ckpt weights/wm_student_2step.pt --teacher wm.pt \
+        --json wm_eval.json
 
 For each window of held-out data (m context frames, H true future frames rendered by the simulator at the
 true future poses, and the H executed actions), per rollout step tau = 1..H:
@@ -198,7 +199,7 @@ def _mean_metrics(ms: list[FrameMetrics]) -> dict[str, float]:
 @dataclass(frozen=True)
 class EvalConfig:
     data: str = "data/val_unseen"  # data directory of held-out scenes
-    ckpt: str = "weights/wm_student.pt"  # student (or any world-model) checkpoint
+    ckpt: str = "weights/wm_student_2step.pt"  # student (or any world-model) checkpoint; default: the agent's
     teacher: str = ""  # optional teacher checkpoint, evaluated with teacher_steps DDIM steps
     teacher_steps: int = 50
     ckpt_steps: int | None = None  # DDIM steps of `ckpt`; None = the checkpoint's own (shipped student: 4)

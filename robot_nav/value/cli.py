@@ -46,6 +46,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default="auto",
         help="frames the head is fitted on (auto: imagined if the world-model weights exist)",
     )
-    p.add_argument("--wm-weights", default=None, help="world-model checkpoint (weights/wm_student.pt)")
+    p.add_argument("--wm-weights", default=None, help="world-model checkpoint (default: the agent's)")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=_cmd_train_i2v)

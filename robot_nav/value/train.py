@@ -51,7 +51,7 @@ class I2VFitConfig:
     progress_scale: float = 3.0  # [m] geodesic progress that maps to target 1 (and -scale to 0)
     approach_radius: float = 0.6  # [m] a non-navigable cell takes the geodesic of free cells this close
     inputs: str = "auto"  # "auto" (imagined if the world model exists), "imagined" or "true_frames"
-    wm_weights: str | None = None  # world-model checkpoint for imagined inputs; None = weights/wm_student.pt
+    wm_weights: str | None = None  # world model of imagined inputs; None = paths.default_wm_weights()
     samples: int = 2  # S [rollouts] per imagined sequence (per-pixel spreads)
     step_length: float = 0.045  # [m] path length per agent decision (~ v_max * kappa * dt of the robot)
     kappa: float = 2.0  # [control periods] per agent decision (the planner's kappa)
@@ -152,9 +152,9 @@ def _relative_motion(a: Pose2D, b: Pose2D) -> tuple[float, float, float]:
 
 def resolve_inputs(cfg: I2VFitConfig) -> tuple[str, Path]:
     """("imagined" | "true_frames", world-model path) for `cfg.inputs` ("auto": imagined if weights exist)."""
-    from robot_nav.paths import weights_dir
+    from robot_nav.paths import default_wm_weights
 
-    wm = Path(cfg.wm_weights) if cfg.wm_weights else weights_dir() / "wm_student.pt"
+    wm = Path(cfg.wm_weights) if cfg.wm_weights else default_wm_weights()
     if cfg.inputs == "auto":
         return ("imagined" if wm.is_file() else "true_frames"), wm
     if cfg.inputs == "imagined" and not wm.is_file():

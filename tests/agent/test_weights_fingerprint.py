@@ -53,9 +53,9 @@ def test_imagination_options_give_their_own_term_and_are_validated() -> None:
         1.0,
     )
     assert swept.config.fusion.beta == default.config.fusion.beta  # the rest stays the shipped config
-    assert swept.config.sample_steps is None and swept.wm.sample_steps == default.wm.sample_steps == 4
-    fast = load_component("imagination", "vistav2", imagination=ImaginationOptions(sample_steps=2))
-    assert fast.config.sample_steps == 2 and fast.wm.sample_steps == 2
+    assert swept.config.sample_steps is None and swept.wm.sample_steps == default.wm.sample_steps == 2
+    fast = load_component("imagination", "vistav2", imagination=ImaginationOptions(sample_steps=1))
+    assert fast.config.sample_steps == 1 and fast.wm.sample_steps == 1
     gate_only = ImaginationOptions(gate_theta=0.3)  # vista has no gate: its shipped term
     assert load_component("imagination", "vista", imagination=gate_only) is load_component(
         "imagination", "vista"
