@@ -324,9 +324,7 @@ class ImaginationOptions:
     gate_theta: float | None = None  # [-] vistav2's sigma_A gate percentile (FusionConfig.theta), in [0, 1]
     selection: str | None = None  # [-] which candidates are imagined (ImaginationTermConfig.selection)
     l1: float | None = None  # [-] weight of the imagination term (FusionConfig.l1), >= 0
-    sample_steps: int | None = (
-        None  # [denoising steps] of the student sampler, >= 1 (None = the checkpoint's)
-    )
+    sample_steps: int | None = None  # [steps] student sampler's denoising steps, >= 1; None = checkpoint's
 
     def __post_init__(self) -> None:
         theta = self.gate_theta
