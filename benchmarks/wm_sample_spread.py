@@ -4,7 +4,8 @@ The I2V head's uncertainty cue is the per-pixel spread of the decoded frames acr
 and the head's weights were fitted on one world model's spreads. A model whose samples spread less (or
 more) shifts that cue. For every checkpoint, on the same held-out windows with the same seed, prints the
 mean over windows of: sigma_A (latent std across samples, the gate's input), the depth spread [m] and the
-RGB spread (per-pixel std across the S decoded samples, averaged over pixels and tau).
+RGB spread (per-pixel std across the S decoded samples, averaged over pixels and the decoded tau), all from
+`WorldModel.rollout` exactly as the imagination term calls it (decode_every 2).
 
     python benchmarks/wm_sample_spread.py --data /tmp/wm_vs --windows 64 --samples 2 \
         weights/wm_student.pt weights/wm_student_2step.pt --json spread.json
@@ -28,24 +29,22 @@ def spread(ckpt: str, data: str, windows: int, samples: int, seed: int) -> dict[
     m, H = wm.m, wm.cdit.config.horizon
     ds = WindowDataset(data, m, H, seed=seed, epochs=1, stride=wm.cdit.config.frame_stride)
     b = collate_windows([w for _, w in zip(range(windows), ds, strict=False)])
-    B, S = b.actions.shape[0], samples
     gen = torch.Generator().manual_seed(seed)
-    with torch.no_grad():
-        ctx = wm.encode_frames(b.frames[:, :m]).repeat_interleave(S, 0)
-        lat = wm.rollout_latents(
-            ctx, b.actions.repeat_interleave(S, 0), b.text.repeat_interleave(S, 0), None, gen
-        )  # (B*S, H, C, h, w)
-        lat = lat.view(B, S, H, *lat.shape[2:])
-        rgb, depth = wm.decode_latents(lat.flatten(0, 2))  # (B*S*H, 3, R, R), (B*S*H, R, R)
-    rgb = rgb.view(B, S, H, *rgb.shape[1:]).float()
-    depth = depth.view(B, S, H, *depth.shape[1:]).float()
+    sig, rgb_s, depth_s, depth_m = [], [], [], []
+    for i in range(b.actions.shape[0]):  # the agent's call: one context, K candidates (here 1), S samples
+        res = wm.rollout(b.frames[i, :m], b.actions[i : i + 1], b.text[i], samples=samples, generator=gen)
+        sig.append(float(res.sigma.mean()))
+        rgb_s.append(float(res.rgb_spread.mean()))
+        depth_s.append(float(res.depth_spread.mean()))
+        depth_m.append(float(res.depth.mean()))
+    n = len(sig)
     return {
         "sample_steps": wm.sample_steps,
-        "windows": B,
-        "sigma_a": float(lat.float().std(1).mean()),
-        "depth_spread_m": float(depth.std(1).mean()),
-        "rgb_spread": float(rgb.std(1).mean()),
-        "depth_mean_m": float(depth.mean()),
+        "windows": n,
+        "sigma_a": sum(sig) / n,
+        "depth_spread_m": sum(depth_s) / n,
+        "rgb_spread": sum(rgb_s) / n,
+        "depth_mean_m": sum(depth_m) / n,
     }
 
 
