@@ -36,6 +36,7 @@ import torch
 
 from robot_nav.agent import VARIANTS, Agent, PlannerLimits, StepInfo, run_episode
 from robot_nav.mapping.synthetic import SegmentWorld, SegmentWorldRobot, forward_camera
+from robot_nav.paths import default_wm_weights
 from robot_nav.robot.types import CameraIntrinsics, Pose2D
 
 
@@ -233,7 +234,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--variant", choices=("vista", "vistav2"), default="vistav2")
     ap.add_argument(
-        "--weights", default="weights/wm_student_2step.pt", help="world-model checkpoint (the agent's)"
+        "--weights",
+        default=None,
+        help="world-model checkpoint (default: the agent's, paths.default_wm_weights)",
     )
     ap.add_argument("--random-weights", action="store_true", help="time a random tiny student instead")
     ap.add_argument("--threads", type=int, default=2, help="torch threads")
@@ -265,7 +268,11 @@ def main(argv: list[str] | None = None) -> int:
 
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
-        weights = random_student(Path(tmp) / "wm.pt") if args.random_weights else Path(args.weights)
+        weights = (
+            random_student(Path(tmp) / "wm.pt")
+            if args.random_weights
+            else Path(args.weights or default_wm_weights())
+        )
         result = {
             "variant": args.variant,
             "weights": "random tiny student" if args.random_weights else str(weights),

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 
 from robot_nav.cli import train_subparsers
 from robot_nav.imagination.cdit import CDiT_models
@@ -136,9 +135,11 @@ def _cmd_collect(a: argparse.Namespace) -> int:
 
 def _cmd_eval(a: argparse.Namespace) -> int:
     from robot_nav.imagination.evaluate import EvalConfig, run_eval_wm
+    from robot_nav.paths import default_wm_weights
 
     cfg = EvalConfig(
-        data=a.data or default_data_dir(a.split), ckpt=a.ckpt, teacher=a.teacher or "", split=a.split,
+        data=a.data or default_data_dir(a.split), ckpt=a.ckpt or str(default_wm_weights()),
+        teacher=a.teacher or "", split=a.split,
         windows=a.windows, samples=a.samples, json_out=a.json or "", seed=a.seed,
         teacher_steps=a.teacher_steps, ckpt_steps=a.ckpt_steps, rrd=a.rrd or "", rrd_windows=a.rrd_windows,
     )  # fmt: skip
@@ -213,7 +214,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("eval-wm", help="evaluate the world model against simulator ground truth")
     p.add_argument("--split", default="val_unseen")
     p.add_argument("--data", default="", help="data directory (default data/wm/<split>)")
-    p.add_argument("--ckpt", default=str(Path("weights") / "wm_student_2step.pt"))  # the agent's
+    p.add_argument("--ckpt", default=None, help="world-model checkpoint (default: the agent's)")
     p.add_argument("--teacher", default="")
     p.add_argument("--teacher-steps", type=int, default=50)
     p.add_argument(

@@ -20,7 +20,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import cv2
@@ -31,6 +31,7 @@ from scipy import stats as sstats
 
 from robot_nav.errors import ConfigError
 from robot_nav.imagination.data import CameraInfo, WindowDataset, collate_windows, load_manifest
+from robot_nav.paths import default_wm_weights
 
 # ------------------------------------------------------------------------------------------- metrics
 
@@ -199,10 +200,11 @@ def _mean_metrics(ms: list[FrameMetrics]) -> dict[str, float]:
 @dataclass(frozen=True)
 class EvalConfig:
     data: str = "data/val_unseen"  # data directory of held-out scenes
-    ckpt: str = "weights/wm_student_2step.pt"  # student (or any world-model) checkpoint; default: the agent's
+    # world-model checkpoint; default: the agent's (paths.default_wm_weights)
+    ckpt: str = field(default_factory=lambda: str(default_wm_weights()))
     teacher: str = ""  # optional teacher checkpoint, evaluated with teacher_steps DDIM steps
     teacher_steps: int = 50
-    ckpt_steps: int | None = None  # DDIM steps of `ckpt`; None = the checkpoint's own (shipped student: 4)
+    ckpt_steps: int | None = None  # DDIM steps of `ckpt`; None = the checkpoint's own (the agent's: 2)
     split: str = "val_unseen"  # label written into the JSON
     windows: int = 64  # number of evaluation windows
     samples: int = 2  # S noise samples per rollout (sigma_A)
