@@ -74,9 +74,9 @@ def run(variant: str, steps: int, use_sim: bool) -> dict:
     infos: list[StepInfo] = []
     if use_sim:
         from robot_nav.robot.spec import load_robot_spec
+        from robot_nav.scenes.test_room import build_test_room
         from robot_nav.sim.config import SimConfig
         from robot_nav.sim.sim_robot import SimRobot
-        from robot_nav.sim.test_room import build_test_room
 
         spec = load_robot_spec()
         cfg = SimConfig(render_segmentation=False, seed=0)

@@ -21,7 +21,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, pose_error_medians, read_results
+from robot_nav.harness.evaluate import RESULTS_FILE, latest_by_key, pose_error_medians, read_results
 from robot_nav.tasks.metrics import EpisodeMetrics, compare_paired
 
 NAMES = ("success", "spl", "ne", "tl", "osr", "ndtw", "success_1m", "collisions")

@@ -1,6 +1,6 @@
 """Why the agent passes the goal without stopping (issue 4): trace the stop rule's inputs, replay configs.
 
-Trace mode runs episodes closed loop through `robot_nav.agent.runner.execute_run` (the code `robot-nav eval`
+Trace mode runs episodes closed loop through `robot_nav.harness.run.execute_run` (the code `robot-nav eval`
 runs) with every stop but the step limit disabled, and records per decision exactly what the stop rule was
 given (GoalSignal confidence / distance / xy / views, has_candidates, odometry path length) next to ground
 truth that only this diagnostic sees: the robot's geodesic distance to the goal (as the metrics compute it),
@@ -50,6 +50,32 @@ from robot_nav.agent.stop import (
 )
 
 
+class ShadowReasoner:
+    """The agent's reasoner, unchanged, plus a second one fed the same inputs (its goal signal is kept in
+    `box["sig"]`, never given to the agent)."""
+
+    def __init__(self, reasoner, shadow, box: dict) -> None:
+        self.inner, self.shadow, self.box = reasoner, shadow, box
+
+    def goal_confidence(self, instruction, obs, map_state):
+        sig = self.inner.goal_confidence(instruction, obs, map_state)
+        self.box["sig"] = self.shadow.goal_confidence(instruction, obs, map_state)
+        return sig
+
+    def __getattr__(self, name):  # everything else is the agent's own reasoner
+        return getattr(self.inner, name)
+
+
+class TracedStopRule:
+    """A stop rule whose `check` is `check` (which calls the wrapped rule's own check); the rest delegates."""
+
+    def __init__(self, rule, check) -> None:
+        self.inner, self.check = rule, check
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
 def trace(
     split: str, episodes: int, skip: int, variant: str, max_steps: int, out: Path, shadow: str | None
 ) -> int:
@@ -59,24 +85,24 @@ def trace(
     observations and maps, never fed to the agent) and recorded as "alt_*": replaying the stop rule on it
     gives the episodes that signal would have produced where the agent does not plan towards it (a room
     goal's signal has no xy; for an object goal the planner's goal target would differ)."""
-    from robot_nav.agent import runner
-    from robot_nav.agent.evaluate import episode_seed, select_episodes
-    from robot_nav.tasks.metrics import goal_distance_fn
+    from robot_nav.harness.config import RunConfig
+    from robot_nav.harness.evaluate import episode_seed, select_episodes
+    from robot_nav.harness.run import RunHooks, execute_run
+    from robot_nav.tasks.metrics import goal_distance_fn, metric_grid
+    from robot_nav.tasks.splits import split_episodes
 
     torch.set_num_threads(1)  # as the eval's workers
-    eps = select_episodes(runner.load_split_episodes(split), episodes + skip, "r2r")[skip:]
+    eps = select_episodes(split_episodes(split), episodes + skip, "r2r")[skip:]
     out.parent.mkdir(parents=True, exist_ok=True)
-    orig_run_episode = runner.run_episode
     with out.open("w") as fh:
         for ep in eps:
-            dist_fn = goal_distance_fn(runner.metric_grid(ep.scene_id), ep.goals_xy())
+            dist_fn = goal_distance_fn(metric_grid(ep.scene_id), ep.goals_xy())
             goals = ep.goals_xy()
             rows: list[dict] = []
             meta: dict = {}
 
-            def run_episode(
-                robot, agent, n_steps, on_step=None, _rows=rows, _meta=meta, _goals=goals, _dist=dist_fn
-            ):
+            def on_start(ctx, _rows=rows, _meta=meta, _goals=goals, _dist=dist_fn):
+                robot, agent, n_steps = ctx.robot, ctx.agent, ctx.config.max_steps
                 rule = agent.stop_rule
                 real_check = rule.check
                 reasoner = agent.reasoner
@@ -88,15 +114,8 @@ def trace(
                         reasoner.scorer, dataclasses.replace(reasoner.config, goal_signal=shadow)
                     )
                     alt.reset(agent.instruction)
-                    real_goal = reasoner.goal_confidence
                     alt_box: dict = {}
-
-                    def goal_confidence(instruction, obs, map_state):
-                        sig = real_goal(instruction, obs, map_state)
-                        alt_box["sig"] = alt.goal_confidence(instruction, obs, map_state)
-                        return sig
-
-                    reasoner.goal_confidence = goal_confidence  # type: ignore[method-assign]
+                    agent.reasoner = ShadowReasoner(reasoner, alt, alt_box)
                     spec = alt._goal_spec
                     _meta.update(
                         alt_goal=None if spec is None else spec.phrase, alt_region=bool(spec and spec.region)
@@ -147,21 +166,16 @@ def trace(
                         return StopDecision(True, StopReason.STEP_LIMIT)
                     return StopDecision(False, StopReason.NONE)
 
-                rule.check = check  # type: ignore[method-assign]
-                return orig_run_episode(robot, agent, n_steps, on_step=on_step)
+                agent.stop_rule = TracedStopRule(rule, check)
 
-            runner.run_episode = run_episode  # type: ignore[assignment]
-            try:
-                cfg = runner.RunConfig(
-                    episode_id=ep.episode_id,
-                    split=split,
-                    variant=variant,
-                    seed=episode_seed(split, ep.episode_id, variant, 0),
-                    max_steps=max_steps,
-                )
-                res = runner.execute_run(cfg, ep)
-            finally:
-                runner.run_episode = orig_run_episode  # type: ignore[assignment]
+            cfg = RunConfig(
+                episode_id=ep.episode_id,
+                split=split,
+                variant=variant,
+                seed=episode_seed(split, ep.episode_id, variant, 0),
+                max_steps=max_steps,
+            )
+            res = execute_run(cfg, ep, hooks=RunHooks(on_start=on_start))
             rec = {
                 "episode": ep.episode_id,
                 "instruction": ep.instruction.instruction_text,

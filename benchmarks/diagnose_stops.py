@@ -1,6 +1,6 @@
 """Diagnose goal-grounding stops: per-decision GoalSignal vs the ground truth, on real episodes.
 
-Runs episodes closed loop through `robot_nav.agent.runner.execute_run` (the same code `robot-nav eval`
+Runs episodes closed loop through `robot_nav.harness.run.execute_run` (the same code `robot-nav eval`
 runs) and records, per decision, the reasoner's grounding (confidence, distance, odom xy, distinct views)
 next to the robot's ground-truth distance to the episode's goals and the ground-truth distance of the
 grounded point to the goals. A stop is a FALSE stop when the robot is outside the success radius.
@@ -229,10 +229,13 @@ def main(argv: list[str] | None = None) -> int:
         print("refusing to diagnose/tune on held-out splits (val_unseen, test)", file=sys.stderr)
         return 2
 
-    from robot_nav.agent import runner
-    from robot_nav.agent.evaluate import episode_seed, select_episodes
+    from robot_nav.harness.config import RunConfig
+    from robot_nav.harness.evaluate import episode_seed, select_episodes
+    from robot_nav.harness.run import RunHooks, execute_run
+    from robot_nav.tasks.metrics import metric_grid
+    from robot_nav.tasks.splits import split_episodes
 
-    episodes = select_episodes(runner.load_split_episodes(args.split), args.episodes + args.skip, args.task)
+    episodes = select_episodes(split_episodes(args.split), args.episodes + args.skip, args.task)
     episodes = episodes[args.skip :]
     if args.only_episodes:
         wanted = set(args.only_episodes.split(","))
@@ -240,14 +243,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.maps is not None:
         args.maps.mkdir(parents=True, exist_ok=True)
     analyses: list[dict] = []
-    orig_variant_config = runner.variant_config
+    agent_config = None
     if args.no_stop:
 
-        def patched(name: str):
-            cfg = orig_variant_config(name)
+        def agent_config(cfg):
             return dataclasses.replace(cfg, stop=dataclasses.replace(cfg.stop, stop_distance=1e-6))
-
-        runner.variant_config = patched  # type: ignore[assignment]
 
     rows: list[dict] = []
     if args.out is not None:
@@ -260,7 +260,8 @@ def main(argv: list[str] | None = None) -> int:
         ep_rows: list[dict] = []
         final: dict = {"history": []}
 
-        def hook(sim, agent, info, _rows=ep_rows, _goals=goals, _final=final) -> None:
+        def hook(ctx, info, _rows=ep_rows, _goals=goals, _final=final) -> None:
+            sim, agent = ctx.sim, ctx.agent
             # called after the decision's action was executed; the position the decision was taken at is
             # the previous call's ground truth (or the reset pose)
             origin = sim.odom_origin
@@ -319,14 +320,14 @@ def main(argv: list[str] | None = None) -> int:
                 }
             )
 
-        cfg = runner.RunConfig(
+        cfg = RunConfig(
             episode_id=ep.episode_id,
             split=args.split,
             variant=args.variant,
             seed=episode_seed(args.split, ep.episode_id, args.variant, 0),
             max_steps=args.max_steps,
         )
-        res = runner.execute_run(cfg, ep, step_hook=hook)
+        res = execute_run(cfg, ep, hooks=RunHooks(agent_config=agent_config, on_step=hook))
         m = res.metrics
         print(
             f"{ep.episode_id}: stop={res.stop_reason} steps={res.steps} success={m.success if m else None} "
@@ -345,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
 
             origin = final["origin"]
             gt_xy = np.asarray(final.get("gt", (0.0, 0.0)))
-            grid = runner.metric_grid(ep.scene_id)
+            grid = metric_grid(ep.scene_id)
             fy, fx = np.nonzero(grid.free)
             free_world = grid.cell_to_world(np.stack([fx, fy], axis=-1))  # (N, 2)
             c, s_ = math.cos(origin.yaw), math.sin(origin.yaw)

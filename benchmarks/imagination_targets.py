@@ -107,9 +107,9 @@ def novelty(d: Any, map_state: Any, map_range: float = math.inf) -> dict[str, An
 
 def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """One episode in a worker: the eval record and the probed decisions."""
-    from robot_nav.agent.evaluate import run_job
-    from robot_nav.agent.runner import metric_grid
-    from robot_nav.tasks.metrics import goal_distance_fn
+    from robot_nav.harness.evaluate import run_job
+    from robot_nav.harness.run import RunHooks
+    from robot_nav.tasks.metrics import goal_distance_fn, metric_grid
 
     rows: list[dict[str, Any]] = []
     dist_fn = goal_distance_fn(metric_grid(job.episode.scene_id), job.episode.goals_xy())
@@ -119,7 +119,7 @@ def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         if row is not None:
             rows.append(row)
 
-    return run_job(job, step_hook=hook), rows
+    return run_job(job, RunHooks(on_step=lambda ctx, info: hook(ctx.sim, ctx.agent, info))), rows
 
 
 # ------------------------------------------------------------------------------------------ analysis
@@ -352,8 +352,8 @@ def main(argv: list[str] | None = None) -> int:
     out = args.out
     dec_path = out / DECISIONS_FILE
     if not args.summary_only:
-        from robot_nav.agent.evaluate import EvalConfig, ResultWriter, execute_jobs, finish_eval, plan_eval
-        from robot_nav.agent.runner import ImaginationOptions
+        from robot_nav.harness.config import ImaginationOptions
+        from robot_nav.harness.evaluate import EvalConfig, ResultWriter, execute_jobs, finish_eval, plan_eval
 
         config = EvalConfig(
             split=args.split,

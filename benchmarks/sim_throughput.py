@@ -45,7 +45,7 @@ def _pin_one_core() -> int | None:
 
 
 def _scenes(apartment_seed: int | None):
-    from robot_nav.sim.test_room import build_test_room
+    from robot_nav.scenes.test_room import build_test_room
 
     out = [("test_room", build_test_room())]
     if apartment_seed is not None:

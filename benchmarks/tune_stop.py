@@ -67,8 +67,8 @@ class Outcome:
 
 
 def load_traces(paths: list[Path]) -> list[Trace]:
-    from robot_nav.agent import runner
-    from robot_nav.tasks.metrics import goal_distance_fn
+    from robot_nav.tasks.metrics import goal_distance_fn, metric_grid
+    from robot_nav.tasks.splits import split_episodes
 
     rows: dict[tuple[str, str], list[dict]] = defaultdict(list)
     split = None
@@ -82,7 +82,7 @@ def load_traces(paths: list[Path]) -> list[Trace]:
                 rows[(r["variant"], r["episode"])].append(r)
     if split in ("val_unseen", "test"):
         raise SystemExit(f"refusing to tune the stop rule on held-out split {split!r}")
-    episodes = {ep.episode_id: ep for ep in runner.load_split_episodes(split)} if split else {}
+    episodes = {ep.episode_id: ep for ep in split_episodes(split)} if split else {}
     traces = []
     for (variant, eid), rs in sorted(rows.items()):
         rs.sort(key=lambda r: r["step"])
@@ -90,7 +90,7 @@ def load_traces(paths: list[Path]) -> list[Trace]:
             raise SystemExit(f"{variant} {eid}: trace steps are not 0..n-1")
         ep = episodes[eid]
         xy = np.array([r["robot_xy"] for r in rs], dtype=float)
-        d = np.asarray(goal_distance_fn(runner.metric_grid(ep.scene_id), ep.goals_xy())(xy), dtype=float)
+        d = np.asarray(goal_distance_fn(metric_grid(ep.scene_id), ep.goals_xy())(xy), dtype=float)
         seg = np.r_[0.0, np.linalg.norm(np.diff(xy, axis=0), axis=1)]  # metrics.path_length, per prefix
         inputs = tuple(
             StopInputs(

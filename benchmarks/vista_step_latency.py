@@ -77,7 +77,7 @@ def stats(values: list[float]) -> dict[str, float]:
 
 
 def run(args: argparse.Namespace, weights: Path) -> dict:
-    from robot_nav.imagination.agent_term import ImaginationTermConfig, build_score_term
+    from robot_nav.agent.imagination_term import ImaginationTermConfig, build_score_term
     from robot_nav.language.prior import LanguageReasoner
 
     bf16 = {"auto": None, "on": True, "off": False}[args.bf16]
@@ -94,9 +94,9 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
     )
     if args.sim:
         from robot_nav.robot.spec import load_robot_spec
+        from robot_nav.scenes.test_room import build_test_room
         from robot_nav.sim.config import SimConfig
         from robot_nav.sim.sim_robot import SimRobot
-        from robot_nav.sim.test_room import build_test_room
 
         spec = load_robot_spec()
         cfg = SimConfig(render_segmentation=False, seed=0)
@@ -210,7 +210,7 @@ class _DtypeShadow:
 
 def compare_dtypes(args: argparse.Namespace, weights: Path) -> dict:
     """fp32 vs bf16 world model on the same episode: how close the imagined frames and the term are."""
-    from robot_nav.imagination.agent_term import ImaginationTermConfig, build_score_term
+    from robot_nav.agent.imagination_term import ImaginationTermConfig, build_score_term
     from robot_nav.language.prior import LanguageReasoner
 
     def make(bf16: bool) -> object:

@@ -61,7 +61,7 @@ def vistav2_records(out_dir: Path, wanted: set[str] | None = None) -> tuple[dict
     which may hold other episodes and tasks than the sweep."""
     from compare_evals import ok_records  # benchmarks/compare_evals.py (this script's folder is on sys.path)
 
-    from robot_nav.agent.evaluate import RESULTS_FILE, latest_by_key, read_results
+    from robot_nav.harness.evaluate import RESULTS_FILE, latest_by_key, read_results
 
     path = out_dir / RESULTS_FILE
     if not path.is_file():
@@ -78,8 +78,8 @@ def vistav2_records(out_dir: Path, wanted: set[str] | None = None) -> tuple[dict
 
 def check_reference_dir(path: Path, split: str, seed: int, max_steps: int) -> None:
     """Raise ConfigError unless `path` is an eval directory of the shipped vistav2 on the same protocol."""
-    from robot_nav.agent.evaluate import CONFIG_FILE
     from robot_nav.errors import ConfigError
+    from robot_nav.harness.evaluate import CONFIG_FILE
 
     cfg_path = path / CONFIG_FILE
     if not cfg_path.is_file():
@@ -224,9 +224,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True, help="sweep directory (one eval directory per theta)")
     ap.add_argument("--summary-only", action="store_true", help="run nothing; summarise what is there")
     args = ap.parse_args(argv)
-    from robot_nav.agent.evaluate import EvalConfig, run_eval, selected_episodes
-    from robot_nav.agent.runner import ImaginationOptions
     from robot_nav.errors import ConfigError, RobotNavError
+    from robot_nav.harness.config import ImaginationOptions
+    from robot_nav.harness.evaluate import EvalConfig, run_eval, selected_episodes
     from robot_nav.value.fusion import FusionConfig
 
     thetas = sorted(dict.fromkeys(args.thetas))

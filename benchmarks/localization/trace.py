@@ -1,6 +1,6 @@
 """Per-decision trace of the agent's pose estimate vs raw odometry vs ground truth, for one episode.
 
-Runs the episode through `robot_nav.agent.runner.execute_run` (what `robot-nav eval` runs, same seed as the
+Runs the episode through `robot_nav.harness.run.execute_run` (what `robot-nav eval` runs, same seed as the
 eval's for --variant) and prints, every --every decisions and at every jump of the estimate's heading
 error, the ground-truth pose, the position/heading error of raw odometry and of the estimate, the scan
 matcher's decision (reason, score of the best pose and of the prediction, points) and the collisions.
@@ -34,10 +34,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="write all rows here")
     args = ap.parse_args(argv)
 
-    from robot_nav.agent import runner
-    from robot_nav.agent.evaluate import episode_seed
+    from robot_nav.harness.config import RunConfig
+    from robot_nav.harness.evaluate import episode_seed
+    from robot_nav.harness.run import RunHooks, execute_run
+    from robot_nav.tasks.splits import split_episodes
 
-    ep = next((e for e in runner.load_split_episodes(args.split) if e.episode_id == args.episode), None)
+    ep = next((e for e in split_episodes(args.split) if e.episode_id == args.episode), None)
     if ep is None:
         print(f"episode {args.episode!r} not in split {args.split!r}", file=sys.stderr)
         return 2
@@ -66,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
             }
         )
 
-    cfg = runner.RunConfig(
+    cfg = RunConfig(
         episode_id=ep.episode_id,
         split=args.split,
         variant=args.variant,
@@ -74,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
         max_steps=args.max_steps,
         localization=args.localization,
     )
-    res = runner.execute_run(cfg, ep, step_hook=hook)
+    res = execute_run(cfg, ep, hooks=RunHooks(on_step=lambda ctx, info: hook(ctx.sim, ctx.agent, info)))
     last_yaw = 0.0
     for r in rows:
         jumped = abs(r["est_err"][1] - last_yaw) >= args.jump

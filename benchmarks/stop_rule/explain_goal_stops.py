@@ -50,17 +50,17 @@ def _phrase_names(phrase: str, category: str) -> bool:
 
 
 def explain(paths: list[Path], near: float = 0.6) -> dict:
-    from robot_nav.agent import runner
     from robot_nav.agent.agent import variant_config
     from robot_nav.language.text import grounding_goal, parse_instruction
     from robot_nav.robot.types import Pose2D
     from robot_nav.scenes.registry import load_named_spec
     from robot_nav.tasks.geometry import footprint_distance
     from robot_nav.tasks.instructions import describe_path
+    from robot_nav.tasks.splits import split_episodes
 
     traces = load_traces(paths)
     split = json.loads(paths[0].read_text().splitlines()[0])["split"]
-    episodes = {ep.episode_id: ep for ep in runner.load_split_episodes(split)}
+    episodes = {ep.episode_id: ep for ep in split_episodes(split)}
     rows = []
     for t in traces:
         ep = episodes[t.episode]

@@ -87,7 +87,7 @@ class AgentConfig:
 VARIANTS: dict[str, AgentConfig] = {
     "frontier": AgentConfig(variant="frontier"),
     "vlfm": AgentConfig(variant="vlfm", prior=PriorTermConfig()),
-    # imagination variants: the term comes from robot_nav.imagination.agent_term.build_score_term(name)
+    # imagination variants: the term comes from robot_nav.agent.imagination_term.build_score_term(name)
     "vista": AgentConfig(variant="vista", prior=PriorTermConfig(), use_imagination=True),
     "vistav2": AgentConfig(variant="vistav2", prior=PriorTermConfig(), use_imagination=True),
 }

@@ -8,6 +8,7 @@ alternates `robot.observe()` -> `agent.step(obs)` -> `robot.apply(action)` until
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -17,6 +18,27 @@ from robot_nav.agent.agent import Agent, StepInfo
 from robot_nav.agent.stop import StopReason
 from robot_nav.robot.interface import Robot
 from robot_nav.robot.types import VelocityProfile
+
+
+@dataclass(frozen=True)
+class LatencySummary:
+    """Agent compute per decision [s] (mapping + reasoner + planning incl. scoring), over one or more runs."""
+
+    n: int  # [decisions]
+    median_s: float  # [s]
+    p95_s: float  # [s]
+    max_s: float  # [s]
+    mean_s: float  # [s]
+
+    @classmethod
+    def of(cls, times: np.ndarray | list[float]) -> LatencySummary:
+        t = np.asarray(times, dtype=np.float64).reshape(-1)
+        if t.size == 0:
+            return cls(0, math.nan, math.nan, math.nan, math.nan)
+        return cls(
+            int(t.size), float(np.median(t)), float(np.percentile(t, 95)), float(t.max()), float(t.mean())
+        )
+
 
 OnStep = Callable[[StepInfo, VelocityProfile | None], None]
 

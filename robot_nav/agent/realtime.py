@@ -38,6 +38,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from robot_nav.agent.loop import LatencySummary
+from robot_nav.agent.stop import StopReason
 from robot_nav.errors import ConfigError
 from robot_nav.robot.interface import Robot
 from robot_nav.robot.types import Action, Observation, VelocityProfile
@@ -227,9 +229,6 @@ def run_realtime(
 ) -> RealtimeTrace:
     """Run one episode in real time (see the module doc). The robot must be connected and reset, the agent
     reset. Exceptions of the planner thread are re-raised here."""
-    from robot_nav.agent.runner import LatencySummary
-    from robot_nav.agent.stop import StopReason
-
     if max_steps < 1:
         raise ConfigError(f"max_steps must be >= 1, got {max_steps}")
     period = float(config.control_period)

@@ -153,9 +153,9 @@ def _integrate(profile: VelocityProfile) -> tuple[float, float, float]:
 def _sim_rollout(spec: RobotSpec, config: LimitsConfig, rng: np.random.Generator) -> dict[str, Any]:
     """Short rollout through robot_nav.sim.SimRobot in the built-in test room: achieved vs limited motion."""
     try:
+        from robot_nav.scenes.test_room import build_test_room
         from robot_nav.sim import SimRobot  # type: ignore[attr-defined]
         from robot_nav.sim.config import SimConfig
-        from robot_nav.sim.test_room import build_test_room
     except ImportError as exc:
         return {"status": f"skipped: robot_nav.sim not available ({exc})"}
     sim_cfg = SimConfig(control_dt=config.control_dt, render_segmentation=False)

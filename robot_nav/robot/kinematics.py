@@ -40,7 +40,7 @@ import math
 import numpy as np
 
 from robot_nav.robot.spec import RobotSpec
-from robot_nav.robot.types import Action
+from robot_nav.robot.types import Action, Pose2D
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 _GRID = np.linspace(-math.pi, math.pi, 48)  # [rad] coarse search grid of the arc's heading change (no 0)
@@ -156,3 +156,12 @@ def pose_error(
     dpos = math.hypot(reached[0] - target[0], reached[1] - target[1])
     dh = reached[2] - target[2]
     return dpos, abs(math.atan2(math.sin(dh), math.cos(dh)))
+
+
+def relative_poses(poses: np.ndarray, ego: Pose2D) -> np.ndarray:
+    """(..., 3) odom (x, y, yaw) -> the same poses in the egocentric frame of `ego` (odom pose)."""
+    p = np.asarray(poses, dtype=np.float64)
+    c, s = math.cos(ego.yaw), math.sin(ego.yaw)
+    dx, dy = p[..., 0] - ego.x, p[..., 1] - ego.y
+    yaw = np.arctan2(np.sin(p[..., 2] - ego.yaw), np.cos(p[..., 2] - ego.yaw))
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, yaw], axis=-1)

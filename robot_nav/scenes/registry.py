@@ -149,7 +149,7 @@ def resolve_scene(name_or_path: str) -> BuiltScene:
     from robot_nav.scenes.build import build_scene
 
     if name_or_path == "test_room":
-        from robot_nav.sim.test_room import build_test_room
+        from robot_nav.scenes.test_room import build_test_room
 
         return build_test_room()
     p = Path(name_or_path)
@@ -158,6 +158,22 @@ def resolve_scene(name_or_path: str) -> BuiltScene:
     if p.suffix == ".json":
         raise SceneError(f"scene spec {p} does not exist")
     return build_scene(load_named_spec(name_or_path))
+
+
+def resolve_scene_and_spec(name: str) -> tuple[BuiltScene, SceneSpec | None]:
+    """(BuiltScene, SceneSpec or None for the built-in test room) of a scene name/path; SceneError naming it
+    otherwise."""
+    from robot_nav.scenes.build import build_scene
+
+    if name == "test_room":
+        return resolve_scene(name), None
+    try:
+        spec = resolve_spec(name)
+    except SceneError:
+        raise
+    except (OSError, ValueError) as exc:
+        raise SceneError(f"cannot load scene {name!r}: {exc}") from exc
+    return build_scene(spec), spec
 
 
 def resolve_spec(name_or_path: str) -> SceneSpec:

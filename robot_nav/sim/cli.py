@@ -195,7 +195,7 @@ def random_actions(n: int, spec: Any, control_dt: float, seed: int) -> list[Acti
 def resolve_drive_scene(name: str) -> BuiltScene:
     """'test_room' -> the built-in room; anything else through robot_nav.scenes.resolve_scene (lazily)."""
     if name == "test_room":
-        from robot_nav.sim.test_room import build_test_room
+        from robot_nav.scenes.test_room import build_test_room
 
         return build_test_room()
     try:

@@ -34,6 +34,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
+from functools import lru_cache
 from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
@@ -42,6 +43,9 @@ from fastdtw import fastdtw as _fastdtw
 from scipy.stats import bootstrap
 
 from robot_nav.errors import ConfigError, EpisodeError
+from robot_nav.scenes.navgrid import NavGrid, build_navgrid
+from robot_nav.scenes.registry import resolve_spec
+from robot_nav.tasks.generate import GenerationConfig
 
 if TYPE_CHECKING:
     from robot_nav.tasks.episodes import Episode
@@ -447,3 +451,20 @@ def compare_paired(
             PairedDifference(name, float(ca[ok].mean()), float(cb[ok].mean()), mean, lo, hi, int(ok.sum()))
         )
     return tuple(out)
+
+
+# ---------------------------------------------------------------------------------------------- episodes
+@lru_cache(maxsize=8)
+def metric_grid(scene: str) -> NavGrid:
+    """The navigable grid the episodes' geodesics were generated on (same radius and resolution)."""
+    gen = GenerationConfig()
+    return build_navgrid(resolve_spec(scene), gen.robot_radius, gen.grid_resolution)
+
+
+def episode_metrics(
+    episode: Episode, positions: np.ndarray, stopped: bool, collisions: int, steps: int
+) -> EpisodeMetrics:
+    """habitat-lab / VLN-CE metrics of ground-truth positions (N, 2) [m] on `episode`."""
+    dist = goal_distance_fn(metric_grid(episode.scene_id), episode.goals_xy())
+    traj = Trajectory(positions=positions, stop_called=stopped, collisions=collisions, steps=steps)
+    return evaluate_episode(episode, traj, dist)

@@ -8,12 +8,13 @@ episodes of procedural scenes, so the quick start works from the repository alon
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 from robot_nav.errors import ConfigError, EpisodeError, SceneError
 from robot_nav.paths import scenes_dir
 from robot_nav.scenes.spec import SPLITS
-from robot_nav.tasks.episodes import EpisodeSet, load_episodes
+from robot_nav.tasks.episodes import Episode, EpisodeSet, load_episodes
 
 # (R2R-style, object-goal) episodes per scene of the committed files: hundreds of episodes in val_unseen and
 # test (CIs of a few points), fewer per scene in the many train scenes to keep the files small (< 2 MB).
@@ -24,6 +25,7 @@ SPLIT_EPISODES_PER_SCENE: dict[str, tuple[int, int]] = {
     "test": (5, 2),
 }
 SPLIT_SEED = 0  # [-] seed of the committed files
+DEFAULT_SPLIT = "val_unseen"  # [-] split of `run --episode` and `eval` unless --split is given
 
 
 def episodes_dir() -> Path:
@@ -86,3 +88,61 @@ def stale_scenes(episodes: EpisodeSet, names: list[str] | None = None) -> list[s
         if load_named_spec(name).spec_hash != recorded[name]:
             out.append(name)
     return out
+
+
+# ---------------------------------------------------------------------------------------------- lookup
+@lru_cache(maxsize=4)
+def _split_set(split: str) -> EpisodeSet:
+    return load_split(split)
+
+
+def split_episodes(split: str) -> tuple[Episode, ...]:
+    """Episodes of a committed split whose scenes are available here (cached per process)."""
+    return _split_set(split).episodes
+
+
+def split_scene_hash(split: str, scene_id: str) -> str | None:
+    """The spec hash the split's episodes on `scene_id` were generated in (None: not recorded)."""
+    return _split_set(split).scene_hash(scene_id)
+
+
+@lru_cache(maxsize=1)
+def _scene_sources() -> dict[str, str]:
+    from robot_nav.scenes.registry import list_scenes
+
+    return {s.name: s.source for s in list_scenes(None)}
+
+
+def scene_source(scene_id: str) -> str | None:
+    """"procedural" / "floorplan" / ... of a registered scene (None: not registered)."""
+    return _scene_sources().get(scene_id)
+
+
+def default_episode(split: str, scene: str | None = None) -> Episode:
+    """The first R2R-style episode of `split` on a procedural scene (works without ../shared); with `scene`,
+    the first episode on that scene."""
+    episodes = split_episodes(split)
+    if scene is not None:
+        for e in episodes:
+            if e.scene_id == scene:
+                return e
+        raise EpisodeError(
+            f"split {split!r} has no episode on scene {scene!r}; give --instruction TEXT for a free run"
+        )
+    for task in ("r2r", "objectnav"):
+        for e in episodes:
+            if e.task == task and scene_source(e.scene_id) == "procedural":
+                return e
+    raise EpisodeError(f"split {split!r} has no episode on a procedural scene")
+
+
+def find_episode(split: str, episode_id: str) -> Episode:
+    """Episode `episode_id` of `split` (EpisodeError naming why it is not available)."""
+    for e in split_episodes(split):
+        if e.episode_id == episode_id:
+            return e
+    if any(e.episode_id == episode_id for e in load_split(split, available_only=False).episodes):
+        raise EpisodeError(
+            f"episode {episode_id!r} of split {split!r} needs a scene that is not available here"
+        )
+    raise EpisodeError(f"no episode {episode_id!r} in split {split!r} (see `robot-nav episodes show`)")

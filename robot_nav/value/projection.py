@@ -94,15 +94,6 @@ def points_in_base(depth: np.ndarray, k: CameraIntrinsics, T_base_camera: np.nda
     return p_cam @ T[:3, :3].T + T[:3, 3]
 
 
-def relative_poses(poses: np.ndarray, ego: Pose2D) -> np.ndarray:
-    """(..., 3) odom (x, y, yaw) -> the same poses in the egocentric frame of `ego` (odom pose)."""
-    p = np.asarray(poses, dtype=np.float64)
-    c, s = math.cos(ego.yaw), math.sin(ego.yaw)
-    dx, dy = p[..., 0] - ego.x, p[..., 1] - ego.y
-    yaw = np.arctan2(np.sin(p[..., 2] - ego.yaw), np.cos(p[..., 2] - ego.yaw))
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, yaw], axis=-1)
-
-
 def _disk(radius_cells: int) -> np.ndarray:
     r = max(int(radius_cells), 0)
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))

@@ -172,11 +172,12 @@ def render_views(cfg: I2VFitConfig, deadline: float, log=print) -> tuple[list[Vi
     imagines the next H model steps along the path, and every decoded imagined frame (sample mean, with
     the per-pixel spreads) is a sample whose targets use the imagined depth at the true future pose.
     """
-    from robot_nav.agent.runner import metric_grid, resolve_scene_and_spec
     from robot_nav.language.vision import LanguageScorer
     from robot_nav.robot.spec import load_robot_spec
+    from robot_nav.scenes.registry import resolve_scene_and_spec
     from robot_nav.sim.config import SimConfig
     from robot_nav.sim.sim_robot import SimRobot
+    from robot_nav.tasks.metrics import metric_grid
     from robot_nav.tasks.splits import load_split
 
     inputs, wm_path = resolve_inputs(cfg)

@@ -15,7 +15,7 @@ pytestmark = pytest.mark.slow
 
 def test_frontier_agent_explores_test_room_with_noisy_odometry() -> None:
     sim_robot = pytest.importorskip("robot_nav.sim.sim_robot")
-    test_room = pytest.importorskip("robot_nav.sim.test_room")
+    test_room = pytest.importorskip("robot_nav.scenes.test_room")
     sim_config = pytest.importorskip("robot_nav.sim.config")
     spec_mod = pytest.importorskip("robot_nav.robot.spec")
     from robot_nav.robot.types import Pose2D

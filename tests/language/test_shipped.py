@@ -28,8 +28,8 @@ def test_reasoner_on_a_sim_observation(scorer):
     from robot_nav.language.prior import LanguageReasoner
     from robot_nav.mapping.mapper import Mapper
     from robot_nav.robot.spec import load_robot_spec
+    from robot_nav.scenes.test_room import build_test_room
     from robot_nav.sim.sim_robot import SimRobot
-    from robot_nav.sim.test_room import build_test_room
 
     reasoner = LanguageReasoner(scorer)
     assert isinstance(reasoner, Reasoner)

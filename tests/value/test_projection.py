@@ -9,11 +9,11 @@ import pytest
 
 from robot_nav.errors import ConfigError
 from robot_nav.mapping.synthetic import forward_camera
+from robot_nav.robot.kinematics import relative_poses
 from robot_nav.robot.types import CameraIntrinsics, Pose2D
 from robot_nav.value.projection import (
     EgoGridConfig,
     points_in_base,
-    relative_poses,
     sample_ego,
     scale_intrinsics,
     splat,

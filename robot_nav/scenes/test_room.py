@@ -11,7 +11,7 @@ Layout (map frame, z up; x in [0, 6], y in [0, 5]):
 The start hint (1.5, 2.5, 0) faces the partition wall 2.5 m ahead with nothing in between. Meshes are
 written once as .obj under `robot_nav.paths.cache_dir()/scenes/test_room_v2/`.
 
-    python -c "from robot_nav.sim.test_room import build_test_room; print(build_test_room())"
+    python -c "from robot_nav.scenes.test_room import build_test_room; print(build_test_room())"
 """
 
 from __future__ import annotations

@@ -45,22 +45,17 @@ from typing import Any
 import numpy as np
 
 from robot_nav.agent.agent import VARIANTS, variant_config
-from robot_nav.agent.runner import (
-    DEFAULT_SPLIT,
-    ImaginationOptions,
-    LatencySummary,
-    RunConfig,
-    episode_seed,
-    execute_run,
-    load_split_episodes,
-    split_scene_hash,
-)
+from robot_nav.agent.loop import LatencySummary
 from robot_nav.errors import ConfigError, EpisodeError, RobotNavError
+from robot_nav.harness.components import shared_components, variant_requirements
+from robot_nav.harness.config import ImaginationOptions, RunConfig, check_goal_signal, check_localization
+from robot_nav.harness.run import RunHooks, execute_run
 from robot_nav.optional import import_ray
 from robot_nav.robot.spec import RobotConfig
 from robot_nav.sim.config import SimConfig
 from robot_nav.tasks.episodes import Episode
 from robot_nav.tasks.metrics import EpisodeMetrics, aggregate, compare_paired
+from robot_nav.tasks.splits import DEFAULT_SPLIT, scene_source, split_episodes, split_scene_hash
 
 RESULTS_FILE = "results.jsonl"
 SUMMARY_FILE = "summary.json"
@@ -135,13 +130,11 @@ class EvalConfig:
     guard: bool = False  # depth-based safety guard below the planner (robot_nav.robot.guard)
     goal_signal: str | None = None  # the reasoner's goal channel (--goal-signal); None = its default
     selection: str = "sources"  # [-] episode selection (SELECTIONS): "sources" mixes scene sources
-    localization: str = "scan_match"  # [-] runner.LOCALIZATIONS: the pose the agent maps with
+    localization: str = "scan_match"  # [-] harness.config.LOCALIZATIONS: the pose the agent maps with
     # imagination term overrides (--gate-theta, --imagination-selection, --imagination-l1, --sample-steps)
     imagination_options: ImaginationOptions = field(default_factory=lambda: ImaginationOptions())
 
     def __post_init__(self) -> None:
-        from robot_nav.agent.runner import check_goal_signal, check_localization
-
         check_goal_signal(self.goal_signal)
         check_localization(self.localization)
         if not isinstance(self.imagination_options, ImaginationOptions):
@@ -334,6 +327,12 @@ def code_fingerprint() -> str:
     return _CODE_SHA[0]
 
 
+def episode_seed(split: str, episode_id: str, variant: str, base_seed: int) -> int:
+    """Per-episode seed from (split, episode, variant, base seed): independent of worker count and order."""
+    digest = hashlib.sha256(f"{split}\x1f{episode_id}\x1f{variant}\x1f{int(base_seed)}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x7FFFFFFF
+
+
 # ================================================================================================ worker
 def _worker_init() -> None:
     code_fingerprint()  # the sources this worker imported
@@ -346,9 +345,9 @@ def _worker_init() -> None:
         pass
 
 
-def run_job(job: EvalJob, step_hook: Callable[[Any, Any, Any], None] | None = None) -> dict[str, Any]:
+def run_job(job: EvalJob, hooks: RunHooks | None = None) -> dict[str, Any]:
     """Run one pair; never raises for a failing episode: the error (type + message) is the record.
-    `step_hook(sim, agent, info)` is called after every decision (benchmarks that probe decisions)."""
+    `hooks`: the run's extension points (benchmarks that probe decisions)."""
     t0 = time.perf_counter()
     base = {
         "version": RECORD_VERSION,
@@ -363,7 +362,7 @@ def run_job(job: EvalJob, step_hook: Callable[[Any, Any, Any], None] | None = No
         "code_sha": code_fingerprint(),
     }
     try:
-        result = execute_run(job.run, job.episode, job.scene_hash, step_hook=step_hook)
+        result = execute_run(job.run, job.episode, job.scene_hash, hooks=hooks)
     except Exception as exc:  # recorded, the eval goes on
         tb = traceback.extract_tb(exc.__traceback__)
         where = f"{Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
@@ -373,37 +372,7 @@ def run_job(job: EvalJob, step_hook: Callable[[Any, Any, Any], None] | None = No
             "error": {"type": type(exc).__name__, "message": str(exc), "where": where},
             "wall_time_s": time.perf_counter() - t0,
         }
-    out = result.to_json()
-    out.pop("config", None)
-    return {
-        **base,
-        "status": "ok",
-        "error": None,
-        "metrics": out.pop("metrics"),
-        "steps": result.steps,
-        "stopped": result.stopped,
-        "stop_reason": result.stop_reason,
-        "grounding": result.grounding,
-        "goal_signal": result.goal_signal,
-        "collisions": result.collisions,
-        "commands": result.commands,
-        "limit_violations": result.limit_violations,
-        "fault_stats": out.get("fault_stats"),
-        "guard": out.get("guard"),
-        "odometry_error_m": result.odometry_error_m,
-        "odometry_heading_error_rad": result.odometry_heading_error_rad,
-        "localization": result.localization,
-        "pose_error_m": result.pose_error_m,
-        "pose_heading_error_rad": result.pose_heading_error_rad,
-        "scan_match_rate": result.scan_match_rate,
-        "imagination": out.get("imagination"),
-        "latency": out["latency"],
-        "step_times": out["step_times"],
-        "sim_time_s": result.sim_time_s,
-        "wall_time_s": result.wall_time_s,
-        "notes": list(result.notes),
-        "weights": dict(result.weights),
-    }
+    return {**base, "status": "ok", "error": None, **result.to_record()}
 
 
 # ================================================================================================ eval
@@ -503,8 +472,8 @@ class EvalPlan:
 def selected_episodes(config: EvalConfig) -> tuple[Episode, ...]:
     """The episodes `config` evaluates: its episode list or split, `select_episodes` with its N, task and
     selection (deterministic; what `plan_eval` plans and what a summary over several directories pairs)."""
-    pool_eps = config.episode_list if config.episode_list is not None else load_split_episodes(config.split)
-    source_of = _scene_source if config.selection == "sources" else None
+    pool_eps = config.episode_list if config.episode_list is not None else split_episodes(config.split)
+    source_of = scene_source if config.selection == "sources" else None
     return select_episodes(pool_eps, config.episodes, config.task, source_of)
 
 
@@ -679,13 +648,6 @@ def _tick(bar: Any, rec: dict[str, Any]) -> None:
     bar.set_postfix_str(f"{rec['variant']} {rec['episode_id']} {status}")
 
 
-def _scene_source(scene_id: str) -> str | None:
-    """The source ("procedural", "floorplan", ...) of a registered scene; None when it is not registered."""
-    from robot_nav.agent.runner import _scene_sources
-
-    return _scene_sources().get(scene_id)
-
-
 def _mix_sources(
     scenes: list[str], per_scene: dict[str, list[Episode]], source_of: Callable[[str], str | None] | None
 ) -> list[str]:
@@ -720,15 +682,13 @@ def _check_variants_runnable(
 ) -> None:
     """Fail before any episode when a variant's required components are missing here (clear message); the
     reasoner is loaded with the eval's goal signal (the one in-process runs then reuse)."""
-    from robot_nav.agent.runner import load_component, variant_requirements
-
     needed = {j.variant for j in jobs}
     for v in variants:
         if v not in needed:
             continue
         for comp in variant_requirements(variant_config(v)):
             try:
-                load_component(comp, v, goal_signal, imagination)
+                shared_components().load(comp, v, goal_signal, imagination)
             except RobotNavError as exc:
                 raise ConfigError(f"variant {v!r} cannot run here: {exc}") from None
 

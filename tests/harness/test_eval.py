@@ -1,8 +1,8 @@
 """`robot-nav eval`: JSONL + summary + table, resume after a torn write, recorded failures, seeds that do not
 depend on the worker count.
 
-    python -m pytest tests/agent/test_eval.py -q            # fast ones
-    python -m pytest tests/agent/test_eval.py -q -m slow    # worker-count independence (process pools)
+    python -m pytest tests/harness/test_eval.py -q            # fast ones
+    python -m pytest tests/harness/test_eval.py -q -m slow    # worker-count independence (process pools)
 """
 
 from __future__ import annotations
@@ -13,7 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from robot_nav.agent.evaluate import (
+from robot_nav.errors import ConfigError
+from robot_nav.harness.evaluate import (
     RESULTS_FILE,
     SUMMARY_FILE,
     TABLE_FILE,
@@ -24,8 +25,7 @@ from robot_nav.agent.evaluate import (
     select_episodes,
     selected_episodes,
 )
-from robot_nav.agent.runner import load_split_episodes
-from robot_nav.errors import ConfigError
+from robot_nav.tasks.splits import split_episodes as load_split_episodes
 
 STEPS = 3  # [decisions] per episode: enough to exercise the loop, fast
 
@@ -246,7 +246,7 @@ def test_localization_is_a_resume_key_and_old_directories_resume_as_odometry(
 def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_default(
     tmp_path: Path, episodes
 ) -> None:
-    from robot_nav.agent.runner import ImaginationOptions
+    from robot_nav.harness.config import ImaginationOptions
 
     run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
     rec = json.loads((tmp_path / "results.jsonl").read_text().splitlines()[0])

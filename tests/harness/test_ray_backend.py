@@ -1,8 +1,8 @@
 """`--backend ray` for `robot-nav eval` and `robot-nav collect`, against a local Ray instance
 (`ray.init(num_cpus=2, include_dashboard=False)`); skipped when Ray is not installed (optional extra).
 
-    python -m pytest tests/agent/test_ray_backend.py -q              # the missing-Ray message only
-    python -m pytest tests/agent/test_ray_backend.py -q -m slow      # the Ray runs (~1 min)
+    python -m pytest tests/harness/test_ray_backend.py -q              # the missing-Ray message only
+    python -m pytest tests/harness/test_ray_backend.py -q -m slow      # the Ray runs (~1 min)
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from robot_nav.agent.evaluate import RESULTS_FILE, SUMMARY_FILE, EvalConfig, run_eval
 from robot_nav.errors import ConfigError
+from robot_nav.harness.evaluate import RESULTS_FILE, SUMMARY_FILE, EvalConfig, run_eval
 
 STEPS = 4  # [decisions] per episode
 
@@ -66,7 +66,7 @@ def _by_key(out: Path) -> dict:
 
 def test_missing_ray_is_a_clear_config_error(tmp_path: Path, monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
-    from robot_nav.agent.evaluate import import_ray
+    from robot_nav.harness.evaluate import import_ray
     from robot_nav.imagination.collect import CollectConfig, run_collect
 
     with pytest.raises(ConfigError, match=r"robot_nav\[ray\]"):

@@ -1,7 +1,7 @@
 """`robot-nav robustness`: conditions from the fault registry, one eval directory per condition, paired
 deltas against the nominal run, limit violations counted, resumable.
 
-    python -m pytest tests/agent/test_robustness.py -q
+    python -m pytest tests/harness/test_robustness.py -q
 """
 
 from __future__ import annotations
@@ -11,8 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from robot_nav.agent.evaluate import RESULTS_FILE, EvalConfig
-from robot_nav.agent.robustness import (
+from robot_nav.errors import ConfigError
+from robot_nav.harness.evaluate import RESULTS_FILE, EvalConfig
+from robot_nav.harness.robustness import (
     JSON_FILE,
     NOMINAL,
     TABLE_FILE,
@@ -20,11 +21,10 @@ from robot_nav.agent.robustness import (
     conditions,
     run_robustness,
 )
-from robot_nav.errors import ConfigError
 from robot_nav.sim.config import SimConfig
 from robot_nav.sim.faults import FAULTS, FaultSpec, fault_info, parse_faults
-from tests.agent.test_eval import _cfg as eval_cfg
-from tests.agent.test_eval import fresh_episodes
+from tests.harness.test_eval import _cfg as eval_cfg
+from tests.harness.test_eval import fresh_episodes
 
 STEPS = 12  # [decisions] per episode: late_obstacle=10 (control steps) must have fired
 

@@ -12,15 +12,15 @@ import pytest
 import torch
 
 from robot_nav.agent import VARIANTS, Agent, PlannerLimits, ScoreTerm, StepMode
-from robot_nav.agent.interfaces import ValueConcentrationSource
-from robot_nav.agent.stop import ValueConcentration
-from robot_nav.errors import CheckpointError, ConfigError
-from robot_nav.imagination.agent_term import (
+from robot_nav.agent.imagination_term import (
     ImaginationDebug,
     ImaginationTerm,
     ImaginationTermConfig,
     build_score_term,
 )
+from robot_nav.agent.interfaces import ValueConcentrationSource
+from robot_nav.agent.stop import ValueConcentration
+from robot_nav.errors import CheckpointError, ConfigError
 from robot_nav.imagination.cdit import CDiT, CDiTConfig
 from robot_nav.imagination.checkpoint import load_world_model, save_checkpoint
 from robot_nav.imagination.data import ActionStats, compose_actions
@@ -34,6 +34,15 @@ LIMITS = PlannerLimits(v_max=0.5, omega_max=2.0, control_dt=0.1, a_max=1.0, robo
 WORLD = SegmentWorld.from_polylines(
     [[(-1.0, -1.5), (4.0, -1.5), (4.0, 1.5), (-1.0, 1.5), (-1.0, -1.5)], [(2.0, -0.2), (2.0, 0.4)]]
 )
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _one_thread():
+    """One torch thread, as the eval's workers run (fp32 kernels, hence their rounding, follow the count)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="module")
@@ -285,7 +294,7 @@ def test_recorder_logs_imagination(tiny_wm: Path, tmp_path: Path) -> None:
     rerun_cli = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
     if not Path(rerun_cli).is_file():
         pytest.skip("rerun CLI not found")
-    from robot_nav.agent.runner import AgentRecorder
+    from robot_nav.viz.agent_view import AgentRecorder
 
     term = make_term(tiny_wm)
     agent, robot = make_agent(term)
@@ -337,7 +346,7 @@ def test_context_latents_are_cached_per_observation(tiny_wm: Path) -> None:
 
 
 def test_imagination_tally_counts_gate_and_changed_choices(tiny_wm: Path) -> None:
-    from robot_nav.agent.runner import ImaginationTally
+    from robot_nav.harness.results import ImaginationTally
 
     term = make_term(tiny_wm)
     agent, robot = make_agent(term)
@@ -363,7 +372,7 @@ def test_imagination_tally_counts_gate_and_changed_choices(tiny_wm: Path) -> Non
 
 
 def test_select_candidates_top_and_per_target() -> None:
-    from robot_nav.imagination.agent_term import select_candidates
+    from robot_nav.agent.imagination_term import select_candidates
 
     pre = np.array([5.0, 4.9, 4.8, 3.0, 2.9, 1.0, 0.5])
     targets = ["A", "A", "A", "B", "B", "C", "A"]
@@ -378,7 +387,7 @@ def test_select_candidates_top_and_per_target() -> None:
 
 
 def test_per_target_selection_imagines_every_target(tiny_wm: Path) -> None:
-    from robot_nav.agent.runner import ImaginationTally
+    from robot_nav.harness.results import ImaginationTally
 
     term = make_term(tiny_wm, selection="per_target")
     agent, robot = make_agent(term)

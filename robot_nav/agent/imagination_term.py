@@ -46,6 +46,7 @@ from robot_nav.agent.planner import Candidate
 from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
 from robot_nav.agent.stop import ValueConcentration
 from robot_nav.errors import CheckpointError, ConfigError, RobotNavError
+from robot_nav.robot.kinematics import relative_poses
 from robot_nav.robot.types import Observation, Pose2D
 from robot_nav.value.fusion import (
     FusionConfig,
@@ -58,7 +59,7 @@ from robot_nav.value.fusion import (
     value_concentration,
 )
 from robot_nav.value.head import CueConfig, I2VHead, default_head_path, dense_cues, load_head
-from robot_nav.value.projection import EgoGridConfig, ego_from_map, relative_poses, scale_intrinsics, splat
+from robot_nav.value.projection import EgoGridConfig, ego_from_map, scale_intrinsics, splat
 
 TERM_VARIANTS = ("vista", "vistav2")
 SELECTIONS = ("top", "per_target")  # ImaginationTermConfig.selection

@@ -1,6 +1,6 @@
 """Run results name the weights they came from, imagination variants included.
 
-python -m pytest tests/agent/test_weights_fingerprint.py -q
+python -m pytest tests/harness/test_weights_fingerprint.py -q
 """
 
 from __future__ import annotations
@@ -9,7 +9,9 @@ import hashlib
 
 import pytest
 
-from robot_nav.agent.runner import load_component, weights_fingerprint
+from robot_nav.harness.components import ComponentRegistry
+
+REG = ComponentRegistry()  # one registry for this module: loads are cached in it
 
 
 def _sha(path) -> str:
@@ -19,29 +21,29 @@ def _sha(path) -> str:
 @pytest.mark.parametrize("variant", ["vista", "vistav2"])
 def test_imagination_variants_fingerprint_world_model_and_head(variant: str) -> None:
     try:
-        term = load_component("imagination", variant)
+        term = REG.load("imagination", variant)
     except Exception as exc:  # the shipped weights are part of the repo: say why they do not load
         pytest.fail(f"imagination term for {variant} does not load: {exc}")
-    fp = weights_fingerprint(None, variant)
+    fp = REG.weights_fingerprint(None, variant)
     assert fp["world_model"] == _sha(term.config.weights_path())
     if variant == "vistav2":
         assert fp["i2v_head"] == _sha(term.config.head_path())
     else:
         assert "i2v_head" not in fp  # vista does not use the head
-    assert "world_model" not in weights_fingerprint(None, "vlfm")  # no imagination, no world-model weights
+    assert "world_model" not in REG.weights_fingerprint(None, "vlfm")  # no imagination, no world-model file
 
 
 def test_imagination_options_give_their_own_term_and_are_validated() -> None:
-    from robot_nav.agent.cli import IMAGINATION_SELECTION_CHOICES
-    from robot_nav.agent.runner import IMAGINATION_SELECTIONS, ImaginationOptions, RunConfig
+    from robot_nav.agent.imagination_term import SELECTIONS
     from robot_nav.errors import ConfigError
-    from robot_nav.imagination.agent_term import SELECTIONS
+    from robot_nav.harness.cli import IMAGINATION_SELECTION_CHOICES
+    from robot_nav.harness.config import IMAGINATION_SELECTIONS, ImaginationOptions, RunConfig
 
     assert IMAGINATION_SELECTION_CHOICES == IMAGINATION_SELECTIONS == SELECTIONS
-    default = load_component("imagination", "vistav2")
+    default = REG.load("imagination", "vistav2")
     opts = ImaginationOptions(gate_theta=0.3, selection="per_target", l1=4.0)
-    swept = load_component("imagination", "vistav2", imagination=opts)
-    assert swept is not default and swept is load_component("imagination", "vistav2", imagination=opts)
+    swept = REG.load("imagination", "vistav2", imagination=opts)
+    assert swept is not default and swept is REG.load("imagination", "vistav2", imagination=opts)
     assert (swept.config.fusion.theta, swept.config.selection, swept.config.fusion.l1) == (
         0.3,
         "per_target",
@@ -54,10 +56,10 @@ def test_imagination_options_give_their_own_term_and_are_validated() -> None:
     )
     assert swept.config.fusion.beta == default.config.fusion.beta  # the rest stays the shipped config
     assert swept.config.sample_steps is None and swept.wm.sample_steps == default.wm.sample_steps == 2
-    fast = load_component("imagination", "vistav2", imagination=ImaginationOptions(sample_steps=1))
+    fast = REG.load("imagination", "vistav2", imagination=ImaginationOptions(sample_steps=1))
     assert fast.config.sample_steps == 1 and fast.wm.sample_steps == 1
     gate_only = ImaginationOptions(gate_theta=0.3)  # vista has no gate: its shipped term
-    assert load_component("imagination", "vista", imagination=gate_only) is load_component(
+    assert REG.load("imagination", "vista", imagination=gate_only) is REG.load(
         "imagination", "vista"
     )
     for bad in (

@@ -5,8 +5,8 @@
     robot-nav run --scene test_room --instruction "walk to the bed" --max-steps 200
     robot-nav eval --split val_unseen --variants frontier,vlfm --episodes 20 --workers 2 --out runs/val20
 
-`run` builds a `RunConfig` and calls `robot_nav.agent.runner.run_episode_cli`; `eval` builds an
-`EvalConfig` and calls `robot_nav.agent.evaluate.run_eval`. Bad input exits 2 with a one-line reason.
+`run` builds a `RunConfig` and calls `robot_nav.harness.run.run_episode_cli`; `eval` builds an
+`EvalConfig` and calls `robot_nav.harness.evaluate.run_eval`. Bad input exits 2 with a one-line reason.
 """
 
 from __future__ import annotations
@@ -16,8 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from robot_nav.sim.config import SimConfig
-
-DEFAULT_SPLIT = "val_unseen"  # [-] split of `run --episode` and `eval` unless --split is given
+from robot_nav.tasks.splits import DEFAULT_SPLIT
 
 
 def _sim_config(args: argparse.Namespace) -> SimConfig:
@@ -44,14 +43,14 @@ def _add_fault_arg(p: argparse.ArgumentParser) -> None:
 
 
 # = robot_nav.language.prior.GOAL_SIGNALS (not imported here: it would load cv2 for every --help;
-# tests/agent/test_cli_run.py checks they agree)
+# tests/harness/test_cli_run.py checks they agree)
 GOAL_SIGNAL_CHOICES: tuple[str, ...] = ("margin", "ratio", "typed")
 
 
-# = robot_nav.agent.runner.LOCALIZATIONS (tests/agent/test_cli_run.py checks they agree)
+# = robot_nav.harness.config.LOCALIZATIONS (tests/harness/test_cli_run.py checks they agree)
 LOCALIZATION_CHOICES: tuple[str, ...] = ("scan_match", "odometry")
 
-# = robot_nav.agent.runner.IMAGINATION_SELECTIONS = imagination.agent_term.SELECTIONS (tests check they agree)
+# = harness.config.IMAGINATION_SELECTIONS = agent.imagination_term.SELECTIONS (tests check they agree)
 IMAGINATION_SELECTION_CHOICES: tuple[str, ...] = ("top", "per_target")
 
 
@@ -109,7 +108,7 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
 
 
 def _imagination_options(args: argparse.Namespace) -> Any:
-    from robot_nav.agent.runner import ImaginationOptions
+    from robot_nav.harness.config import ImaginationOptions
 
     return ImaginationOptions(
         gate_theta=args.gate_theta,
@@ -120,7 +119,8 @@ def _imagination_options(args: argparse.Namespace) -> Any:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from robot_nav.agent.runner import RunConfig, run_episode_cli
+    from robot_nav.harness.config import RunConfig
+    from robot_nav.harness.run import run_episode_cli
     from robot_nav.robot.cli import robot_config_from_args
 
     cfg = RunConfig(
@@ -180,7 +180,7 @@ def _variants(text: str) -> tuple[str, ...]:
 
 
 def _eval_config(args: argparse.Namespace, sim: SimConfig) -> Any:
-    from robot_nav.agent.evaluate import EvalConfig
+    from robot_nav.harness.evaluate import EvalConfig
     from robot_nav.robot.cli import robot_config_from_args
 
     return EvalConfig(
@@ -210,7 +210,7 @@ def _eval_config(args: argparse.Namespace, sim: SimConfig) -> Any:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from robot_nav.agent.evaluate import run_eval
+    from robot_nav.harness.evaluate import run_eval
 
     res = run_eval(_eval_config(args, _sim_config(args)))
     print(
@@ -228,7 +228,7 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _robustness(args: argparse.Namespace) -> int:
-    from robot_nav.agent.robustness import RobustnessConfig, run_robustness
+    from robot_nav.harness.robustness import RobustnessConfig, run_robustness
     from robot_nav.sim.faults import FAULT_NAMES
 
     cfg = RobustnessConfig(
@@ -353,7 +353,7 @@ def register(subparsers: Any) -> None:
     r = subparsers.add_parser(
         "robustness",
         help="every fault at two levels vs the nominal run (one eval directory per condition)",
-        description="robot_nav.agent.robustness: the robustness table of issue 7",
+        description="robot_nav.harness.robustness: the robustness table of issue 7",
     )
     _add_eval_args(r)
     r.add_argument(

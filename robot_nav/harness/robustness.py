@@ -24,7 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from robot_nav.agent.evaluate import (
+from robot_nav.errors import ConfigError
+from robot_nav.harness.evaluate import (
     EvalConfig,
     EvalPlan,
     ResultWriter,
@@ -36,7 +37,6 @@ from robot_nav.agent.evaluate import (
     format_stat,
     plan_eval,
 )
-from robot_nav.errors import ConfigError
 from robot_nav.sim.faults import FAULT_NAMES, FaultSpec, fault_info
 from robot_nav.tasks.metrics import EpisodeMetrics, aggregate, compare_paired
 

@@ -6,8 +6,8 @@ smallest procedural val_unseen scene, frontier without the language model, a few
 The eval is SIGKILLed (its whole process group: main process and pool workers) as soon as its first result
 line is on disk; a torn half line is then appended as if the kill had hit mid-write.
 
-    python -m pytest tests/agent/test_eval_kill.py -q              # in-process eval (--workers 0)
-    python -m pytest tests/agent/test_eval_kill.py -q -m slow      # also with a 2-worker process pool
+    python -m pytest tests/harness/test_eval_kill.py -q              # in-process eval (--workers 0)
+    python -m pytest tests/harness/test_eval_kill.py -q -m slow      # also with a 2-worker process pool
 """
 
 from __future__ import annotations
@@ -22,13 +22,13 @@ from pathlib import Path
 
 import pytest
 
-from robot_nav.agent.evaluate import RESULTS_FILE, SUMMARY_FILE, read_results
+from robot_nav.harness.evaluate import RESULTS_FILE, SUMMARY_FILE, read_results
 
 _SCRIPT = r"""
 import sys
 from pathlib import Path
 
-from robot_nav.agent.evaluate import EvalConfig, run_eval
+from robot_nav.harness.evaluate import EvalConfig, run_eval
 from robot_nav.scenes.registry import list_scenes, load_named_spec
 from robot_nav.tasks.generate import GenerationConfig, generate_scene_episodes
 

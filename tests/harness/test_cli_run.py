@@ -1,6 +1,6 @@
 """`robot-nav run`: one closed-loop episode end to end (JSON + readable .rrd), and bad input -> exit 2.
 
-python -m pytest tests/agent/test_cli_run.py -q
+python -m pytest tests/harness/test_cli_run.py -q
 """
 
 from __future__ import annotations
@@ -13,19 +13,13 @@ from pathlib import Path
 
 import pytest
 
-from robot_nav.agent.runner import (
-    DEFAULT_SPLIT,
-    RunConfig,
-    best_available_variant,
-    default_episode,
-    episode_seed,
-    execute_run,
-    find_episode,
-    preferred_variants,
-    run_episode_cli,
-)
 from robot_nav.cli import main
 from robot_nav.errors import ConfigError
+from robot_nav.harness.components import preferred_variants, shared_components
+from robot_nav.harness.config import RunConfig
+from robot_nav.harness.evaluate import episode_seed
+from robot_nav.harness.run import execute_run, run_episode_cli
+from robot_nav.tasks.splits import DEFAULT_SPLIT, default_episode, find_episode
 
 RERUN = shutil.which("rerun") or next(
     (str(p) for p in [Path(sys.executable).parent / "rerun"] if p.is_file()), None
@@ -105,7 +99,7 @@ def test_run_episode_has_metrics(tmp_path: Path) -> None:
 
 
 def test_best_available_is_a_registry_lookup() -> None:
-    name, notes = best_available_variant()
+    name, notes = shared_components().best_available_variant()
     order = preferred_variants()
     assert name in order
     # every more-preferred variant was skipped with a reason
@@ -155,8 +149,8 @@ def test_config_validation() -> None:
 
 
 def test_goal_signal_choices_match_the_prior_and_bad_ones_are_refused() -> None:
-    from robot_nav.agent.cli import GOAL_SIGNAL_CHOICES
-    from robot_nav.agent.evaluate import EvalConfig
+    from robot_nav.harness.cli import GOAL_SIGNAL_CHOICES
+    from robot_nav.harness.evaluate import EvalConfig
     from robot_nav.language.prior import GOAL_SIGNALS
 
     assert GOAL_SIGNAL_CHOICES == GOAL_SIGNALS
@@ -182,9 +176,9 @@ def test_goal_signal_reaches_the_reasoner_and_the_result(tmp_path: Path) -> None
 
 
 def test_localization_choices_match_the_runner_and_bad_ones_are_refused() -> None:
-    from robot_nav.agent.cli import LOCALIZATION_CHOICES
-    from robot_nav.agent.evaluate import EvalConfig
-    from robot_nav.agent.runner import LOCALIZATIONS
+    from robot_nav.harness.cli import LOCALIZATION_CHOICES
+    from robot_nav.harness.config import LOCALIZATIONS
+    from robot_nav.harness.evaluate import EvalConfig
 
     assert LOCALIZATION_CHOICES == LOCALIZATIONS
     with pytest.raises(ConfigError, match=r"localization.*'gps'"):
@@ -194,11 +188,12 @@ def test_localization_choices_match_the_runner_and_bad_ones_are_refused() -> Non
 
 
 def test_execute_run_calls_the_step_hook_after_every_decision() -> None:
-    from robot_nav.agent.runner import execute_run
+    from robot_nav.harness.run import RunHooks, execute_run
 
     seen = []
     cfg = RunConfig(
         scene="test_room", instruction="walk to the bed", variant="frontier", max_steps=3, grounding=False
     )
-    res = execute_run(cfg, None, step_hook=lambda sim, agent, info: seen.append((info.step, sim.collisions)))
+    hooks = RunHooks(on_step=lambda ctx, info: seen.append((info.step, ctx.sim.collisions)))
+    res = execute_run(cfg, None, hooks=hooks)
     assert [s for s, _ in seen] == [0, 1, 2] and res.steps == 3

@@ -1,0 +1,157 @@
+"""Run configuration: `RunConfig` (one closed-loop run) and `ImaginationOptions` (overrides of the
+imagination term for sweeps and tuning). `EvalConfig` (robot_nav.harness.evaluate) embeds a RunConfig."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from robot_nav.agent.agent import VARIANTS, variant_config
+from robot_nav.errors import ConfigError
+from robot_nav.robot.spec import RobotConfig
+from robot_nav.sim.config import SimConfig
+from robot_nav.tasks.splits import DEFAULT_SPLIT
+
+# Preference order of "best available" (most preferred first). Names not registered in agent.VARIANTS are
+# skipped; registered variants missing here come last, in name order.
+VARIANT_PREFERENCE: tuple[str, ...] = ("vistav2", "vista", "vlfm", "frontier")
+
+
+# ================================================================================================ config
+@dataclass(frozen=True)
+class RunConfig:
+    robot_urdf: Path | None = None  # robot URDF; None = our robot (robots/rn_diffbot)
+    robot: RobotConfig = field(default_factory=RobotConfig)  # overrides of the URDF's values (units inside)
+    scene: str | None = None  # scene name/path; None = the episode's scene
+    episode_id: str | None = None  # episode of `split`; None (and no instruction) = a default shipped episode
+    instruction: str | None = None  # free-text instruction (no goal: no metrics); exclusive with episode_id
+    split: str = DEFAULT_SPLIT  # [-] split the episode is looked up in
+    variant: str | None = None  # agent variant; None = best available here
+    seed: int = 0  # [-] seed of the odometry noise (the only randomness of a run)
+    max_steps: int = 500  # [decisions] step limit (the stop rule's limit is min(this, its own))
+    sim: SimConfig = field(default_factory=lambda: SimConfig(render_segmentation=False))
+    rrd_path: Path | None = None  # Rerun recording to write
+    json_path: Path | None = None  # result JSON to write
+    record_every: int = 1  # [decisions] log maps/candidates every n-th decision (control series always)
+    grounding: bool = (
+        True  # give the language reasoner (if it loads) to variants not scoring with it (stop rule)
+    )
+    realtime: bool = False  # wall-clock loop: planner in its own thread (robot_nav.agent.realtime)
+    guard: bool = False  # depth-based safety guard below the planner (robot_nav.robot.guard)
+    # the reasoner's goal channel (language.prior.PriorConfig.goal_signal); None = its default
+    goal_signal: str | None = None
+    localization: str = "scan_match"  # [-] LOCALIZATIONS: pose the agent maps with
+    # overrides of the imagination term (vista / vistav2) for sweeps and tuning; other variants ignore them
+    imagination_options: ImaginationOptions = field(default_factory=lambda: ImaginationOptions())
+
+    def __post_init__(self) -> None:
+        check_goal_signal(self.goal_signal)
+        check_localization(self.localization)
+        if not isinstance(self.imagination_options, ImaginationOptions):
+            raise ConfigError(
+                "RunConfig.imagination_options must be an ImaginationOptions, got "
+                f"{type(self.imagination_options).__name__}"
+            )
+        if self.episode_id is not None and self.instruction is not None:
+            raise ConfigError("give at most one of --episode ID and --instruction TEXT")
+        if self.instruction is not None and (
+            not isinstance(self.instruction, str) or not self.instruction.strip()
+        ):
+            raise ConfigError(f"--instruction must be non-empty text, got {self.instruction!r}")
+        for name in ("seed", "max_steps", "record_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"RunConfig.{name} must be an int, got {value!r}")
+        if self.max_steps < 1:
+            raise ConfigError(f"--max-steps must be >= 1, got {self.max_steps}")
+        if self.record_every < 1:
+            raise ConfigError(f"RunConfig.record_every must be >= 1, got {self.record_every}")
+        if self.seed < 0:
+            raise ConfigError(f"--seed must be >= 0, got {self.seed}")
+        if not isinstance(self.robot, RobotConfig):
+            raise ConfigError(f"RunConfig.robot must be a RobotConfig, got {type(self.robot).__name__}")
+        if not isinstance(self.sim, SimConfig):
+            raise ConfigError(f"RunConfig.sim must be a SimConfig, got {type(self.sim).__name__}")
+        if self.variant is not None and self.variant not in VARIANTS:
+            variant_config(self.variant)  # ConfigError naming the known variants
+
+
+IMAGINATION_SELECTIONS = ("top", "per_target")  # = agent.imagination_term.SELECTIONS (tested)
+
+
+@dataclass(frozen=True)
+class ImaginationOptions:
+    """Overrides of the imagination term's config for `run` / `eval` (sweeps, val_seen tuning). None = the
+    shipped value. Variants without an imagination term ignore them; vista ignores the gate."""
+
+    gate_theta: float | None = None  # [-] vistav2's sigma_A gate percentile (FusionConfig.theta), in [0, 1]
+    selection: str | None = None  # [-] which candidates are imagined (ImaginationTermConfig.selection)
+    l1: float | None = None  # [-] weight of the imagination term (FusionConfig.l1), >= 0
+    sample_steps: int | None = None  # [steps] student sampler's denoising steps, >= 1; None = checkpoint's
+
+    def __post_init__(self) -> None:
+        theta = self.gate_theta
+        if theta is not None:
+            number = isinstance(theta, int | float) and not isinstance(theta, bool)
+            if not number or not 0.0 <= theta <= 1.0:  # NaN fails the range
+                raise ConfigError(f"--gate-theta must be a number in [0, 1] (a percentile), got {theta!r}")
+        if self.selection is not None and self.selection not in IMAGINATION_SELECTIONS:
+            raise ConfigError(
+                f"--imagination-selection must be one of {', '.join(IMAGINATION_SELECTIONS)}, "
+                f"got {self.selection!r}"
+            )
+        l1 = self.l1
+        if l1 is not None:
+            number = isinstance(l1, int | float) and not isinstance(l1, bool)
+            if not number or not (math.isfinite(l1) and l1 >= 0.0):
+                raise ConfigError(f"--imagination-l1 must be a finite number >= 0, got {l1!r}")
+        steps = self.sample_steps
+        if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
+            raise ConfigError(f"--sample-steps must be an int >= 1, got {steps!r}")
+
+    def is_default(self) -> bool:
+        return self == ImaginationOptions()
+
+    def for_variant(self, variant: str) -> ImaginationOptions:
+        """Only the overrides `variant` uses (vista has no gate)."""
+        return self if variant == "vistav2" else dataclasses.replace(self, gate_theta=None)
+
+    def key(self) -> str:
+        """A stable text form of the overrides set (component cache key)."""
+        return ",".join(f"{k}={v!r}" for k, v in sorted(dataclasses.asdict(self).items()) if v is not None)
+
+    def apply(self, config: Any, variant: str) -> Any:
+        """`config` (an ImaginationTermConfig) with these overrides applied (the gate only for vistav2)."""
+        fusion = config.fusion
+        if self.gate_theta is not None and variant == "vistav2":
+            fusion = dataclasses.replace(fusion, theta=float(self.gate_theta))
+        if self.l1 is not None:
+            fusion = dataclasses.replace(fusion, l1=float(self.l1))
+        out = dataclasses.replace(config, fusion=fusion)
+        if self.selection is not None:
+            out = dataclasses.replace(out, selection=self.selection)
+        if self.sample_steps is not None:
+            out = dataclasses.replace(out, sample_steps=self.sample_steps)
+        return out
+
+
+# RunConfig.localization: "scan_match" = odometry corrected against the map (robot_nav.mapping.scan_match);
+# "odometry" = raw wheel odometry (no correction)
+LOCALIZATIONS: tuple[str, ...] = ("scan_match", "odometry")
+
+
+def check_localization(localization: str) -> None:
+    """ConfigError unless `localization` is one of LOCALIZATIONS."""
+    if localization not in LOCALIZATIONS:
+        raise ConfigError(f"--localization must be one of {', '.join(LOCALIZATIONS)}, got {localization!r}")
+
+
+def check_goal_signal(goal_signal: str | None) -> None:
+    """ConfigError unless `goal_signal` is None or one of language.prior.GOAL_SIGNALS."""
+    from robot_nav.language.prior import GOAL_SIGNALS
+
+    if goal_signal is not None and goal_signal not in GOAL_SIGNALS:
+        raise ConfigError(f"--goal-signal must be one of {', '.join(GOAL_SIGNALS)}, got {goal_signal!r}")

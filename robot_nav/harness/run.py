@@ -1,0 +1,276 @@
+"""`robot-nav run`: one closed-loop episode of the agent in the PyBullet sim, with metrics and a recording.
+
+    robot-nav run                                           # a shipped episode, best available variant
+    robot-nav run --episode val_unseen_proc_00200_r2r_000 --variant frontier --rrd run.rrd --json run.json
+    robot-nav run --scene test_room --instruction "go to the bed" --max-steps 200 --rrd run.rrd
+
+The agent sees only `Observation` (RGB-D + noisy odometry). Ground truth (`SimRobot.ground_truth_pose()` /
+`ground_truth()`) is read only for the metrics and the recording. Typed API: `RunConfig` ->
+`run_episode_cli(config) -> RunResult`; `execute_run(config, episode, hooks=...)` is the same with the
+episode given (the eval harness, `robot_nav.harness.evaluate`, calls it once per (episode, variant)).
+
+`RunHooks` are the public extension points of a run: adjust the variant's `AgentConfig` before the agent
+is built, see the agent, robot and simulator before the first decision (`on_start`, e.g. to wrap the
+agent's stop rule for a diagnostic), and after every decision (`on_step`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robot_nav.agent.agent import Agent, AgentConfig, StepInfo
+from robot_nav.agent.loop import LatencySummary, run_episode
+from robot_nav.agent.planner import PlannerLimits
+from robot_nav.agent.stop import StopReason
+from robot_nav.errors import ConfigError, EpisodeError
+from robot_nav.harness.components import ComponentRegistry, shared_components
+from robot_nav.harness.config import RunConfig
+from robot_nav.harness.results import ImaginationTally, RunResult
+from robot_nav.harness.watched import WatchedRobot
+from robot_nav.robot.interface import Robot
+from robot_nav.robot.spec import load_robot_spec
+from robot_nav.robot.types import Pose2D, VelocityProfile
+from robot_nav.scenes.registry import resolve_scene_and_spec
+from robot_nav.sim.sim_robot import SimRobot
+from robot_nav.tasks.episodes import Episode
+from robot_nav.tasks.metrics import episode_metrics
+from robot_nav.tasks.splits import default_episode, find_episode, split_scene_hash
+from robot_nav.viz.agent_view import AgentRecorder
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What a hook may look at during a run (ground truth lives in `sim`; the agent only sees `robot`)."""
+
+    config: RunConfig  # the resolved config (variant, scene, seed filled in)
+    episode: Episode | None
+    sim: SimRobot
+    robot: WatchedRobot
+    agent: Agent
+
+
+@dataclass(frozen=True)
+class RunHooks:
+    """Extension points of `execute_run` (all optional)."""
+
+    # the variant's AgentConfig -> the config the agent is built with (ablations, diagnostics)
+    agent_config: Callable[[AgentConfig], AgentConfig] | None = None
+    # after reset, before the first decision
+    on_start: Callable[[RunContext], None] | None = None
+    # after every decision's action was executed
+    on_step: Callable[[RunContext, StepInfo], None] | None = None
+
+
+def run_episode_cli(config: RunConfig) -> RunResult:
+    """Resolve the episode / scene / variant of `config`, run it closed loop, write the JSON if asked."""
+    episode: Episode | None = None
+    if config.instruction is None:
+        if config.episode_id is not None:
+            episode = find_episode(config.split, config.episode_id)
+            if config.scene is not None and config.scene != episode.scene_id:
+                raise ConfigError(
+                    f"episode {episode.episode_id!r} is on scene {episode.scene_id!r}, "
+                    f"not --scene {config.scene!r}"
+                )
+        else:
+            episode = default_episode(config.split, config.scene)
+    elif config.scene is None:
+        config = dataclasses.replace(config, scene="test_room")
+    scene_hash = split_scene_hash(config.split, episode.scene_id) if episode is not None else None
+    return execute_run(config, episode, scene_hash)
+
+
+def _guard_snapshot(driver: Any) -> Any:
+    """A copy of a GuardedRobot's counters (GuardStats is mutable)."""
+    stats = driver.stats
+    return dataclasses.replace(stats, by_reason=dict(stats.by_reason))
+
+
+def execute_run(
+    config: RunConfig,
+    episode: Episode | None,
+    scene_hash: str | None = None,
+    hooks: RunHooks | None = None,
+    components: ComponentRegistry | None = None,
+) -> RunResult:
+    """Run `episode` (or `config.instruction` in `config.scene`) closed loop with `config.variant`.
+
+    `scene_hash`: the spec hash the episode was generated in; a scene that changed since is an EpisodeError
+    (its start, goals and geodesics no longer hold) raised before anything runs. `hooks`: extension points
+    for benchmarks and diagnostics (RunHooks). `components`: where the learned parts come from (None: this
+    process's shared registry)."""
+    t_wall = time.perf_counter()
+    notes: list[str] = []
+    hooks = hooks if hooks is not None else RunHooks()
+    components = components if components is not None else shared_components()
+    variant = config.variant
+    if variant is None:
+        variant, skipped = components.best_available_variant()
+        notes.extend(skipped)
+    scene_name = episode.scene_id if episode is not None else (config.scene or "test_room")
+    instruction = episode.instruction.instruction_text if episode is not None else str(config.instruction)
+    resolved = dataclasses.replace(
+        config,
+        variant=variant,
+        scene=scene_name,
+        episode_id=episode.episode_id if episode is not None else None,
+        sim=dataclasses.replace(config.sim, seed=config.seed),
+    )
+    spec = load_robot_spec(config.robot_urdf, config.robot)
+    scene, scene_spec = resolve_scene_and_spec(scene_name)
+    if scene_hash is not None and scene_spec is not None and scene_spec.spec_hash != scene_hash:
+        raise EpisodeError(
+            f"scene {scene_name!r} changed since episode {config.episode_id or ''} was generated (spec hash "
+            f"{scene_spec.spec_hash} != {scene_hash}); regenerate the split: robot-nav episodes generate"
+        )
+    limits = PlannerLimits.from_spec(spec, resolved.sim.control_dt)
+    agent, grounding, agent_notes = components.build_agent(
+        variant,
+        limits,
+        config.grounding,
+        config.goal_signal,
+        config.localization,
+        config.imagination_options,
+        agent_config=hooks.agent_config,
+    )
+    notes.extend(agent_notes)
+    if episode is not None:
+        start: Pose2D | None = Pose2D(episode.start_position[0], episode.start_position[1], episode.start_yaw)
+    else:
+        start = None  # the scene's start hint
+
+    recorder = None
+    if config.rrd_path is not None:
+        recorder = AgentRecorder(
+            config.rrd_path,
+            config=resolved,
+            name=f"run {variant} {episode.episode_id if episode else scene_name}",
+            instruction=instruction,
+            every=config.record_every,
+        )
+    sim = SimRobot(spec, scene, resolved.sim)
+    robot = WatchedRobot(sim, record=recorder is not None)
+    try:
+        robot.connect()
+        robot.reset(start, seed=config.seed)
+        if recorder is not None:
+            recorder.log_static(scene, spec, sim.odom_origin, episode)
+        agent.reset(instruction)
+        context = RunContext(config=resolved, episode=episode, sim=sim, robot=robot, agent=agent)
+        if hooks.on_start is not None:
+            hooks.on_start(context)
+        parts: dict[str, list[float]] = {"mapping": [], "reasoner": [], "planning": [], "scoring": []}
+        tally = ImaginationTally() if agent.config.use_imagination else None
+
+        def on_step(info: StepInfo, profile: VelocityProfile | None) -> None:
+            if tally is not None:
+                tally.observe(info)
+            t = info.timings
+            for key, value in zip(parts, (t.mapping_s, t.reasoner_s, t.planning_s, t.scoring_s), strict=True):
+                parts[key].append(value)
+            if recorder is not None:
+                recorder.log_decision(robot, info, profile)
+            if hooks.on_step is not None:
+                hooks.on_step(context, info)
+
+        driver: Robot = robot
+        if config.guard:  # the guard sits below the planner, above the robot's own limiter
+            from robot_nav.robot.guard import GuardedRobot
+
+            driver = GuardedRobot(
+                robot, spec, control_dt=resolved.sim.control_dt, recorder=recorder.rec if recorder else None
+            )
+        if config.realtime:
+            from robot_nav.agent.realtime import run_recorded
+
+            trace = run_recorded(driver, agent, resolved.sim.control_dt, config.max_steps, recorder, on_step)
+        else:
+            trace = run_episode(driver, agent, config.max_steps, on_step=on_step)
+        if not trace.stopped:  # the last action was executed: record where it ended
+            pose = sim.ground_truth_pose()
+            robot.gt_positions.append((pose.x, pose.y))
+        positions = np.asarray(robot.gt_positions, dtype=np.float64).reshape(-1, 2)
+        collisions = int(sim.collisions)
+        odom_err = float(sim.odometry_error())
+        odom_yaw_err = float(sim.odometry_heading_error())
+        correction = agent.localizer.correction if agent.localizer is not None else None
+        if correction is not None:  # the agent's estimate now: its correction applied to odometry
+            odom_pose = sim.odometry_in_map().relative_to(sim.odom_origin)
+            pose_err, pose_yaw_err = sim.pose_estimate_error(correction.compose(odom_pose))
+        else:
+            pose_err, pose_yaw_err = odom_err, odom_yaw_err
+        localizer = agent.localizer
+        match_rate = 0.0
+        if localizer is not None and localizer.frames:
+            match_rate = localizer.accepted / localizer.frames
+        sim_time = float(sim.sim_time)
+        metrics = None
+        if episode is not None:
+            # success needs the agent's own STOP (habitat-lab `is_stop_called`): the stop rule's step-limit
+            # stop ends the episode like a timeout and does not count as one
+            called = trace.stopped and trace.stop_reason is not StopReason.STEP_LIMIT
+            metrics = episode_metrics(episode, positions, called, collisions, trace.n_steps)
+        result = RunResult(
+            episode_id=episode.episode_id if episode is not None else None,
+            scene=scene_name,
+            task=episode.task if episode is not None else None,
+            instruction=instruction,
+            variant=variant,
+            grounding=grounding,
+            seed=config.seed,
+            metrics=metrics,
+            stopped=trace.stopped,
+            stop_reason=trace.stop_reason.value
+            if hasattr(trace.stop_reason, "value")
+            else str(trace.stop_reason),
+            steps=trace.n_steps,
+            collisions=collisions,
+            odometry_error_m=odom_err,
+            latency=LatencySummary.of(trace.step_time),
+            latency_parts={k: LatencySummary.of(v) for k, v in parts.items()},
+            step_times=tuple(float(t) for t in trace.step_time),
+            sim_time_s=sim_time,
+            wall_time_s=time.perf_counter() - t_wall,
+            notes=tuple(notes),
+            config=resolved,
+            weights=components.weights_fingerprint(agent.reasoner, variant),
+            realtime=getattr(trace, "stats", None),
+            guard=_guard_snapshot(driver) if config.guard else None,
+            commands=robot.commands,
+            limit_violations=robot.limit_violations,
+            fault_stats=dataclasses.asdict(sim.faults.stats) if resolved.sim.faults else None,
+            goal_signal=getattr(getattr(agent.reasoner, "config", None), "goal_signal", None),
+            odometry_heading_error_rad=odom_yaw_err,
+            localization=config.localization,
+            pose_error_m=pose_err,
+            pose_heading_error_rad=pose_yaw_err,
+            scan_match_rate=match_rate,
+            imagination=tally.stats() if tally is not None else None,
+        )
+        if recorder is not None:
+            recorder.log_result(result)
+    except BaseException as exc:
+        if recorder is not None:  # the .rrd stays readable up to the last flushed step
+            recorder.rec.log_event(f"run aborted: {type(exc).__name__}: {exc}", level="ERROR")
+        raise
+    finally:
+        robot.close()
+        if recorder is not None:
+            recorder.close()
+    if config.json_path is not None:
+        import json
+
+        path = Path(config.json_path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result.to_json(), indent=2) + "\n")
+    return result
+
+
+__all__ = ["RunContext", "RunHooks", "execute_run", "run_episode_cli"]
