@@ -171,9 +171,9 @@ class HeadMeta:
 
 
 def default_head_path() -> Path:
-    from robot_nav.paths import repo_root
+    from robot_nav.paths import weights_dir
 
-    return repo_root() / "weights" / "i2v_head.safetensors"
+    return weights_dir() / "i2v_head.safetensors"
 
 
 def save_head(head: I2VHead, meta: HeadMeta, path: str | Path) -> None:
