@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from robot_nav.errors import ConfigError
+from robot_nav.language.goal_signal import GoalSignal
 
 
 class StopReason(enum.Enum):
@@ -37,28 +38,6 @@ class StopReason(enum.Enum):
     VALUE_CONCENTRATED = "value_concentrated"
     NO_FRONTIER = "no_frontier"
     STEP_LIMIT = "step_limit"
-
-
-@dataclass(frozen=True)
-class GoalSignal:
-    """The reasoner's estimate that the instruction's goal is in view (odom frame)."""
-
-    confidence: float  # [-] in [0, 1]
-    distance: float  # [m] from base_link to the grounded goal; inf when unknown
-    xy: tuple[float, float] | None = None  # [m] odom position of the grounded goal, if localised
-    views: int | None = None  # [-] distinct viewpoints that saw the grounded goal; None = not reported
-
-    def __post_init__(self) -> None:
-        if not (math.isfinite(self.confidence) and 0.0 <= self.confidence <= 1.0):
-            raise ValueError(f"GoalSignal.confidence must be in [0, 1], got {self.confidence!r}")
-        if math.isnan(self.distance) or self.distance < 0:
-            raise ValueError(f"GoalSignal.distance must be >= 0 (inf allowed), got {self.distance!r}")
-        if self.views is not None and not (isinstance(self.views, int) and self.views >= 0):
-            raise ValueError(f"GoalSignal.views must be None or an int >= 0, got {self.views!r}")
-
-    @classmethod
-    def none(cls) -> GoalSignal:
-        return cls(0.0, math.inf, None)
 
 
 @dataclass(frozen=True)

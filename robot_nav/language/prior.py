@@ -32,6 +32,7 @@ import cv2
 import numpy as np
 
 from robot_nav.errors import ConfigError
+from robot_nav.language.goal_signal import GoalSignal
 from robot_nav.robot.types import CameraIntrinsics, Observation, Pose2D
 
 # values of PriorConfig.goal_signal (and of `robot-nav run/eval --goal-signal`)
@@ -559,9 +560,7 @@ class LanguageReasoner:
         return self.update(instruction, obs, map_state).value
 
     def goal_confidence(self, instruction: str, obs: Observation, map_state: object):
-        """`Reasoner.goal_confidence` -> agent.stop.GoalSignal(confidence, distance [m], odom xy)."""
-        from robot_nav.agent.stop import GoalSignal
-
+        """`Reasoner.goal_confidence` -> GoalSignal(confidence, distance [m], odom xy)."""
         g = self.update(instruction, obs, map_state).grounding
         conf = float(np.clip(g.confidence, 0.0, 1.0)) if math.isfinite(g.confidence) else 0.0
         # a room is a region to be in, not a point: no xy, so the agent never plans to a room "position"
