@@ -60,7 +60,7 @@ def _add_localization_arg(p: argparse.ArgumentParser) -> None:
         choices=LOCALIZATION_CHOICES,
         default="scan_match",
         help="pose the agent maps with: scan_match (default) = wheel odometry corrected by matching depth "
-        "against the map; odometry = raw wheel odometry (results before 2026-12-17)",
+        "against the map; odometry = raw wheel odometry, uncorrected",
     )
 
 
@@ -144,7 +144,7 @@ def _run(args: argparse.Namespace) -> int:
         localization=args.localization,
         imagination_options=_imagination_options(args),
     )
-    r = run_episode_cli(cfg)
+    r = run_episode_cli(cfg, progress=not args.no_progress)
     head = f"run: {r.variant} on {r.episode_id or r.scene} ({r.steps} steps, stop: {r.stop_reason}"
     head += f", {r.collisions} collisions, median step {1000 * r.latency.median_s:.0f} ms)"
     if r.metrics is not None:
@@ -304,7 +304,7 @@ def _add_eval_args(e: argparse.ArgumentParser) -> None:
         choices=("sources", "scenes"),
         default="sources",
         help="episode selection: sources (default) = one per scene, scene sources (procedural, floorplan) "
-        "mixed in proportion; scenes = one per scene in file order (results written before 2026-12-17)",
+        "mixed in proportion; scenes = one per scene in the split file's order",
     )
 
 
@@ -312,7 +312,12 @@ def register(subparsers: Any) -> None:
     from robot_nav.robot.cli import add_robot_args
 
     p = subparsers.add_parser(
-        "run", help="run one closed-loop episode in the simulator", description=__doc__.split("\n\n")[0]
+        "run",
+        help="run one closed-loop episode in the simulator",
+        description="Run one episode of --split (default: a shipped one) or a free --instruction closed loop "
+        "with --variant (default: the best one whose weights load), print a one-line result on stdout "
+        "and a decision progress bar on stderr, and write the result JSON (--json) and a Rerun recording "
+        "(--rrd) if asked.",
     )
     add_robot_args(p)
     p.add_argument("--scene", default=None, help="scene name or spec path (default: the episode's scene)")
@@ -337,6 +342,7 @@ def register(subparsers: Any) -> None:
         "hold then decelerate (robot_nav.agent.realtime)",
     )
     p.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
+    p.add_argument("--no-progress", action="store_true", help="no decision progress bar on stderr")
     _add_goal_signal_arg(p)
     _add_localization_arg(p)
     _add_imagination_args(p)
@@ -344,7 +350,12 @@ def register(subparsers: Any) -> None:
     p.set_defaults(func=_run)
 
     e = subparsers.add_parser(
-        "eval", help="evaluate variants on a split (resumable JSONL, summary with CIs, Markdown table)"
+        "eval",
+        help="evaluate variants on a split (resumable JSONL, summary with CIs, Markdown table)",
+        description="Run every (episode, variant) pair of --episodes episodes of --split in --workers "
+        "processes, append each result to --out/results.jsonl (a rerun resumes), and write summary.json and "
+        "results.md: per task and variant SR, SPL, NE, nDTW, ... with bootstrap CIs, and every variant "
+        "paired against the first. A progress bar runs on stderr.",
     )
     _add_eval_args(e)
     _add_fault_arg(e)
@@ -353,7 +364,10 @@ def register(subparsers: Any) -> None:
     r = subparsers.add_parser(
         "robustness",
         help="every fault at two levels vs the nominal run (one eval directory per condition)",
-        description="robot_nav.harness.robustness: the robustness table of issue 7",
+        description="Run the eval of --variants once nominal and once per fault and level (--faults, "
+        "--levels), each condition in its own eval directory under --out, and write robustness.json and "
+        "robustness.md: every metric against the nominal run, paired per episode, with the limit "
+        "violations of each condition.",
     )
     _add_eval_args(r)
     r.add_argument(

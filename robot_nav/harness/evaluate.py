@@ -31,7 +31,6 @@ import json
 import math
 import multiprocessing
 import os
-import sys
 import time
 import traceback
 from collections import defaultdict
@@ -49,6 +48,9 @@ from robot_nav.agent.loop import LatencySummary
 from robot_nav.errors import ConfigError, EpisodeError, RobotNavError
 from robot_nav.harness.components import shared_components, variant_requirements
 from robot_nav.harness.config import ImaginationOptions, RunConfig, check_goal_signal, check_localization
+from robot_nav.harness.progress import progress_bar as _progress
+from robot_nav.harness.progress import tick as _tick
+from robot_nav.harness.results import finite_or_none as _finite
 from robot_nav.harness.run import RunHooks, execute_run
 from robot_nav.optional import import_ray
 from robot_nav.robot.spec import RobotConfig
@@ -415,32 +417,6 @@ def _check_resume(out: Path, resolved: dict[str, Any], write: bool = True) -> No
     path.write_text(json.dumps(merged, indent=2) + "\n")
 
 
-def _progress(total: int, enabled: bool) -> Any:
-    try:
-        from tqdm import tqdm
-
-        return tqdm(total=total, file=sys.stderr, disable=not enabled, unit="ep", dynamic_ncols=True)
-    except ImportError:  # pragma: no cover - tqdm is a dependency
-        return _SimpleBar(total, enabled)
-
-
-class _SimpleBar:
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.n, self.enabled = total, 0, enabled
-
-    def update(self, k: int = 1) -> None:
-        self.n += k
-        if self.enabled:
-            print(f"\r[{self.n}/{self.total}]", end="", file=sys.stderr, flush=True)
-
-    def set_postfix_str(self, text: str) -> None:
-        pass
-
-    def close(self) -> None:
-        if self.enabled:
-            print(file=sys.stderr)
-
-
 @dataclass(frozen=True)
 class EvalPlan:
     """What one eval directory still needs: the selected episodes and the pending (episode, variant) jobs."""
@@ -641,13 +617,6 @@ def _run_ray(
             ray.shutdown()
 
 
-def _tick(bar: Any, rec: dict[str, Any]) -> None:
-    bar.update(1)
-    m = rec.get("metrics") or {}
-    status = "ERR " + rec["error"]["type"] if rec.get("status") != "ok" else f"S={m.get('success', 0):.0f}"
-    bar.set_postfix_str(f"{rec['variant']} {rec['episode_id']} {status}")
-
-
 def _mix_sources(
     scenes: list[str], per_scene: dict[str, list[Episode]], source_of: Callable[[str], str | None] | None
 ) -> list[str]:
@@ -696,10 +665,6 @@ def _check_variants_runnable(
 # ================================================================================================ summary
 def _metrics_of(rec: dict[str, Any]) -> EpisodeMetrics:
     return EpisodeMetrics(**rec["metrics"])
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
 
 
 def pose_error_medians(ok: Sequence[dict[str, Any]]) -> dict[str, float | None]:

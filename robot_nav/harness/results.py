@@ -17,6 +17,11 @@ if TYPE_CHECKING:
     from robot_nav.tasks.metrics import EpisodeMetrics
 
 
+def finite_or_none(x: float) -> float | None:
+    """`x` as a float for a JSON record, None when it is not a finite number (JSON has no NaN / inf)."""
+    return float(x) if isinstance(x, (int, float)) and math.isfinite(x) else None
+
+
 @dataclass(frozen=True)
 class ImaginationStats:
     """What the imagination term (vista / vistav2) did over one run: how often it ran, what the gate dropped,

@@ -29,14 +29,13 @@ from robot_nav.harness.evaluate import (
     EvalConfig,
     EvalPlan,
     ResultWriter,
-    _finite,
-    _progress,
-    _tick,
     execute_jobs,
     finish_eval,
     format_stat,
     plan_eval,
 )
+from robot_nav.harness.progress import progress_bar, tick
+from robot_nav.harness.results import finite_or_none
 from robot_nav.sim.faults import FAULT_NAMES, FaultSpec, fault_info
 from robot_nav.tasks.metrics import EpisodeMetrics, aggregate, compare_paired
 
@@ -130,13 +129,13 @@ def run_robustness(config: RobustnessConfig) -> RobustnessResult:
             owner[id(job)] = c.name
             jobs.append(job)
     writers = {c.name: ResultWriter(plans[c.name].results_path) for c in conds}
-    bar = _progress(len(jobs), config.eval.progress)
+    bar = progress_bar(len(jobs), config.eval.progress)
     n_run = 0
     try:
         for job, rec in execute_jobs(jobs, config.eval, out):
             writers[owner[id(job)]].write(rec)
             n_run += 1
-            _tick(bar, rec)
+            tick(bar, rec)
     finally:
         bar.close()
         for w in writers.values():
@@ -204,9 +203,9 @@ def summarize_robustness(
                         "n": len(common),
                         "diff": {
                             d.name: {
-                                "mean_diff": _finite(d.mean_diff),
-                                "ci_low": _finite(d.ci_low),
-                                "ci_high": _finite(d.ci_high),
+                                "mean_diff": finite_or_none(d.mean_diff),
+                                "ci_low": finite_or_none(d.ci_low),
+                                "ci_high": finite_or_none(d.ci_high),
                             }
                             for d in compare_paired(a, b, names=names)
                         },

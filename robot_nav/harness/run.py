@@ -32,6 +32,7 @@ from robot_nav.agent.stop import StopReason
 from robot_nav.errors import ConfigError, EpisodeError
 from robot_nav.harness.components import ComponentRegistry, shared_components
 from robot_nav.harness.config import RunConfig
+from robot_nav.harness.progress import RunProgress
 from robot_nav.harness.results import ImaginationTally, RunResult
 from robot_nav.harness.watched import WatchedRobot
 from robot_nav.robot.interface import Robot
@@ -68,8 +69,9 @@ class RunHooks:
     on_step: Callable[[RunContext, StepInfo], None] | None = None
 
 
-def run_episode_cli(config: RunConfig) -> RunResult:
-    """Resolve the episode / scene / variant of `config`, run it closed loop, write the JSON if asked."""
+def run_episode_cli(config: RunConfig, progress: bool = False) -> RunResult:
+    """Resolve the episode / scene / variant of `config`, run it closed loop, write the JSON if asked.
+    `progress`: a decision bar on stderr (decisions, distance to the goal, ETA to the step limit)."""
     episode: Episode | None = None
     if config.instruction is None:
         if config.episode_id is not None:
@@ -84,7 +86,11 @@ def run_episode_cli(config: RunConfig) -> RunResult:
     elif config.scene is None:
         config = dataclasses.replace(config, scene="test_room")
     scene_hash = split_scene_hash(config.split, episode.scene_id) if episode is not None else None
-    return execute_run(config, episode, scene_hash)
+    bar = RunProgress(config.max_steps, enabled=progress)
+    try:
+        return execute_run(config, episode, scene_hash, hooks=RunHooks(on_step=bar.on_step))
+    finally:
+        bar.close()
 
 
 def _guard_snapshot(driver: Any) -> Any:

@@ -229,8 +229,10 @@ def _profile_violations(profile: VelocityProfile, spec: Any) -> int:
     return int(bad.sum())
 
 
-def run_drive(config: DriveConfig) -> DriveResult:
-    """Load the robot and scene, drive the command stream, optionally record; returns the result."""
+def run_drive(config: DriveConfig, progress: bool = False) -> DriveResult:
+    """Load the robot and scene, drive the command stream, optionally record; returns the result.
+    `progress`: an action progress bar on stderr (actions, distance driven, ETA)."""
+    from robot_nav.harness.progress import progress_bar
     from robot_nav.robot.spec import load_robot_spec
     from robot_nav.sim.sim_robot import SimRobot
 
@@ -257,6 +259,7 @@ def run_drive(config: DriveConfig) -> DriveResult:
     violations = 0
     n_events = 0
     logger = None
+    bar = progress_bar(len(actions), progress, unit="action", desc="drive")
     try:
         with SimRobot(spec, scene, sim_config) as sim:
             robot: Any = sim
@@ -278,6 +281,8 @@ def run_drive(config: DriveConfig) -> DriveResult:
                 recorder.log_camera(spec.intrinsics, spec.T_base_camera)
                 _log_state(recorder, sim, 0)
                 recorder.log_event(f"reset at {sim.odom_origin}; {len(actions)} actions")
+            driven, pose0 = 0.0, sim.ground_truth_pose()  # [m] ground-truth path length, for the bar
+            last_xy = (pose0.x, pose0.y)
             for k, action in enumerate(actions, start=1):
                 t0 = sim.sim_time
                 profile = robot.apply(action)
@@ -298,6 +303,12 @@ def run_drive(config: DriveConfig) -> DriveResult:
                     for stamp, body in sim.collision_events[n_events:]:
                         recorder.log_event(f"collision with {body} at t={stamp:.2f} s", level="WARN")
                     n_events = len(sim.collision_events)
+                bar.update(1)
+                if progress:
+                    pose = sim.ground_truth_pose()
+                    driven += math.hypot(pose.x - last_xy[0], pose.y - last_xy[1])
+                    last_xy = (pose.x, pose.y)
+                    bar.set_postfix_str(f"{driven:.1f} m driven, {sim.collisions} collisions", refresh=False)
             gt = sim.ground_truth()
             odom_map = sim.odometry_in_map()
             dyaw = math.atan2(math.sin(odom_map.yaw - gt.pose.yaw), math.cos(odom_map.yaw - gt.pose.yaw))
@@ -339,6 +350,7 @@ def run_drive(config: DriveConfig) -> DriveResult:
                 )
                 recorder.log_config(result.to_json(), name="result")
     finally:
+        bar.close()
         if logger is not None:
             logger.close()
         if recorder is not None:
@@ -431,6 +443,7 @@ def register(subparsers: Any) -> None:
         help="run the depth safety guard below the command stream (default: off, open loop)",
     )
     parser.add_argument("--log", type=Path, default=None, help="write a replayable run log to this directory")
+    parser.add_argument("--no-progress", action="store_true", help="no action progress bar on stderr")
 
     def run(args: argparse.Namespace) -> int:
         robot_cfg = robot_config_from_args(args)
@@ -450,7 +463,7 @@ def register(subparsers: Any) -> None:
             guard=args.guard,
             log_dir=args.log,
         )
-        result = run_drive(cfg)
+        result = run_drive(cfg, progress=not args.no_progress)
         print(
             f"drive: {result.steps} steps, {result.collisions} collisions, odometry error "
             f"{result.odometry_error_m:.3f} m, {result.violations} limit violations"
