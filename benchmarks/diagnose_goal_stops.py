@@ -348,7 +348,7 @@ def rooms(scenes: int, views: int, threshold: float, distance: float, seed: int)
     from robot_nav.robot.spec import load_robot_spec
     from robot_nav.robot.types import Pose2D
     from robot_nav.scenes.registry import list_scenes
-    from robot_nav.tasks.instructions import _room_at
+    from robot_nav.tasks.instructions import room_at
 
     torch.set_num_threads(1)
     base = LanguageReasoner.from_weights()
@@ -364,7 +364,7 @@ def rooms(scenes: int, views: int, threshold: float, distance: float, seed: int)
         with scene_robot(name, rs) as (spec, xy, robot):
             for _ in range(views):
                 p = xy[rng.integers(len(xy))]
-                room = _room_at(spec, p)
+                room = room_at(spec, p)
                 if room is None or room.type not in model_rooms:
                     continue
                 obs = robot.reset(Pose2D(float(p[0]), float(p[1]), float(rng.uniform(-math.pi, math.pi))))

@@ -45,7 +45,7 @@ def random_student(path: Path, size: str = "tiny", frame_stride: int = 2) -> Pat
     from robot_nav.imagination.cdit import CDiT, cdit_config
     from robot_nav.imagination.checkpoint import save_checkpoint
     from robot_nav.imagination.data import ActionStats
-    from robot_nav.imagination.train import _wm_payload
+    from robot_nav.imagination.train import wm_payload
     from robot_nav.imagination.vae import VAE, VAEConfig
 
     torch.manual_seed(0)
@@ -53,7 +53,7 @@ def random_student(path: Path, size: str = "tiny", frame_stride: int = 2) -> Pat
     cdit = CDiT(cfg)
     for p in cdit.parameters():
         torch.nn.init.normal_(p, std=0.02)
-    payload = _wm_payload("student", cfg, cfg, VAE(VAEConfig()), ActionStats.default(), 4)
+    payload = wm_payload("student", cfg, cfg, VAE(VAEConfig()), ActionStats.default(), 4)
     payload.update(model=cdit.state_dict(), step=0)
     save_checkpoint(path, payload)
     return path

@@ -25,23 +25,23 @@ def alpha_sigma(t: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return torch.cos(0.5 * math.pi * t), torch.sin(0.5 * math.pi * t)
 
 
-def _b(a: torch.Tensor, like: torch.Tensor) -> torch.Tensor:  # (B,) -> (B, 1, 1, ...)
+def per_sample(a: torch.Tensor, like: torch.Tensor) -> torch.Tensor:  # (B,) -> (B, 1, 1, ...)
     return a.view(-1, *([1] * (like.dim() - 1)))
 
 
 def q_sample(x: torch.Tensor, t: torch.Tensor, eps: torch.Tensor) -> torch.Tensor:
     a, s = alpha_sigma(t)
-    return _b(a, x) * x + _b(s, x) * eps
+    return per_sample(a, x) * x + per_sample(s, x) * eps
 
 
 def v_target(x: torch.Tensor, t: torch.Tensor, eps: torch.Tensor) -> torch.Tensor:
     a, s = alpha_sigma(t)
-    return _b(a, x) * eps - _b(s, x) * x
+    return per_sample(a, x) * eps - per_sample(s, x) * x
 
 
 def predict_x_eps(z: torch.Tensor, t: torch.Tensor, v: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     a, s = alpha_sigma(t)
-    a, s = _b(a, z), _b(s, z)
+    a, s = per_sample(a, z), per_sample(s, z)
     return a * z - s * v, s * z + a * v
 
 
@@ -53,7 +53,7 @@ def ddim_step(
     ss = torch.as_tensor(s, dtype=torch.float32).expand(z.shape[0])
     x_hat, eps_hat = predict_x_eps(z, tt, model_fn(z, tt).float())
     a_s, s_s = alpha_sigma(ss)
-    return _b(a_s, z) * x_hat + _b(s_s, z) * eps_hat
+    return per_sample(a_s, z) * x_hat + per_sample(s_s, z) * eps_hat
 
 
 def time_grid(steps: int) -> list[float]:

@@ -16,7 +16,7 @@ from __future__ import annotations
 import torch
 
 from robot_nav.errors import ConfigError
-from robot_nav.imagination.diffusion import ModelFn, _b, alpha_sigma, ddim_step, predict_x_eps
+from robot_nav.imagination.diffusion import ModelFn, alpha_sigma, ddim_step, per_sample, predict_x_eps
 
 
 def distill_schedule(teacher_steps: int = 64, final_steps: int = 4) -> list[int]:
@@ -49,13 +49,13 @@ def progressive_distillation_loss(
     t2 = t - 1.0 / student_steps
     eps = torch.randn(x.shape, generator=generator)
     a_t, s_t = alpha_sigma(t)
-    z_t = _b(a_t, x) * x + _b(s_t, x) * eps
+    z_t = per_sample(a_t, x) * x + per_sample(s_t, x) * eps
     with torch.no_grad():
         z_mid = ddim_step(teacher_fn, z_t, t, t_mid)
         z_2 = ddim_step(teacher_fn, z_mid, t_mid, t2)
         a2, s2 = alpha_sigma(t2)
         ratio = s2 / s_t  # (B,)
-        x_target = (z_2 - _b(ratio, x) * z_t) / _b(a2 - ratio * a_t, x)
+        x_target = (z_2 - per_sample(ratio, x) * z_t) / per_sample(a2 - ratio * a_t, x)
     x_hat, _ = predict_x_eps(z_t, t, student_fn(z_t, t).float())
     w = torch.clamp(a_t**2 / s_t**2, min=1.0)  # truncated SNR weighting
     per = ((x_hat - x_target) ** 2).flatten(1).mean(1)  # (B,)

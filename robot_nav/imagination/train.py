@@ -502,7 +502,7 @@ def cdit_loss(
     return diffusion_loss(lambda z, t: model.forward_kv(z, t, cond, kvs), target, gen)
 
 
-def _wm_payload(
+def wm_payload(
     kind: str, model_cfg: object, cfg: object, vae: VAE, stats: ActionStats, steps: int
 ) -> dict[str, Any]:
     return {
@@ -543,7 +543,7 @@ def train_world_model(cfg: WorldModelTrainConfig) -> list[float]:
 
     def save(s: LoopState) -> None:
         save_checkpoint(
-            cfg.out, {**_wm_payload("world_model", mcfg, cfg, vae, stats, 50), **_state_payload(s)}
+            cfg.out, {**wm_payload("world_model", mcfg, cfg, vae, stats, 50), **_state_payload(s)}
         )
 
     return run_loop(cfg, st, loss_fn, cfg.context, cfg.horizon, cfg.steps, save, stride=cfg.stride)
@@ -615,7 +615,7 @@ def train_distill(cfg: DistillTrainConfig) -> list[float]:
 
         def save(s: LoopState, n: int = n, stage: int = stage) -> None:
             done = s.step >= cfg.steps
-            payload = {**_wm_payload("student", mcfg, cfg, vae, stats, n), **_state_payload(s)}
+            payload = {**wm_payload("student", mcfg, cfg, vae, stats, n), **_state_payload(s)}
             payload.update({"stage": stage + 1 if done else stage, "teacher": teacher.state_dict()})
             if done:  # stage finished: the next stage starts from a fresh state
                 payload.update({"step": 0, "stream_epoch": 0, "stream_index": 0})

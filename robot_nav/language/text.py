@@ -409,15 +409,15 @@ def _chunk_part(part: str, max_phrase_words: int) -> list[str]:
 def _room_nouns() -> tuple[str, ...]:
     """Room phrasings of the vocabulary without articles ("kitchen", "living room", "lounge", ...), longest
     first; phrasings that also name an object category ("the closet" is a wardrobe) are left out."""
-    from robot_nav.language.vocab import _PHRASES, _ROOM_PHRASES
+    from robot_nav.language.vocab import PHRASES, ROOM_PHRASES
 
     def bare(p: str) -> str:
         w = p.lower().split()
         return " ".join(w[1:] if w and w[0] in ("a", "an", "the") else w)
 
-    objects = {bare(p) for ps in _PHRASES.values() for p in ps} | {k.replace("_", " ") for k in _PHRASES}
-    rooms = {bare(p) for ps in _ROOM_PHRASES.values() for p in ps} | {
-        k.replace("_", " ") for k in _ROOM_PHRASES
+    objects = {bare(p) for ps in PHRASES.values() for p in ps} | {k.replace("_", " ") for k in PHRASES}
+    rooms = {bare(p) for ps in ROOM_PHRASES.values() for p in ps} | {
+        k.replace("_", " ") for k in ROOM_PHRASES
     }
     return tuple(sorted(rooms - objects, key=lambda r: (-len(r.split()), r)))
 

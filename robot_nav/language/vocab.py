@@ -15,7 +15,7 @@ from robot_nav.errors import ConfigError
 from robot_nav.tasks.instructions import COLOR_NAMES
 
 # Hand-written phrasings; the first entry is the canonical one.
-_PHRASES: dict[str, tuple[str, ...]] = {
+PHRASES: dict[str, tuple[str, ...]] = {
     "bed": ("a bed", "a double bed", "the bed", "a single bed", "the bed with pillows"),
     "sofa": ("a sofa", "the couch", "a sofa", "a settee", "the living room couch"),
     "armchair": ("an armchair", "the arm chair", "a lounge chair", "an easy chair"),
@@ -60,7 +60,7 @@ _PHRASES: dict[str, tuple[str, ...]] = {
     "ceiling": ("the ceiling", "a white ceiling"),
 }
 
-_ROOM_PHRASES: dict[str, tuple[str, ...]] = {
+ROOM_PHRASES: dict[str, tuple[str, ...]] = {
     "kitchen": ("a kitchen", "the kitchen", "a cooking area", "the kitchen area"),
     "bedroom": ("a bedroom", "the bedroom", "a sleeping room", "the master bedroom"),
     "bathroom": ("a bathroom", "the bathroom", "a washroom", "the restroom"),
@@ -88,7 +88,7 @@ def category_text(name: str) -> str:
 def phrases_for(name: str, room: bool = False) -> tuple[str, ...]:
     """Phrasings for an object category (room=False) or a room type (room=True); generic if unknown."""
     key = name.lower()
-    table = _ROOM_PHRASES if room else _PHRASES
+    table = ROOM_PHRASES if room else PHRASES
     if key in table:
         return table[key]
     text = category_text(name)

@@ -40,10 +40,10 @@ from robot_nav.scenes.procedural import (
     FLOOR_BY_TYPE,
     WALL_COLORS,
     WOOD_FLOORS,
-    _furnish,
-    _jitter,
-    _Placer,
-    _Rect,
+    Placer,
+    Rect,
+    furnish,
+    jitter,
 )
 from robot_nav.scenes.spec import DoorOpening, Floor, Room, SceneMetadata, SceneObject, SceneSpec, Wall
 
@@ -289,7 +289,7 @@ def import_floorplan(
     # ---- walls (metric), with door openings
     t = cfg.wall_thickness
     walls: list[Wall] = []
-    wall_col = _jitter(WALL_COLORS[int(rng.integers(len(WALL_COLORS)))], rng, 0.02)
+    wall_col = jitter(WALL_COLORS[int(rng.integers(len(WALL_COLORS)))], rng, 0.02)
     n_doors = 0
     for ln in lines:
         a0 = M(ln.a, ln.c) if ln.horizontal else M(ln.c, ln.a)
@@ -359,7 +359,7 @@ def import_floorplan(
     if n_doors == 0:
         raise FloorplanSkip("no_doors", "no interior door")
     rooms: list[Room] = []
-    room_rects: list[_Rect] = []
+    room_rects: list[Rect] = []
     comp_room: dict[int, str] = {}
     counts: Counter[str] = Counter()
     for e in elems:
@@ -396,15 +396,15 @@ def import_floorplan(
                 rname,
                 rtype,
                 tuple(poly),
-                floor_color=_jitter(palette[int(rng.integers(len(palette)))], rng, 0.03),
+                floor_color=jitter(palette[int(rng.integers(len(palette)))], rng, 0.03),
             )
         )
         bx0, by0, bx1, by1 = shp.bounds
-        room_rects.append(_Rect(rname, rtype, bx0, by0, bx1, by1, poly=shp))
+        room_rects.append(Rect(rname, rtype, bx0, by0, bx1, by1, poly=shp))
     if not rooms:
         raise FloorplanSkip("no_rooms", "no room label inside the outline")
     # ---- fixtures
-    placer = _Placer(rng, 0.0, keepouts=_door_keepouts(walls))
+    placer = Placer(rng, 0.0, keepouts=_door_keepouts(walls))
     dist_to_wall = cv2.distanceTransform((closed == 0).astype(np.uint8), cv2.DIST_L2, 3) * res
 
     def wall_dist(xy: tuple[float, float]) -> float:
@@ -456,7 +456,7 @@ def import_floorplan(
                         placer.against_wall("counter", r)
                     placer.against_wall("fridge", r)
                     continue
-                _furnish(placer, r, rng)
+                furnish(placer, r, rng)
     spec = SceneSpec(
         name=name or f"fp_{p.stem}",
         source="floorplan",

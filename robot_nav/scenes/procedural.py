@@ -61,7 +61,9 @@ class ProceduralConfig:
 
 
 @dataclass
-class _Rect:
+class Rect:
+    """An axis-aligned room rectangle [m] (optionally its true polygon `poly`) that furniture is placed in."""
+
     name: str
     type: str
     x0: float
@@ -103,7 +105,8 @@ FLOOR_BY_TYPE = {
 }
 
 
-def _jitter(c: RGB, rng: np.random.Generator, s: float = 0.04) -> RGB:
+def jitter(c: RGB, rng: np.random.Generator, s: float = 0.04) -> RGB:
+    """`c` with Gaussian noise of std `s` per channel, clipped to [0, 1] (per-scene colour variation)."""
     return tuple(float(v) for v in np.round(np.clip(np.asarray(c) + rng.normal(0, s, 3), 0, 1), 3))  # type: ignore[return-value]
 
 
@@ -116,7 +119,7 @@ def _split(length: float, n: int, rng: np.random.Generator, min_w: float) -> lis
     return list(np.cumsum(np.concatenate([[0.0], w])))
 
 
-def _layout(rng: np.random.Generator, cfg: ProceduralConfig) -> list[_Rect]:
+def _layout(rng: np.random.Generator, cfg: ProceduralConfig) -> list[Rect]:
     W = float(rng.uniform(*cfg.width_range))
     D = float(rng.uniform(*cfg.depth_range))
     cw = float(rng.uniform(*cfg.corridor_width_range))
@@ -129,8 +132,8 @@ def _layout(rng: np.random.Generator, cfg: ProceduralConfig) -> list[_Rect]:
     if n_top + n_bot < 3 and cap >= 2:
         n_top = 2
     rects = [
-        _Rect("living_room_0", "living_room", 0, 0, xl, D),
-        _Rect("corridor_0", "corridor", xl, yc, W, yc + cw),
+        Rect("living_room_0", "living_room", 0, 0, xl, D),
+        Rect("corridor_0", "corridor", xl, yc, W, yc + cw),
     ]
     slots = []
     xs = _split(rest, n_bot, rng, 2.2)
@@ -155,7 +158,7 @@ def _layout(rng: np.random.Generator, cfg: ProceduralConfig) -> list[_Rect]:
     for s, t in zip(slots, types, strict=True):
         k = counts.get(t, 0)
         counts[t] = k + 1
-        rects.append(_Rect(f"{t}_{k}", t, *s))  # type: ignore[arg-type]
+        rects.append(Rect(f"{t}_{k}", t, *s))  # type: ignore[arg-type]
     # random rotation by k*90 deg and mirror, then shift to the positive quadrant
     k = int(rng.integers(4))
     mirror = bool(rng.integers(2))
@@ -172,12 +175,12 @@ def _layout(rng: np.random.Generator, cfg: ProceduralConfig) -> list[_Rect]:
     res = []
     for r, p in out:
         p = np.round(p - lo, 3)
-        res.append(_Rect(r.name, r.type, *np.minimum(p[0], p[1]), *np.maximum(p[0], p[1])))
+        res.append(Rect(r.name, r.type, *np.minimum(p[0], p[1]), *np.maximum(p[0], p[1])))
     return res
 
 
 def _boundaries(
-    rects: list[_Rect],
+    rects: list[Rect],
 ) -> list[tuple[tuple[float, float], tuple[float, float], str | None, str | None]]:
     """Merged boundary segments (start, end, room on the left, room on the right) of axis-aligned rooms."""
     segs = []
@@ -226,7 +229,9 @@ def _boundaries(
 # Furniture.
 
 
-class _Placer:
+class Placer:
+    """Places furniture in rooms without overlaps, wall intersections or blocked doors (`keepouts`)."""
+
     def __init__(self, rng: np.random.Generator, wall_half: float, keepouts: list[shapely.geometry.Polygon]):
         self.rng = rng
         self.wall_half = wall_half
@@ -240,7 +245,7 @@ class _Placer:
         self.counts[cat] = k + 1
         return f"{cat}_{k}"
 
-    def fits(self, room: _Rect, obj: SceneObject, *, floor_check: bool = True) -> bool:
+    def fits(self, room: Rect, obj: SceneObject, *, floor_check: bool = True) -> bool:
         poly = shapely.geometry.Polygon(obj.footprint())
         if room.poly is not None:
             inner = room.poly.buffer(-self.wall_half + 1e-3)
@@ -275,7 +280,7 @@ class _Placer:
         z0 = obj.position[2]
         self.polys.append((shapely.geometry.Polygon(obj.footprint()), z0, z0 + obj.size[2]))
 
-    def make(self, cat: str, room: _Rect, x: float, y: float, yaw: float, size=None, z: float | None = None):
+    def make(self, cat: str, room: Rect, x: float, y: float, yaw: float, size=None, z: float | None = None):
         size = size or F.sample_size(cat, self.rng)
         z = F.category(cat).bottom_z if z is None else z
         return SceneObject(
@@ -289,7 +294,7 @@ class _Placer:
         )
 
     def against_wall(
-        self, cat: str, room: _Rect, tries: int = 30, side: int | None = None, size=None, gap: float = 0.01
+        self, cat: str, room: Rect, tries: int = 30, side: int | None = None, size=None, gap: float = 0.01
     ) -> SceneObject | None:
         """Place `cat` with its back to one of the room's walls; side 0..3 = south, east, north, west."""
         size = size or F.sample_size(cat, self.rng)
@@ -316,7 +321,7 @@ class _Placer:
                 return obj
         return None
 
-    def free_spot(self, cat: str, room: _Rect, tries: int = 30, size=None, margin: float = 0.45):
+    def free_spot(self, cat: str, room: Rect, tries: int = 30, size=None, margin: float = 0.45):
         size = size or F.sample_size(cat, self.rng)
         for _ in range(tries):
             m = self.wall_half + margin + max(size[0], size[1]) / 2
@@ -333,7 +338,7 @@ class _Placer:
                 return obj
         return None
 
-    def corner(self, cat: str, room: _Rect, tries: int = 8):
+    def corner(self, cat: str, room: Rect, tries: int = 8):
         size = F.sample_size(cat, self.rng)
         for _ in range(tries):
             cx = room.x0 + self.wall_half + size[0] / 2 + 0.05 if self.rng.random() < 0.5 else None
@@ -353,7 +358,7 @@ class _Placer:
         self,
         anchor: SceneObject,
         cat: str,
-        room: _Rect,
+        room: Rect,
         dist: float,
         size=None,
         facing: bool = True,
@@ -374,7 +379,7 @@ class _Placer:
         self.counts[cat] -= 1
         return None
 
-    def beside(self, anchor: SceneObject, cat: str, room: _Rect, right: bool, gap: float = 0.05):
+    def beside(self, anchor: SceneObject, cat: str, room: Rect, right: bool, gap: float = 0.05):
         size = F.sample_size(cat, self.rng)
         c, s = math.cos(anchor.yaw), math.sin(anchor.yaw)
         off = (anchor.size[0] / 2 + gap + size[0] / 2) * (1 if right else -1)
@@ -388,11 +393,12 @@ class _Placer:
         self.counts[cat] -= 1
         return None
 
-    def painting(self, room: _Rect):
+    def painting(self, room: Rect):
         return self.against_wall("painting", room, tries=12, gap=0.0)
 
 
-def _furnish(p: _Placer, room: _Rect, rng: np.random.Generator) -> None:
+def furnish(p: Placer, room: Rect, rng: np.random.Generator) -> None:
+    """Furnish `room` by its type with `p` (procedural apartments and imported floor plans alike)."""
     t = room.type
     if t == "bedroom":
         bed = p.against_wall("bed", room, tries=40)
@@ -498,14 +504,14 @@ def _furnish(p: _Placer, room: _Rect, rng: np.random.Generator) -> None:
             p.painting(room)
 
 
-def _counter_size(room: _Rect, p: _Placer) -> tuple[float, float, float]:
+def _counter_size(room: Rect, p: Placer) -> tuple[float, float, float]:
     cat = F.category("counter")
     longest = max(room.w, room.h) - 2 * p.wall_half - 0.8
     sx = float(np.clip(p.rng.uniform(0.5, 0.85) * longest, cat.size_min[0], cat.size_max[0]))
     return (round(sx, 3), 0.62, 0.91)
 
 
-def _dining(p: _Placer, room: _Rect, rng: np.random.Generator, small: bool = False) -> None:
+def _dining(p: Placer, room: Rect, rng: np.random.Generator, small: bool = False) -> None:
     size = F.sample_size("dining_table", rng)
     if small:
         size = (round(size[0] * 0.7, 3), round(size[1] * 0.85, 3), size[2])
@@ -598,7 +604,7 @@ def _try_generate(rng: np.random.Generator, cfg: ProceduralConfig, name: str, se
     if len(connected) != len(rects):
         return None
     # walls: interior boundaries as two half-thickness layers coloured by their rooms
-    wall_color = {r.name: _jitter(WALL_COLORS[int(rng.integers(len(WALL_COLORS)))], rng, 0.02) for r in rects}
+    wall_color = {r.name: jitter(WALL_COLORS[int(rng.integers(len(WALL_COLORS)))], rng, 0.02) for r in rects}
     walls: list[Wall] = []
     keepouts: list[shapely.geometry.Polygon] = []
     for i, (p0, p1, left, right) in enumerate(segs):
@@ -639,7 +645,7 @@ def _try_generate(rng: np.random.Generator, cfg: ProceduralConfig, name: str, se
     rooms = []
     for r in rects:
         palette = FLOOR_BY_TYPE.get(r.type, WOOD_FLOORS)
-        fc = _jitter(palette[int(rng.integers(len(palette)))], rng, 0.03)
+        fc = jitter(palette[int(rng.integers(len(palette)))], rng, 0.03)
         rooms.append(
             Room(r.name, r.type, ((r.x0, r.y0), (r.x1, r.y0), (r.x1, r.y1), (r.x0, r.y1)), floor_color=fc)
         )
@@ -649,9 +655,9 @@ def _try_generate(rng: np.random.Generator, cfg: ProceduralConfig, name: str, se
         ((min(xs), min(ys)), (max(xs), min(ys)), (max(xs), max(ys)), (min(xs), max(ys))),
         color=(0.5, 0.45, 0.4),
     )
-    placer = _Placer(rng, t / 2, keepouts)
+    placer = Placer(rng, t / 2, keepouts)
     for r in rects:
-        _furnish(placer, r, rng)
+        furnish(placer, r, rng)
     meta = SceneMetadata(seed=int(seed), generator=GENERATOR)
     objects = list(placer.objects)
     base = SceneSpec(

@@ -129,7 +129,8 @@ def _classify_turn(angle: float, cfg: InstructionConfig, s: float) -> Turn | Non
     return Turn(s=s, direction="left" if angle > 0 else "right", degrees=deg, kind=kind)
 
 
-def _room_at(spec: SceneSpec, xy: np.ndarray) -> Room | None:
+def room_at(spec: SceneSpec, xy: np.ndarray) -> Room | None:
+    """The room of `spec` whose polygon contains `xy` [m] (None: in none)."""
     for r in spec.rooms:
         if point_in_polygon(xy, r.polygon):
             return r
@@ -189,7 +190,7 @@ def describe_path(
     # Rooms along the densely resampled path; short stays (door frames) dropped.
     dense = resample_polyline(path, cfg.sample_step)
     s_dense = cumulative_length(dense)
-    rooms_at = [_room_at(spec, p) for p in dense]
+    rooms_at = [room_at(spec, p) for p in dense]
     runs: list[tuple[Room | None, float, float]] = []  # (room, s_start, s_end)
     for r, s in zip(rooms_at, s_dense, strict=True):
         if runs and runs[-1][0] is r:

@@ -24,7 +24,7 @@ from robot_nav.errors import CheckpointError, ConfigError
 from robot_nav.imagination.cdit import CDiT, CDiTConfig
 from robot_nav.imagination.checkpoint import load_world_model, save_checkpoint
 from robot_nav.imagination.data import ActionStats, compose_actions
-from robot_nav.imagination.train import _wm_payload
+from robot_nav.imagination.train import wm_payload
 from robot_nav.imagination.vae import VAE, VAEConfig
 from robot_nav.mapping.synthetic import SegmentWorld, SegmentWorldRobot, forward_camera
 from robot_nav.robot.types import CameraIntrinsics, Pose2D
@@ -54,7 +54,7 @@ def tiny_wm(tmp_path_factory: pytest.TempPathFactory) -> Path:
     for p in cdit.parameters():  # leave the adaLN-Zero init so samples differ (sigma_A > 0)
         torch.nn.init.normal_(p, std=0.05)
     vae = VAE(VAEConfig(base_channels=8))
-    payload = _wm_payload("student", cfg, cfg, vae, ActionStats.default(), 2)
+    payload = wm_payload("student", cfg, cfg, vae, ActionStats.default(), 2)
     payload.update(model=cdit.state_dict(), step=0)
     path = tmp_path_factory.mktemp("wm") / "wm_student.pt"
     save_checkpoint(path, payload)
