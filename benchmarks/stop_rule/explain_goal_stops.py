@@ -1,10 +1,10 @@
 """What the shared stop rule stopped at: classify every goal-grounded stop on no-stop traces by what lies
 at the grounded point in the scene (ground truth), to tell look-alikes from confusions.
 
-For each trace (``benchmarks/diagnose_stops.py --no-stop --out F.jsonl``) the default `StopConfig` is
-replayed (`robot_nav.agent.stop.first_stop`, as `benchmarks/tune_stop.py` does); at its goal stop the
-grounded goal point (odom frame) is mapped to the scene frame with the episode's start pose (the odometry
-origin) and compared with the scene's objects and rooms:
+For each trace (``benchmarks/stop_rule/diagnose_stops.py --no-stop --out F.jsonl``) the default
+`StopConfig` is replayed (`robot_nav.agent.stop.first_stop`, as `benchmarks/stop_rule/tune_stop.py` does);
+at its goal stop the grounded goal point (odom frame) is mapped to the scene frame with the episode's start
+pose (the odometry origin) and compared with the scene's objects and rooms:
 
 - ``true``: the stop is within the success radius (geodesic);
 - ``right_object_far``: the grounded point is at the instruction's stop landmark (the object the episode's
@@ -17,7 +17,7 @@ and, for R2R episodes, whether the goal phrase the reasoner grounded (`grounding
 names the stop landmark's category at all.
 
     python benchmarks/stop_rule/explain_goal_stops.py /tmp/stoptrace/frontier.jsonl \
-        /tmp/stoptrace/vlfm.jsonl --json benchmarks/stop_rule/explain_val_seen.json
+        /tmp/stoptrace/vlfm.jsonl --json benchmarks/results/stop_rule/explain_val_seen.json
 """
 
 from __future__ import annotations
@@ -29,10 +29,7 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # benchmarks/ (tune_stop)
-
-from tune_stop import load_traces
+from tune_stop import load_traces  # tune_stop.py beside this script (its folder is on sys.path)
 
 from robot_nav.agent.stop import StopConfig, first_stop
 

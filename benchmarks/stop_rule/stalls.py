@@ -3,8 +3,9 @@ stayed within `--distance` of where the window began — the pattern `AgentConfi
 
     python benchmarks/stop_rule/stalls.py /tmp/stoptrace/frontier.jsonl /tmp/stoptrace/vlfm.jsonl
 
-Input: JSONL from `benchmarks/diagnose_stops.py --out` (any split; one row per decision with `mode` and
-`robot_xy`). Windows are counted greedily and do not overlap; a decision is "stalled" if it lies in one.
+Input: JSONL from `benchmarks/stop_rule/diagnose_stops.py --out` (any split; one row per decision with
+`mode` and `robot_xy`). Windows are counted greedily and do not overlap; a decision is "stalled" if it lies
+in one.
 """
 
 from __future__ import annotations

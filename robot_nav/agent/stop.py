@@ -16,7 +16,7 @@
 4. the step limit `max_steps` is reached.
 
 `first_stop(config, inputs, clauses)` replays the rule over a recorded sequence of its inputs (offline
-tuning from decision traces: `benchmarks/tune_stop.py`).
+tuning from decision traces: `benchmarks/stop_rule/tune_stop.py`).
 
     python -c "from robot_nav.agent.stop import StopConfig; print(StopConfig())"
 """

@@ -1,7 +1,7 @@
 """`robot-nav robustness`: the robustness table -- every fault at two levels against the nominal run.
 
     robot-nav robustness --split val_unseen --variants vlfm --task r2r --episodes 8 --workers 2 \\
-        --out benchmarks/robustness/val_unseen_r2r
+        --out benchmarks/results/reliability/robustness/val_unseen_r2r
 
 One condition is the nominal simulator (no fault); every other is one fault of `robot_nav.sim.faults.FAULTS`
 at one of its two table levels (`FaultInfo.table_levels`: mild, severe). Each condition is an ordinary

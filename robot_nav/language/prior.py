@@ -58,7 +58,8 @@ class PriorConfig:
     # against rivals of the goal's own kind: a room goal competes with the other room types only, never
     # with walls/floors/furniture; the grounded goal is text.grounding_goal, so "the picture in the
     # corridor" grounds the picture). "typed" is opt-in: closed loop on 35 val_seen R2R episodes it changed
-    # no success (benchmarks/goal_signal/README.md) and costs one more encoder pass per frame
+    # no success (benchmarks/results/closed_loop/goal_signal/README.md) and costs one more encoder pass per
+    # frame
     goal_signal: str = "margin"
     room_match_similarity: float = 0.5  # [-] text cosine for mapping an unlisted room word to a room class
     view_min_value: float = 0.55  # [-] frame goal value a cell needs for the frame to count as a view of it

@@ -1,6 +1,6 @@
 """Jerk-limited (v, omega) profiles with Ruckig that provably stay inside the robot's limits.
 
-    python benchmarks/limiter_cost.py                 # microseconds per step
+    python benchmarks/latency/limiter_cost.py                 # microseconds per step
     robot-nav limits --json limits.json               # random + adversarial sweep, 0 violations expected
 
 Design (docs/robot.md has the argument in full):
