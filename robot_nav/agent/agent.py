@@ -2,7 +2,7 @@
 
 Every variant corrects its odometry pose against its own map first (`AgentConfig.localization`, correlative
 scan matching: robot_nav.mapping.scan_match); everything downstream sees the corrected pose as
-`Observation.odom`. `localization=None` uses raw wheel odometry (the agent before 2026-12-17).
+`Observation.odom`. `localization=None` uses raw wheel odometry (`--localization odometry`).
 
 Variants are configurations of this one class (`VARIANTS`): `frontier` uses S_base only, `vlfm` adds the
 language prior term (`PriorValueTerm`). `vista` / `vistav2` plug their imagination `ScoreTerm` into the

@@ -137,8 +137,8 @@ class PlannerConfig:
     #                                  (gaps narrower than 2 x (robot_radius + inflation)); inf: off
     squeeze_margin: float | None = 0.02  # [m] squeeze cells also need clearance >= robot_radius + this
     #                                      (a fixed 0.20 m below a 0.265 m footprint routes paths where the
-    #                                      body touches door jambs); None = the fixed clearance only (the
-    #                                      agent before 2026-12-17's re-baseline); 0.02 measured on val_seen
+    #                                      body touches door jambs); None = the fixed clearance only;
+    #                                      0.02 measured on val_seen
     #                                      (benchmarks/results/closed_loop/planner_squeeze/README.md)
     w_gain: float = 1.0  # [1/m^2] weight of frontier exploration gain
     goal_gain: float = 6.0  # [m^2] gain of a goal target of value 1

@@ -99,13 +99,13 @@ _RESUME_DEFAULTS: dict[str, Any] = {
     "guard": False,
     "goal_signal": None,
     "selection": "scenes",
-    "localization": "odometry",  # before scan matching existed (2026-12-17)
+    "localization": "odometry",  # directories written before scan matching existed
     # the shipped term; a directory written before a field existed has the field's default (None)
     "imagination_options": {"gate_theta": None, "selection": None, "l1": None, "sample_steps": None},
 }
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in
-# proportion; "scenes" = interleave scenes in file order (before 2026-12-17: a small N drew procedural
-# scenes only; pass it to resume or re-summarise a directory written then)
+# proportion; "scenes" = interleave scenes in file order (a small N draws procedural scenes only; the
+# selection of directories written before "sources" existed, so pass it to resume or re-summarise them)
 SELECTIONS: tuple[str, ...] = ("sources", "scenes")
 
 
@@ -668,8 +668,8 @@ def _metrics_of(rec: dict[str, Any]) -> EpisodeMetrics:
 
 
 def pose_error_medians(ok: Sequence[dict[str, Any]]) -> dict[str, float | None]:
-    """Medians over eval records of the final odometry and estimate errors [m], [rad] (records before
-    2026-12-17 have no estimate: the agent mapped with raw odometry then)."""
+    """Medians over eval records of the final odometry and estimate errors [m], [rad] (records of an
+    agent without localization have no estimate: it mapped with raw odometry)."""
 
     def med(key: str, fallback: str) -> float | None:
         vals = [r.get(key, r.get(fallback)) for r in ok]

@@ -49,9 +49,9 @@ BF16_CPU_FLAGS = ("amx_bf16", "avx512_bf16")  # CPU features that make bf16 matm
 def bf16_is_fast(cpuinfo: str | None = None) -> bool:
     """True where the CPU has bf16 matmul hardware (`BF16_CPU_FLAGS` in /proc/cpuinfo).
 
-    Without it oneDNN emulates bf16 in fp32 plus conversions: on this project's AVX-512 machine without
-    AMX (session 3) a 1024^3 matmul ran 9 GFLOP/s in bf16 vs 29 in fp32 and the K=8, S=2 rollout 1.8x
-    slower in bf16; with AMX (session 2) bf16 was ~1.5-2x faster. `cpuinfo`: the file's text (tests).
+    Without it oneDNN emulates bf16 in fp32 plus conversions: on an AVX-512 Xeon without AMX or
+    AVX512-BF16 a 1024^3 matmul runs 9 GFLOP/s in bf16 vs 29 in fp32 and the K=8, S=2 rollout 1.8x
+    slower in bf16; with AMX bf16 is ~1.5-2x faster. `cpuinfo`: the file's text (tests).
     """
     if cpuinfo is None:
         try:
@@ -88,7 +88,7 @@ class WorldModel:
         CPUs without bf16 hardware: see `inference_dtype`; the diffusion state z and the sampler
         arithmetic stay fp32)."""
         self.vae, self.cdit = vae.eval().to(dtype), cdit.eval().to(dtype)
-        # channels_last convolutions: VAE decode of 32 frames 0.34 -> 0.23 CPU s (fp32, 1 thread, session 3)
+        # channels_last convolutions: VAE decode of 32 frames 0.34 -> 0.23 CPU s (fp32, 1 thread, Xeon)
         self.vae.to(memory_format=torch.channels_last)
         self.action_stats = action_stats
         self.sample_steps = sample_steps

@@ -25,7 +25,7 @@ One `Mapper.update(observation)` call:
    `min_frontier_cells` dropped. Frontier cells need not be navigable: the boundary of what was seen often
    lies inside the inflated zone (door gaps, rays ending beside furniture), and the planner reaches such a
    frontier through the nearest reachable navigable cell (`PlannerConfig.frontier_approach`). With
-   `frontier_on_free=False` only navigable cells count (8-adjacency), the session-1 definition.
+   `frontier_on_free=False` only navigable cells count (8-adjacency).
 
 Grids are indexed `[iy, ix]`; `origin` is the odom-frame (x, y) of the corner of cell (0, 0), the same
 convention as `robot_nav.scenes.navgrid.NavGrid`. The window grows (by `grow_chunk` metres) when the
