@@ -212,15 +212,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_collect)
 
     p = subparsers.add_parser("eval-wm", help="evaluate the world model against simulator ground truth")
-    p.add_argument(
-        "--split", default="val_unseen", help="split the data was collected from (default val_unseen; a label)"
-    )
+    p.add_argument("--split", default="val_unseen", help="split label of --data (default val_unseen)")
     p.add_argument("--data", default="", help="data directory (default data/wm/<split>)")
     p.add_argument("--ckpt", default=None, help="world-model checkpoint (default: the agent's)")
     p.add_argument("--teacher", default="", help="also evaluate this teacher checkpoint (default: none)")
-    p.add_argument(
-        "--teacher-steps", type=int, default=50, help="DDIM steps of --teacher (default 50)"
-    )
+    p.add_argument("--teacher-steps", type=int, default=50, help="DDIM steps of --teacher (default 50)")
     p.add_argument(
         "--ckpt-steps",
         type=int,
@@ -228,7 +224,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="DDIM steps of --ckpt (default: the checkpoint's; the same --seed gives every run the same "
         "windows and noise, so runs that differ only here are paired)",
     )
-    p.add_argument("--windows", type=int, default=64, help="evaluation windows drawn from --data (default 64)")
+    p.add_argument("--windows", type=int, default=64, help="windows drawn from --data (default 64)")
     p.add_argument(
         "--samples", type=int, default=2, help="noise samples per rollout, for sigma_A (default 2)"
     )
