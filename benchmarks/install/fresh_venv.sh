@@ -16,7 +16,8 @@ work=$(mktemp -d); home=$(mktemp -d)
 mkdir -p "$(dirname "$out")"
 log() { echo "$@" | tee -a "$out"; }
 : > "$out"
-log "python: $("$py" --version 2>&1); repo commit: $(git -C "$repo" rev-parse --short HEAD); mode: $mode"
+dirty=$(git -C "$repo" status --porcelain --untracked-files=no | grep -q . && echo ", with uncommitted changes")
+log "python: $("$py" --version 2>&1); repo commit: $(git -C "$repo" rev-parse --short HEAD)${dirty:-}; mode: $mode"
 log "cpu: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cores"
 t0=$(date +%s)
 "$py" -m venv "$work/venv"

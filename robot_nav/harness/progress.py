@@ -64,12 +64,20 @@ class RunProgress:
     """The decision bar of `robot-nav run`: decisions so far of the step limit, the robot's straight-line
     distance to the nearest goal (ground truth; episodes only) and the ETA to the step limit.
 
-    Use as `RunHooks(on_step=progress.on_step)`, then `close()`."""
+    Use as `RunHooks(on_start=progress.on_start, on_step=progress.on_step)`, then `close()`. The bar appears
+    once the run has started (after the episode, scene and robot resolved), so bad input prints only its
+    error."""
 
     def __init__(self, max_steps: int, enabled: bool = True) -> None:
-        self.bar = progress_bar(max_steps, enabled, unit="dec", desc="run")
+        self.max_steps, self.enabled = max_steps, enabled
+        self.bar: Any = None
+
+    def on_start(self, context: Any) -> None:
+        self.bar = progress_bar(self.max_steps, self.enabled, unit="dec", desc="run")
 
     def on_step(self, context: Any, info: Any) -> None:
+        if self.bar is None:
+            self.on_start(context)
         self.bar.update(1)
         episode = context.episode
         if episode is not None:
@@ -78,7 +86,8 @@ class RunProgress:
             self.bar.set_postfix_str(f"to goal {d:.1f} m, {context.sim.collisions} collisions")
 
     def close(self) -> None:
-        self.bar.close()
+        if self.bar is not None:
+            self.bar.close()
 
 
 __all__ = ["RunProgress", "SimpleBar", "distance_to_goal", "progress_bar", "tick"]

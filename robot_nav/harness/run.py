@@ -88,7 +88,9 @@ def run_episode_cli(config: RunConfig, progress: bool = False) -> RunResult:
     scene_hash = split_scene_hash(config.split, episode.scene_id) if episode is not None else None
     bar = RunProgress(config.max_steps, enabled=progress)
     try:
-        return execute_run(config, episode, scene_hash, hooks=RunHooks(on_step=bar.on_step))
+        return execute_run(
+            config, episode, scene_hash, hooks=RunHooks(on_start=bar.on_start, on_step=bar.on_step)
+        )
     finally:
         bar.close()
 

@@ -259,7 +259,7 @@ def run_drive(config: DriveConfig, progress: bool = False) -> DriveResult:
     violations = 0
     n_events = 0
     logger = None
-    bar = progress_bar(len(actions), progress, unit="action", desc="drive")
+    bar = None
     try:
         with SimRobot(spec, scene, sim_config) as sim:
             robot: Any = sim
@@ -283,6 +283,8 @@ def run_drive(config: DriveConfig, progress: bool = False) -> DriveResult:
                 recorder.log_event(f"reset at {sim.odom_origin}; {len(actions)} actions")
             driven, pose0 = 0.0, sim.ground_truth_pose()  # [m] ground-truth path length, for the bar
             last_xy = (pose0.x, pose0.y)
+            # the bar starts after reset, so bad input prints only its error
+            bar = progress_bar(len(actions), progress, unit="action", desc="drive")
             for k, action in enumerate(actions, start=1):
                 t0 = sim.sim_time
                 profile = robot.apply(action)
@@ -350,7 +352,8 @@ def run_drive(config: DriveConfig, progress: bool = False) -> DriveResult:
                 )
                 recorder.log_config(result.to_json(), name="result")
     finally:
-        bar.close()
+        if bar is not None:
+            bar.close()
         if logger is not None:
             logger.close()
         if recorder is not None:
