@@ -117,7 +117,7 @@ def trace(
                     alt.reset(agent.instruction)
                     alt_box: dict = {}
                     agent.reasoner = ShadowReasoner(reasoner, alt, alt_box)
-                    spec = alt._goal_spec
+                    spec = alt.goal_spec
                     _meta.update(
                         alt_goal=None if spec is None else spec.phrase, alt_region=bool(spec and spec.region)
                     )

@@ -419,7 +419,7 @@ class LanguageReasoner:
         self._last_frame = (0.0, math.inf)
         self._last: LanguagePrior | None = None
         self._last_key: tuple | None = None
-        self._goal_spec: _GoalSpec | None = None
+        self._goal_spec: GoalSpec | None = None
 
     @classmethod
     def from_weights(cls, path=None, config: PriorConfig | None = None) -> LanguageReasoner:
@@ -455,7 +455,7 @@ class LanguageReasoner:
         k = int(np.argmax(sim))
         return k if float(sim[k]) >= self.config.room_match_similarity else None
 
-    def _typed_goal(self, instruction: str) -> _GoalSpec | None:
+    def _typed_goal(self, instruction: str) -> GoalSpec | None:
         """The goal channel's phrase set for goal_signal="typed"; None = the scorer's own goal margin."""
         from robot_nav.language.text import grounding_goal, is_room_phrase
         from robot_nav.language.vocab import phrases_for
@@ -473,12 +473,12 @@ class LanguageReasoner:
                 return None
             rooms = self.scorer.meta.room_classes
             emb = self.scorer.text.encode([phrases_for(n, room=True)[0] for n in rooms])
-            return _GoalSpec(lm.phrase, np.asarray(emb, np.float32), k, region=True)
+            return GoalSpec(lm.phrase, np.asarray(emb, np.float32), k, region=True)
         if lm is q.parsed.goal or lm.phrase not in q.phrases:
             return None  # the scorer's goal (phrase 0) already is this landmark
-        return _GoalSpec(lm.phrase, q.embeddings, q.phrases.index(lm.phrase), region=False)
+        return GoalSpec(lm.phrase, q.embeddings, q.phrases.index(lm.phrase), region=False)
 
-    def _typed_margin(self, rgb: np.ndarray, spec: _GoalSpec) -> tuple[np.ndarray, np.ndarray]:
+    def _typed_margin(self, rgb: np.ndarray, spec: GoalSpec) -> tuple[np.ndarray, np.ndarray]:
         """Goal margin p_goal / (p_goal + best rival of `spec`) -> (per pixel (H, W), per patch (h, w))."""
         import torch
         import torch.nn.functional as F
@@ -552,6 +552,11 @@ class LanguageReasoner:
         return self._last
 
     @property
+    def goal_spec(self) -> GoalSpec | None:
+        """The goal the typed goal signal grounds for the current instruction (None with "margin")."""
+        return self._goal_spec
+
+    @property
     def last(self) -> LanguagePrior | None:
         """The latest `update` result (for logging V_prior, goal map and grounding)."""
         return self._last
@@ -577,7 +582,7 @@ class LanguageReasoner:
 
 
 @dataclass(frozen=True, eq=False)
-class _GoalSpec:
+class GoalSpec:
     """Phrase set of the typed goal channel: the goal is row `index` of `embeddings`, the rest are rivals."""
 
     phrase: str  # the grounded landmark

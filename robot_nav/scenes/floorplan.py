@@ -437,7 +437,7 @@ def import_floorplan(
             length, depth = max(length, depth), min(length, depth)
         room = comp_room.get(int(labels[v, u]))
         obj = SceneObject(
-            id=placer._new_id(cat),
+            id=placer.new_id(cat),
             category=cat,
             position=(round(cx, 3), round(cy, 3), 0.0),
             yaw=round(yaw, 4),

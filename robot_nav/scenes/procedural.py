@@ -240,7 +240,7 @@ class Placer:
         self.polys: list[tuple[shapely.geometry.Polygon, float, float]] = []  # footprint, z0, z1
         self.counts: dict[str, int] = {}
 
-    def _new_id(self, cat: str) -> str:
+    def new_id(self, cat: str) -> str:
         k = self.counts.get(cat, 0)
         self.counts[cat] = k + 1
         return f"{cat}_{k}"
@@ -284,7 +284,7 @@ class Placer:
         size = size or F.sample_size(cat, self.rng)
         z = F.category(cat).bottom_z if z is None else z
         return SceneObject(
-            id=self._new_id(cat),
+            id=self.new_id(cat),
             category=cat,
             position=(round(x, 3), round(y, 3), round(z, 3)),
             yaw=round(yaw, 4),
