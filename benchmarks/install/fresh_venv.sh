@@ -49,5 +49,6 @@ else
     "$work/venv/bin/python" -c "import json,sys; d=json.load(open(sys.argv[1])); print('weights', d['weights'])" \
         "$home/run.json" | tee -a "$out"
 fi
-log "package data: $("$work/venv/bin/python" -c 'import robot_nav.paths as p; print(p.weights_dir())' 2>&1)"
+log "weights found at: $(cd "$home" && env -u ROBOT_NAV_ROOT -u PYTHONPATH HOME="$home" \
+    "$work/venv/bin/python" -c 'import robot_nav.paths as p; print(p.weights_dir())' 2>&1)"
 rm -rf "$work" "$home"
