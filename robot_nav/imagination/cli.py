@@ -212,7 +212,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_collect)
 
     p = subparsers.add_parser("eval-wm", help="evaluate the world model against simulator ground truth")
-    p.add_argument("--split", default="val_unseen", help="split label of --data (default val_unseen)")
+    p.add_argument("--split", default="val_unseen", help="split label in the JSON (default val_unseen)")
     p.add_argument("--data", default="", help="data directory (default data/wm/<split>)")
     p.add_argument("--ckpt", default=None, help="world-model checkpoint (default: the agent's)")
     p.add_argument("--teacher", default="", help="also evaluate this teacher checkpoint (default: none)")
