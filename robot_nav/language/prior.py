@@ -32,6 +32,7 @@ import cv2
 import numpy as np
 
 from robot_nav.errors import ConfigError
+from robot_nav.language.goal_signal import GoalSignal
 from robot_nav.robot.types import CameraIntrinsics, Observation, Pose2D
 
 # values of PriorConfig.goal_signal (and of `robot-nav run/eval --goal-signal`)
@@ -57,7 +58,8 @@ class PriorConfig:
     # against rivals of the goal's own kind: a room goal competes with the other room types only, never
     # with walls/floors/furniture; the grounded goal is text.grounding_goal, so "the picture in the
     # corridor" grounds the picture). "typed" is opt-in: closed loop on 35 val_seen R2R episodes it changed
-    # no success (benchmarks/goal_signal/README.md) and costs one more encoder pass per frame
+    # no success (benchmarks/results/closed_loop/goal_signal/README.md) and costs one more encoder pass per
+    # frame
     goal_signal: str = "margin"
     room_match_similarity: float = 0.5  # [-] text cosine for mapping an unlisted room word to a room class
     view_min_value: float = 0.55  # [-] frame goal value a cell needs for the frame to count as a view of it
@@ -417,7 +419,7 @@ class LanguageReasoner:
         self._last_frame = (0.0, math.inf)
         self._last: LanguagePrior | None = None
         self._last_key: tuple | None = None
-        self._goal_spec: _GoalSpec | None = None
+        self._goal_spec: GoalSpec | None = None
 
     @classmethod
     def from_weights(cls, path=None, config: PriorConfig | None = None) -> LanguageReasoner:
@@ -453,7 +455,7 @@ class LanguageReasoner:
         k = int(np.argmax(sim))
         return k if float(sim[k]) >= self.config.room_match_similarity else None
 
-    def _typed_goal(self, instruction: str) -> _GoalSpec | None:
+    def _typed_goal(self, instruction: str) -> GoalSpec | None:
         """The goal channel's phrase set for goal_signal="typed"; None = the scorer's own goal margin."""
         from robot_nav.language.text import grounding_goal, is_room_phrase
         from robot_nav.language.vocab import phrases_for
@@ -471,12 +473,12 @@ class LanguageReasoner:
                 return None
             rooms = self.scorer.meta.room_classes
             emb = self.scorer.text.encode([phrases_for(n, room=True)[0] for n in rooms])
-            return _GoalSpec(lm.phrase, np.asarray(emb, np.float32), k, region=True)
+            return GoalSpec(lm.phrase, np.asarray(emb, np.float32), k, region=True)
         if lm is q.parsed.goal or lm.phrase not in q.phrases:
             return None  # the scorer's goal (phrase 0) already is this landmark
-        return _GoalSpec(lm.phrase, q.embeddings, q.phrases.index(lm.phrase), region=False)
+        return GoalSpec(lm.phrase, q.embeddings, q.phrases.index(lm.phrase), region=False)
 
-    def _typed_margin(self, rgb: np.ndarray, spec: _GoalSpec) -> tuple[np.ndarray, np.ndarray]:
+    def _typed_margin(self, rgb: np.ndarray, spec: GoalSpec) -> tuple[np.ndarray, np.ndarray]:
         """Goal margin p_goal / (p_goal + best rival of `spec`) -> (per pixel (H, W), per patch (h, w))."""
         import torch
         import torch.nn.functional as F
@@ -550,6 +552,11 @@ class LanguageReasoner:
         return self._last
 
     @property
+    def goal_spec(self) -> GoalSpec | None:
+        """The goal the typed goal signal grounds for the current instruction (None with "margin")."""
+        return self._goal_spec
+
+    @property
     def last(self) -> LanguagePrior | None:
         """The latest `update` result (for logging V_prior, goal map and grounding)."""
         return self._last
@@ -559,9 +566,7 @@ class LanguageReasoner:
         return self.update(instruction, obs, map_state).value
 
     def goal_confidence(self, instruction: str, obs: Observation, map_state: object):
-        """`Reasoner.goal_confidence` -> agent.stop.GoalSignal(confidence, distance [m], odom xy)."""
-        from robot_nav.agent.stop import GoalSignal
-
+        """`Reasoner.goal_confidence` -> GoalSignal(confidence, distance [m], odom xy)."""
         g = self.update(instruction, obs, map_state).grounding
         conf = float(np.clip(g.confidence, 0.0, 1.0)) if math.isfinite(g.confidence) else 0.0
         # a room is a region to be in, not a point: no xy, so the agent never plans to a room "position"
@@ -577,7 +582,7 @@ class LanguageReasoner:
 
 
 @dataclass(frozen=True, eq=False)
-class _GoalSpec:
+class GoalSpec:
     """Phrase set of the typed goal channel: the goal is row `index` of `embeddings`, the rest are rivals."""
 
     phrase: str  # the grounded landmark
