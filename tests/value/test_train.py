@@ -10,7 +10,19 @@ import pytest
 from robot_nav.errors import ConfigError, RobotNavError
 from robot_nav.mapping.synthetic import forward_camera
 from robot_nav.robot.types import CameraIntrinsics, Pose2D
-from robot_nav.value.train import I2VFitConfig, ViewSample, approach_field, fit_head, pixel_targets
+from robot_nav.value.head import CUE_NAMES, LEGACY_CUES, head_init, parse_cues
+from robot_nav.value.train import (
+    I2VFitConfig,
+    ViewSample,
+    approach_field,
+    auc,
+    fit_head,
+    head_metrics,
+    load_views,
+    pixel_targets,
+    region_targets,
+    save_views,
+)
 
 K = CameraIntrinsics.from_hfov(16, 16, 79.0)
 
@@ -66,7 +78,7 @@ def _samples(n: int, rng: np.random.Generator, scene: str) -> list[ViewSample]:
 def test_fit_head_learns_the_informative_cue_and_holds_out_scenes() -> None:
     rng = np.random.default_rng(0)
     samples = _samples(6, rng, "a") + _samples(6, rng, "b") + _samples(4, rng, "c")
-    head, summary = fit_head(samples, I2VFitConfig(steps=300, lr=0.1, holdout=0.34))
+    head, summary = fit_head(samples, I2VFitConfig(steps=300, lr=0.1, holdout=0.34, head_cues=LEGACY_CUES))
     w = head.cue_weights().detach().numpy()
     assert w[1] == w.max()  # traversability explains the target
     assert len(summary["scenes_heldout"]) == 1 and summary["bce_fit"] < summary["bce_init"]
@@ -101,3 +113,85 @@ def test_inputs_resolution(tmp_path) -> None:
     assert resolve_inputs(I2VFitConfig(wm_weights=missing))[0] == "imagined"
     with pytest.raises(ConfigError, match="inputs"):
         I2VFitConfig(inputs="dreams")
+
+
+def _goal_samples(n: int, rng: np.random.Generator, scene: str) -> list[ViewSample]:
+    """Seven-cue views whose goal-region pixels are marked by the goal cue (floor is everywhere)."""
+    out = []
+    for _ in range(n):
+        cues = np.zeros((len(CUE_NAMES), 8, 8), dtype=np.float32)
+        region = (rng.random((8, 8)) < 0.3).astype(np.float32)
+        cues[CUE_NAMES.index("goal")] = np.clip(0.7 * region + 0.3 * rng.random((8, 8)), 0, 1)
+        cues[CUE_NAMES.index("traversability")] = rng.random((8, 8))
+        cues[CUE_NAMES.index("alignment")] = rng.random((8, 8))
+        progress = rng.random((8, 8)).astype(np.float32)
+        out.append(ViewSample(scene, cues, region, np.ones((8, 8), dtype=bool), progress, region))
+    return out
+
+
+def test_goal_region_fit_puts_its_weight_on_the_goal_cue() -> None:
+    rng = np.random.default_rng(1)
+    samples = _goal_samples(8, rng, "a") + _goal_samples(8, rng, "b") + _goal_samples(8, rng, "c")
+    head, _ = fit_head(samples, I2VFitConfig(steps=300, lr=0.1, holdout=0.34))
+    w = dict(zip(head.cue_names, head.cue_weights().detach().numpy(), strict=True))
+    assert max(w, key=w.get) == "goal" and w["goal"] > 0.5
+    m = head_metrics(head, _goal_samples(6, rng, "d"))
+    assert m["auc_region"] > 0.9 and abs(m["corr_progress"]) < 0.2
+
+
+def test_cue_ablation_drops_the_cue_from_the_fitted_head() -> None:
+    rng = np.random.default_rng(2)
+    samples = _goal_samples(6, rng, "a") + _goal_samples(6, rng, "b")
+    cues = parse_cues("all,-goal")
+    head, summary = fit_head(samples, I2VFitConfig(steps=100, lr=0.1, head_cues=cues))
+    assert "goal" not in head.cue_names and summary["cues"] == list(cues) and len(cues) == 6
+    assert head_metrics(head, _goal_samples(6, rng, "c"))["auc_region"] < 0.75  # the goal cue is gone
+    with pytest.raises(ConfigError, match="head_cues"):
+        I2VFitConfig(head_cues=("goal", "goal"))
+    with pytest.raises(ConfigError, match=r"init\.cues"):
+        I2VFitConfig(head_cues=("goal",), init=head_init(("room",)))
+    with pytest.raises(ConfigError, match="target"):
+        I2VFitConfig(target="distance")
+
+
+def test_parse_cues_flags() -> None:
+    assert parse_cues("all") == CUE_NAMES
+    assert parse_cues("legacy") == LEGACY_CUES
+    assert parse_cues("all,-room,-landmarks") == tuple(c for c in CUE_NAMES if c not in ("room", "landmarks"))
+    assert parse_cues("traversability,goal") == ("goal", "traversability")  # CUE_NAMES order
+    with pytest.raises(ConfigError, match="unknown cue"):
+        parse_cues("all,-smell")
+    with pytest.raises(ConfigError, match="leaves no cue"):
+        parse_cues("goal,-goal")
+
+
+def test_auc_matches_its_definition() -> None:
+    assert auc(np.array([0.1, 0.4, 0.35, 0.8]), np.array([0, 0, 1, 1])) == 0.75
+    assert auc(np.array([1.0, 1.0]), np.array([0, 1])) == 0.5  # ties count half
+    assert math.isnan(auc(np.array([0.2, 0.3]), np.array([1, 1])))
+
+
+def test_region_label_is_higher_facing_the_goal_than_facing_away() -> None:
+    # goal at (4, 5) m; a wall 2 m ahead of the camera; the robot at (2, 5)
+    g = Grid()
+    yy, xx = np.mgrid[0:100, 0:100]
+    field_m = np.hypot((xx + 0.5) * 0.1 - 4.0, (yy + 0.5) * 0.1 - 5.0)
+    depth = np.full((16, 16), 2.0)
+    facing = region_targets(depth, K, forward_camera(0.3), Pose2D(2.0, 5.0, 0.0), g, field_m, 1.0)
+    away = region_targets(depth, K, forward_camera(0.3), Pose2D(2.0, 5.0, math.pi), g, field_m, 1.0)
+    assert facing.mean() > 0.5 and away.mean() == 0.0
+    assert set(np.unique(facing)) <= {0.0, 1.0}
+
+
+def test_view_cache_roundtrip(tmp_path) -> None:
+    rng = np.random.default_rng(3)
+    samples = _goal_samples(3, rng, "a")
+    save_views(samples, tmp_path / "v.npz", "true_frames")
+    back, inputs = load_views(tmp_path / "v.npz", target="progress")
+    assert inputs == "true_frames" and len(back) == 3 and back[0].group == -1
+    assert np.allclose(back[1].target, samples[1].progress, atol=1e-3)  # target chosen at load
+    assert np.allclose(back[1].cues, samples[1].cues, atol=1e-3)
+    blend, _ = load_views(tmp_path / "v.npz", target="blend")
+    assert np.allclose(blend[0].target, 0.5 * (samples[0].progress + samples[0].region), atol=1e-3)
+    with pytest.raises(RobotNavError, match="cannot be read"):
+        load_views(tmp_path / "missing.npz")
