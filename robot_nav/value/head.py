@@ -157,10 +157,20 @@ def alignment_cues(scorer, images: torch.Tensor | np.ndarray, instruction) -> np
     [0, 1] / uint8 (or (B, H, W, 3) uint8) -> (B, 4, H, W) float32 in [0, 1] (bilinear from the patch grid).
 
     `scorer` is a `robot_nav.language.vision.LanguageScorer`; the encoder sees the frames at its own
-    `image_size` (the shipped one: 64 px, the world model's resolution).
+    `image_size` (the shipped one: 64 px, the world model's resolution). A scorer without patch features
+    (only `align(images, instruction)`) gives its `s` (and `goal_margin`, when it has one); the route
+    landmark and room channels are then 0.
     """
     from robot_nav.language.vision import prepare_images
     from robot_nav.language.vocab import build_phrase_bank
+
+    if not all(hasattr(scorer, a) for a in ("model", "meta", "text", "query")):
+        a = scorer.align(images, instruction)
+        s_ = np.asarray(a.s, dtype=np.float32)
+        g = getattr(a, "goal_margin", None)
+        g = np.zeros_like(s_) if g is None else np.asarray(g, dtype=np.float32)
+        z = np.zeros_like(s_)
+        return np.clip(np.stack([s_, g, z, z], axis=1), 0.0, 1.0)
 
     x = prepare_images(images, scorer.model.config.image_size)
     out_hw = tuple(images.shape[2:]) if images.shape[1] == 3 else tuple(images.shape[1:3])
