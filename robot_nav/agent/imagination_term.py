@@ -58,7 +58,7 @@ from robot_nav.value.fusion import (
     path_scores,
     value_concentration,
 )
-from robot_nav.value.head import CueConfig, I2VHead, default_head_path, dense_cues, load_head
+from robot_nav.value.head import CueConfig, I2VHead, alignment_cues, default_head_path, dense_cues, load_head
 from robot_nav.value.projection import EgoGridConfig, ego_from_map, scale_intrinsics, splat
 
 TERM_VARIANTS = ("vista", "vistav2")
@@ -366,10 +366,9 @@ class ImaginationTerm:
         k_int = scale_intrinsics(obs.intrinsics, R, R)
         rgb_m = rgb.mean(dim=1)  # (K, H', 3, R, R) sample mean
         depth_m = depth.mean(dim=1).numpy()  # (K, H', R, R)
-        align = self.scorer.align(rgb_m.flatten(0, 1), self.instruction).s  # type: ignore[attr-defined]
-        align = np.asarray(align, dtype=np.float32).reshape(K, Hd, R, R)
+        align = alignment_cues(self.scorer, rgb_m.flatten(0, 1), self.instruction)  # (K*H', 4, R, R)
         cues, valid = dense_cues(
-            align.reshape(K * Hd, R, R),
+            align,
             depth_m.reshape(K * Hd, R, R),
             k_int,
             obs.T_base_camera,
