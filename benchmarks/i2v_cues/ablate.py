@@ -58,9 +58,15 @@ def _native(samples):
     return out
 
 
-def _boot_auc(head, samples, n: int, seed: int = 0) -> tuple[float, float]:
-    """95 % CI of the pixel AUC for the goal region, resampling scenes."""
-    pi = head.confidence(np.stack([s.cues for s in samples]))
+def _boot_auc(head, samples, n: int, seed: int = 0, stride: int = 4) -> tuple[float, float]:
+    """95 % CI of the pixel AUC for the goal region, resampling scenes (every `stride`-th pixel per axis)."""
+    samples = [
+        dataclasses.replace(
+            s, valid=s.valid[::stride, ::stride], region=s.region[::stride, ::stride], cues=s.cues
+        )
+        for s in samples
+    ]
+    pi = head.confidence(np.stack([s.cues for s in samples]))[:, ::stride, ::stride]
     scenes = sorted({s.scene for s in samples})
     idx = {sc: [i for i, s in enumerate(samples) if s.scene == sc] for sc in scenes}
     rng = np.random.default_rng(seed)

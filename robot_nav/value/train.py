@@ -75,6 +75,7 @@ class I2VFitConfig:
     heading_noise: float = 0.5  # [rad] std of the view heading around the path direction
     holdout: float = 0.25  # [-] fraction of the scenes held out for the summary
     steps: int = 400  # [-] Adam steps (full batch)
+    max_pixels: int = 400_000  # [pixels] the fit uses a seeded random subset of at most this many pixels
     lr: float = 0.05  # [-] Adam learning rate
     time_limit: float = 480.0  # [s] rendering + fitting stop here (whatever is done is used)
     seed: int = 0
@@ -88,7 +89,7 @@ class I2VFitConfig:
     def __post_init__(self) -> None:
         if self.split.startswith(("val", "test")):
             raise ConfigError(f"I2VFitConfig.split must be a training split, got {self.split!r}")
-        for name in ("scenes", "views", "resolution", "steps", "samples", "headings"):
+        for name in ("scenes", "views", "resolution", "steps", "samples", "headings", "max_pixels"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"I2VFitConfig.{name} must be an int >= 1, got {value!r}")
@@ -446,23 +447,24 @@ def load_views(path: str | Path, target: str = "goal_region") -> tuple[list[View
     if target not in TARGETS:
         raise ConfigError(f"target must be one of {', '.join(TARGETS)}, got {target!r}")
     try:
-        z = np.load(Path(path))
+        with np.load(Path(path)) as npz:
+            z = {k: npz[k] for k in npz.files}  # each npz[k] decompresses: read every array once
     except (OSError, ValueError) as exc:
         raise RobotNavError(f"view cache {path} cannot be read: {exc}") from exc
-    nat = z["native_alignment"] if "native_alignment" in z.files else None
-    groups = z["group"] if "group" in z.files else np.full(len(z["scene"]), -1)
+    nat = z.get("native_alignment")
+    groups = z["group"] if "group" in z else np.full(len(z["scene"]), -1)
+    cues, valid = z["cues"].astype(np.float32), z["valid"].astype(bool)
+    progress, region = z["progress"].astype(np.float32), z["region"].astype(np.float32)
     out = []
     for i in range(len(z["scene"])):
-        prog = z["progress"][i].astype(np.float32)
-        reg = z["region"][i].astype(np.float32)
         out.append(
             ViewSample(
                 str(z["scene"][i]),
-                z["cues"][i].astype(np.float32),
-                target_of(target, prog, reg),
-                z["valid"][i].astype(bool),
-                prog,
-                reg,
+                cues[i],
+                target_of(target, progress[i], region[i]),
+                valid[i],
+                progress[i],
+                region[i],
                 None if nat is None else nat[i].astype(np.float32),
                 int(groups[i]),
             )
@@ -505,6 +507,13 @@ def _fit_head(samples: list[ViewSample], cfg: I2VFitConfig, fit_uncertainty: boo
     head = I2VHead(cfg.head_start())
     x_fit, y_fit = _pixels([s for s in samples if s.scene not in held], head)
     x_hold, y_hold = _pixels([s for s in samples if s.scene in held], head)
+    sub = np.random.default_rng(cfg.seed)
+    if len(y_fit) > cfg.max_pixels:
+        keep = torch.from_numpy(np.sort(sub.choice(len(y_fit), cfg.max_pixels, replace=False)))
+        x_fit, y_fit = x_fit[keep], y_fit[keep]
+    if len(y_hold) > cfg.max_pixels:
+        keep = torch.from_numpy(np.sort(sub.choice(len(y_hold), cfg.max_pixels, replace=False)))
+        x_hold, y_hold = x_hold[keep], y_hold[keep]
     opt = torch.optim.Adam(head.parameters(), lr=cfg.lr)
     frozen = [i for i, n in enumerate(head.cue_names) if n == "uncertainty" and not fit_uncertainty]
 
