@@ -1,6 +1,6 @@
 """`robot-nav train i2v`: fit the I2V head on training scenes (see robot_nav.value.train).
 
-robot-nav train i2v --out weights/i2v_head.safetensors --inputs true_frames --target goal_region
+robot-nav train i2v --out weights/i2v_head.safetensors --inputs imagined --target goal_region
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ def _cmd_train_i2v(a: argparse.Namespace) -> int:
         target=a.target,
         region_radius=a.region_radius,
         head_cues=parse_cues(a.cues),
+        headings=a.headings,
     )
     run_fit(cfg, views_cache=a.views_cache)
     print(f"wrote {cfg.out}")
@@ -46,9 +47,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--progress-scale", type=float, default=3.0, help="[m] progress that maps to target 1")
     p.add_argument(
         "--target",
-        choices=("goal_region", "progress"),
+        choices=("goal_region", "progress", "blend"),
         default="goal_region",
-        help="per-pixel target: the pixel shows the goal region, or geodesic progress toward the goal",
+        help="per-pixel target: the pixel shows the goal region, geodesic progress toward the goal, "
+        "or blend (their mean)",
+    )
+    p.add_argument(
+        "--headings",
+        type=int,
+        default=1,
+        help="true frames: headings rendered per sampled pose (evenly spaced)",
     )
     p.add_argument("--region-radius", type=float, default=1.0, help="[m] geodesic radius of the goal region")
     p.add_argument(
