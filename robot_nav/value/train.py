@@ -673,6 +673,11 @@ def run_fit(cfg: I2VFitConfig, log=print, views_cache: str | Path | None = None)
             f"goal region: the pixel's cell lies within {cfg.region_radius} m (geodesic, approach field "
             f"{cfg.approach_radius} m) of the episode goal"
         )
+    elif cfg.target == "blend":
+        target = (
+            f"blend: mean of the goal-region label ({cfg.region_radius} m) and geodesic progress "
+            f"clip(0.5 + progress / {2 * cfg.progress_scale} m, 0, 1)"
+        )
     else:
         target = (
             "geodesic progress toward the episode goal, "
@@ -687,5 +692,6 @@ def run_fit(cfg: I2VFitConfig, log=print, views_cache: str | Path | None = None)
         cues=json.dumps(list(head.cue_names)),
     )
     save_head(head, meta, Path(cfg.out))
+    Path(cfg.out).chmod(0o644)
     log(json.dumps(summary, indent=1))
     return summary
