@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import json
 import math
+import weakref
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -142,6 +143,9 @@ def goal_room_class(scorer, parsed, min_similarity: float = 0.5) -> int | None:
     return k if float(sim[k]) >= min_similarity else None
 
 
+_ROOM_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def _margins(p: torch.Tensor) -> torch.Tensor:
     """p (B, K, h, w) probabilities -> (B, K, h, w) margin p_k / (p_k + max_{j != k} p_j)."""
     top2 = p.topk(min(2, p.shape[1]), dim=1).values  # (B, 2, h, w)
@@ -186,14 +190,18 @@ def alignment_cues(scorer, images: torch.Tensor | np.ndarray, instruction) -> np
     n_land = int(q.num_landmarks)
     route = m[:, 1:n_land].amax(dim=1) if n_land > 1 else torch.zeros_like(goal)
     room = torch.zeros_like(goal)
-    k = goal_room_class(scorer, q.parsed) if q.parsed is not None else None
+    cache = _ROOM_CACHE.setdefault(scorer, {})  # per scorer: room prototypes, room class per instruction
+    key = ("room", q.parsed.text if q.parsed is not None else "")
+    if key not in cache:
+        if len(cache) > 256:
+            cache.clear()
+        cache[key] = goal_room_class(scorer, q.parsed) if q.parsed is not None else None
+    k = cache[key]
     if k is not None:
-        cache = getattr(scorer, "_value_room_bank", None)  # per-scorer cache of the room prototypes
-        if cache is None:
+        if "bank" not in cache:
             bank = build_phrase_bank(tuple(scorer.meta.room_classes), scorer.text, room=True)
-            cache = torch.from_numpy(np.asarray(bank.prototypes, dtype=np.float32))
-            scorer._value_room_bank = cache
-        pr = (scale * torch.einsum("bdhw,kd->bkhw", feats, cache)).softmax(dim=1)
+            cache["bank"] = torch.from_numpy(np.asarray(bank.prototypes, dtype=np.float32))
+        pr = (scale * torch.einsum("bdhw,kd->bkhw", feats, cache["bank"])).softmax(dim=1)
         room = _margins(pr)[:, k]
     cues = torch.stack([s, goal, route, room], dim=1)  # (B, 4, h, w)
     up = F.interpolate(cues, size=out_hw, mode="bilinear", align_corners=False)
