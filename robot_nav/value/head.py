@@ -347,9 +347,9 @@ def default_head_path() -> Path:
 
 def legacy_head_path() -> Path:
     """The four-cue head fitted against geodesic progress (kept for A/B: ROBOT_NAV_I2V_WEIGHTS=<this>)."""
-    from robot_nav.paths import repo_root
+    from robot_nav.paths import weights_dir
 
-    return repo_root() / "weights" / "i2v_head_progress.safetensors"
+    return weights_dir() / "i2v_head_progress.safetensors"
 
 
 def save_head(head: I2VHead, meta: HeadMeta, path: str | Path) -> None:
