@@ -13,6 +13,7 @@ sigma_A (per candidate) = mean over steps and latent elements of the std across 
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +24,33 @@ from robot_nav.imagination.cdit import CDiT, Conditioning, action_tokens
 from robot_nav.imagination.data import ActionStats, channel_to_depth
 from robot_nav.imagination.diffusion import ddim_step, time_grid
 from robot_nav.imagination.vae import VAE
+
+
+@dataclass(frozen=True)
+class RolloutGroup:
+    """Rows of one request inside a batched rollout (`WorldModel.rollout_latents(groups=...)`)."""
+
+    rows: int  # [rollouts] K*S of the request
+    generator: torch.Generator | None  # its noise generator (None: torch's default one)
+
+
+@dataclass(frozen=True, eq=False)
+class RolloutRequest:
+    """The arguments of one `WorldModel.rollout` call, to be batched with others (`rollout_many`)."""
+
+    context: torch.Tensor  # (m, 4, R, R) model-input frames or (m, C, h, w) latents
+    actions: torch.Tensor  # (K, H, 4) raw actions
+    text: torch.Tensor  # (384,) instruction embedding
+    samples: int = 2  # S [rollouts] per candidate
+    steps: int | None = None  # [denoising steps]; None = the model's
+    decode_every: int = 2  # [model steps]
+    generator: torch.Generator | None = None  # the request's noise generator
+
+    def __post_init__(self) -> None:
+        if self.decode_every < 1 or self.samples < 1:
+            raise ConfigError(
+                f"decode_every and samples must be >= 1, got {self.decode_every}, {self.samples}"
+            )
 
 
 @dataclass(frozen=True)
@@ -125,6 +153,7 @@ class WorldModel:
         steps: int | None = None,
         generator: torch.Generator | None = None,
         noise: torch.Tensor | None = None,
+        groups: Sequence[RolloutGroup] | None = None,
     ) -> torch.Tensor:
         """context (B or 1, m, C, h, w) latents, actions (B, H, 4) raw, text (B or 1, 384) -> (B, H, C, h, w).
 
@@ -134,12 +163,28 @@ class WorldModel:
         shared frames and the predicted frames are encoded separately (each in its window slot) and
         concatenated: the same numbers as encoding the whole window, without B copies of the context.
         `noise` (B, H, C, h, w) fixes the initial noise of every step (for teacher/student comparisons).
+
+        `groups` (several rollout requests in one batch, `rollout_many`): the B rows are the groups' rows in
+        order, group g's context / text being `context[g]` / `text[g]` (context (G, m, ...), text (G, 384))
+        and its noise drawn from its own generator, per step, exactly as a batch of that group alone would
+        draw it; `generator` is then unused. Everything that is per group (context keys/values, the text
+        embedding) is computed per group at batch 1, as a lone rollout computes it.
         """
         B, H = actions.shape[:2]
         m = self.m
         if context.shape[1] != m:
             raise ConfigError(f"context has {context.shape[1]} frames, the model was trained with m={m}")
-        if context.shape[0] not in (1, B) or text.shape[0] not in (1, B):
+        if groups is not None:
+            if (
+                sum(g.rows for g in groups) != B
+                or context.shape[0] != len(groups)
+                or text.shape[0] != len(groups)
+            ):
+                raise ConfigError(
+                    f"{len(groups)} groups of {sum(g.rows for g in groups)} rows do not match actions batch "
+                    f"{B}, context batch {context.shape[0]}, text batch {text.shape[0]}"
+                )
+        elif context.shape[0] not in (1, B) or text.shape[0] not in (1, B):
             raise ConfigError(
                 f"context batch {context.shape[0]} / text batch {text.shape[0]} must be 1 or B = {B}"
             )
@@ -147,13 +192,22 @@ class WorldModel:
         grid = time_grid(steps)
         cdit = self.cdit
         tok, mode = self.tokens(actions)  # (B, H, 5), (B, H)
-        text_emb = cdit.y_embedder(text.to(cdit.pos_embed.dtype)).expand(B, -1)  # constant over the rollout
+        dt = cdit.pos_embed.dtype
+        if groups is None:
+            text_emb = cdit.y_embedder(text.to(dt)).expand(B, -1)  # constant over the rollout
+            text_rows = text
+        else:
+            rows = torch.tensor([g.rows for g in groups])
+            text_emb = torch.cat(
+                [cdit.y_embedder(text[i : i + 1].to(dt)).expand(g.rows, -1) for i, g in enumerate(groups)]
+            )
+            text_rows = text.repeat_interleave(rows, dim=0)
         times = [torch.full((B,), t, dtype=torch.float32) for t in grid]
         preds: list[torch.Tensor] = []
         for tau in range(H):
-            cond = Conditioning(tok[:, tau], torch.full((B,), float(tau + 1)), mode[:, tau], text)
+            cond = Conditioning(tok[:, tau], torch.full((B,), float(tau + 1)), mode[:, tau], text_rows)
             static = cdit.static_condition(cond, text_emb)  # (B, D): reused by every denoising step
-            kvs = self._window_kv(context, preds, tau, B)  # once per rollout step
+            kvs = self._window_kv(context, preds, tau, B, groups)  # once per rollout step
 
             def fn(
                 z: torch.Tensor,
@@ -164,25 +218,51 @@ class WorldModel:
             ) -> torch.Tensor:
                 return cdit.forward_kv(z, t, cond, kvs, static)
 
-            z = (
-                noise[:, tau]
-                if noise is not None
-                else torch.randn((B, *context.shape[-3:]), generator=generator)
-            )
+            if noise is not None:
+                z = noise[:, tau]
+            elif groups is not None:
+                z = torch.cat(
+                    [torch.randn((g.rows, *context.shape[-3:]), generator=g.generator) for g in groups]
+                )
+            else:
+                z = torch.randn((B, *context.shape[-3:]), generator=generator)
             for t, s in itertools.pairwise(times):
                 z = ddim_step(fn, z, t, s)
             preds.append(z)
         return torch.stack(preds, 1)
 
     def _window_kv(
-        self, context: torch.Tensor, preds: list[torch.Tensor], tau: int, B: int
+        self,
+        context: torch.Tensor,
+        preds: list[torch.Tensor],
+        tau: int,
+        B: int,
+        groups: Sequence[RolloutGroup] | None = None,
     ) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """Per-block keys/values (B, heads, m*N, D/heads) of the window at rollout step tau (0-based):
-        context frames tau.. in slots 0.., then the last min(tau, m) predictions."""
+        context frames tau.. in slots 0.., then the last min(tau, m) predictions. With `groups` the context
+        of each group is encoded on its own (batch 1) and repeated over the group's rows."""
         m = self.m
         n_ctx = max(m - tau, 0)
         parts: list[list[tuple[torch.Tensor, torch.Tensor]]] = []
-        if n_ctx:
+        if n_ctx and groups is not None:
+            per = [
+                self.cdit.encode_context(context[i : i + 1, tau:], first_slot=0) for i in range(len(groups))
+            ]
+            parts.append(
+                [
+                    (
+                        torch.cat(
+                            [p[b][0].expand(g.rows, -1, -1, -1) for p, g in zip(per, groups, strict=True)]
+                        ),
+                        torch.cat(
+                            [p[b][1].expand(g.rows, -1, -1, -1) for p, g in zip(per, groups, strict=True)]
+                        ),
+                    )
+                    for b in range(len(per[0]))
+                ]
+            )
+        elif n_ctx:
             parts.append(self.cdit.encode_context(context[:, tau:], first_slot=0))
         recent = preds[len(preds) - (m - n_ctx) :] if m > n_ctx else []
         if recent:
@@ -206,7 +286,7 @@ class WorldModel:
         generator: torch.Generator | None = None,
     ) -> RolloutResult:
         """context_frames (m, 4, R, R) model input or (m, C, h, w) latents; actions (K, H, 4); text (384,)."""
-        K, H = actions.shape[:2]
+        K = actions.shape[0]
         S = samples
         if decode_every < 1 or S < 1:
             raise ConfigError(f"decode_every and samples must be >= 1, got {decode_every}, {samples}")
@@ -216,6 +296,11 @@ class WorldModel:
         act_b = actions.repeat_interleave(S, dim=0)  # (K*S, H, 4): candidate-major
         # context and text of batch 1: shared by all K*S rollouts (their keys/values computed once)
         lat = self.rollout_latents(ctx[None], act_b, text.view(1, -1), steps, generator)  # (K*S, H, C, h, w)
+        return self._finish(lat, K, S, decode_every)
+
+    def _finish(self, lat: torch.Tensor, K: int, S: int, decode_every: int) -> RolloutResult:
+        """(K*S, H, C, h, w) latents of one request -> its RolloutResult (sparse decoding, spreads)."""
+        H = lat.shape[1]
         lat = lat.view(K, S, H, *lat.shape[2:])
         dec_steps = tuple(range(decode_every, H + 1, decode_every)) or (H,)
         sel = lat[:, :, [d - 1 for d in dec_steps]]  # (K, S, H', C, h, w)
@@ -231,3 +316,37 @@ class WorldModel:
             rgb_spread = torch.zeros(K, len(dec_steps), *rgb.shape[-2:])
             depth_spread = torch.zeros_like(rgb_spread)
         return RolloutResult(lat, dec_steps, rgb, depth, sigma, rgb_spread, depth_spread)
+
+    @torch.no_grad()
+    def rollout_many(self, requests: Sequence[RolloutRequest]) -> list[RolloutResult]:
+        """Several `rollout` calls (e.g. of different episodes) with one batched denoising pass per step:
+        the denoiser runs once on all requests' K*S rows, every request keeps its own context, text and
+        noise generator (drawn as `rollout` draws it) and is decoded on its own. Requests of different
+        horizons or sampler steps are run in one batch per (H, steps). Returns the results in order.
+
+        Numerics: each request gets the same values as its own `rollout` call except where the matrix
+        kernels' results depend on the batch size (bf16 / fp32 GEMMs may block differently for more rows);
+        `benchmarks/eval_throughput` measures the difference."""
+        out: list[RolloutResult | None] = [None] * len(requests)
+        by_shape: dict[tuple[int, int], list[int]] = {}
+        for i, r in enumerate(requests):
+            by_shape.setdefault((int(r.actions.shape[1]), int(r.steps or self.sample_steps)), []).append(i)
+        for (_, steps), idx in by_shape.items():
+            reqs = [requests[i] for i in idx]
+            ctxs = []
+            for r in reqs:
+                ctx = r.context
+                if ctx.shape[-1] != self.cdit.config.latent_size:
+                    ctx = self.encode_frames(ctx)
+                ctxs.append(ctx)
+            groups = [RolloutGroup(int(r.actions.shape[0]) * r.samples, r.generator) for r in reqs]
+            acts = torch.cat([r.actions.repeat_interleave(r.samples, dim=0) for r in reqs])
+            texts = torch.stack([r.text.reshape(-1) for r in reqs])
+            lat = self.rollout_latents(torch.stack(ctxs), acts, texts, steps, groups=groups)
+            start = 0
+            for i, r, g in zip(idx, reqs, groups, strict=True):
+                out[i] = self._finish(
+                    lat[start : start + g.rows], int(r.actions.shape[0]), r.samples, r.decode_every
+                )
+                start += g.rows
+        return out  # type: ignore[return-value]
