@@ -192,6 +192,13 @@ class ImaginationTerm:
         self.last_debug: ImaginationDebug | None = None
         self.reset("")
 
+    def with_world_model(self, world_model: object) -> ImaginationTerm:
+        """A term of the same config, scorer, text encoder, prior and head (fresh episode state) whose
+        world-model calls (`encode_frames`, `rollout`, `cdit`) go to `world_model` (e.g. a runner that
+        batches the rollouts of several episodes: `robot_nav.harness.lockstep`)."""
+        prior = self.prior_term.config if self.prior_term is not None else None
+        return ImaginationTerm(self.config, world_model, self.scorer, self.text_encoder, prior, self.head)
+
     # ------------------------------------------------------------------------------------------ state
     def reset(self, instruction: str) -> None:
         self.instruction = instruction
