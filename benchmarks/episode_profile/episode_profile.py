@@ -14,7 +14,10 @@ the stack that names a part; `other` is the rest of the episode: harness, metric
     render         pybullet.getCameraImage               physics       pybullet.stepSimulation
     scene_loading  SimRobot.connect + scene resolution (PyBullet world, meshes)
     sim_other      SimRobot.observe/apply minus those    scan_matching ScanMatcher.correct
-    mapping        Mapper.update                         reasoner      LanguageReasoner.update (text+vision)
+    mapping        Mapper.update
+    reasoner_vision  the patch encoder + alignment of the observation (LanguageScorer.align)
+    reasoner_text  TextEncoder.encode (instruction phrases)  reasoner_map  the rest of LanguageReasoner.update
+    model_loading  the sentence encoder's lazy load (inside the first episode)
     planner        Agent._plan minus the imagination term
     world_model    WorldModel.rollout + VAE encoding of the context frames
     i2v            ImaginationTerm._value_maps (alignment of imagined frames, cues, head, splat, fusion)
@@ -50,7 +53,10 @@ PARTS: dict[tuple[str, str], str] = {
     ("sim/sim_robot.py", "reset"): "sim_other",
     ("mapping/scan_match.py", "correct"): "scan_matching",
     ("mapping/mapper.py", "update"): "mapping",
-    ("language/prior.py", "update"): "reasoner",
+    ("language/prior.py", "update"): "reasoner_map",
+    ("language/vision.py", "align"): "vision",
+    ("language/text.py", "encode"): "reasoner_text",
+    ("language/text.py", "_load"): "model_loading",
     ("imagination/rollout.py", "rollout"): "world_model",
     ("agent/imagination_term.py", "context_latents"): "world_model",
     ("agent/imagination_term.py", "_value_maps"): "i2v",
@@ -62,8 +68,9 @@ PARTS: dict[tuple[str, str], str] = {
     ("harness/run.py", "execute_run"): "other",
 }
 PART_NAMES = (
-    "scene_loading", "render", "physics", "sim_other", "scan_matching", "mapping", "reasoner", "planner",
-    "world_model", "i2v", "imagination_other", "recording", "other",
+    "model_loading", "scene_loading", "render", "physics", "sim_other", "scan_matching", "mapping",
+    "reasoner_text", "reasoner_vision", "reasoner_map", "planner", "world_model", "i2v", "imagination_other",
+    "recording", "other",
 )
 
 
@@ -82,15 +89,21 @@ class CpuSampler:
         self._thread = threading.Thread(target=self._run, daemon=True)
 
     def _part(self, frame: object) -> str | None:
+        chain = []  # listed parts, innermost first
         f = frame
         while f is not None:
             code = f.f_code  # type: ignore[attr-defined]
             fn = code.co_filename.replace(os.sep, "/")
             for (suffix, name), part in PARTS.items():
                 if code.co_name == name and fn.endswith(suffix):
-                    return part
+                    chain.append(part)
             f = f.f_back  # type: ignore[attr-defined]
-        return None
+        if not chain:
+            return None
+        if chain[0] == "vision":  # the patch encoder: the reasoner's (the observation) or the I2V's
+            outer = [p for p in chain[1:] if p in ("i2v", "imagination_other", "reasoner_map")]
+            return "reasoner_vision" if not outer or outer[0] == "reasoner_map" else outer[0]
+        return chain[0]
 
     def _run(self) -> None:
         last = time.clock_gettime(self.clock)

@@ -189,6 +189,7 @@ def _eval_config(args: argparse.Namespace, sim: SimConfig) -> Any:
         episodes=args.episodes,
         out_dir=args.out,
         workers=args.workers,
+        batch=args.batch,
         seed=args.seed,
         max_steps=args.max_steps,
         task=args.task,
@@ -275,6 +276,14 @@ def _add_eval_args(e: argparse.ArgumentParser) -> None:
         "--task", choices=("r2r", "objectnav"), default=None, help="only this task (default: both)"
     )
     e.add_argument("--workers", type=int, default=1, help="worker processes (default 1; 0 = in process)")
+    e.add_argument(
+        "--batch",
+        type=_positive_int,
+        default=1,
+        metavar="N",
+        help="episodes stepped in lockstep per process, world-model rollouts batched across them "
+        "(default 1; results do not depend on it; docs/throughput.md)",
+    )
     e.add_argument(
         "--backend",
         choices=("local", "ray"),

@@ -47,7 +47,7 @@ import numpy as np
 from robot_nav.agent.agent import VARIANTS, variant_config
 from robot_nav.agent.loop import LatencySummary
 from robot_nav.errors import ConfigError, EpisodeError, RobotNavError
-from robot_nav.harness.components import shared_components, variant_requirements
+from robot_nav.harness.components import ComponentRegistry, shared_components, variant_requirements
 from robot_nav.harness.config import ImaginationOptions, RunConfig, check_goal_signal, check_localization
 from robot_nav.harness.run import RunHooks, execute_run
 from robot_nav.optional import import_ray
@@ -133,6 +133,9 @@ class EvalConfig:
     localization: str = "scan_match"  # [-] harness.config.LOCALIZATIONS: the pose the agent maps with
     # imagination term overrides (--gate-theta, --imagination-selection, --imagination-l1, --sample-steps)
     imagination_options: ImaginationOptions = field(default_factory=lambda: ImaginationOptions())
+    # [episodes] stepped in lockstep in one process, their world-model rollouts batched
+    # (robot_nav.harness.lockstep); 1 = one episode at a time. Results do not depend on it.
+    batch: int = 1
 
     def __post_init__(self) -> None:
         check_goal_signal(self.goal_signal)
@@ -153,7 +156,7 @@ class EvalConfig:
                 variant_config(v)  # ConfigError naming the known variants
         if len(set(self.variants)) != len(self.variants):
             raise ConfigError(f"--variants has duplicates: {','.join(self.variants)}")
-        for name in ("episodes", "workers", "seed", "max_steps"):
+        for name in ("episodes", "workers", "seed", "max_steps", "batch"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ConfigError(f"EvalConfig.{name} must be an int, got {value!r}")
@@ -165,6 +168,8 @@ class EvalConfig:
             raise ConfigError(f"--seed must be >= 0, got {self.seed}")
         if self.max_steps < 1:
             raise ConfigError(f"--max-steps must be >= 1, got {self.max_steps}")
+        if self.batch < 1:
+            raise ConfigError(f"--batch must be >= 1, got {self.batch}")
         if self.task not in (None, "r2r", "objectnav"):
             raise ConfigError(f"--task must be r2r or objectnav, got {self.task!r}")
 
@@ -345,9 +350,12 @@ def _worker_init() -> None:
         pass
 
 
-def run_job(job: EvalJob, hooks: RunHooks | None = None) -> dict[str, Any]:
+def run_job(
+    job: EvalJob, hooks: RunHooks | None = None, components: ComponentRegistry | None = None
+) -> dict[str, Any]:
     """Run one pair; never raises for a failing episode: the error (type + message) is the record.
-    `hooks`: the run's extension points (benchmarks that probe decisions)."""
+    `hooks`: the run's extension points (benchmarks that probe decisions); `components`: where the learned
+    parts come from (None: this process's shared registry; a lockstep batch passes one per episode)."""
     t0 = time.perf_counter()
     base = {
         "version": RECORD_VERSION,
@@ -362,7 +370,7 @@ def run_job(job: EvalJob, hooks: RunHooks | None = None) -> dict[str, Any]:
         "code_sha": code_fingerprint(),
     }
     try:
-        result = execute_run(job.run, job.episode, job.scene_hash, hooks=hooks)
+        result = execute_run(job.run, job.episode, job.scene_hash, hooks=hooks, components=components)
     except Exception as exc:  # recorded, the eval goes on
         tb = traceback.extract_tb(exc.__traceback__)
         where = f"{Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
@@ -534,13 +542,25 @@ def execute_jobs(
     """Run `jobs` on `config`'s backend / workers and yield (job, worker(job)) as each finishes (any order;
     the default worker returns the record). `where` names the results in the error raised when a worker
     process dies. Another `worker` (a picklable module-level function, e.g. one that calls `run_job` with a
-    step hook) runs on the local backend only."""
+    step hook) runs on the local backend only, one episode at a time.
+
+    With `config.batch` > 1 the unit of work is a batch of `batch` jobs stepped in lockstep in one process
+    (`run_batch`): in this process (workers 0), on the process pool (one batch per task) or as one Ray task
+    per batch; a batch's records are yielded when the batch finishes (in this process: as each finishes)."""
     if not jobs:
         return
+    if config.batch > 1 and worker is not run_job:
+        raise ConfigError("a custom eval worker runs one episode at a time (--batch 1)")
     if config.backend == "ray":
         if worker is not run_job:
             raise ConfigError("a custom eval worker runs on the local backend only")
         yield from _run_ray(jobs, config, where)
+    elif config.batch > 1 and config.workers == 0:
+        from robot_nav.harness.lockstep import run_lockstep
+
+        yield from run_lockstep(list(jobs), _lockstep_job, config.batch)
+    elif config.batch > 1:
+        yield from _run_pool_batches(jobs, config, where)
     elif config.workers == 0:
         for job in jobs:
             yield job, worker(job)
@@ -562,6 +582,56 @@ def execute_jobs(
                             "rerun the same command to resume"
                         ) from None
                     yield job, rec
+
+
+def _lockstep_job(job: EvalJob, components: ComponentRegistry) -> dict[str, Any]:
+    return run_job(job, components=components)
+
+
+def run_batch(jobs: Sequence[EvalJob], batch: int | None = None) -> list[dict[str, Any]]:
+    """Run `jobs` in lockstep in this process (at most `batch` at once; None: all) with their world-model
+    rollouts batched (`robot_nav.harness.lockstep`); their records, in job order."""
+    from robot_nav.harness.lockstep import run_lockstep
+
+    jobs = list(jobs)
+    recs: dict[int, dict[str, Any]] = {}
+    for job, rec in run_lockstep(jobs, _lockstep_job, batch or len(jobs)):
+        recs[id(job)] = rec
+    return [recs[id(j)] for j in jobs]
+
+
+def _batch_task(jobs: Sequence[EvalJob]) -> list[dict[str, Any]]:
+    """A pool / Ray task: one lockstep batch (one torch thread)."""
+    _worker_init()
+    return run_batch(jobs)
+
+
+def batches_of(jobs: Sequence[EvalJob], batch: int) -> list[tuple[EvalJob, ...]]:
+    """`jobs` cut into consecutive batches of `batch` (the last one may be smaller)."""
+    return [tuple(jobs[i : i + batch]) for i in range(0, len(jobs), batch)]
+
+
+def _run_pool_batches(
+    jobs: Sequence[EvalJob], config: EvalConfig, where: Path
+) -> Iterable[tuple[EvalJob, dict[str, Any]]]:
+    units = batches_of(jobs, config.batch)
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(
+        max_workers=min(config.workers, len(units)), mp_context=ctx, initializer=_worker_init
+    ) as pool:
+        pending: dict[Future, tuple[EvalJob, ...]] = {pool.submit(_batch_task, u): u for u in units}
+        while pending:
+            finished, _ = wait(set(pending), return_when=FIRST_COMPLETED)
+            for fut in finished:
+                unit = pending.pop(fut)
+                try:
+                    recs = fut.result()
+                except BrokenProcessPool as exc:
+                    raise RobotNavError(
+                        f"a worker process died ({exc}); results so far are in {where}, "
+                        "rerun the same command to resume"
+                    ) from None
+                yield from zip(unit, recs, strict=True)
 
 
 def finish_eval(plan: EvalPlan, n_run: int, t0: float) -> EvalResult:
@@ -603,8 +673,9 @@ def _ray_job(job: EvalJob) -> dict[str, Any]:
 def _run_ray(
     jobs: Sequence[EvalJob], config: EvalConfig, results_path: Path
 ) -> Iterable[tuple[EvalJob, dict[str, Any]]]:
-    """Run `jobs` as Ray tasks (1 CPU each; at most `workers` in flight when workers >= 1) and yield each
-    (job, record) as it finishes; this process stays the only writer of results.jsonl.
+    """Run `jobs` as Ray tasks (1 CPU each; one per job, or one per lockstep batch of `config.batch` jobs;
+    at most `workers` in flight when workers >= 1) and yield each (job, record) as its task finishes; this
+    process stays the only writer of results.jsonl.
 
     Uses the Ray instance already initialised in this process, else `ray.init(address=config.ray_address)`
     (None: start a local one, shut down at the end). Every node needs robot_nav installed (same code)."""
@@ -617,25 +688,28 @@ def _run_ray(
             raise RobotNavError(f"cannot start/join Ray (address {config.ray_address!r}): {exc}") from None
         started = True
     try:
-        task = ray.remote(num_cpus=1, max_retries=1)(_ray_job)
-        limit = config.workers if config.workers >= 1 else len(jobs)
-        queue = list(jobs)
-        pending: dict[Any, EvalJob] = {}
+        batched = config.batch > 1
+        task = ray.remote(num_cpus=1, max_retries=1)(_batch_task if batched else _ray_job)
+        units: list[tuple[EvalJob, ...]] = batches_of(jobs, config.batch) if batched else [(j,) for j in jobs]
+        limit = config.workers if config.workers >= 1 else len(units)
+        queue = list(units)
+        pending: dict[Any, tuple[EvalJob, ...]] = {}
         while queue or pending:
             while queue and len(pending) < limit:
-                job = queue.pop(0)
-                pending[task.remote(job)] = job
+                unit = queue.pop(0)
+                pending[task.remote(unit if batched else unit[0])] = unit
             finished, _ = ray.wait(list(pending), num_returns=1)
             for ref in finished:
-                job = pending.pop(ref)
+                unit = pending.pop(ref)
                 try:
-                    rec = ray.get(ref)
+                    out = ray.get(ref)
                 except Exception as exc:  # a worker died (run_job itself never raises for an episode)
+                    job = unit[0]
                     raise RobotNavError(
                         f"a Ray task died on {job.episode.episode_id}/{job.variant} ({type(exc).__name__}: "
                         f"{exc}); results so far are in {results_path}, rerun the same command to resume"
                     ) from None
-                yield job, rec
+                yield from zip(unit, out if batched else [out], strict=True)
     finally:
         if started:
             ray.shutdown()
@@ -871,6 +945,7 @@ __all__ = [
     "EvalPlan",
     "EvalResult",
     "ResultWriter",
+    "batches_of",
     "code_fingerprint",
     "episode_fingerprint",
     "execute_jobs",
@@ -881,6 +956,7 @@ __all__ = [
     "markdown_table",
     "plan_eval",
     "read_results",
+    "run_batch",
     "run_eval",
     "run_job",
     "select_episodes",
