@@ -68,9 +68,22 @@ PARTS: dict[tuple[str, str], str] = {
     ("harness/run.py", "execute_run"): "other",
 }
 PART_NAMES = (
-    "model_loading", "scene_loading", "render", "physics", "sim_other", "scan_matching", "mapping",
-    "reasoner_text", "reasoner_vision", "reasoner_map", "planner", "world_model", "i2v", "imagination_other",
-    "recording", "other",
+    "model_loading",
+    "scene_loading",
+    "render",
+    "physics",
+    "sim_other",
+    "scan_matching",
+    "mapping",
+    "reasoner_text",
+    "reasoner_vision",
+    "reasoner_map",
+    "planner",
+    "world_model",
+    "i2v",
+    "imagination_other",
+    "recording",
+    "other",
 )
 
 
@@ -153,15 +166,26 @@ def _child(variant: str, episode_ids: list[str], split: str, max_steps: int, que
         ep = find_episode(split, eid)
         seed = episode_seed(split, eid, variant, 0)
         cfg = RunConfig(
-            episode_id=eid, split=split, variant=variant, seed=seed, max_steps=max_steps,
+            episode_id=eid,
+            split=split,
+            variant=variant,
+            seed=seed,
+            max_steps=max_steps,
             sim=SimConfig(render_segmentation=False),
         )
         steps: list[dict[str, float]] = []
 
         def on_step(_ctx: object, info: object, steps: list = steps) -> None:
             t = info.timings  # type: ignore[attr-defined]
-            row = {"mapping": t.mapping_s, "reasoner": t.reasoner_s, "planning": t.planning_s,
-                   "scoring": t.scoring_s, "total": t.total_s, "rollout": 0.0, "i2v": 0.0}
+            row = {
+                "mapping": t.mapping_s,
+                "reasoner": t.reasoner_s,
+                "planning": t.planning_s,
+                "scoring": t.scoring_s,
+                "total": t.total_s,
+                "rollout": 0.0,
+                "i2v": 0.0,
+            }
             for d in info.term_debug:  # type: ignore[attr-defined]
                 if d is not None and hasattr(d, "rollout_s"):
                     row["rollout"] += d.rollout_s
@@ -179,26 +203,32 @@ def _child(variant: str, episode_ids: list[str], split: str, max_steps: int, que
         total = sum(sampler.parts.values())
         n = len(steps)
         per_dec = {k: round(sum(s[k] for s in steps) / max(n, 1), 5) for k in steps[0]} if steps else {}
-        rows.append({
-            "episode_id": eid,
-            "decisions": result.steps,
-            "stop_reason": result.stop_reason,
-            "success": None if result.metrics is None else result.metrics.success,
-            "episode_cpu_s": round(cpu_episode, 3),
-            "sampled_cpu_s": round(total, 3),
-            "samples": sampler.samples,
-            "parts_cpu_s": parts,
-            "parts_share": {k: round(v / total, 4) for k, v in sampler.parts.items()} if total else {},
-            "cpu_s_per_decision": {k: round(v / max(result.steps, 1), 5) for k, v in sampler.parts.items()},
-            "per_decision_wall_timings_s": per_dec,
-        })
-    queue.put({  # type: ignore[attr-defined]
-        "variant": variant,
-        "process_start_s": round(cpu_import, 3),
-        "process_start_before_imports_s": round(cpu_start, 3),
-        "model_loading_s": round(cpu_models - cpu_import, 3),
-        "episodes": rows,
-    })
+        rows.append(
+            {
+                "episode_id": eid,
+                "decisions": result.steps,
+                "stop_reason": result.stop_reason,
+                "success": None if result.metrics is None else result.metrics.success,
+                "episode_cpu_s": round(cpu_episode, 3),
+                "sampled_cpu_s": round(total, 3),
+                "samples": sampler.samples,
+                "parts_cpu_s": parts,
+                "parts_share": {k: round(v / total, 4) for k, v in sampler.parts.items()} if total else {},
+                "cpu_s_per_decision": {
+                    k: round(v / max(result.steps, 1), 5) for k, v in sampler.parts.items()
+                },
+                "per_decision_wall_timings_s": per_dec,
+            }
+        )
+    queue.put(
+        {  # type: ignore[attr-defined]
+            "variant": variant,
+            "process_start_s": round(cpu_import, 3),
+            "process_start_before_imports_s": round(cpu_start, 3),
+            "model_loading_s": round(cpu_models - cpu_import, 3),
+            "episodes": rows,
+        }
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -221,8 +251,8 @@ def main(argv: list[str] | None = None) -> int:
         "split": args.split,
         "max_steps": args.max_steps,
         "episode_ids": ids,
-        "note": "CPU seconds (thread CPU clock, one torch thread); the machine is shared: CPU time and shares "
-        "are robust to load, wall time is not",
+        "note": "CPU seconds (thread CPU clock, one torch thread); the machine is shared: CPU time and "
+        "shares are robust to load, wall time is not",
         "variants": {},
     }
     for v in args.variants.split(","):
