@@ -141,7 +141,7 @@ def test_lockstep_eval_records_equal_the_episode_at_a_time_records(tmp_path: Pat
         variants=("vistav2", "vlfm"),
         episodes=len(eps),
         workers=0,
-        max_steps=16,
+        max_steps=26,
         progress=False,
         episode_list=eps,
     )
@@ -158,3 +158,27 @@ def test_lockstep_eval_records_equal_the_episode_at_a_time_records(tmp_path: Pat
             assert _text(a[key]) == _text(b[key]), (a["episode_id"], a["variant"], key)
         imagined += (a.get("imagination") or {}).get("decisions", 0) or 0
     assert imagined > 0  # the world model ran (the comparison covers rollouts, not only the spin)
+
+
+@pytest.mark.slow
+def test_pool_batches_and_in_process_batches_give_the_episode_at_a_time_records(tmp_path: Path) -> None:
+    from tests.harness.test_eval import fresh_episodes
+
+    eps = fresh_episodes(2, 1)
+    kw = dict(
+        split="val_unseen",
+        variants=("frontier",),
+        episodes=len(eps),
+        max_steps=6,
+        progress=False,
+        grounding=False,
+        episode_list=eps,
+    )
+    run_eval(EvalConfig(out_dir=tmp_path / "one", workers=1, **kw))
+    run_eval(EvalConfig(out_dir=tmp_path / "pool", workers=1, batch=2, **kw))  # batches of 2 and 1
+    one, pool = _records(tmp_path / "one"), _records(tmp_path / "pool")
+    assert [r["episode_id"] for r in one] == [r["episode_id"] for r in pool] and len(one) == 3
+    for a, b in zip(one, pool, strict=True):
+        assert {k: _text(v) for k, v in a.items() if k not in TIMING} == {
+            k: _text(v) for k, v in b.items() if k not in TIMING
+        }
