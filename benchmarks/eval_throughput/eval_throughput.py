@@ -109,7 +109,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=int, default=500)
     ap.add_argument("--work", type=Path, default=Path("/tmp/eval_throughput"), help="eval directories")
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/eval_throughput/throughput.json"))
+    ap.add_argument(
+        "--merge", type=Path, nargs="+", help="only merge these result files (one per variant) into --out"
+    )
     args = ap.parse_args(argv)
+    if args.merge:
+        merged: dict[str, object] = {"merged_from": [str(p) for p in args.merge], "runs": {}}
+        for path in args.merge:
+            part = json.loads(path.read_text())
+            for k, v in part.items():
+                if isinstance(v, dict) and "speedup" in v:
+                    merged[k] = v
+                else:
+                    merged["runs"].setdefault(path.name, {})[k] = v  # type: ignore[union-attr]
+        args.out.write_text(json.dumps(merged, indent=2) + "\n")
+        return 0
     import torch
 
     torch.set_num_threads(1)

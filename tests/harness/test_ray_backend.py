@@ -148,3 +148,18 @@ def test_collect_chunks_on_ray_equal_local_chunks_and_merge(tmp_path: Path, ray_
     np.testing.assert_allclose(st.std, a.std(0), rtol=1e-4, atol=1e-6)
     np.testing.assert_allclose(st.abs_mean, np.abs(a).mean(0), rtol=1e-5, atol=1e-7)
     assert next(iter(WindowDataset(tmp_path / "ray", 4, 2))).frames.shape[1:] == (4, 16, 16)
+
+
+@pytest.mark.slow
+def test_eval_on_ray_runs_lockstep_batches_with_the_local_records(tmp_path: Path, ray_local) -> None:
+    eps = _episodes()
+    res = run_eval(_cfg(tmp_path / "ray", eps, backend="ray", workers=2, batch=2))  # tasks of 2 and 1 pairs
+    assert (res.n_pairs, res.n_run, res.n_failed) == (3, 3, 0)
+    run_eval(_cfg(tmp_path / "local", eps, workers=0))
+    ray_recs, local_recs = _by_key(tmp_path / "ray"), _by_key(tmp_path / "local")
+    assert set(ray_recs) == set(local_recs)
+    for k, a in ray_recs.items():
+        b = local_recs[k]
+        assert a["steps"] == b["steps"] and a["stop_reason"] == b["stop_reason"]
+        num = {x: v for x, v in a["metrics"].items() if isinstance(v, float)}
+        assert {x: b["metrics"][x] for x in num} == pytest.approx(num, rel=1e-9, abs=1e-9)
