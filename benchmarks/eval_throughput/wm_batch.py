@@ -1,7 +1,8 @@
 """What batching across episodes buys the learned parts: CPU time per episode-decision of the shipped world
 model's rollout (K=8 candidates x S=2 samples, H=4) when E episodes' requests run as one `rollout_many`
 call, the VAE encoding of one new frame per episode, and the language patch encoder on one observation per
-episode; and whether the batched results equal the one-at-a-time ones (max |difference|).
+episode; whether the batched results equal the one-at-a-time ones (max |difference|); and the share of a
+single rollout's CPU time per torch op (`rollout_op_share`, torch.profiler self CPU time).
 
     python benchmarks/eval_throughput/wm_batch.py --episodes 1,2,4,8 --repeats 3 \
         --out benchmarks/results/eval_throughput/wm_batch.json
@@ -105,8 +106,19 @@ def main(argv: list[str] | None = None) -> int:
         }
         rows.append(row)
         print(json.dumps(row), flush=True)
+    # where one K=8 x S=2 rollout's CPU goes, by torch op (self CPU time, torch.profiler)
+    from torch.profiler import ProfilerActivity, profile
+
+    r0 = requests(1)[0]
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        wm.rollout(r0.context, r0.actions, r0.text, 2, None, 2, r0.generator)
+    ops = sorted(prof.key_averages(), key=lambda e: -e.self_cpu_time_total)
+    total = sum(e.self_cpu_time_total for e in ops)
+    op_share = {e.key: round(e.self_cpu_time_total / total, 4) for e in ops[:12]}
+    print(json.dumps(op_share), flush=True)
     out = {
         "command": "python " + " ".join(sys.argv),
+        "rollout_op_share": op_share,
         "cpu_model": next(
             (
                 ln.partition(":")[2].strip()
