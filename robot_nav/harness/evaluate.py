@@ -558,7 +558,7 @@ def execute_jobs(
     elif config.batch > 1 and config.workers == 0:
         from robot_nav.harness.lockstep import run_lockstep
 
-        yield from run_lockstep(list(jobs), _lockstep_job, config.batch)
+        yield from run_lockstep(list(jobs), _lockstep_job, config.batch, prepare=_prepare_lockstep_job)
     elif config.batch > 1:
         yield from _run_pool_batches(jobs, config, where)
     elif config.workers == 0:
@@ -588,6 +588,21 @@ def _lockstep_job(job: EvalJob, components: ComponentRegistry) -> dict[str, Any]
     return run_job(job, components=components)
 
 
+def _prepare_lockstep_job(job: EvalJob, components: ComponentRegistry) -> None:
+    """Reset the episode's reasoner and imagination term with its instruction (in episode order, before its
+    thread starts): shared caches (the sentence encoder's phrase embeddings, whose last bits depend on the
+    batch a phrase was first encoded in) then fill in the order of the episode-at-a-time path."""
+    cfg = variant_config(job.variant)
+    text = job.episode.instruction.instruction_text
+    try:
+        if job.run.grounding or cfg.prior is not None:
+            components.load("reasoner", job.variant, job.run.goal_signal).reset(text)
+        if cfg.use_imagination:
+            components.load("imagination", job.variant, imagination=job.run.imagination_options).reset(text)
+    except RobotNavError:
+        pass  # the run itself records why the component is missing
+
+
 def run_batch(jobs: Sequence[EvalJob], batch: int | None = None) -> list[dict[str, Any]]:
     """Run `jobs` in lockstep in this process (at most `batch` at once; None: all) with their world-model
     rollouts batched (`robot_nav.harness.lockstep`); their records, in job order."""
@@ -595,7 +610,7 @@ def run_batch(jobs: Sequence[EvalJob], batch: int | None = None) -> list[dict[st
 
     jobs = list(jobs)
     recs: dict[int, dict[str, Any]] = {}
-    for job, rec in run_lockstep(jobs, _lockstep_job, batch or len(jobs)):
+    for job, rec in run_lockstep(jobs, _lockstep_job, batch or len(jobs), prepare=_prepare_lockstep_job):
         recs[id(job)] = rec
     return [recs[id(j)] for j in jobs]
 

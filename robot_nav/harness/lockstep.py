@@ -15,7 +15,10 @@ to the next, without a global decision barrier.
 Results equal the episode-at-a-time path: each episode keeps its own noise generator (the term seeds its
 own per episode), its own context and text, and `rollout_many` computes every per-episode part at the same
 batch size as a lone rollout; what remains batch-size dependent is the denoiser's GEMMs, and those are
-bit-identical here (tests/harness/test_lockstep.py compares the records field by field).
+bit-identical here (tests/harness/test_lockstep.py compares the records field by field). The sentence
+encoder's cache is shared: a phrase's embedding depends in its last bits (~1e-7) on the batch it was first
+encoded in, so the eval resets every episode's language components in episode order before its thread
+starts (`run_lockstep(prepare=...)`), which fills the cache as the episode-at-a-time path does.
 """
 
 from __future__ import annotations
@@ -222,11 +225,15 @@ def run_lockstep(
     run_one: Callable[[T, ComponentRegistry], R],
     batch: int,
     components: LockstepComponents | None = None,
+    prepare: Callable[[T, ComponentRegistry], None] | None = None,
 ) -> Iterator[tuple[T, R]]:
     """Run `run_one(item, registry)` for every item, at most `batch` at once in threads of this process
     (a finished episode's slot goes to the next item), and yield (item, result) as each finishes.
-    `run_one` must not raise for a failing item (the eval's `run_job` records the error instead); if it
-    does, the exception is re-raised here after the running items finish."""
+    `prepare(item, registry)` runs in this thread, in item order, just before the item's thread starts
+    (the eval resets the episode's language components there, so that shared caches fill in episode order,
+    as they do one episode at a time). `run_one` must not raise for a failing item (the eval's `run_job`
+    records the error instead); if it does, the exception is re-raised here after the running items
+    finish."""
     if batch < 1:
         raise ConfigError(f"lockstep batch must be >= 1, got {batch}")
     if not items:
@@ -234,8 +241,7 @@ def run_lockstep(
     comps = components if components is not None else LockstepComponents()
     done: queue.Queue[tuple[int, Any, BaseException | None]] = queue.Queue()
 
-    def worker(i: int) -> None:
-        reg = comps.for_episode()
+    def worker(i: int, reg: ComponentRegistry) -> None:
         try:
             res = run_one(items[i], reg)
         except BaseException as exc:
@@ -249,7 +255,15 @@ def run_lockstep(
     error: BaseException | None = None
     while next_i < len(items) or running:
         while next_i < len(items) and running < batch and error is None:
-            threading.Thread(target=worker, args=(next_i,), daemon=True, name=f"lockstep-{next_i}").start()
+            reg = comps.for_episode()
+            try:
+                if prepare is not None:
+                    prepare(items[next_i], reg)
+            except BaseException:
+                comps.release(reg)
+                raise
+            name = f"lockstep-{next_i}"
+            threading.Thread(target=worker, args=(next_i, reg), daemon=True, name=name).start()
             next_i += 1
             running += 1
         if not running:
