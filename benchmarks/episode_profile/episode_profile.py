@@ -1,7 +1,7 @@
 """Where the CPU time of a whole episode goes, per variant: one episode per variant in a fresh process.
 
     python benchmarks/episode_profile/episode_profile.py --variants frontier,vlfm,vistav2 --episodes 1 \
-        --max-steps 60 --out benchmarks/results/episode_profile/profile.json
+        --max-steps 500 --out benchmarks/results/episode_profile/profile.json
 
 Every variant runs in its own child process (spawn), so that the first part of the breakdown is what a
 fresh eval worker pays before its first episode: interpreter start + imports (`process_start_s`: CPU time
@@ -11,7 +11,7 @@ segmentation, scan matching on) then runs under a CPU-time sampling profiler (`C
 thread's CPU clock is read and the CPU time since the last sample is charged to the innermost function of
 the stack that names a part; `other` is the rest of the episode: harness, metrics, the stop rule):
 
-    render         pybullet.getCameraImage               physics       pybullet.stepSimulation
+    render         SimRobot._render (TinyRenderer)       physics       SimRobot._step_physics (+ contacts)
     scene_loading  SimRobot.connect + scene resolution (PyBullet world, meshes)
     sim_other      SimRobot.observe/apply minus those    scan_matching ScanMatcher.correct
     mapping        Mapper.update
