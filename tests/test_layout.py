@@ -72,12 +72,18 @@ def test_no_module_uses_another_modules_private_names_or_monkeypatches():
     assert not offences, "make the name public in its module:\n" + "\n".join(offences)
 
 
+# documented standard-library functions whose names start with an underscore
+STDLIB_UNDERSCORE = frozenset({"sys._current_frames", "sys._getframe"})
+
+
 def test_benchmarks_touch_no_private_attribute():
     """A benchmark reads what the package makes public: no `obj._x` on package objects (only `self._x`)."""
     offences = []
     for path in sorted((ROOT / "benchmarks").rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
             if isinstance(node, ast.Attribute) and _private(node.attr):
+                if ast.unparse(node) in STDLIB_UNDERSCORE:
+                    continue
                 if not (isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")):
                     offences.append(f"{path.relative_to(ROOT)}:{node.lineno}: {ast.unparse(node)}")
     assert not offences, "\n".join(offences)
