@@ -29,6 +29,14 @@ Design (docs/robot.md has the argument in full):
    too. Every sample of every step is checked.
 5. Invalid input never passes: `Action` rejects NaN/inf at construction; `step_raw` maps any invalid
    number to STOP (a jerk-limited deceleration) and counts it in `LimiterStats.invalid_inputs`.
+6. Nothing escapes: limits the limiter cannot honour (not finite, or so small that a full reversal would
+   outlast `MAX_PROFILE_DURATION`, or so far apart that Ruckig's arithmetic breaks) are refused at
+   construction with a `ConfigError` naming the flag. If Ruckig still fails at run time (an error result, a
+   `RuckigError`, an unknown result code) or neither plan passes the sample check, the step falls back to
+   the safe braking profile: each wheel decelerates to standstill on its own closed-form time-optimal
+   jerk-limited profile (no Ruckig involved), counted in `LimiterStats.braking_fallbacks`. An accepted state
+   always has its braking velocity inside the wheel-speed box (checked with every plan), so that braking
+   profile never leaves the limits.
 """
 
 from __future__ import annotations
@@ -45,6 +53,8 @@ from robot_nav.robot.spec import RobotSpec
 from robot_nav.robot.types import Action, InvalidActionError, VelocityProfile
 
 _REL_TOL = 1e-6  # relative tolerance of the sample checks (floating point of Ruckig's polynomials)
+MAX_PROFILE_DURATION = 1000.0  # [s] longest worst-case wheel profile (a full reversal) the limiter accepts
+MIN_TIME_SCALE = 1e-4  # [s] shortest accepted W/A and A/J (below it Ruckig's phases are rounding noise)
 
 
 @dataclass(frozen=True)
@@ -81,7 +91,8 @@ class LimiterStats:
     fallbacks: int = 0  # steps re-planned with per-wheel (unsynchronised) profiles after a failed check
     invalid_inputs: int = 0  # step_raw inputs that were not finite / kappa <= 0, mapped to STOP
     kappa_clamped: int = 0  # steps outside [min_step_duration, max_step_duration], clamped into it
-    ruckig_errors: int = 0  # Ruckig calculation results other than Working/Finished
+    ruckig_errors: int = 0  # Ruckig calculation results other than Working/Finished, or exceptions
+    braking_fallbacks: int = 0  # steps replaced by the closed-form braking profile (Ruckig failed)
     violations: int = 0  # samples that still broke a limit after the fallback (should stay 0)
 
 
@@ -139,6 +150,9 @@ class Limiter:
         )  # [rad/s]
         self.wheel_accel_max = min(spec.a_max / r, spec.alpha_max * b / (2.0 * r))  # [rad/s^2]
         self.wheel_jerk_max = min(spec.j_max / r, spec.jerk_omega_max * b / (2.0 * r))  # [rad/s^3]
+        problem = wheel_limits_problem(self.wheel_speed_eff, self.wheel_accel_max, self.wheel_jerk_max)
+        if problem is not None:
+            raise ConfigError(f"{spec.name}: the limiter cannot honour these limits: {problem}")
         self._otg = Ruckig(2)
         self._inp = InputParameter(2)
         self._inp.control_interface = ControlInterface.Velocity
@@ -191,7 +205,10 @@ class Limiter:
         if action.stop:
             v_cmd, w_cmd = 0.0, 0.0
         else:
-            v_cmd, w_cmd = action_to_twist(action, self.spec, self.control_dt, self.heading_weight)
+            try:
+                v_cmd, w_cmd = action_to_twist(action, self.spec, self.control_dt, self.heading_weight)
+            except (ArithmeticError, ValueError):  # overflow of a huge action: treated as invalid
+                v_cmd, w_cmd = math.nan, math.nan
         return self._plan(v_cmd, w_cmd, duration, stop=action.stop)
 
     def _duration(self, kappa: float) -> float:
@@ -219,9 +236,10 @@ class Limiter:
     def stop_profile(self) -> VelocityProfile:
         """Decelerate to standstill within the limits; the profile lasts until v = omega = 0 exactly."""
         self._setup(0.0, 0.0, Synchronization.Phase)
-        res = self._otg.calculate(self._inp, self._traj)
-        duration = self._traj.duration if res in (Result.Working, Result.Finished) else 0.0
-        duration = max(duration, self.sample_dt)
+        ok = self._calculate()
+        duration = self._traj.duration if ok else self._braking_duration()
+        duration = max(duration, self.sample_dt) if math.isfinite(duration) else self.max_step_duration
+        duration = min(duration, MAX_PROFILE_DURATION)
         n = max(1, math.ceil(duration / self.sample_dt - 1e-9))
         return self._plan(0.0, 0.0, n * self.sample_dt, stop=True)
 
@@ -244,25 +262,59 @@ class Limiter:
         dt = duration / n
         times = dt * np.arange(1, n + 1)
         profile = None
+        ok = False
         for sync in (Synchronization.Phase, Synchronization.No):
             self._setup(wl_t, wr_t, sync)
-            res = self._otg.calculate(self._inp, self._traj)
-            if res not in (Result.Working, Result.Finished):
-                self.stats.ruckig_errors += 1
+            if not self._calculate():
                 continue
-            profile, end, ok = self._sample(times, dt, v_cmd, w_cmd, stop)
+            try:
+                profile, end, ok = self._sample(times, dt, v_cmd, w_cmd, stop)
+            except Exception:
+                profile, ok = None, False
             if ok:
                 break
             if sync == Synchronization.Phase:
                 self.stats.fallbacks += 1
-        if profile is None:  # Ruckig failed in both modes: should not happen with valid limits
-            raise RuntimeError(f"Ruckig could not plan from {self._state} to wheel speeds ({wl_t}, {wr_t})")
-        if not ok:
-            self.stats.violations += int(self._count_violations(profile))
+        if not ok:  # Ruckig failed or neither plan passed the checks: the closed-form braking profile
+            self.stats.braking_fallbacks += 1
+            profile, end = self._braking(times, dt, v_cmd, w_cmd)
+            self.stats.violations += self._count_violations(profile)
+        assert profile is not None
         self._state = end
         self.stats.steps += 1
         self.stats.samples += profile.n
         return profile
+
+    def _calculate(self) -> bool:
+        """Run Ruckig on the current input; False (counted) on an error result or any exception."""
+        try:
+            res = self._otg.calculate(self._inp, self._traj)
+        except Exception:
+            self.stats.ruckig_errors += 1
+            return False
+        if res not in (Result.Working, Result.Finished) or not math.isfinite(self._traj.duration):
+            self.stats.ruckig_errors += 1
+            return False
+        return True
+
+    def _braking_duration(self) -> float:
+        """[s] time the closed-form braking profile needs to bring both wheels to standstill."""
+        s = self._state
+        return max(
+            _brake_time(w, a, self.wheel_accel_max, self.wheel_jerk_max)
+            for w, a in ((s.wl, s.al), (s.wr, s.ar))
+        )
+
+    def _braking(
+        self, times: np.ndarray, dt: float, v_cmd: float, w_cmd: float
+    ) -> tuple[VelocityProfile, _State]:
+        """The safe braking profile: each wheel decelerates to 0 on its own time-optimal jerk-limited
+        profile."""
+        s = self._state
+        A, J = self.wheel_accel_max, self.wheel_jerk_max
+        wl, al = _brake_samples(s.wl, s.al, A, J, times)
+        wr, ar = _brake_samples(s.wr, s.ar, A, J, times)
+        return self._profile(times, dt, wl, wr, al, ar, v_cmd, w_cmd, True)[:2]
 
     def _sample(
         self, times: np.ndarray, dt: float, v_cmd: float, w_cmd: float, stop: bool
@@ -277,6 +329,21 @@ class Limiter:
             _, vel, acc = at(float(t))
             wl[k], wr[k] = vel
             al[k], ar[k] = acc
+        return self._profile(times, dt, wl, wr, al, ar, v_cmd, w_cmd, stop)
+
+    def _profile(
+        self,
+        times: np.ndarray,
+        dt: float,
+        wl: np.ndarray,
+        wr: np.ndarray,
+        al: np.ndarray,
+        ar: np.ndarray,
+        v_cmd: float,
+        w_cmd: float,
+        stop: bool,
+    ) -> tuple[VelocityProfile, _State, bool]:
+        """Body-space profile of sampled wheel states, its end state and whether every check passed."""
         r, b = self._r, self._b
         v = 0.5 * r * (wl + wr)
         omega = r * (wr - wl) / b
@@ -317,16 +384,114 @@ class Limiter:
         return profile, end, ok
 
     def _exact_ok(self, wl: np.ndarray, wr: np.ndarray, al: np.ndarray, ar: np.ndarray) -> bool:
+        """Exact wheel states inside the box, and the end state's braking velocity too (so that the
+        closed-form braking profile from it stays inside the limits)."""
         tol = 1.0 + _REL_TOL
+        cap, acap, J = (
+            self.wheel_speed_eff * tol + 1e-12,
+            self.wheel_accel_max * tol + 1e-12,
+            self.wheel_jerk_max,
+        )
+        brake_l = wl[-1] + al[-1] * abs(al[-1]) / (2.0 * J)
+        brake_r = wr[-1] + ar[-1] * abs(ar[-1]) / (2.0 * J)
         return bool(
-            np.all(np.abs(wl) <= self.wheel_speed_eff * tol + 1e-12)
-            and np.all(np.abs(wr) <= self.wheel_speed_eff * tol + 1e-12)
-            and np.all(np.abs(al) <= self.wheel_accel_max * tol + 1e-12)
-            and np.all(np.abs(ar) <= self.wheel_accel_max * tol + 1e-12)
+            np.all(np.abs(wl) <= cap)
+            and np.all(np.abs(wr) <= cap)
+            and np.all(np.abs(al) <= acap)
+            and np.all(np.abs(ar) <= acap)
+            and abs(brake_l) <= cap
+            and abs(brake_r) <= cap
         )
 
     def _count_violations(self, p: VelocityProfile) -> int:
         return int(np.count_nonzero(violation_mask(p, self.limits)))
+
+
+def wheel_limits_problem(wheel_speed: float, wheel_accel: float, wheel_jerk: float) -> str | None:
+    """Why the limiter cannot honour wheel-space limits W [rad/s], A [rad/s^2], J [rad/s^3] (None: it can).
+
+    Refused: non-finite or non-positive values; a worst-case profile (full reversal -W -> +W starting at
+    full acceleration the wrong way) longer than MAX_PROFILE_DURATION; time scales W/A or A/J shorter than
+    MIN_TIME_SCALE (Ruckig's phase arithmetic loses its precision there).
+    """
+    for label, value in (
+        ("wheel speed", wheel_speed),
+        ("wheel acceleration", wheel_accel),
+        ("wheel jerk", wheel_jerk),
+    ):
+        if not (math.isfinite(value) and value > 0):
+            return f"{label} bound {value!r} is not finite and > 0"
+    t_speed, t_jerk = wheel_speed / wheel_accel, wheel_accel / wheel_jerk
+    worst = 2.0 * t_speed + 4.0 * t_jerk
+    if not worst <= MAX_PROFILE_DURATION:
+        return (
+            f"a full speed reversal would take {worst:.3g} s (> {MAX_PROFILE_DURATION:g} s; wheel speed "
+            f"{wheel_speed:.4g} rad/s, acceleration {wheel_accel:.4g} rad/s^2, "
+            f"jerk {wheel_jerk:.4g} rad/s^3): "
+            "lower --wheel-speed-max / --v-max or raise --a-max / --j-max"
+        )
+    if t_speed < MIN_TIME_SCALE:
+        return (
+            f"full wheel speed {wheel_speed:.4g} rad/s is reached in {t_speed:.3g} s "
+            f"(< {MIN_TIME_SCALE:g} s) "
+            f"at acceleration {wheel_accel:.4g} rad/s^2: lower --a-max or raise --wheel-speed-max"
+        )
+    if t_jerk < MIN_TIME_SCALE:
+        return (
+            f"full wheel acceleration {wheel_accel:.4g} rad/s^2 is reached in {t_jerk:.3g} s "
+            f"(< {MIN_TIME_SCALE:g} s) at jerk {wheel_jerk:.4g} rad/s^3: lower --j-max or raise --a-max"
+        )
+    return None
+
+
+def _brake_phases(w0: float, a0: float, A: float, J: float) -> tuple[float, float, float, float, float]:
+    """Closed-form time-optimal jerk-limited 1-DoF profile from (w0, a0) to (0, 0).
+
+    Returns (d, a0', ap, t1, t2) in the frame mirrored so that the profile accelerates (d = +1 or -1):
+    jerk +J for t1 (a0' -> ap), hold ap for t2, jerk -J for ap / J (ap -> 0).
+    """
+    a0 = min(max(a0, -A), A)
+    brake = w0 + a0 * abs(a0) / (2.0 * J)
+    d = 1.0 if brake <= 0.0 else -1.0
+    w0, a0 = d * w0, d * a0  # mirrored: the target 0 is at or above the braking velocity
+    ap = math.sqrt(max(0.0, 0.5 * a0 * a0 - J * w0))
+    t2 = 0.0
+    if ap > A:
+        ap = A
+        t2 = max(0.0, (-w0 - (2.0 * A * A - a0 * a0) / (2.0 * J)) / A)
+    t1 = max(0.0, (ap - a0) / J)
+    return d, a0, ap, t1, t2
+
+
+def _brake_time(w0: float, a0: float, A: float, J: float) -> float:
+    _d, _a0, ap, t1, t2 = _brake_phases(w0, a0, A, J)
+    return t1 + t2 + ap / J
+
+
+def _brake_samples(
+    w0: float, a0: float, A: float, J: float, times: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(velocity, acceleration) of the braking profile at `times` (held at standstill once it ends)."""
+    d, a0m, ap, t1, t2 = _brake_phases(w0, a0, A, J)
+    w0m = d * w0
+    t3 = ap / J
+    w1 = w0m + a0m * t1 + 0.5 * J * t1 * t1
+    w2 = w1 + ap * t2
+    t = np.asarray(times, dtype=float)
+    vel = np.zeros_like(t)
+    acc = np.zeros_like(t)
+    p1 = t <= t1
+    vel[p1] = w0m + a0m * t[p1] + 0.5 * J * t[p1] ** 2
+    acc[p1] = a0m + J * t[p1]
+    p2 = (t > t1) & (t <= t1 + t2)
+    vel[p2] = w1 + ap * (t[p2] - t1)
+    acc[p2] = ap
+    p3 = (t > t1 + t2) & (t < t1 + t2 + t3)
+    u = t[p3] - t1 - t2
+    vel[p3] = w2 + ap * u - 0.5 * J * u * u
+    acc[p3] = ap - J * u
+    # after the profile: standstill (vel, acc stay 0)
+    return d * vel, d * acc
 
 
 def violation_mask(p: VelocityProfile, limits: LimiterLimits, rel_tol: float = _REL_TOL) -> np.ndarray:
