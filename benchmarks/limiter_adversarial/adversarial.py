@@ -24,6 +24,7 @@ import argparse
 import json
 import math
 import platform
+import subprocess
 import sys
 import time
 import traceback
@@ -228,12 +229,27 @@ def _write(
         "first_violation": viol,
         "cpu": _cpu_name(),
         "python": sys.version.split()[0],
+        "code_sha": _code_sha(),
         "done": totals["commands"] >= target,
     }
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(record, indent=1))
     tmp.replace(path)
     return record
+
+
+def _code_sha() -> str | None:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            check=False,
+        )
+    except OSError:
+        return None
+    return out.stdout.strip() or None
 
 
 def _cpu_name() -> str:
