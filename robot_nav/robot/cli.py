@@ -48,6 +48,12 @@ def add_robot_args(parser: argparse.ArgumentParser) -> None:
         "--wheel-joints", default=None, metavar="LEFT,RIGHT", help="wheel joint names (default: auto)"
     )
     g.add_argument("--camera-frame", default=None, metavar="NAME", help="camera frame (default: auto)")
+    g.add_argument(
+        "--wheel-radius",
+        type=_positive_float,
+        default=None,
+        help="[m] override (default: collision geometry)",
+    )
     g.add_argument("--v-max", type=_positive_float, default=None, help="[m/s] override")
     g.add_argument("--omega-max", type=_positive_float, default=None, help="[rad/s] override")
     g.add_argument("--wheel-speed-max", type=_positive_float, default=None, help="[rad/s] override")
@@ -69,6 +75,7 @@ def robot_config_from_args(args: argparse.Namespace) -> RobotConfig:
             kwargs[flag] = getattr(args, flag)
     return RobotConfig(
         wheel_joints=joints,
+        wheel_radius=getattr(args, "wheel_radius", None),
         camera_frame=getattr(args, "camera_frame", None),
         v_max=getattr(args, "v_max", None),
         omega_max=getattr(args, "omega_max", None),

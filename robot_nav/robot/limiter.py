@@ -49,12 +49,20 @@ from ruckig import ControlInterface, InputParameter, Result, Ruckig, Synchroniza
 
 from robot_nav.errors import ConfigError
 from robot_nav.robot.kinematics import action_to_twist
-from robot_nav.robot.spec import RobotSpec
+from robot_nav.robot.spec import MAX_PROFILE_DURATION, MIN_TIME_SCALE, RobotSpec, wheel_limits_problem
 from robot_nav.robot.types import Action, InvalidActionError, VelocityProfile
 
+__all__ = [
+    "MAX_PROFILE_DURATION",
+    "MIN_TIME_SCALE",
+    "Limiter",
+    "LimiterLimits",
+    "LimiterStats",
+    "violation_mask",
+    "wheel_limits_problem",
+]
+
 _REL_TOL = 1e-6  # relative tolerance of the sample checks (floating point of Ruckig's polynomials)
-MAX_PROFILE_DURATION = 1000.0  # [s] longest worst-case wheel profile (a full reversal) the limiter accepts
-MIN_TIME_SCALE = 1e-4  # [s] shortest accepted W/A and A/J (below it Ruckig's phases are rounding noise)
 
 
 @dataclass(frozen=True)
@@ -405,43 +413,6 @@ class Limiter:
 
     def _count_violations(self, p: VelocityProfile) -> int:
         return int(np.count_nonzero(violation_mask(p, self.limits)))
-
-
-def wheel_limits_problem(wheel_speed: float, wheel_accel: float, wheel_jerk: float) -> str | None:
-    """Why the limiter cannot honour wheel-space limits W [rad/s], A [rad/s^2], J [rad/s^3] (None: it can).
-
-    Refused: non-finite or non-positive values; a worst-case profile (full reversal -W -> +W starting at
-    full acceleration the wrong way) longer than MAX_PROFILE_DURATION; time scales W/A or A/J shorter than
-    MIN_TIME_SCALE (Ruckig's phase arithmetic loses its precision there).
-    """
-    for label, value in (
-        ("wheel speed", wheel_speed),
-        ("wheel acceleration", wheel_accel),
-        ("wheel jerk", wheel_jerk),
-    ):
-        if not (math.isfinite(value) and value > 0):
-            return f"{label} bound {value!r} is not finite and > 0"
-    t_speed, t_jerk = wheel_speed / wheel_accel, wheel_accel / wheel_jerk
-    worst = 2.0 * t_speed + 4.0 * t_jerk
-    if not worst <= MAX_PROFILE_DURATION:
-        return (
-            f"a full speed reversal would take {worst:.3g} s (> {MAX_PROFILE_DURATION:g} s; wheel speed "
-            f"{wheel_speed:.4g} rad/s, acceleration {wheel_accel:.4g} rad/s^2, "
-            f"jerk {wheel_jerk:.4g} rad/s^3): "
-            "lower --wheel-speed-max / --v-max or raise --a-max / --j-max"
-        )
-    if t_speed < MIN_TIME_SCALE:
-        return (
-            f"full wheel speed {wheel_speed:.4g} rad/s is reached in {t_speed:.3g} s "
-            f"(< {MIN_TIME_SCALE:g} s) "
-            f"at acceleration {wheel_accel:.4g} rad/s^2: lower --a-max or raise --wheel-speed-max"
-        )
-    if t_jerk < MIN_TIME_SCALE:
-        return (
-            f"full wheel acceleration {wheel_accel:.4g} rad/s^2 is reached in {t_jerk:.3g} s "
-            f"(< {MIN_TIME_SCALE:g} s) at jerk {wheel_jerk:.4g} rad/s^3: lower --j-max or raise --a-max"
-        )
-    return None
 
 
 def _brake_phases(w0: float, a0: float, A: float, J: float) -> tuple[float, float, float, float, float]:

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from dataclasses import asdict, dataclass, field
 
@@ -53,6 +54,27 @@ class WheelDynamics:
                 continue
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"WheelDynamics.{name} must be finite and >= 0, got {value!r}")
+
+
+def import_pybullet():
+    """`import pybullet` without the build banner its C extension prints on stderr at first import
+    (fd 2 is pointed at /dev/null for the import only). Every robot_nav module that needs pybullet at
+    import time goes through here first (robot_nav.sim's package init)."""
+    if "pybullet" in sys.modules:
+        return sys.modules["pybullet"]
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, 2)
+            import pybullet
+        finally:
+            os.dup2(saved, 2)
+            os.close(devnull)
+    finally:
+        os.close(saved)
+    return pybullet
 
 
 def load_robot(client: int, spec: RobotSpec, pose: Pose2D | None = None) -> int:

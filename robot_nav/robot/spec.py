@@ -50,6 +50,9 @@ R_BODY_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
 _PYBULLET_MESH_EXT = (".stl", ".obj")
 _LATERAL_COS = 0.9  # |axis . y| needed for a joint to count as a wheel axle
 _TINY_MASS = 1e-3  # [kg] given to links without <inertial> in the simulation copy
+MAX_PROFILE_DURATION = 1000.0  # [s] longest worst-case wheel profile (a full reversal) the limiter accepts
+MIN_TIME_SCALE = 1e-4  # [s] shortest accepted W/A and A/J (below it Ruckig's phases are rounding noise)
+_INERTIA_SLACK = 0.05  # relative slack of the triangle inequality of principal moments of inertia
 
 
 def _positive(name: str, value: float | None, allow_none: bool = True) -> None:
@@ -71,6 +74,7 @@ class RobotConfig:
     """User overrides of what is read from the URDF, plus the limits a URDF cannot carry."""
 
     wheel_joints: tuple[str, str] | None = None  # (left, right) joint names; None = auto-detect
+    wheel_radius: float | None = None  # [m] None = from the wheel links' collision geometry
     camera_frame: str | None = None  # URDF frame of the RGB-D camera; None = auto-detect
     wheel_speed_max: float | None = None  # [rad/s] None = from the URDF's wheel <limit velocity>
     v_max: float | None = None  # [m/s] None = wheel_radius * wheel_speed_max
@@ -102,7 +106,7 @@ class RobotConfig:
             not isinstance(self.camera_frame, str) or not self.camera_frame
         ):
             raise ConfigError(f"RobotConfig.camera_frame must be a frame name, got {self.camera_frame!r}")
-        for name in ("wheel_speed_max", "v_max", "omega_max", "alpha_max", "jerk_omega_max"):
+        for name in ("wheel_radius", "wheel_speed_max", "v_max", "omega_max", "alpha_max", "jerk_omega_max"):
             _positive(name, getattr(self, name))
         for name in ("a_max", "j_max", "depth_near", "depth_far"):
             _positive(name, getattr(self, name), allow_none=False)
@@ -249,8 +253,11 @@ def _convert_to_obj(path: Path, out_dir: Path) -> Path:
     return out
 
 
-def _sanitize(urdf_path: Path, root: ET.Element, source_text: str) -> tuple[Path, list[str]]:
-    """Write the simulation copy of the URDF; returns its path and the mesh warnings issued."""
+def _sanitize(
+    urdf_path: Path, root: ET.Element, source_text: str, stand_in_links: set[str] | None = None
+) -> tuple[Path, list[str]]:
+    """Write the simulation copy of the URDF; returns its path and the mesh warnings issued. The names of
+    links whose collision mesh became a stand-in box are added to `stand_in_links`."""
     cache = paths.cache_dir() / "robots"
     mesh_dir = cache / "meshes"
     mesh_dir.mkdir(parents=True, exist_ok=True)
@@ -280,6 +287,8 @@ def _sanitize(urdf_path: Path, root: ET.Element, source_text: str) -> tuple[Path
                 )
                 warnings.warn(msg, stacklevel=3)
                 notes.append(msg)
+                if kind == "collision" and stand_in_links is not None:
+                    stand_in_links.add(str(link.get("name")))
                 assert geometry is not None
                 geometry.remove(mesh)
                 ET.SubElement(geometry, "box", {"size": f"{size[0]:.4g} {size[1]:.4g} {size[2]:.4g}"})
@@ -417,6 +426,86 @@ def _parse(urdf_path: Path) -> tuple[ET.Element, str]:
     return root, text
 
 
+def _check_inertials(root: ET.Element, urdf_path: Path) -> None:
+    """Refuse physically impossible <inertial>s: mass not finite and > 0, an inertia that is not finite,
+    not positive semi-definite, or whose principal moments break the triangle inequality."""
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = f"URDF {urdf_path.name}: link {link.get('name')!r}"
+        mass_el = inertial.find("mass")
+        try:
+            mass = float(mass_el.get("value", "nan")) if mass_el is not None else math.nan
+        except ValueError:
+            mass = math.nan
+        if not (math.isfinite(mass) and mass > 0):
+            got = mass_el.get("value") if mass_el is not None else "missing"
+            raise URDFError(f"{where}: <mass value> must be finite and > 0 [kg], got {got!r}")
+        it = inertial.find("inertia")
+        if it is None:
+            continue
+        try:
+            ixx, iyy, izz, ixy, ixz, iyz = (
+                float(it.get(k, "0")) for k in ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
+            )
+        except ValueError:
+            raise URDFError(f"{where}: non-numeric <inertia> attribute") from None
+        matrix = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+        if not np.all(np.isfinite(matrix)):
+            raise URDFError(f"{where}: <inertia> has a non-finite entry")
+        moments = np.linalg.eigvalsh(matrix)
+        scale = max(float(np.max(np.abs(moments))), 1e-300)
+        if moments[0] < -1e-9 * scale:
+            raise URDFError(
+                f"{where}: <inertia> is not positive semi-definite (principal moments "
+                f"{', '.join(f'{m:.3g}' for m in moments)} kg m^2)"
+            )
+        if moments[2] > (moments[0] + moments[1]) * (1 + _INERTIA_SLACK) + 1e-12 * scale:
+            raise URDFError(
+                f"{where}: <inertia> principal moments {', '.join(f'{m:.3g}' for m in moments)} kg m^2 "
+                "break the triangle inequality (no rigid body has them)"
+            )
+
+
+def wheel_limits_problem(wheel_speed: float, wheel_accel: float, wheel_jerk: float) -> str | None:
+    """Why the limiter cannot honour wheel-space limits W [rad/s], A [rad/s^2], J [rad/s^3] (None: it can).
+
+    Refused: non-finite or non-positive values; a worst-case profile (full reversal -W -> +W starting at
+    full acceleration the wrong way, 2 W / A + 4 A / J) longer than MAX_PROFILE_DURATION; time scales W / A
+    or A / J shorter than MIN_TIME_SCALE (Ruckig's phase arithmetic loses its precision there).
+    """
+    named = (("wheel speed", wheel_speed), ("wheel acceleration", wheel_accel), ("wheel jerk", wheel_jerk))
+    for label, value in named:
+        if not (math.isfinite(value) and value > 0):
+            return f"{label} bound {value!r} is not finite and > 0"
+    t_speed, t_jerk = wheel_speed / wheel_accel, wheel_accel / wheel_jerk
+    worst = 2.0 * t_speed + 4.0 * t_jerk
+    if not worst <= MAX_PROFILE_DURATION:
+        return (
+            f"a full speed reversal would take {worst:.3g} s (> {MAX_PROFILE_DURATION:g} s; wheel speed "
+            f"{wheel_speed:.4g} rad/s, acceleration {wheel_accel:.4g} rad/s^2, "
+            f"jerk {wheel_jerk:.4g} rad/s^3): "
+            + (
+                "lower --wheel-speed-max / --v-max or raise --a-max"
+                if 2.0 * t_speed >= 4.0 * t_jerk
+                else "lower --a-max or raise --j-max"
+            )
+        )
+    if t_speed < MIN_TIME_SCALE:
+        return (
+            f"full wheel speed {wheel_speed:.4g} rad/s is reached in {t_speed:.3g} s "
+            f"(< {MIN_TIME_SCALE:g} s) at acceleration {wheel_accel:.4g} rad/s^2: lower --a-max or raise "
+            "--wheel-speed-max"
+        )
+    if t_jerk < MIN_TIME_SCALE:
+        return (
+            f"full wheel acceleration {wheel_accel:.4g} rad/s^2 is reached in {t_jerk:.3g} s "
+            f"(< {MIN_TIME_SCALE:g} s) at jerk {wheel_jerk:.4g} rad/s^3: lower --j-max or raise --a-max"
+        )
+    return None
+
+
 def _xml_joint_info(root: ET.Element) -> dict[str, dict[str, object]]:
     info: dict[str, dict[str, object]] = {}
     for joint in root.iter("joint"):
@@ -462,7 +551,9 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
     root, text = _parse(urdf_path.resolve())
     name = root.get("name") or urdf_path.stem
     joint_xml = _xml_joint_info(root)
-    sim_path, mesh_notes = _sanitize(urdf_path.resolve(), root, text)
+    _check_inertials(root, urdf_path)
+    stand_ins: set[str] = set()
+    sim_path, mesh_notes = _sanitize(urdf_path.resolve(), root, text, stand_ins)
 
     try:
         model = pin.buildModelFromUrdf(str(sim_path))
@@ -540,9 +631,18 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
             )
         left, right = lefts[0], rights[0]
 
-    # ---- wheel radius from the collision geometry attached to the wheel joints
+    # ---- wheel radius from the collision geometry attached to the wheel joints (or the override)
     radii = []
     for cand in (left, right):
+        if config.wheel_radius is not None:
+            radii.append(float(config.wheel_radius))
+            continue
+        if cand.child in stand_ins:
+            raise URDFError(
+                f"URDF {urdf_path.name}: the collision mesh of wheel link {cand.child!r} cannot be read, so "
+                "its radius cannot be known (a stand-in box would give a wrong one): pass "
+                "RobotConfig(wheel_radius=...) / --wheel-radius METRES"
+            )
         pts = []
         for gobj in gmodel.geometryObjects:
             if gobj.parentJoint == cand.joint_id:
@@ -550,7 +650,8 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
         if not pts:
             raise URDFError(
                 f"URDF {urdf_path.name}: wheel joint {cand.name!r} (link {cand.child!r}) has no collision "
-                "geometry to take the wheel radius from"
+                "geometry to take the wheel radius from: pass RobotConfig(wheel_radius=...) / --wheel-radius "
+                "METRES"
             )
         P = np.concatenate(pts)
         axis_j = np.asarray(joint_xml[cand.name]["axis"], dtype=float)
@@ -569,7 +670,11 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
             f"URDF {urdf_path.name}: degenerate wheels (radius {wheel_radius} m, track {track} m)"
         )
     notes: list[str] = [
-        f"wheel_radius {wheel_radius:.4f} m, track_width {track:.4f} m: from the URDF (Pinocchio)"
+        f"wheel_radius {wheel_radius:.4f} m: "
+        + (
+            "override" if config.wheel_radius is not None else "from the wheel collision geometry (Pinocchio)"
+        ),
+        f"track_width {track:.4f} m: from the wheel joint origins (Pinocchio)",
     ]
     axle = 0.5 * (left.position + right.position)
     if config.sim_sphere_wheels:
@@ -594,6 +699,14 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
     if config.wheel_speed_max is not None:
         wheel_speed_max = float(config.wheel_speed_max)
         notes.append(f"wheel_speed_max {wheel_speed_max:.4g} rad/s: override")
+        if has_urdf_limit and wheel_speed_max > float(min(urdf_limits)) * (1 + 1e-9):  # type: ignore[type-var]
+            cap = float(min(urdf_limits))  # type: ignore[type-var]
+            notes.append(
+                f"wheel_speed_max capped from {wheel_speed_max:.4g} to {cap:.4g} rad/s by the URDF "
+                f"<limit velocity> of {left.name}/{right.name} (an override can only tighten it)"
+            )
+            warnings.warn(f"{name}: {notes[-1]}", stacklevel=2)
+            wheel_speed_max = cap
     elif has_urdf_limit:
         wheel_speed_max = float(min(urdf_limits))  # type: ignore[type-var]
         notes.append(
@@ -666,6 +779,13 @@ def load_robot_spec(urdf: str | Path | None = None, config: RobotConfig | None =
             else "2 * a_max / track_width and 2 * j_max / track_width unless set in RobotConfig"
         )
     )
+    problem = wheel_limits_problem(
+        min(wheel_speed_max, v_max / wheel_radius, omega_max * track / (2.0 * wheel_radius)),
+        min(config.a_max / wheel_radius, alpha_max * track / (2.0 * wheel_radius)),
+        min(config.j_max / wheel_radius, jerk_omega_max * track / (2.0 * wheel_radius)),
+    )
+    if problem is not None:
+        raise ConfigError(f"{name}: the limiter cannot honour these limits: {problem}")
     efforts = [c.effort_limit for c in (left, right)]
     effort = float(min(efforts)) if all(e is not None for e in efforts) else None  # type: ignore[type-var]
 

@@ -9,11 +9,15 @@ Public surface:
 - `WheelOdometry`: the encoder odometry model (used by SimRobot; reusable by a replay driver).
 """
 
-from robot_nav.scenes.test_room import build_test_room
-from robot_nav.sim.config import SimConfig
-from robot_nav.sim.odometry import WheelOdometry
-from robot_nav.sim.scene_loader import LoadedScene, load_scene
-from robot_nav.sim.sim_robot import SimRobot, linearize_depth, projection_from_intrinsics
+from robot_nav.robot.pybullet_setup import import_pybullet
+
+import_pybullet()  # before anything imports pybullet: no build banner on stderr
+
+from robot_nav.scenes.test_room import build_test_room  # noqa: E402
+from robot_nav.sim.config import SimConfig  # noqa: E402
+from robot_nav.sim.odometry import WheelOdometry  # noqa: E402
+from robot_nav.sim.scene_loader import LoadedScene, load_scene  # noqa: E402
+from robot_nav.sim.sim_robot import SimRobot, linearize_depth, projection_from_intrinsics  # noqa: E402
 
 __all__ = [
     "LoadedScene",
