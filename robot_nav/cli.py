@@ -12,11 +12,36 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 import warnings
 from collections.abc import Sequence
 
 from robot_nav.errors import RobotNavError
+from robot_nav.outputs import check_output
+
+# Output flags checked before any command starts: attribute -> (default kind, required suffixes or None).
+# A parser overrides the kind with set_defaults(output_kinds={"out": "dir"}).
+_OUTPUT_FLAGS: dict[str, tuple[str, tuple[str, ...] | None]] = {
+    "json": ("file", None),
+    "rrd": ("file", None),
+    "png": ("file", (".png",)),
+    "bag": ("file", None),
+    "out": ("any", None),
+}
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Every output path among `args` (str or Path values of _OUTPUT_FLAGS; flags like `--json` that are
+    booleans are skipped) checked with `robot_nav.outputs.check_output`; ConfigError on the first bad one."""
+    kinds = getattr(args, "output_kinds", None) or {}
+    for attr, (kind, suffixes) in _OUTPUT_FLAGS.items():
+        value = getattr(args, attr, None)
+        if isinstance(value, bool) or value is None or (isinstance(value, str) and value == ""):
+            continue
+        if isinstance(value, (str, os.PathLike)):
+            check_output(value, "--" + attr.replace("_", "-"), kinds.get(attr, kind), suffixes)
+
 
 # Modules exposing `register(subparsers)`; each adds parsers whose `func(args) -> int` runs the command.
 _COMMAND_MODULES: tuple[str, ...] = (
@@ -80,6 +105,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        check_outputs(args)
         return int(args.func(args) or 0)
     except RobotNavError as exc:
         print(f"robot-nav {args.command}: error: {exc}", file=sys.stderr)

@@ -349,6 +349,7 @@ def register(subparsers: Any) -> None:
     _add_eval_args(e)
     _add_fault_arg(e)
     e.set_defaults(func=_eval)
+    e.set_defaults(output_kinds={"out": "dir"})
 
     r = subparsers.add_parser(
         "robustness",
@@ -365,6 +366,7 @@ def register(subparsers: Any) -> None:
     )
     r.add_argument("--levels", default="mild,severe", help="table levels to run (default: mild,severe)")
     r.set_defaults(func=_robustness)
+    r.set_defaults(output_kinds={"out": "dir"})
 
 
 __all__ = ["DEFAULT_SPLIT", "register"]

@@ -60,7 +60,26 @@ def load_checkpoint(path: str | Path, kinds: tuple[str, ...] = KINDS) -> dict[st
     return ck
 
 
+def check_finite(state: dict[str, Any], path: str | Path, what: str) -> None:
+    """CheckpointError when any floating-point tensor of `state` holds NaN or inf (a diverged or corrupted
+    training run); the message names the first such tensor and the count."""
+    bad: list[tuple[str, int]] = []
+    for key, value in state.items():
+        if isinstance(value, torch.Tensor) and value.is_floating_point():
+            n = int(value.numel() - torch.isfinite(value).sum().item())
+            if n:
+                bad.append((str(key), n))
+    if bad:
+        total = sum(n for _, n in bad)
+        raise CheckpointError(
+            f"checkpoint {path}: {what} weights hold {total} non-finite values (NaN/inf) in {len(bad)} "
+            f"tensors, first {bad[0][0]!r}"
+        )
+
+
 def load_state(module: nn.Module, state: dict[str, torch.Tensor], path: str | Path, what: str) -> None:
+    if isinstance(state, dict):
+        check_finite(state, path, what)
     try:
         module.load_state_dict(state, strict=True)
     except RuntimeError as exc:

@@ -145,7 +145,9 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     )  # fmt: skip
     res = run_eval_wm(cfg)
     if not a.json:
-        print(json.dumps(res, indent=1))
+        from robot_nav.outputs import dumps_strict
+
+        print(dumps_strict(res, indent=1))
     return 0
 
 
@@ -187,13 +189,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True)
     p.add_argument("--vae", required=True, help="VAE checkpoint (or a world-model / student: its VAE)")
     p.add_argument("--out", required=True, help="latent cache directory")
-    p.set_defaults(func=_cmd_cache)
+    p.set_defaults(func=_cmd_cache, output_kinds={"out": "dir"})
 
     p = tsub.add_parser("export", help="slim a checkpoint for shipping (EMA weights, fp16)")
     p.add_argument("--ckpt", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--fp32", action="store_true", help="keep fp32 weights")
-    p.set_defaults(func=_cmd_export)
+    p.set_defaults(func=_cmd_export, output_kinds={"out": "file"})
 
     p = subparsers.add_parser(
         "collect", help="drive the simulated robot and record world-model training data"
@@ -209,7 +211,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--backend", choices=("local", "ray"), default="local", help="run the chunks here or as Ray tasks"
     )
     p.add_argument("--ray-address", default=None, help="Ray cluster to join (default: a local Ray instance)")
-    p.set_defaults(func=_cmd_collect)
+    p.set_defaults(func=_cmd_collect, output_kinds={"out": "dir"})
 
     p = subparsers.add_parser("eval-wm", help="evaluate the world model against simulator ground truth")
     p.add_argument("--split", default="val_unseen")

@@ -17,11 +17,9 @@ Spearman between sigma_A (spread across samples) and the actual error of the mea
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import cv2
 import numpy as np
@@ -31,6 +29,7 @@ from scipy import stats as sstats
 
 from robot_nav.errors import ConfigError
 from robot_nav.imagination.data import CameraInfo, WindowDataset, collate_windows, load_manifest
+from robot_nav.outputs import dumps_strict, write_text_atomic
 from robot_nav.paths import default_wm_weights
 
 # ------------------------------------------------------------------------------------------- metrics
@@ -356,6 +355,5 @@ def run_eval_wm(cfg: EvalConfig) -> dict:
     result["latency"] = latency
     result["config"] = asdict(cfg)
     if cfg.json_out:
-        Path(cfg.json_out).parent.mkdir(parents=True, exist_ok=True)
-        Path(cfg.json_out).write_text(json.dumps(result, indent=1))
+        write_text_atomic(cfg.json_out, dumps_strict(result, indent=1))
     return result

@@ -11,7 +11,6 @@ the shared robot flags (`add_robot_args`, `robot_config_from_args`) that `drive`
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from robot_nav.errors import ConfigError
+from robot_nav.outputs import dumps_strict, write_text_atomic
 from robot_nav.robot.kinematics import action_to_twist, arc_endpoint, pose_error
 from robot_nav.robot.limiter import Limiter, violation_mask
 from robot_nav.robot.spec import RobotConfig, RobotSpec, load_robot_spec
@@ -284,8 +284,7 @@ def run_limits(config: LimitsConfig) -> dict[str, Any]:
     if isinstance(result["sim_rollout"], dict):
         result["violations"] += int(result["sim_rollout"].get("violations", 0))
     if config.json_out is not None:
-        config.json_out.parent.mkdir(parents=True, exist_ok=True)
-        config.json_out.write_text(json.dumps(result, indent=1))
+        write_text_atomic(config.json_out, dumps_strict(result, indent=1))
     return result
 
 

@@ -225,6 +225,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--limit", type=int)
     p.add_argument("--json", type=Path, help="bulk report JSON")
     p.add_argument("--png", action="store_true", help="also write top-down PNGs")
+    p.set_defaults(output_kinds={"out": "dir"})
     p.set_defaults(
         func=lambda a: (
             run_import(ImportConfig(a.out, a.floorplan, a.floorplans, a.limit, a.json, a.png)) and 0

@@ -326,7 +326,7 @@ def register(subparsers: Any) -> None:
     g.add_argument("--source", choices=SOURCES, default="all")
     g.add_argument("--max-scenes", type=int, default=None)
     g.add_argument("--out", required=True, help="output .json or .json.gz")
-    g.set_defaults(func=_cmd_generate)
+    g.set_defaults(func=_cmd_generate, output_kinds={"out": "file"})
     s = sub.add_parser("stats", help="statistics of a split's episodes next to R2R's")
     s.add_argument("--split", required=True, choices=SPLITS)
     s.add_argument("--file", default=None, help="episode file (default scenes/episodes/<split>.json.gz)")
