@@ -61,6 +61,12 @@ class RunConfig:
             not isinstance(self.instruction, str) or not self.instruction.strip()
         ):
             raise ConfigError(f"--instruction must be non-empty text, got {self.instruction!r}")
+        if self.instruction is not None:
+            from robot_nav.tasks.episodes import instruction_length_problem
+
+            problem = instruction_length_problem(self.instruction)
+            if problem is not None:
+                raise ConfigError(f"--instruction: {problem}")
         for name in ("seed", "max_steps", "record_every"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):

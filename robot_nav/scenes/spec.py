@@ -44,6 +44,12 @@ SCENE_SPEC_VERSION = 1
 SOURCES: tuple[str, ...] = ("procedural", "floorplan", "builtin")
 SPLITS: tuple[str, ...] = ("train", "val_seen", "val_unseen", "test")
 
+MAX_COORD = 1000.0  # [m] largest |x| or |y| of any point of a scene (a building fits with margin)
+MAX_SIZE = 100.0  # [m] largest object dimension, wall thickness or wall height
+INSIDE_TOL = 0.05  # [m] how far an object centre, spawn hint or room corner may lie outside the floor
+CLOSED_TOL = 0.15  # [m] gap between the floor outline and the nearest wall counted as closed
+CLOSED_SOURCES: tuple[str, ...] = ("procedural", "floorplan")  # sources whose generators enclose the floor
+
 Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
 RGB = tuple[float, float, float]
@@ -365,6 +371,107 @@ def validate_spec(spec: SceneSpec) -> None:
         _num(spec.metadata.scale_m_per_px, "metadata.scale_m_per_px", positive=True)
     if spec.start_hint is not None:
         _vec(spec.start_hint, 3, "start_hint")
+    check_geometry(spec)
+
+
+def _inside(point: Sequence[float], polygon: Sequence[Sequence[float]]) -> bool:
+    """Even-odd point-in-polygon test."""
+    x, y = float(point[0]), float(point[1])
+    inside = False
+    n = len(polygon)
+    for i in range(n):
+        (x0, y0), (x1, y1) = polygon[i - 1][:2], polygon[i][:2]
+        if (y0 > y) != (y1 > y) and x < x0 + (y - y0) * (x1 - x0) / (y1 - y0):
+            inside = not inside
+    return inside
+
+
+def _segment_distance(p: Sequence[float], a: Sequence[float], b: Sequence[float]) -> float:
+    ax, ay, bx, by = float(a[0]), float(a[1]), float(b[0]), float(b[1])
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = 0.0 if L2 == 0 else min(1.0, max(0.0, ((p[0] - ax) * dx + (p[1] - ay) * dy) / L2))
+    return math.hypot(p[0] - ax - t * dx, p[1] - ay - t * dy)
+
+
+def _boundary_distance(point: Sequence[float], polygon: Sequence[Sequence[float]]) -> float:
+    return min(_segment_distance(point, polygon[i - 1], polygon[i]) for i in range(len(polygon)))
+
+
+def _in_floor(point: Sequence[float], polygon: Sequence[Sequence[float]]) -> bool:
+    return _inside(point, polygon) or _boundary_distance(point, polygon) <= INSIDE_TOL
+
+
+def check_geometry(spec: SceneSpec) -> None:
+    """Geometric sanity of a spec, SceneError naming the first offending field: every coordinate within
+    MAX_COORD and every size within MAX_SIZE; at least one room; each room's corners, each object's centre
+    and the spawn hint inside the floor polygon (INSIDE_TOL); for sources in CLOSED_SOURCES the floor
+    outline closed by walls (every point of it within CLOSED_TOL of a wall's outer face; door openings
+    count as wall)."""
+    points: list[tuple[str, Sequence[float]]] = [
+        (f"floor.polygon[{i}]", p) for i, p in enumerate(spec.floor.polygon)
+    ]
+    for i, w in enumerate(spec.walls):
+        points += [(f"walls[{i}].start", w.start), (f"walls[{i}].end", w.end)]
+        for name, value in (("thickness", w.thickness), ("height", w.height)):
+            if value > MAX_SIZE:
+                raise SceneError(f"walls[{i}].{name}: {value} m exceeds {MAX_SIZE:g} m")
+    for i, r in enumerate(spec.rooms):
+        points += [(f"rooms[{i}].polygon[{j}]", p) for j, p in enumerate(r.polygon)]
+    for i, o in enumerate(spec.objects):
+        points.append((f"objects[{i}].position", o.position))
+        if max(o.size) > MAX_SIZE or abs(o.position[2]) > MAX_SIZE:
+            raise SceneError(
+                f"objects[{i}]: size {list(o.size)} / height {o.position[2]} beyond {MAX_SIZE:g} m"
+            )
+    if spec.start_hint is not None:
+        points.append(("start_hint", spec.start_hint))
+    for where, p in points:
+        if abs(p[0]) > MAX_COORD or abs(p[1]) > MAX_COORD:
+            raise SceneError(f"{where}: {list(p[:2])} is beyond {MAX_COORD:g} m from the origin")
+    if not spec.rooms:
+        raise SceneError("rooms: a scene needs at least one room")
+    floor = spec.floor.polygon
+    for i, r in enumerate(spec.rooms):
+        for j, p in enumerate(r.polygon):
+            if not _in_floor(p, floor):
+                raise SceneError(f"rooms[{i}].polygon[{j}]: {list(p)} lies outside the floor polygon")
+    for i, o in enumerate(spec.objects):
+        if not _in_floor(o.position, floor):
+            raise SceneError(
+                f"objects[{i}].position: {o.id!r} at {list(o.position[:2])} lies outside the floor polygon"
+            )
+    if spec.start_hint is not None and not _in_floor(spec.start_hint, floor):
+        raise SceneError(f"start_hint: {list(spec.start_hint[:2])} lies outside the floor polygon")
+    if spec.source in CLOSED_SOURCES:
+        _check_closed(spec)
+
+
+def _check_closed(spec: SceneSpec) -> None:
+    import numpy as np
+
+    floor = np.asarray(spec.floor.polygon, dtype=float)
+    starts = np.asarray([w.start for w in spec.walls], dtype=float)  # (M, 2)
+    ends = np.asarray([w.end for w in spec.walls], dtype=float)
+    half = np.asarray([w.thickness / 2.0 for w in spec.walls], dtype=float)
+    d = ends - starts
+    L2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    for i in range(len(floor)):
+        a, b = floor[i - 1], floor[i]
+        n = max(2, math.ceil(float(np.hypot(*(b - a))) / 0.1) + 1)
+        pts = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)  # (N, 2)
+        rel = pts[:, None, :] - starts[None, :, :]  # (N, M, 2)
+        t = np.clip(np.einsum("nmk,mk->nm", rel, d) / L2, 0.0, 1.0)
+        gap = np.linalg.norm(rel - t[..., None] * d[None], axis=2) - half[None, :]
+        nearest = gap.min(axis=1)
+        worst = int(np.argmax(nearest))
+        if nearest[worst] > CLOSED_TOL:
+            p = pts[worst]
+            raise SceneError(
+                f"walls: the floor outline is open at ({p[0]:.2f}, {p[1]:.2f}) (floor.polygon edge "
+                f"{i - 1 if i else len(floor) - 1}-{i}: nearest wall {nearest[worst]:.2f} m away); a "
+                f"{spec.source} scene must be enclosed by its walls"
+            )
 
 
 # ----------------------------------------------------------------------------------------------------------

@@ -79,6 +79,20 @@ def quaternion_to_yaw(q: Sequence[float]) -> float:
     return math.atan2(2.0 * (q[3] * q[2] + q[0] * q[1]), 1.0 - 2.0 * (q[1] * q[1] + q[2] * q[2]))
 
 
+MAX_INSTRUCTION_WORDS = 400  # [words] R2R's longest is ~200; beyond this an instruction is refused
+MAX_INSTRUCTION_CHARS = 4000  # [chars]
+
+
+def instruction_length_problem(text: str) -> str | None:
+    """Why `text` is too long to be an instruction (None: it is not)."""
+    words = len(text.split())
+    if words > MAX_INSTRUCTION_WORDS:
+        return f"instruction has {words} words, at most {MAX_INSTRUCTION_WORDS} are accepted"
+    if len(text) > MAX_INSTRUCTION_CHARS:
+        return f"instruction has {len(text)} characters, at most {MAX_INSTRUCTION_CHARS} are accepted"
+    return None
+
+
 @dataclass(frozen=True)
 class Goal:
     position: Vec3  # [m] map frame; for object goals a navigable point next to the instance
@@ -92,12 +106,15 @@ class Goal:
 
 @dataclass(frozen=True)
 class Instruction:
-    instruction_text: str
+    instruction_text: str  # at most MAX_INSTRUCTION_WORDS words and MAX_INSTRUCTION_CHARS characters
     instruction_tokens: tuple[int, ...] | None = None  # token ids, when a vocabulary is used
 
     def __post_init__(self) -> None:
         if not isinstance(self.instruction_text, str) or not self.instruction_text.strip():
             raise EpisodeError(f"instruction_text: must be a non-empty string, got {self.instruction_text!r}")
+        problem = instruction_length_problem(self.instruction_text)
+        if problem is not None:
+            raise EpisodeError(f"instruction_text: {problem}")
 
 
 @dataclass(frozen=True)
