@@ -7,9 +7,11 @@
 `check_output` refuses, with one line naming the flag and the path: a file output that is an existing
 directory, a directory output that is an existing file, a path below an existing file, an existing output
 or nearest existing ancestor that is not writable, an empty path, and a file output whose suffix is not
-one of `suffixes`. It creates nothing. The CLI (`robot_nav.cli.main`) runs it on every output flag of a
-command (`--json`, `--rrd`, `--png`, `--bag`, `--out`) before the command's function is called; a command
-whose `--out` is a directory says so with `parser.set_defaults(output_kinds={"out": "dir"})`.
+one of `suffixes`. Writability is probed for real (a temporary file is created and removed in the
+directory that would hold the output; `os.access` trusts root on read-only and virtual file systems);
+nothing else is created. The CLI (`robot_nav.cli.main`) runs it on every output flag of a command
+(`--json`, `--rrd`, `--png`, `--bag`, `--out`) before the command's function is called; a command whose
+`--out` is a directory says so with `parser.set_defaults(output_kinds={"out": "dir"})`.
 
 `write_text_atomic` writes a file through a temporary sibling and `os.replace`, so a reader (or a crash)
 never sees half a file; `dumps_strict` is `json.dumps` with non-finite floats written as null (strict
@@ -21,6 +23,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -65,12 +68,22 @@ def check_output(
         raise ConfigError(f"{flag} {text}: cannot be inspected ({exc.strerror or exc})") from None
     if existing != p.absolute() and not existing.is_dir():
         raise ConfigError(f"{flag} {text}: {existing} is not a directory")
-    if existing == p.absolute():
-        target = p if p.is_dir() else p.parent
-        if not os.access(p, os.W_OK) or not os.access(target, os.W_OK | os.X_OK):
-            raise ConfigError(f"{flag} {text}: not writable")
-    elif not os.access(existing, os.W_OK | os.X_OK):
-        raise ConfigError(f"{flag} {text}: cannot create it, {existing} is not writable")
+    if existing == p.absolute() and p.is_file():
+        try:  # append mode without writing: proves writability, changes nothing
+            with open(p, "a"):
+                pass
+        except OSError as exc:
+            raise ConfigError(f"{flag} {text}: not writable ({exc.strerror or exc})") from None
+        probe_dir = p.parent
+    else:
+        probe_dir = existing
+    try:  # a real probe (os.access says yes to root on read-only or virtual file systems)
+        fd, probe = tempfile.mkstemp(prefix=".robot_nav_probe_", dir=probe_dir)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        what = "not writable" if probe_dir == p.absolute() else f"cannot create it in {probe_dir}"
+        raise ConfigError(f"{flag} {text}: {what} ({exc.strerror or exc})") from None
     if len(p.name.encode(errors="surrogateescape")) > 255:
         raise ConfigError(f"{flag} {text}: file name longer than 255 bytes")
     return p

@@ -48,7 +48,7 @@ MAX_COORD = 1000.0  # [m] largest |x| or |y| of any point of a scene (a building
 MAX_SIZE = 100.0  # [m] largest object dimension, wall thickness or wall height
 INSIDE_TOL = 0.05  # [m] how far an object centre, spawn hint or room corner may lie outside the floor
 CLOSED_TOL = 0.15  # [m] gap between the floor outline and the nearest wall counted as closed
-CLOSED_SOURCES: tuple[str, ...] = ("procedural", "floorplan")  # sources whose generators enclose the floor
+GENERATED_SOURCES: tuple[str, ...] = ("procedural", "floorplan")  # make rooms and closed outlines
 
 Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
@@ -404,8 +404,8 @@ def _in_floor(point: Sequence[float], polygon: Sequence[Sequence[float]]) -> boo
 
 def check_geometry(spec: SceneSpec) -> None:
     """Geometric sanity of a spec, SceneError naming the first offending field: every coordinate within
-    MAX_COORD and every size within MAX_SIZE; at least one room; each room's corners, each object's centre
-    and the spawn hint inside the floor polygon (INSIDE_TOL); for sources in CLOSED_SOURCES the floor
+    MAX_COORD and every size within MAX_SIZE; each room's corners, each object's centre and the spawn hint
+    inside the floor polygon (INSIDE_TOL); for sources in GENERATED_SOURCES at least one room and the floor
     outline closed by walls (every point of it within CLOSED_TOL of a wall's outer face; door openings
     count as wall)."""
     points: list[tuple[str, Sequence[float]]] = [
@@ -429,8 +429,8 @@ def check_geometry(spec: SceneSpec) -> None:
     for where, p in points:
         if abs(p[0]) > MAX_COORD or abs(p[1]) > MAX_COORD:
             raise SceneError(f"{where}: {list(p[:2])} is beyond {MAX_COORD:g} m from the origin")
-    if not spec.rooms:
-        raise SceneError("rooms: a scene needs at least one room")
+    if not spec.rooms and spec.source in GENERATED_SOURCES:
+        raise SceneError(f"rooms: a {spec.source} scene needs at least one room")
     floor = spec.floor.polygon
     for i, r in enumerate(spec.rooms):
         for j, p in enumerate(r.polygon):
@@ -443,7 +443,7 @@ def check_geometry(spec: SceneSpec) -> None:
             )
     if spec.start_hint is not None and not _in_floor(spec.start_hint, floor):
         raise SceneError(f"start_hint: {list(spec.start_hint[:2])} lies outside the floor polygon")
-    if spec.source in CLOSED_SOURCES:
+    if spec.source in GENERATED_SOURCES:
         _check_closed(spec)
 
 

@@ -102,10 +102,7 @@ def test_malformed_checkpoints(tmp_path, name, change):
     change(d)
     path = tmp_path / "m.pt"
     save_checkpoint(path, d)
-    if name == "NaN weights":  # loadable by shape; numeric sanity is the model's job: defined outcome
-        load_vae(path)
-        return
-    with pytest.raises(CheckpointError):
+    with pytest.raises(CheckpointError):  # NaN weights too: a model that can only output NaN is refused
         load_vae(path)
 
 

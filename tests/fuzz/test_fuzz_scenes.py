@@ -18,9 +18,12 @@ SPEC_FILE = repo_root() / "scenes" / "specs" / "proc_00000.json"
 if not SPEC_FILE.is_file():
     pytest.skip(f"no scene spec {SPEC_FILE}", allow_module_level=True)
 BASE = json.loads(SPEC_FILE.read_text())
-# keep the document small (fast): a few walls, rooms and objects are enough to reach every field kind
+# keep the document small (fast): a few walls, rooms and objects are enough to reach every field kind;
+# four walls no longer close a procedural outline, so the cut-down document is a builtin scene
+# (closed outlines are fuzzed in test_fuzz_bad_input.py)
 BASE = {
     **BASE,
+    "source": "builtin",
     "walls": BASE["walls"][:4],
     "rooms": BASE.get("rooms", [])[:2],
     "objects": BASE.get("objects", [])[:3],

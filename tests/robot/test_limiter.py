@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from ruckig import Result, RuckigError
 
 from robot_nav.errors import ConfigError
 from robot_nav.robot import Action, Limiter, action_to_twist, arc_endpoint, violation_mask
@@ -161,3 +163,98 @@ def test_fallback_path_is_safe(spec):
         p = limiter.step(Action((-1) ** i * spec.v_max * 0.1, 0.0, spec.omega_max * 0.05))
         assert not violation_mask(p, limiter.limits).any()
     assert limiter.stats.fallbacks == 20 and limiter.stats.violations == 0
+
+
+# ------------------------------------------------------------------------ a limiter that cannot fail
+extreme = st.floats(1e-12, 1e12, allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(extreme, extreme, extreme, commands)
+def test_any_limits_refused_or_safe(spec, w_scale, a_scale, j_scale, stream):
+    """Whatever limits reach it, the limiter refuses them at construction (ConfigError) or runs any stream
+    without an exception and without a violation."""
+    s = replace(
+        spec,
+        wheel_speed_max=spec.wheel_speed_max * w_scale,
+        v_max=spec.v_max * w_scale,
+        omega_max=spec.omega_max * w_scale,
+        a_max=spec.a_max * a_scale,
+        alpha_max=spec.alpha_max * a_scale,
+        j_max=spec.j_max * j_scale,
+        jerk_omega_max=spec.jerk_omega_max * j_scale,
+    )
+    try:
+        limiter = Limiter(s)
+    except ConfigError as exc:
+        assert "cannot honour" in str(exc)
+        return
+    for dx, dy, dth, k in stream:
+        _check(limiter, limiter.step_raw(dx, dy, dth, k))
+    _check(limiter, limiter.stop_profile())
+    assert limiter.stats.violations == 0
+
+
+@pytest.mark.parametrize(
+    ("changes", "flag"),
+    [
+        ({"j_max": 1e-12, "jerk_omega_max": 1e-12}, "--j-max"),
+        ({"a_max": 1e9, "alpha_max": 1e9}, "--a-max"),
+        ({"wheel_speed_max": 1e9, "v_max": 1e8, "omega_max": 1e8}, "--wheel-speed-max"),
+        ({"a_max": float("nan")}, "not finite"),
+    ],
+)
+def test_unhonourable_limits_refused(spec, changes, flag):
+    with pytest.raises(ConfigError, match=flag):
+        Limiter(replace(spec, **changes))
+
+
+class _FailingRuckig:
+    """Stands in for ruckig.Ruckig: every calculate raises, or returns an error code."""
+
+    def __init__(self, mode: str) -> None:
+        self.mode = mode
+
+    def calculate(self, inp, traj):
+        if self.mode == "raise":
+            raise RuckigError("[ruckig] error in step 1")
+        if self.mode == "value":
+            raise ValueError("-101 is not a valid Result")
+        return Result.ErrorExecutionTimeCalculation
+
+
+@pytest.mark.parametrize("mode", ["raise", "value", "result"])
+def test_ruckig_failure_falls_back_to_braking(spec, mode):
+    """Ruckig failing in every way it can: no exception escapes, every step is the safe braking profile
+    (within the limits, continuous with the previous step) and the robot comes to rest."""
+    limiter = Limiter(spec)
+    for _ in range(20):
+        limiter.step(Action(spec.v_max * 0.1, 0.0, spec.omega_max * 0.03))
+    v0 = limiter.velocity[0]
+    assert v0 > 0.5 * spec.v_max
+    limiter._otg = _FailingRuckig(mode)  # the one way to make Ruckig fail on demand
+    prev_v, prev_a = limiter.velocity[0], None
+    for i in range(40):
+        p = limiter.step_raw((-1) ** i * 1e9, 0.0, 1e9, 1.0)
+        assert p.stop and not violation_mask(p, limiter.limits).any()
+        assert abs(p.v[0] - prev_v) <= limiter.limits.a_max * p.dt * (1 + 1e-6) + 1e-12
+        if prev_a is not None:
+            assert abs(p.accel[0] - prev_a) <= limiter.limits.j_max * p.dt * (1 + 1e-6) + 1e-9
+        prev_v, prev_a = float(p.v[-1]), float(p.accel[-1])
+    stop = limiter.stop_profile()
+    assert not violation_mask(stop, limiter.limits).any()
+    assert limiter.velocity == (pytest.approx(0.0, abs=1e-9), pytest.approx(0.0, abs=1e-9))
+    assert limiter.stats.braking_fallbacks == 41 and limiter.stats.violations == 0
+    assert limiter.stats.ruckig_errors >= 80
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(commands, st.integers(0, 39))
+def test_braking_from_any_reached_state(spec, stream, fail_at):
+    """From any state a random stream leaves, the braking fallback stays inside the limits."""
+    limiter = Limiter(spec)
+    for i, (dx, dy, dth, k) in enumerate(stream):
+        if i == fail_at:
+            limiter._otg = _FailingRuckig("raise")
+        _check(limiter, limiter.step_raw(dx, dy, dth, k))
+    assert limiter.stats.violations == 0
