@@ -20,7 +20,6 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -265,11 +264,9 @@ def execute_run(
         if recorder is not None:
             recorder.close()
     if config.json_path is not None:
-        import json
+        from robot_nav.outputs import dumps_strict, write_text_atomic
 
-        path = Path(config.json_path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(result.to_json(), indent=2) + "\n")
+        write_text_atomic(config.json_path, dumps_strict(result.to_json(), indent=2) + "\n")
     return result
 
 

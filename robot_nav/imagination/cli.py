@@ -18,8 +18,11 @@ import json
 import time
 
 from robot_nav.cli import train_subparsers
-from robot_nav.imagination.cdit import CDiT_models
 from robot_nav.paths import repo_root
+
+# sizes of robot_nav.imagination.cdit.CDiT_models (not imported here: torch would cost every robot-nav
+# command seconds of start-up; tests/imagination/test_wm_cli.py checks the two agree)
+CDIT_SIZES: tuple[str, ...] = ("base", "small", "tiny")
 
 
 def default_data_dir(split: str) -> str:
@@ -163,7 +166,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = tsub.add_parser("world-model", help="train the CDiT teacher (v-prediction diffusion)")
     _optim_args(p)
     p.add_argument("--vae", required=True, help="VAE checkpoint (from `train vae`)")
-    p.add_argument("--size", choices=sorted(CDiT_models), default="tiny")
+    p.add_argument("--size", choices=CDIT_SIZES, default="tiny")
     p.add_argument("--latents", default="", help="latent cache from `train cache-latents` (much faster)")
     p.add_argument(
         "--stride",

@@ -18,44 +18,43 @@ from robot_nav.errors import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from robot_nav.language.train import TrainConfig
-
-    d = TrainConfig()
+    # defaults are TrainConfig's, filled in by _run_train: importing robot_nav.language.train (torch) here
+    # would cost every robot-nav command seconds of start-up before it can check its input
     t = train_subparsers(sub).add_parser(
         "language", help="render training scenes and train the language patch encoder (contrastive)"
     )
     t.add_argument(
-        "--out", type=Path, default=d.out, help="weights file (.safetensors; a .json goes next to it)"
+        "--out", type=Path, default=None, help="weights file (.safetensors; a .json goes next to it)"
     )
     t.add_argument(
-        "--views-per-scene", type=int, default=d.views_per_scene, help="training renders per scene"
+        "--views-per-scene", type=int, default=None, help="training renders per scene"
     )
     t.add_argument(
         "--eval-views-per-scene",
         type=int,
-        default=d.eval_views_per_scene,
+        default=None,
         help="held-out renders per scene (0 = none)",
     )
-    t.add_argument("--max-scenes", type=int, default=d.max_scenes, help="training scenes (0 = all)")
-    t.add_argument("--eval-max-scenes", type=int, default=d.eval_max_scenes, help="held-out scenes (0 = all)")
-    t.add_argument("--time-limit", type=float, default=d.time_limit, help="optimisation budget [s]")
-    t.add_argument("--batch-size", type=int, default=d.batch_size)
-    t.add_argument("--lr", type=float, default=d.lr)
-    t.add_argument("--threads", type=int, default=d.threads, help="torch threads")
+    t.add_argument("--max-scenes", type=int, default=None, help="training scenes (0 = all)")
+    t.add_argument("--eval-max-scenes", type=int, default=None, help="held-out scenes (0 = all)")
+    t.add_argument("--time-limit", type=float, default=None, help="optimisation budget [s]")
+    t.add_argument("--batch-size", type=int, default=None)
+    t.add_argument("--lr", type=float, default=None)
+    t.add_argument("--threads", type=int, default=None, help="torch threads")
     t.add_argument(
         "--color-weight",
         type=float,
-        default=d.color_weight,
+        default=None,
         help="weight of the colour x category term ('the blue rug' vs 'the green rug'; 0 = off)",
     )
-    t.add_argument("--max-steps", type=int, default=d.max_steps, help="optimisation step budget")
+    t.add_argument("--max-steps", type=int, default=None, help="optimisation step budget")
     t.add_argument(
         "--render-workers",
         type=int,
-        default=d.render_workers,
+        default=None,
         help="processes rendering scenes (same result)",
     )
-    t.add_argument("--seed", type=int, default=d.seed)
+    t.add_argument("--seed", type=int, default=None)
     t.set_defaults(func=_run_train)
 
     lang = sub.add_parser("language", help="language tools (instruction parsing)")
@@ -69,21 +68,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run_train(args: argparse.Namespace) -> int:
     from robot_nav.language.train import TrainConfig, run_train_language
 
-    cfg = TrainConfig(
-        out=args.out,
-        views_per_scene=args.views_per_scene,
-        eval_views_per_scene=args.eval_views_per_scene,
-        max_scenes=args.max_scenes,
-        eval_max_scenes=args.eval_max_scenes,
-        time_limit=args.time_limit,
-        max_steps=args.max_steps,
-        batch_size=args.batch_size,
-        lr=args.lr,
-        threads=args.threads,
-        color_weight=args.color_weight,
-        render_workers=args.render_workers,
-        seed=args.seed,
-    )
+    names = (
+        "out", "views_per_scene", "eval_views_per_scene", "max_scenes", "eval_max_scenes", "time_limit",
+        "max_steps", "batch_size", "lr", "threads", "color_weight", "render_workers", "seed",
+    )  # fmt: skip
+    cfg = TrainConfig(**{n: getattr(args, n) for n in names if getattr(args, n) is not None})
     run_train_language(cfg)
     return 0
 

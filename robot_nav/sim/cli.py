@@ -344,8 +344,9 @@ def run_drive(config: DriveConfig) -> DriveResult:
         if recorder is not None:
             recorder.close()
     if config.json_path is not None:
-        Path(config.json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(config.json_path).write_text(json.dumps(result.to_json(), indent=2) + "\n")
+        from robot_nav.outputs import dumps_strict, write_text_atomic
+
+        write_text_atomic(config.json_path, dumps_strict(result.to_json(), indent=2) + "\n")
     return result
 
 

@@ -82,3 +82,10 @@ def test_cli_errors(syn_dir, tmp_path, capsys):
     assert e.value.code == 2
     rc = main(["eval-wm", "--data", str(syn_dir), "--ckpt", str(tmp_path / "none.pt")])
     assert rc == 2 and "does not exist" in capsys.readouterr().err
+
+
+def test_cli_sizes_match_the_models():
+    from robot_nav.imagination.cdit import CDiT_models
+    from robot_nav.imagination.cli import CDIT_SIZES
+
+    assert sorted(CDIT_SIZES) == sorted(CDiT_models)
