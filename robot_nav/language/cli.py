@@ -65,15 +65,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run_parse)
 
 
-def _run_train(args: argparse.Namespace) -> int:
-    from robot_nav.language.train import TrainConfig, run_train_language
+def train_config_from_args(args: argparse.Namespace):  # -> robot_nav.language.train.TrainConfig
+    """The TrainConfig of `robot-nav train language` flags (flags not given keep TrainConfig's defaults)."""
+    from robot_nav.language.train import TrainConfig
 
     names = (
         "out", "views_per_scene", "eval_views_per_scene", "max_scenes", "eval_max_scenes", "time_limit",
         "max_steps", "batch_size", "lr", "threads", "color_weight", "render_workers", "seed",
     )  # fmt: skip
-    cfg = TrainConfig(**{n: getattr(args, n) for n in names if getattr(args, n) is not None})
-    run_train_language(cfg)
+    return TrainConfig(**{n: getattr(args, n) for n in names if getattr(args, n, None) is not None})
+
+
+def _run_train(args: argparse.Namespace) -> int:
+    from robot_nav.language.train import run_train_language
+
+    run_train_language(train_config_from_args(args))
     return 0
 
 

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 from robot_nav.cli import build_parser, main
+from robot_nav.language.cli import train_config_from_args
 
 
 def test_parse_command(capsys):
@@ -13,10 +14,11 @@ def test_train_language_flags_build_a_config():
     args = build_parser().parse_args(
         ["train", "language", "--time-limit", "5", "--threads", "1", "--max-scenes", "2"]
     )
-    assert args.target == "language" and args.time_limit == 5.0 and args.threads == 1 and args.max_scenes == 2
-    assert args.color_weight == 0.0  # the default: no colour term (the shipped weights)
+    cfg = train_config_from_args(args)
+    assert args.target == "language" and cfg.time_limit == 5.0 and cfg.threads == 1 and cfg.max_scenes == 2
+    assert cfg.color_weight == 0.0  # the default: no colour term (the shipped weights)
     args = build_parser().parse_args(["train", "language", "--color-weight", "0.5"])
-    assert args.color_weight == 0.5
+    assert train_config_from_args(args).color_weight == 0.5
 
 
 def test_bad_colour_weight_exits_2(capsys):
