@@ -229,7 +229,7 @@ def _write(
         "first_violation": viol,
         "cpu": _cpu_name(),
         "python": sys.version.split()[0],
-        "code_sha": _code_sha(),
+        "code_sha": _START_SHA,
         "done": totals["commands"] >= target,
     }
     tmp = path.with_suffix(".tmp")
@@ -250,6 +250,9 @@ def _code_sha() -> str | None:
     except OSError:
         return None
     return out.stdout.strip() or None
+
+
+_START_SHA = _code_sha()  # the commit the limiter was imported from (HEAD may move while a run goes on)
 
 
 def _cpu_name() -> str:
