@@ -277,7 +277,7 @@ class Limiter:
                 continue
             try:
                 profile, end, ok = self._sample(times, dt, v_cmd, w_cmd, stop)
-            except Exception:
+            except Exception:  # a sampling failure is a failed plan: the braking fallback below
                 profile, ok = None, False
             if ok:
                 break
