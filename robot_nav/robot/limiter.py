@@ -297,7 +297,7 @@ class Limiter:
         """Run Ruckig on the current input; False (counted) on an error result or any exception."""
         try:
             res = self._otg.calculate(self._inp, self._traj)
-        except Exception:
+        except Exception:  # RuckigError, ValueError on result codes the enum lacks, ...: a failed plan
             self.stats.ruckig_errors += 1
             return False
         if res not in (Result.Working, Result.Finished) or not math.isfinite(self._traj.duration):
