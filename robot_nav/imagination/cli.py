@@ -18,8 +18,11 @@ import json
 import time
 
 from robot_nav.cli import train_subparsers
-from robot_nav.imagination.cdit import CDiT_models
 from robot_nav.paths import repo_root
+
+# sizes of robot_nav.imagination.cdit.CDiT_models (not imported here: torch would cost every robot-nav
+# command seconds of start-up; tests/imagination/test_wm_cli.py checks the two agree)
+CDIT_SIZES: tuple[str, ...] = ("base", "small", "tiny")
 
 
 def default_data_dir(split: str) -> str:
@@ -145,7 +148,9 @@ def _cmd_eval(a: argparse.Namespace) -> int:
     )  # fmt: skip
     res = run_eval_wm(cfg)
     if not a.json:
-        print(json.dumps(res, indent=1))
+        from robot_nav.outputs import dumps_strict
+
+        print(dumps_strict(res, indent=1))
     return 0
 
 
@@ -161,7 +166,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = tsub.add_parser("world-model", help="train the CDiT teacher (v-prediction diffusion)")
     _optim_args(p)
     p.add_argument("--vae", required=True, help="VAE checkpoint (from `train vae`)")
-    p.add_argument("--size", choices=sorted(CDiT_models), default="tiny")
+    p.add_argument("--size", choices=CDIT_SIZES, default="tiny")
     p.add_argument("--latents", default="", help="latent cache from `train cache-latents` (much faster)")
     p.add_argument(
         "--stride",
@@ -187,13 +192,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--data", required=True)
     p.add_argument("--vae", required=True, help="VAE checkpoint (or a world-model / student: its VAE)")
     p.add_argument("--out", required=True, help="latent cache directory")
-    p.set_defaults(func=_cmd_cache)
+    p.set_defaults(func=_cmd_cache, output_kinds={"out": "dir"})
 
     p = tsub.add_parser("export", help="slim a checkpoint for shipping (EMA weights, fp16)")
     p.add_argument("--ckpt", required=True)
     p.add_argument("--out", required=True)
     p.add_argument("--fp32", action="store_true", help="keep fp32 weights")
-    p.set_defaults(func=_cmd_export)
+    p.set_defaults(func=_cmd_export, output_kinds={"out": "file"})
 
     p = subparsers.add_parser(
         "collect", help="drive the simulated robot and record world-model training data"
@@ -209,7 +214,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--backend", choices=("local", "ray"), default="local", help="run the chunks here or as Ray tasks"
     )
     p.add_argument("--ray-address", default=None, help="Ray cluster to join (default: a local Ray instance)")
-    p.set_defaults(func=_cmd_collect)
+    p.set_defaults(func=_cmd_collect, output_kinds={"out": "dir"})
 
     p = subparsers.add_parser("eval-wm", help="evaluate the world model against simulator ground truth")
     p.add_argument("--split", default="val_unseen", help="split label in the JSON (default val_unseen)")

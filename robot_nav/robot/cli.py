@@ -11,7 +11,6 @@ the shared robot flags (`add_robot_args`, `robot_config_from_args`) that `drive`
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from robot_nav.errors import ConfigError
+from robot_nav.outputs import dumps_strict, write_text_atomic
 from robot_nav.robot.kinematics import action_to_twist, arc_endpoint, pose_error
 from robot_nav.robot.limiter import Limiter, violation_mask
 from robot_nav.robot.spec import RobotConfig, RobotSpec, load_robot_spec
@@ -48,6 +48,12 @@ def add_robot_args(parser: argparse.ArgumentParser) -> None:
         "--wheel-joints", default=None, metavar="LEFT,RIGHT", help="wheel joint names (default: auto)"
     )
     g.add_argument("--camera-frame", default=None, metavar="NAME", help="camera frame (default: auto)")
+    g.add_argument(
+        "--wheel-radius",
+        type=_positive_float,
+        default=None,
+        help="[m] override (default: collision geometry)",
+    )
     g.add_argument("--v-max", type=_positive_float, default=None, help="[m/s] override")
     g.add_argument("--omega-max", type=_positive_float, default=None, help="[rad/s] override")
     g.add_argument("--wheel-speed-max", type=_positive_float, default=None, help="[rad/s] override")
@@ -69,6 +75,7 @@ def robot_config_from_args(args: argparse.Namespace) -> RobotConfig:
             kwargs[flag] = getattr(args, flag)
     return RobotConfig(
         wheel_joints=joints,
+        wheel_radius=getattr(args, "wheel_radius", None),
         camera_frame=getattr(args, "camera_frame", None),
         v_max=getattr(args, "v_max", None),
         omega_max=getattr(args, "omega_max", None),
@@ -277,8 +284,7 @@ def run_limits(config: LimitsConfig) -> dict[str, Any]:
     if isinstance(result["sim_rollout"], dict):
         result["violations"] += int(result["sim_rollout"].get("violations", 0))
     if config.json_out is not None:
-        config.json_out.parent.mkdir(parents=True, exist_ok=True)
-        config.json_out.write_text(json.dumps(result, indent=1))
+        write_text_atomic(config.json_out, dumps_strict(result, indent=1))
     return result
 
 
