@@ -24,6 +24,7 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "robot_nav.scenes.cli",
     "robot_nav.tasks.cli",
     "robot_nav.harness.cli",
+    "robot_nav.drivers.cli",
     "robot_nav.language.cli",
     "robot_nav.imagination.cli",
     "robot_nav.value.cli",

@@ -386,6 +386,37 @@ class SimRobot(Robot):
             self._spawn_obstacle()
         return sent
 
+    def execute_twist(self, v: float, omega: float, duration: float) -> tuple[float, float]:
+        """Hold the body twist (v [m/s], omega [rad/s]) on the motors for `duration` [s] of sim time, without
+        this robot's limiter: what a base controller does with a `cmd_vel` it receives (the served
+        simulator's path, `robot_nav.drivers.serve_sim`; the sender limits). Wheel targets are clamped to
+        wheel_speed_max as in `apply`; returns the (v, omega) actually sent after clamping."""
+        if self._client is None:
+            raise RobotNavError("SimRobot.execute_twist before connect()/reset()")
+        for name, value in (("v", v), ("omega", omega), ("duration", duration)):
+            if not math.isfinite(value):
+                raise RobotNavError(f"execute_twist {name} must be finite, got {value!r}")
+        if duration <= 0.0:
+            return 0.0, 0.0
+        one = np.zeros(1, dtype=np.float64)
+        held = VelocityProfile(
+            dt=float(duration),
+            v=np.array([v], dtype=np.float64),
+            omega=np.array([omega], dtype=np.float64),
+            accel=one,
+            alpha=one,
+            jerk=one,
+            jerk_omega=one,
+            wheel_left=one,
+            wheel_right=one,
+            commanded_v=float(v),
+            commanded_omega=float(omega),
+        )
+        sent = self._execute(held)
+        if self.faults.active and self.faults.obstacle_due():
+            self._spawn_obstacle()
+        return float(sent.v[0]), float(sent.omega[0])
+
     def _spawn_obstacle(self) -> int:
         """The `late_obstacle` fault: a static chair-sized box OBSTACLE_AHEAD_M ahead of base_link."""
         cid = self.client_id
@@ -463,6 +494,11 @@ class SimRobot(Robot):
             T_base_camera=np.asarray(self.spec.T_base_camera, dtype=np.float64),
             frame_ok=frame_ok,
         )
+
+    def odometry(self) -> tuple[Pose2D, float, float]:
+        """The encoders' odometry now, without rendering: (pose in odom, v [m/s], omega [rad/s])."""
+        v, omega = self._odom.velocity
+        return self._odom.pose, float(v), float(omega)
 
     def ground_truth(self) -> GroundTruth:
         """Sim-only truth: base_link pose in map, instance segmentation of the current frame, collisions."""
