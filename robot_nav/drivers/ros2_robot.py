@@ -394,25 +394,25 @@ class Ros2Robot(Robot):
         if self._fault is not None or not self._odom or not self._rgb or not self._depth:
             return
         silent = now - self._odom[-1].rx
-        if silent > cfg.link_timeout:
+        quiet = {t: now - b[-1].rx for t, b in ((cfg.rgb_topic, self._rgb), (cfg.depth_topic, self._depth))}
+        camera_out = [t for t, q in quiet.items() if q > cfg.image_timeout]
+        # everything quiet (odometry too, for half its timeout): the link or the process, not the camera
+        if silent > cfg.link_timeout or (camera_out and silent > 0.5 * cfg.link_timeout):
             self._set_fault(
                 Ros2LinkError(
-                    f"{cfg.odom_topic}: no odometry for {silent:.2f} s "
-                    f"(link_timeout {cfg.link_timeout:g} s): the robot's publisher died or the link "
-                    "dropped; stopped the robot"
+                    f"{cfg.odom_topic}: no odometry for {silent:.2f} s (and no image for "
+                    f"{min(quiet.values()):.2f} s): the robot's publisher died or the link dropped; "
+                    "stopped the robot"
                 )
             )
-            return
-        for topic, buf in ((cfg.rgb_topic, self._rgb), (cfg.depth_topic, self._depth)):
-            quiet = now - buf[-1].rx
-            if quiet > cfg.image_timeout:
-                self._set_fault(
-                    Ros2LinkError(
-                        f"{topic}: no image for {quiet:.2f} s (image_timeout {cfg.image_timeout:g} s): "
-                        "the camera stopped; stopped the robot"
-                    )
+        elif camera_out:
+            topic = camera_out[0]
+            self._set_fault(
+                Ros2LinkError(
+                    f"{topic}: no image for {quiet[topic]:.2f} s (image_timeout {cfg.image_timeout:g} s) "
+                    "while odometry arrives: the camera stopped; stopped the robot"
                 )
-                return
+            )
 
     # ------------------------------------------------------------------ Robot interface
     def _check_usable(self, what: str) -> None:
@@ -499,12 +499,20 @@ class Ros2Robot(Robot):
                 self._set_fault(Ros2StaleError(f"{cfg.rgb_topic}: no frame after the reset (stopped)"))
                 raise self._fault  # type: ignore[misc]
             rgb_s, depth_s, in_sync = self._newest_frame()
-            age = time.monotonic() - rgb_s.rx
+            now = time.monotonic()
+            age, odom_age = now - rgb_s.rx, now - self._odom[-1].rx
             if age > cfg.stale_timeout:
-                err = Ros2StaleError(
-                    f"{cfg.rgb_topic}: newest image is {age:.2f} s old "
-                    f"(stale_timeout {cfg.stale_timeout:g} s): stopped the robot"
-                )
+                if odom_age > cfg.stale_timeout:  # everything went quiet: the link, not the camera
+                    err: Ros2Error = Ros2LinkError(
+                        f"{cfg.odom_topic} and {cfg.rgb_topic}: nothing received for "
+                        f"{min(age, odom_age):.2f} s: "
+                        "the robot's publisher died or the link dropped; stopped the robot"
+                    )
+                else:
+                    err = Ros2StaleError(
+                        f"{cfg.rgb_topic}: newest image is {age:.2f} s old "
+                        f"(stale_timeout {cfg.stale_timeout:g} s): stopped the robot"
+                    )
                 self._set_fault(err)
                 raise err
             del waited
