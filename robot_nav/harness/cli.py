@@ -118,6 +118,70 @@ def _imagination_options(args: argparse.Namespace) -> Any:
     )
 
 
+DRIVER_CHOICES: tuple[str, ...] = ("sim", "ros2", "ros2-robot")
+
+
+def _add_driver_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("driver (docs/ros2.md)")
+    g.add_argument(
+        "--driver",
+        choices=DRIVER_CHOICES,
+        default="sim",
+        help="sim = the in-process simulator (default); ros2 = a ROS 2 robot over DDS served by "
+        "`robot-nav serve-sim` (reset and metrics through its /sim topics); ros2-robot = a real ROS 2 "
+        "robot (no reset, no metrics)",
+    )
+    g.add_argument("--ros2-domain", type=int, default=0, help="ROS 2 domain id of the robot (default 0)")
+    g.add_argument(
+        "--ros2-connect-timeout", type=float, default=20.0, help="[s] wait for every topic at connect"
+    )
+    g.add_argument(
+        "--bag",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write the run as a ROS 2 bag (MCAP; a new directory): /cmd_vel, /odom, RGB-D, camera info, TF",
+    )
+    g.add_argument(
+        "--ros2-lockstep",
+        action="store_true",
+        help="lock step with `serve-sim --lockstep`: the served sim waits for the agent (as in process)",
+    )
+    g.add_argument(
+        "--loopback",
+        action="store_true",
+        help="loopback-only Cyclone DDS (multicast off, peer 127.0.0.1) unless CYCLONEDDS_URI is set",
+    )
+
+
+def _driver(args: argparse.Namespace) -> Any:
+    """The robot factory of --driver and --bag (None: the in-process simulator)."""
+    inner = _ros2_driver(args)
+    if getattr(args, "bag", None) is not None:
+        from robot_nav.drivers.bag import bag_driver
+
+        return bag_driver(args.bag, inner)
+    return inner
+
+
+def _ros2_driver(args: argparse.Namespace) -> Any:
+    if getattr(args, "driver", "sim") == "sim":
+        return None
+    if args.loopback:
+        import os
+
+        from robot_nav.drivers.dds import loopback_uri
+
+        os.environ.setdefault("CYCLONEDDS_URI", loopback_uri())
+    from robot_nav.drivers.ros2_robot import Ros2Config
+    from robot_nav.drivers.truth import ros2_driver
+
+    cfg = Ros2Config(
+        domain_id=args.ros2_domain, connect_timeout=args.ros2_connect_timeout, lockstep=args.ros2_lockstep
+    )
+    return ros2_driver(cfg, ground_truth=args.driver == "ros2")
+
+
 def _run(args: argparse.Namespace) -> int:
     from robot_nav.harness.config import RunConfig
     from robot_nav.harness.run import run_episode_cli
@@ -144,7 +208,7 @@ def _run(args: argparse.Namespace) -> int:
         localization=args.localization,
         imagination_options=_imagination_options(args),
     )
-    r = run_episode_cli(cfg)
+    r = run_episode_cli(cfg, driver=_driver(args))
     head = f"run: {r.variant} on {r.episode_id or r.scene} ({r.steps} steps, stop: {r.stop_reason}"
     head += f", {r.collisions} collisions, median step {1000 * r.latency.median_s:.0f} ms)"
     if r.metrics is not None:
@@ -166,7 +230,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"  faults: {faults}; {r.limit_violations} limit violations in {r.commands} commands")
     for note in r.notes:
         print(f"  note: {note}")
-    for path in (cfg.json_path, cfg.rrd_path):
+    for path in (cfg.json_path, cfg.rrd_path, getattr(args, "bag", None)):
         if path is not None:
             print(f"  wrote {path}")
     return 0
@@ -337,6 +401,7 @@ def register(subparsers: Any) -> None:
         "hold then decelerate (robot_nav.agent.realtime)",
     )
     p.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
+    _add_driver_args(p)
     _add_goal_signal_arg(p)
     _add_localization_arg(p)
     _add_imagination_args(p)

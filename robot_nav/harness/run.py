@@ -9,6 +9,10 @@ The agent sees only `Observation` (RGB-D + noisy odometry). Ground truth (`SimRo
 `run_episode_cli(config) -> RunResult`; `execute_run(config, episode, hooks=...)` is the same with the
 episode given (the eval harness, `robot_nav.harness.evaluate`, calls it once per (episode, variant)).
 
+`execute_run(..., driver=factory)` drives another robot than the in-process simulator (e.g. the ROS 2 driver
+against `robot-nav serve-sim`, robot_nav.drivers.truth.ros2_driver): the factory returns the robot and the
+ground-truth source the metrics read (None: no ground truth, no metrics).
+
 `RunHooks` are the public extension points of a run: adjust the variant's `AgentConfig` before the agent
 is built, see the agent, robot and simulator before the first decision (`on_start`, e.g. to wrap the
 agent's stop rule for a diagnostic), and after every decision (`on_step`).
@@ -44,6 +48,10 @@ from robot_nav.tasks.metrics import episode_metrics
 from robot_nav.tasks.splits import default_episode, find_episode, split_scene_hash
 from robot_nav.viz.agent_view import AgentRecorder
 
+# (robot spec, resolved RunConfig, BuiltScene) -> (the robot the agent drives, the ground-truth source beside
+# it or None)
+RobotFactory = Callable[[Any, RunConfig, Any], tuple[Robot, Any | None]]
+
 
 @dataclass(frozen=True)
 class RunContext:
@@ -51,7 +59,7 @@ class RunContext:
 
     config: RunConfig  # the resolved config (variant, scene, seed filled in)
     episode: Episode | None
-    sim: SimRobot
+    sim: SimRobot | Any  # the in-process simulator, or a driver's ground-truth source (None: none)
     robot: WatchedRobot
     agent: Agent
 
@@ -68,7 +76,7 @@ class RunHooks:
     on_step: Callable[[RunContext, StepInfo], None] | None = None
 
 
-def run_episode_cli(config: RunConfig) -> RunResult:
+def run_episode_cli(config: RunConfig, driver: RobotFactory | None = None) -> RunResult:
     """Resolve the episode / scene / variant of `config`, run it closed loop, write the JSON if asked."""
     episode: Episode | None = None
     if config.instruction is None:
@@ -84,7 +92,7 @@ def run_episode_cli(config: RunConfig) -> RunResult:
     elif config.scene is None:
         config = dataclasses.replace(config, scene="test_room")
     scene_hash = split_scene_hash(config.split, episode.scene_id) if episode is not None else None
-    return execute_run(config, episode, scene_hash)
+    return execute_run(config, episode, scene_hash, driver=driver)
 
 
 def _guard_snapshot(driver: Any) -> Any:
@@ -99,13 +107,14 @@ def execute_run(
     scene_hash: str | None = None,
     hooks: RunHooks | None = None,
     components: ComponentRegistry | None = None,
+    driver: RobotFactory | None = None,
 ) -> RunResult:
     """Run `episode` (or `config.instruction` in `config.scene`) closed loop with `config.variant`.
 
     `scene_hash`: the spec hash the episode was generated in; a scene that changed since is an EpisodeError
     (its start, goals and geodesics no longer hold) raised before anything runs. `hooks`: extension points
     for benchmarks and diagnostics (RunHooks). `components`: where the learned parts come from (None: this
-    process's shared registry)."""
+    process's shared registry). `driver`: the robot to drive instead of an in-process SimRobot."""
     t_wall = time.perf_counter()
     notes: list[str] = []
     hooks = hooks if hooks is not None else RunHooks()
@@ -146,6 +155,15 @@ def execute_run(
     else:
         start = None  # the scene's start hint
 
+    if driver is None:
+        sim: Any = SimRobot(spec, scene, resolved.sim)
+        base: Robot = sim
+    else:
+        base, sim = driver(spec, resolved, scene)
+        notes.append(f"driver: {type(base).__name__}" + ("" if sim is not None else ", no ground truth"))
+        if config.rrd_path is not None and not isinstance(sim, SimRobot):
+            base.close()
+            raise ConfigError("--rrd records the in-process simulator's ground truth: not with this driver")
     recorder = None
     if config.rrd_path is not None:
         recorder = AgentRecorder(
@@ -155,10 +173,11 @@ def execute_run(
             instruction=instruction,
             every=config.record_every,
         )
-    sim = SimRobot(spec, scene, resolved.sim)
-    robot = WatchedRobot(sim, record=recorder is not None)
+    robot = WatchedRobot(sim, record=recorder is not None, robot=base)
     try:
         robot.connect()
+        if hasattr(sim, "wait_ready"):  # a ground-truth source of its own (the served simulator's topics)
+            sim.wait_ready()
         robot.reset(start, seed=config.seed)
         if recorder is not None:
             recorder.log_static(scene, spec, sim.odom_origin, episode)
@@ -193,15 +212,17 @@ def execute_run(
             trace = run_recorded(driver, agent, resolved.sim.control_dt, config.max_steps, recorder, on_step)
         else:
             trace = run_episode(driver, agent, config.max_steps, on_step=on_step)
-        if not trace.stopped:  # the last action was executed: record where it ended
+        if not trace.stopped and sim is not None:  # the last action was executed: record where it ended
             pose = sim.ground_truth_pose()
             robot.gt_positions.append((pose.x, pose.y))
         positions = np.asarray(robot.gt_positions, dtype=np.float64).reshape(-1, 2)
-        collisions = int(sim.collisions)
-        odom_err = float(sim.odometry_error())
-        odom_yaw_err = float(sim.odometry_heading_error())
+        collisions = int(sim.collisions) if sim is not None else 0
+        odom_err = float(sim.odometry_error()) if sim is not None else float("nan")
+        odom_yaw_err = float(sim.odometry_heading_error()) if sim is not None else float("nan")
         correction = agent.localizer.correction if agent.localizer is not None else None
-        if correction is not None:  # the agent's estimate now: its correction applied to odometry
+        if sim is None:
+            pose_err, pose_yaw_err = float("nan"), float("nan")
+        elif correction is not None:  # the agent's estimate now: its correction applied to odometry
             odom_pose = sim.odometry_in_map().relative_to(sim.odom_origin)
             pose_err, pose_yaw_err = sim.pose_estimate_error(correction.compose(odom_pose))
         else:
@@ -210,9 +231,9 @@ def execute_run(
         match_rate = 0.0
         if localizer is not None and localizer.frames:
             match_rate = localizer.accepted / localizer.frames
-        sim_time = float(sim.sim_time)
+        sim_time = float(sim.sim_time) if sim is not None else float("nan")
         metrics = None
-        if episode is not None:
+        if episode is not None and sim is not None:
             # success needs the agent's own STOP (habitat-lab `is_stop_called`): the stop rule's step-limit
             # stop ends the episode like a timeout and does not count as one
             called = trace.stopped and trace.stop_reason is not StopReason.STEP_LIMIT
@@ -245,7 +266,9 @@ def execute_run(
             guard=_guard_snapshot(driver) if config.guard else None,
             commands=robot.commands,
             limit_violations=robot.limit_violations,
-            fault_stats=dataclasses.asdict(sim.faults.stats) if resolved.sim.faults else None,
+            fault_stats=dataclasses.asdict(sim.faults.stats)
+            if resolved.sim.faults and isinstance(sim, SimRobot)
+            else None,
             goal_signal=getattr(getattr(agent.reasoner, "config", None), "goal_signal", None),
             odometry_heading_error_rad=odom_yaw_err,
             localization=config.localization,
@@ -262,6 +285,8 @@ def execute_run(
         raise
     finally:
         robot.close()
+        if sim is not None and sim is not base:
+            sim.close()
         if recorder is not None:
             recorder.close()
     if config.json_path is not None:
@@ -273,4 +298,4 @@ def execute_run(
     return result
 
 
-__all__ = ["RunContext", "RunHooks", "execute_run", "run_episode_cli"]
+__all__ = ["RobotFactory", "RunContext", "RunHooks", "execute_run", "run_episode_cli"]

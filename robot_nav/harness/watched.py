@@ -16,10 +16,14 @@ from robot_nav.robot.types import Action, GroundTruth, Observation, Pose2D, Velo
 class WatchedRobot(Robot):
     """Delegates to a SimRobot and remembers, per observation, the ground truth the metrics/recording need.
 
-    The agent only ever receives what `observe()` returns (an Observation)."""
+    The agent only ever receives what `observe()` returns (an Observation). `robot`: the robot the agent
+    drives when it is not `sim` itself (a driver such as the ROS 2 one); `sim` is then the ground-truth
+    source beside it (the served simulator's topics), or None when there is no ground truth (a real robot).
+    """
 
-    def __init__(self, sim: Any, record: bool) -> None:
+    def __init__(self, sim: Any, record: bool, robot: Robot | None = None) -> None:
         self.sim = sim
+        self.robot = robot if robot is not None else sim
         self.record = record
         self.last_obs: Observation | None = None
         self.last_gt: GroundTruth | None = None
@@ -28,18 +32,20 @@ class WatchedRobot(Robot):
         self.gt_positions: list[tuple[float, float]] = []
         self.commands = 0  # [-] profiles the limiter sent to the motors
         self.limit_violations = 0  # [-] samples of those outside the robot's limits (expected 0)
-        self._limits = LimiterLimits.from_spec(sim.spec)  # the spec's limits, checked independently
+        self._limits = LimiterLimits.from_spec(self.robot.spec)  # the spec's limits, checked independently
 
     def connect(self) -> None:
-        self.sim.connect()
+        self.robot.connect()
 
     def reset(self, pose: Pose2D | None = None, seed: int | None = None) -> Observation:
         self.gt_positions = []
-        return self.sim.reset(pose, seed=seed)
+        return self.robot.reset(pose, seed=seed)
 
     def observe(self) -> Observation:
-        obs = self.sim.observe()
+        obs = self.robot.observe()
         self.last_obs = obs
+        if self.sim is None:
+            return obs
         pose = self.sim.ground_truth_pose()
         self.gt_positions.append((pose.x, pose.y))
         if self.record:
@@ -50,21 +56,21 @@ class WatchedRobot(Robot):
 
     def apply(self, action: Action) -> VelocityProfile:
         """The simulator's apply, with an independent check of what left the limiter against the spec."""
-        profile = self.sim.apply(action)
+        profile = self.robot.apply(action)
         self.commands += 1
         self.limit_violations += int(np.count_nonzero(violation_mask(profile, self._limits)))
         return profile
 
     def close(self) -> None:
-        self.sim.close()
+        self.robot.close()
 
     @property
     def is_connected(self) -> bool:
-        return self.sim.is_connected
+        return self.robot.is_connected
 
     @property
     def collisions(self) -> int:
-        return int(self.sim.collisions)
+        return int(self.sim.collisions) if self.sim is not None else 0
 
 
 __all__ = ["WatchedRobot"]
