@@ -47,6 +47,7 @@ def _serve(args: argparse.Namespace) -> int:
         duration=args.duration,
         stop_images_at=args.stop_images_at,
         jump_odometry_at=args.jump_odometry_at,
+        lockstep=args.lockstep,
     )
     faults = parse_faults(args.fault or [])
     sim_cfg = (
@@ -63,7 +64,8 @@ def _serve(args: argparse.Namespace) -> int:
     def ready() -> None:
         print(
             f"serve-sim: {spec.name} in {args.scene} on ROS 2 domain {cfg.domain_id} "
-            f"(odom {cfg.odom_hz:g} Hz, camera {cfg.camera_hz:g} Hz, {cfg.cmd_topic}); ready",
+            f"(odom {cfg.odom_hz:g} Hz, camera {cfg.camera_hz:g} Hz, {cfg.cmd_topic}"
+            f"{', lock step' if cfg.lockstep else ''}); ready",
             flush=True,
         )
 
@@ -114,6 +116,11 @@ def register(subparsers: Any) -> None:
         default=None,
         metavar="T",
         help="link fault: odometry jumps 1 m at T",
+    )
+    p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="each /cmd_vel Twist advances the sim by 0.01 s (waits for the agent; run --ros2-lockstep)",
     )
     p.add_argument(
         "--loopback",

@@ -99,6 +99,9 @@ class Ros2Config:
     odom_yaw_jump_tolerance: float = 0.5  # [rad] heading jump beyond omega_max * dt likewise
     sync_tolerance: float = 0.05  # [s] RGB and depth stamps further apart than this: frame_ok = False
     sim_reset: bool = False  # reset() places the robot through /sim/reset (served simulator only)
+    # lock step with `serve-sim --lockstep`: each Twist advances the simulator by sample_dt, apply() sends a
+    # step's samples at once and returns when the odometry reached the step's end (no hold, no watchdog)
+    lockstep: bool = False
     reset_timeout: float = 10.0  # [s] wait for /sim/reset_done
 
     def __post_init__(self) -> None:
@@ -188,7 +191,8 @@ class Ros2Robot(Robot):
         self._limiter = Limiter(self.spec, control_dt=cfg.control_dt, sample_dt=cfg.sample_dt)
         node = DdsNode(cfg.domain_id)
         self._node = node
-        self._cmd = node.writer(cfg.cmd_topic, m.Twist, reliable_qos(10))
+        # lock step: no sample of a step may be overwritten before the simulator took it
+        self._cmd = node.writer(cfg.cmd_topic, m.Twist, reliable_qos(1000 if cfg.lockstep else 10))
         self._readers = [
             (node.reader(cfg.odom_topic, m.Odometry, sensor_qos(50)), self._on_odom),
             (node.reader(cfg.rgb_topic, m.Image, sensor_qos(2)), self._on_rgb),
@@ -361,7 +365,10 @@ class Ros2Robot(Robot):
                 next_tick = max(next_tick + dt, now - dt)  # no burst of catch-up samples after a hiccup
                 self._check_link(now)
                 if self._fault is not None:
-                    self._publish(0.0, 0.0)
+                    if not cfg.lockstep:
+                        self._publish(0.0, 0.0)
+                    continue
+                if cfg.lockstep:  # the simulator moves only on apply's samples
                     continue
                 if self._plan:
                     v, w = self._plan.popleft()
@@ -552,6 +559,8 @@ class Ros2Robot(Robot):
             profile = self._limiter.step(action)
         v_s, w_s = np.asarray(profile.v, float).tolist(), np.asarray(profile.omega, float).tolist()
         samples = list(zip(v_s, w_s, strict=True))
+        if self.config.lockstep:
+            return self._apply_lockstep(profile)
         with self._cv:
             if self._fault is not None:
                 raise self._fault
@@ -564,6 +573,38 @@ class Ros2Robot(Robot):
                 self._set_fault(Ros2Error(f"{self.config.cmd_topic}: the control thread stopped publishing"))
         if self._fault is not None:
             raise self._fault
+        return profile
+
+    def _apply_lockstep(self, profile: VelocityProfile) -> VelocityProfile:
+        """Send the profile resampled at sample_dt at once; wait for the odometry of its end."""
+        cfg = self.config
+        n = max(1, round(profile.duration / cfg.sample_dt))
+        ends = (np.arange(1, n + 1) * cfg.sample_dt / profile.dt).round().astype(int) - 1
+        idx = np.clip(ends, 0, profile.n - 1)
+        v, w = np.asarray(profile.v, float), np.asarray(profile.omega, float)
+        with self._cv:
+            if self._fault is not None:
+                raise self._fault
+            if not self._odom:
+                raise Ros2Error(f"{cfg.odom_topic}: no odometry to step from")
+            target = self._odom[-1].stamp + n * cfg.sample_dt - 0.5 * cfg.sample_dt
+            for i in idx:
+                self._publish(float(v[i]), float(w[i]))
+            self._min_stamp = target
+            self._applied_since_obs = True
+            done = self._cv.wait_for(
+                lambda: self._fault is not None or (bool(self._odom) and self._odom[-1].stamp >= target),
+                timeout=cfg.link_timeout + 1.0 + 20.0 * n * cfg.sample_dt,
+            )
+            if self._fault is not None:
+                raise self._fault
+            if not done:
+                self._set_fault(
+                    Ros2LinkError(
+                        f"{cfg.odom_topic}: the simulator did not step to {target:.3f} s (lock step)"
+                    )
+                )
+                raise self._fault  # type: ignore[misc]
         return profile
 
 

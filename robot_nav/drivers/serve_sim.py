@@ -63,10 +63,14 @@ class ServeConfig:
     stop_images_at: float | None = None  # [s] sim time from which no image is published (link fault)
     jump_odometry_at: float | None = None  # [s] sim time at which odometry jumps once (link fault)
     odometry_jump: float = 1.0  # [m] size of that jump, forward in odom
+    # lock step: each received Twist advances the simulator by sample_dt (the sim waits for the agent, as
+    # in process); the driver must run with Ros2Config(lockstep=True)
+    lockstep: bool = False
+    sample_dt: float = 0.01  # [s] sim time per Twist in lock step
 
     def __post_init__(self) -> None:
         check_domain_id(self.domain_id)
-        for name in ("odom_hz", "camera_hz", "cmd_timeout", "realtime_factor", "odometry_jump"):
+        for name in ("odom_hz", "camera_hz", "cmd_timeout", "realtime_factor", "odometry_jump", "sample_dt"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"ServeConfig.{name} must be a finite number > 0, got {v!r}")
@@ -116,7 +120,7 @@ class SimServer:
         self._w_coll = node.writer(COLLISIONS_TOPIC, m.UInt32, reliable_qos(10))
         self._w_origin = node.writer(ODOM_ORIGIN_TOPIC, m.PoseStamped, latched_qos())
         self._w_ack = node.writer(RESET_DONE_TOPIC, m.Header, reliable_qos(10))
-        self._r_cmd = node.reader(cfg.cmd_topic, m.Twist, reliable_qos(10))
+        self._r_cmd = node.reader(cfg.cmd_topic, m.Twist, reliable_qos(1000 if cfg.lockstep else 10))
         self._r_reset = node.reader(RESET_TOPIC, m.SimReset, reliable_qos(10))
 
     def close(self) -> None:
@@ -186,6 +190,8 @@ class SimServer:
         self._publish_frame(stamp)
         if on_ready is not None:
             on_ready()
+        if cfg.lockstep:
+            return self._serve_lockstep()
         chunk = 1.0 / cfg.odom_hz  # [s] sim time per tick
         frame_every = max(1, round(cfg.odom_hz / cfg.camera_hz))
         wall_chunk = chunk / cfg.realtime_factor
@@ -222,6 +228,45 @@ class SimServer:
             else:
                 time.sleep(deadline - now)
                 deadline += wall_chunk
+        return self.stats
+
+    def _serve_lockstep(self) -> ServeStats:
+        """Each Twist = sample_dt of sim time; a frame after each burst; heartbeats when idle."""
+        cfg = self.config
+        sim = self.sim
+        assert self._node is not None
+        t0 = time.monotonic()
+        end = None if cfg.duration is None else t0 + cfg.duration
+        next_state = next_frame = t0
+        while not self.stop_event.is_set() and (end is None or time.monotonic() < end):
+            self._node.wait(0.005)
+            for req in self._r_reset.take(N=8):
+                if isinstance(req, m.SimReset):
+                    self._serve_reset(req)
+            twists = [tw for tw in self._r_cmd.take(N=4096) if isinstance(tw, m.Twist)]
+            for tw in twists:
+                v, w = float(tw.linear.x), float(tw.angular.z)
+                if not (math.isfinite(v) and math.isfinite(w)):
+                    v = w = 0.0
+                sim.execute_twist(v, w, cfg.sample_dt)
+                self.stats.ticks += 1
+                self.stats.twists += 1
+                stamp = sim.sim_time
+                if cfg.jump_odometry_at is not None and not self._jumped and stamp >= cfg.jump_odometry_at:
+                    self._jumped = True
+                    self._odom_offset = Pose2D(cfg.odometry_jump, 0.0, 0.0)
+                self._publish_state(stamp)
+            now = time.monotonic()
+            if twists:
+                self._publish_frame(sim.sim_time)
+                next_state, next_frame = now + 1.0 / cfg.odom_hz, now + 1.0 / cfg.camera_hz
+                continue
+            if now >= next_state:  # heartbeat: the link is alive while the agent thinks
+                self._publish_state(sim.sim_time)
+                next_state = now + 1.0 / cfg.odom_hz
+            if now >= next_frame:
+                self._publish_frame(sim.sim_time)
+                next_frame = now + 1.0 / cfg.camera_hz
         return self.stats
 
 

@@ -123,13 +123,14 @@ class SimTruth:
 
 
 def ros2_driver(config: Ros2Config, ground_truth: bool = True) -> Any:
-    """A robot factory for `execute_run`: (spec, control_dt) -> (Ros2Robot, SimTruth or None).
+    """A robot factory for `execute_run`: (spec, run config, scene) -> (Ros2Robot, SimTruth or None).
 
     `ground_truth`: a served simulator (reset through /sim/reset, metrics from /sim/*); False: a real robot
     (no reset, no metrics)."""
 
-    def make(spec: Any, control_dt: float) -> tuple[Ros2Robot, SimTruth | None]:
-        cfg = dataclasses.replace(config, control_dt=control_dt, sim_reset=ground_truth)
+    def make(spec: Any, run_config: Any, scene: Any) -> tuple[Ros2Robot, SimTruth | None]:
+        del scene  # the served simulator has its own
+        cfg = dataclasses.replace(config, control_dt=run_config.sim.control_dt, sim_reset=ground_truth)
         truth = SimTruth(spec, cfg.domain_id, cfg.odom_topic) if ground_truth else None
         return Ros2Robot(spec, cfg), truth
 
