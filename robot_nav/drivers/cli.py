@@ -120,7 +120,8 @@ def register(subparsers: Any) -> None:
     p.add_argument(
         "--lockstep",
         action="store_true",
-        help="each /cmd_vel Twist advances the sim by 0.01 s (waits for the agent; run --ros2-lockstep)",
+        help="the sim advances only by the profiles announced on /sim/step (waits for the agent, as in "
+        "process; run --ros2-lockstep)",
     )
     p.add_argument(
         "--loopback",

@@ -11,8 +11,8 @@ domain decodes what the driver publishes, and a real robot's `/odom` decodes int
 Standard types: builtin_interfaces/Time, std_msgs/Header, std_msgs/UInt32, geometry_msgs/{Vector3, Point,
 Quaternion, Pose, Pose2D, PoseStamped, PoseWithCovariance, Twist, TwistWithCovariance, Transform,
 TransformStamped}, nav_msgs/Odometry, sensor_msgs/{Image, CameraInfo, RegionOfInterest},
-tf2_msgs/TFMessage. One non-standard type, `SimReset`, is used only on the simulator's `/sim/reset`
-topic (a real robot has no such topic).
+tf2_msgs/TFMessage. Two non-standard types, `SimReset` and `SimStep`, are used only on the served
+simulator's `/sim/reset` and `/sim/step` topics (a real robot has no such topics).
 """
 
 # no `from __future__ import annotations`: cyclonedds resolves the field annotations at run time
@@ -227,6 +227,16 @@ class SimReset(IdlStruct, typename="robot_nav_msgs::msg::dds_::SimReset_"):
     seed: int64 = -1  # < 0: the simulator's own seed sequence
 
 
+@dataclass
+class SimStep(IdlStruct, typename="robot_nav_msgs::msg::dds_::SimStep_"):
+    """Announcement on `/sim/step` (served simulator in lock step only): the next `samples` Twists on the
+    command topic are one profile with sample period `dt`; `/sim/step_done` acknowledges `step_id`."""
+
+    step_id: uint32 = 0
+    samples: uint32 = 0
+    dt: float64 = 0.01  # [s]
+
+
 MESSAGE_TYPES: tuple[type, ...] = (
     Time,
     Header,
@@ -248,6 +258,7 @@ MESSAGE_TYPES: tuple[type, ...] = (
     CameraInfo,
     TFMessage,
     SimReset,
+    SimStep,
 )
 
 __all__ = [m.__name__ for m in MESSAGE_TYPES] + ["MESSAGE_TYPES", "ros2_topic"]

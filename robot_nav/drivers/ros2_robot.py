@@ -99,8 +99,9 @@ class Ros2Config:
     odom_yaw_jump_tolerance: float = 0.5  # [rad] heading jump beyond omega_max * dt likewise
     sync_tolerance: float = 0.05  # [s] RGB and depth stamps further apart than this: frame_ok = False
     sim_reset: bool = False  # reset() places the robot through /sim/reset (served simulator only)
-    # lock step with `serve-sim --lockstep`: each Twist advances the simulator by sample_dt, apply() sends a
-    # step's samples at once and returns when the odometry reached the step's end (no hold, no watchdog)
+    # lock step with `serve-sim --lockstep`: apply() announces its profile on /sim/step, sends the samples at
+    # once and returns when /sim/step_done acknowledges it (the simulator waits for the agent; no hold, no
+    # watchdog)
     lockstep: bool = False
     reset_timeout: float = 10.0  # [s] wait for /sim/reset_done
 
@@ -171,6 +172,8 @@ class Ros2Robot(Robot):
         self._applied_since_obs = False
         self._min_stamp = -math.inf  # observations must be at least this new (after a reset)
         self._reset_id = 0
+        self._step_id = 0
+        self._step_ack: dict[int, float] = {}
         self._resetting = False  # a /sim/reset is under way: odometry restarts at zero, no jump check
         self.intrinsics: Any | None = None
         self.T_base_camera = np.asarray(spec.T_base_camera, dtype=np.float64)
@@ -202,6 +205,11 @@ class Ros2Robot(Robot):
         if cfg.sim_reset:
             self._reset_writer = node.writer("/sim/reset", m.SimReset, reliable_qos(10))
             self._readers.append((node.reader("/sim/reset_done", m.Header, reliable_qos(10)), self._on_ack))
+        if cfg.lockstep:
+            self._step_writer = node.writer("/sim/step", m.SimStep, reliable_qos(100))
+            self._readers.append(
+                (node.reader("/sim/step_done", m.Header, reliable_qos(100)), self._on_step_ack)
+            )
         self._running = True
         self._thread = threading.Thread(target=self._loop, name="ros2-robot", daemon=True)
         self._thread.start()
@@ -228,7 +236,10 @@ class Ros2Robot(Robot):
                 reset_ok = not cfg.sim_reset or (
                     self._reset_writer.get_publication_matched_status().current_count > 0
                 )
-                if not missing and cmd_ok and reset_ok:
+                step_ok = (
+                    not cfg.lockstep or self._step_writer.get_publication_matched_status().current_count > 0
+                )
+                if not missing and cmd_ok and reset_ok and step_ok:
                     break
                 self._cv.wait(0.05)
             else:
@@ -236,11 +247,16 @@ class Ros2Robot(Robot):
                 reset_ok = not cfg.sim_reset or (
                     self._reset_writer.get_publication_matched_status().current_count > 0
                 )
+                step_ok = (
+                    not cfg.lockstep or self._step_writer.get_publication_matched_status().current_count > 0
+                )
         problems = [f"no message on {t}" for t in missing]
         if not cmd_ok:
             problems.append(f"nothing subscribes to {cfg.cmd_topic} (geometry_msgs/Twist)")
         if not reset_ok:
             problems.append("nothing serves /sim/reset (is robot-nav serve-sim running?)")
+        if not step_ok:
+            problems.append("nothing serves /sim/step (lock step needs robot-nav serve-sim --lockstep)")
         if problems:
             raise Ros2ConnectError(
                 f"ROS 2 robot on domain {cfg.domain_id}: " + "; ".join(problems) + f" within "
@@ -322,6 +338,12 @@ class Ros2Robot(Robot):
     def _on_ack(self, msg: m.Header, rx: float) -> None:
         try:
             self._reset_ack[int(msg.frame_id)] = msg.stamp.to_sec()
+        except ValueError:
+            pass
+
+    def _on_step_ack(self, msg: m.Header, rx: float) -> None:
+        try:
+            self._step_ack[int(msg.frame_id)] = msg.stamp.to_sec()
         except ValueError:
             pass
 
@@ -576,35 +598,27 @@ class Ros2Robot(Robot):
         return profile
 
     def _apply_lockstep(self, profile: VelocityProfile) -> VelocityProfile:
-        """Send the profile resampled at sample_dt at once; wait for the odometry of its end."""
+        """Announce the profile on /sim/step, send its samples at once, wait for /sim/step_done."""
         cfg = self.config
-        n = max(1, round(profile.duration / cfg.sample_dt))
-        ends = (np.arange(1, n + 1) * cfg.sample_dt / profile.dt).round().astype(int) - 1
-        idx = np.clip(ends, 0, profile.n - 1)
-        v, w = np.asarray(profile.v, float), np.asarray(profile.omega, float)
         with self._cv:
             if self._fault is not None:
                 raise self._fault
-            if not self._odom:
-                raise Ros2Error(f"{cfg.odom_topic}: no odometry to step from")
-            target = self._odom[-1].stamp + n * cfg.sample_dt - 0.5 * cfg.sample_dt
-            for i in idx:
-                self._publish(float(v[i]), float(w[i]))
-            self._min_stamp = target
+            self._step_id += 1
+            sid = self._step_id
+            self._step_writer.write(m.SimStep(sid, profile.n, float(profile.dt)))
+            for v, w in zip(np.asarray(profile.v, float), np.asarray(profile.omega, float), strict=True):
+                self._publish(float(v), float(w))
             self._applied_since_obs = True
             done = self._cv.wait_for(
-                lambda: self._fault is not None or (bool(self._odom) and self._odom[-1].stamp >= target),
-                timeout=cfg.link_timeout + 1.0 + 20.0 * n * cfg.sample_dt,
+                lambda: self._fault is not None or sid in self._step_ack,
+                timeout=cfg.link_timeout + 1.0 + 20.0 * profile.duration,
             )
             if self._fault is not None:
                 raise self._fault
             if not done:
-                self._set_fault(
-                    Ros2LinkError(
-                        f"{cfg.odom_topic}: the simulator did not step to {target:.3f} s (lock step)"
-                    )
-                )
+                self._set_fault(Ros2LinkError(f"/sim/step: step {sid} not acknowledged (lock step)"))
                 raise self._fault  # type: ignore[misc]
+            self._min_stamp = self._step_ack.pop(sid)
         return profile
 
 

@@ -45,6 +45,8 @@ COLLISIONS_TOPIC = "/sim/collisions"
 ODOM_ORIGIN_TOPIC = "/sim/odom_origin"
 RESET_TOPIC = "/sim/reset"
 RESET_DONE_TOPIC = "/sim/reset_done"
+STEP_TOPIC = "/sim/step"
+STEP_DONE_TOPIC = "/sim/step_done"
 
 
 @dataclass(frozen=True)
@@ -63,14 +65,13 @@ class ServeConfig:
     stop_images_at: float | None = None  # [s] sim time from which no image is published (link fault)
     jump_odometry_at: float | None = None  # [s] sim time at which odometry jumps once (link fault)
     odometry_jump: float = 1.0  # [m] size of that jump, forward in odom
-    # lock step: each received Twist advances the simulator by sample_dt (the sim waits for the agent, as
-    # in process); the driver must run with Ros2Config(lockstep=True)
+    # lock step: the simulator advances only by the profiles announced on /sim/step (it waits for the
+    # agent, as in process); the driver must run with Ros2Config(lockstep=True)
     lockstep: bool = False
-    sample_dt: float = 0.01  # [s] sim time per Twist in lock step
 
     def __post_init__(self) -> None:
         check_domain_id(self.domain_id)
-        for name in ("odom_hz", "camera_hz", "cmd_timeout", "realtime_factor", "odometry_jump", "sample_dt"):
+        for name in ("odom_hz", "camera_hz", "cmd_timeout", "realtime_factor", "odometry_jump"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
                 raise ConfigError(f"ServeConfig.{name} must be a finite number > 0, got {v!r}")
@@ -122,6 +123,9 @@ class SimServer:
         self._w_ack = node.writer(RESET_DONE_TOPIC, m.Header, reliable_qos(10))
         self._r_cmd = node.reader(cfg.cmd_topic, m.Twist, reliable_qos(1000 if cfg.lockstep else 10))
         self._r_reset = node.reader(RESET_TOPIC, m.SimReset, reliable_qos(10))
+        if cfg.lockstep:
+            self._r_step = node.reader(STEP_TOPIC, m.SimStep, reliable_qos(100))
+            self._w_step_done = node.writer(STEP_DONE_TOPIC, m.Header, reliable_qos(100))
 
     def close(self) -> None:
         if self._node is not None:
@@ -231,34 +235,69 @@ class SimServer:
         return self.stats
 
     def _serve_lockstep(self) -> ServeStats:
-        """Each Twist = sample_dt of sim time; a frame after each burst; heartbeats when idle."""
+        """Execute each announced profile in one piece (as `SimRobot.apply` does after its limiter), then
+        publish the state and a frame and acknowledge the step; heartbeats (same stamps) while idle."""
+        from collections import deque
+
+        from robot_nav.robot.kinematics import wheel_speeds
+        from robot_nav.robot.types import VelocityProfile
+
         cfg = self.config
         sim = self.sim
         assert self._node is not None
         t0 = time.monotonic()
         end = None if cfg.duration is None else t0 + cfg.duration
         next_state = next_frame = t0
+        steps: deque[m.SimStep] = deque()
+        twists: deque[tuple[float, float]] = deque()
         while not self.stop_event.is_set() and (end is None or time.monotonic() < end):
             self._node.wait(0.005)
             for req in self._r_reset.take(N=8):
                 if isinstance(req, m.SimReset):
+                    steps.clear()
+                    twists.clear()
                     self._serve_reset(req)
-            twists = [tw for tw in self._r_cmd.take(N=4096) if isinstance(tw, m.Twist)]
-            for tw in twists:
-                v, w = float(tw.linear.x), float(tw.angular.z)
-                if not (math.isfinite(v) and math.isfinite(w)):
-                    v = w = 0.0
-                sim.execute_twist(v, w, cfg.sample_dt)
+            steps.extend(s for s in self._r_step.take(N=64) if isinstance(s, m.SimStep))
+            for tw in self._r_cmd.take(N=4096):
+                if isinstance(tw, m.Twist):
+                    v, w = float(tw.linear.x), float(tw.angular.z)
+                    twists.append((v, w) if math.isfinite(v) and math.isfinite(w) else (0.0, 0.0))
+                    self.stats.twists += 1
+            stepped = False
+            while steps and len(twists) >= steps[0].samples:
+                step = steps.popleft()
+                n = max(1, int(step.samples))
+                got = [twists.popleft() for _ in range(min(n, len(twists)))] or [(0.0, 0.0)]
+                v = np.asarray([g[0] for g in got], dtype=np.float64)
+                w = np.asarray([g[1] for g in got], dtype=np.float64)
+                zero = np.zeros_like(v)
+                wl, wr = wheel_speeds(v, w, sim.spec)
+                sim.execute(
+                    VelocityProfile(
+                        float(step.dt),
+                        v,
+                        w,
+                        zero,
+                        zero,
+                        zero,
+                        zero,
+                        np.asarray(wl),
+                        np.asarray(wr),
+                        float(v[-1]),
+                        float(w[-1]),
+                    )
+                )
                 self.stats.ticks += 1
-                self.stats.twists += 1
                 stamp = sim.sim_time
                 if cfg.jump_odometry_at is not None and not self._jumped and stamp >= cfg.jump_odometry_at:
                     self._jumped = True
                     self._odom_offset = Pose2D(cfg.odometry_jump, 0.0, 0.0)
                 self._publish_state(stamp)
+                self._publish_frame(stamp)
+                self._w_step_done.write(m.Header(m.Time.from_sec(stamp), str(int(step.step_id))))
+                stepped = True
             now = time.monotonic()
-            if twists:
-                self._publish_frame(sim.sim_time)
+            if stepped:
                 next_state, next_frame = now + 1.0 / cfg.odom_hz, now + 1.0 / cfg.camera_hz
                 continue
             if now >= next_state:  # heartbeat: the link is alive while the agent thinks
@@ -276,6 +315,8 @@ __all__ = [
     "ODOM_ORIGIN_TOPIC",
     "RESET_DONE_TOPIC",
     "RESET_TOPIC",
+    "STEP_DONE_TOPIC",
+    "STEP_TOPIC",
     "ServeConfig",
     "ServeStats",
     "SimServer",

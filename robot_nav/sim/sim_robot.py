@@ -386,13 +386,24 @@ class SimRobot(Robot):
             self._spawn_obstacle()
         return sent
 
-    def execute_twist(self, v: float, omega: float, duration: float) -> tuple[float, float]:
-        """Hold the body twist (v [m/s], omega [rad/s]) on the motors for `duration` [s] of sim time, without
-        this robot's limiter: what a base controller does with a `cmd_vel` it receives (the served
-        simulator's path, `robot_nav.drivers.serve_sim`; the sender limits). Wheel targets are clamped to
-        wheel_speed_max as in `apply`; returns the (v, omega) actually sent after clamping."""
+    def execute(self, profile: VelocityProfile) -> VelocityProfile:
+        """Execute an already limited profile on the motors, without this robot's limiter: what a base
+        controller does with the `cmd_vel` samples it receives (the served simulator's path,
+        robot_nav.drivers.serve_sim). The same execution as `apply` after its limiter: wheel targets clamped
+        to wheel_speed_max, faults acting; returns the profile actually sent."""
         if self._client is None:
-            raise RobotNavError("SimRobot.execute_twist before connect()/reset()")
+            raise RobotNavError("SimRobot.execute before connect()/reset()")
+        for name in ("v", "omega"):
+            if not np.all(np.isfinite(np.asarray(getattr(profile, name), dtype=np.float64))):
+                raise RobotNavError(f"SimRobot.execute: profile.{name} has non-finite samples")
+        sent = self._execute(profile)
+        if self.faults.active and self.faults.obstacle_due():
+            self._spawn_obstacle()
+        return sent
+
+    def execute_twist(self, v: float, omega: float, duration: float) -> tuple[float, float]:
+        """Hold the body twist (v [m/s], omega [rad/s]) for `duration` [s] of sim time through `execute`;
+        returns the (v, omega) actually sent after clamping."""
         for name, value in (("v", v), ("omega", omega), ("duration", duration)):
             if not math.isfinite(value):
                 raise RobotNavError(f"execute_twist {name} must be finite, got {value!r}")
@@ -412,9 +423,7 @@ class SimRobot(Robot):
             commanded_v=float(v),
             commanded_omega=float(omega),
         )
-        sent = self._execute(held)
-        if self.faults.active and self.faults.obstacle_due():
-            self._spawn_obstacle()
+        sent = self.execute(held)
         return float(sent.v[0]), float(sent.omega[0])
 
     def _spawn_obstacle(self) -> int:
