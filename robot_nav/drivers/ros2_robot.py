@@ -166,6 +166,7 @@ class Ros2Robot(Robot):
         self._plan_end = time.monotonic()  # [s] monotonic time the last profile finished
         self._hold = (0.0, 0.0)  # (v, omega) repeated between profiles
         self._watchdog_active = False
+        self._wd_time = 0.0  # [s] monotonic time of the watchdog's last sample
         self._limiter: Any | None = None
         self._limiter_lock = threading.Lock()
         self._last_stamp = -math.inf  # stamp of the last observation returned
@@ -404,17 +405,22 @@ class Ros2Robot(Robot):
                     if abs(self._hold[0]) > 1e-9 or abs(self._hold[1]) > 1e-9:
                         self.watchdog_stops += 1
                     self._watchdog_active = True
+                    self._wd_time = now - dt
                 if self._watchdog_active:
-                    self._hold = self._watchdog_sample()
+                    self._hold = self._watchdog_sample(now)
                 self._publish(*self._hold)
 
-    def _watchdog_sample(self) -> tuple[float, float]:
-        """The next sample of a jerk-limited STOP (limiter state follows), zero once standing."""
+    def _watchdog_sample(self, now: float) -> tuple[float, float]:
+        """The jerk-limited STOP's sample at wall time `now` (limiter state follows), zero once standing.
+        The limiter advances by the time since the last sample, so a late tick does not slow the stop."""
+        last, self._wd_time = self._wd_time, now
         if abs(self._hold[0]) <= 1e-9 and abs(self._hold[1]) <= 1e-9:
             return 0.0, 0.0
+        cfg = self.config
+        elapsed = min(max(now - last, cfg.sample_dt), cfg.control_dt)
         with self._limiter_lock:
             assert self._limiter is not None
-            p = self._limiter.step(Action.make_stop(self.config.sample_dt / self.config.control_dt))
+            p = self._limiter.step(Action.make_stop(elapsed / cfg.control_dt))
         v, w = float(p.v[-1]), float(p.omega[-1])
         return (0.0 if abs(v) < 1e-6 else v), (0.0 if abs(w) < 1e-6 else w)
 

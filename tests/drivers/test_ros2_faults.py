@@ -48,9 +48,15 @@ def _moving(robot: Ros2Robot, spec, steps: int = 5) -> None:
         robot.apply(Action(spec.v_max * 0.1, 0.0, 0.0))
 
 
-def _assert_stopped(monitor: CmdMonitor) -> None:
-    last = monitor.poll()
-    assert last is not None and last.linear.x == 0.0 and last.angular.z == 0.0, last
+def _assert_stopped(monitor: CmdMonitor, within: float = 3.0) -> None:
+    """The base's last command is zero velocity (waits up to `within` [s] for a deceleration to end)."""
+    end = time.monotonic() + within
+    while True:
+        last = monitor.poll(0.3)
+        stopped = last is not None and last.linear.x == 0.0 and last.angular.z == 0.0
+        if stopped or time.monotonic() > end:
+            break
+    assert stopped, last
 
 
 def test_missing_topics_at_connect_are_named(spec, domain):
