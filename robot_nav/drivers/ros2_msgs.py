@@ -85,9 +85,27 @@ class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
 
     @classmethod
     def from_yaw(cls, yaw: float) -> "Quaternion":
-        return cls(0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+        """The rotation about z by `yaw` [rad], nudged by at most a few ulps so that `yaw()` gives `yaw` back
+        bit for bit (an odometry yaw survives the message exactly: the served simulator's observations equal
+        the in-process ones)."""
+        z, w = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+        cand = z
+        for _ in range(8):
+            got = cls(0.0, 0.0, cand, w).yaw()
+            if got == yaw:
+                return cls(0.0, 0.0, cand, w)
+            cand = math.nextafter(cand, math.inf if got < yaw else -math.inf)
+        return cls(0.0, 0.0, z, w)
 
     def yaw(self) -> float:
+        """Heading [rad] in [-pi, pi] (the z-axis rotation of the quaternion's ZYX Euler angles)."""
+        if self.x == 0.0 and self.y == 0.0:  # a pure yaw: the half-angle form
+            yaw = 2.0 * math.atan2(self.z, self.w)
+            if yaw > math.pi:
+                yaw -= 2.0 * math.pi
+            elif yaw < -math.pi:
+                yaw += 2.0 * math.pi
+            return yaw
         return math.atan2(2.0 * (self.w * self.z + self.x * self.y), 1.0 - 2.0 * (self.y**2 + self.z**2))
 
 

@@ -40,6 +40,7 @@ class SimTruth:
         self._gt: tuple[float, Pose2D] | None = None
         self._origin: Pose2D | None = None
         self._odom: Pose2D | None = None
+        self._odom_stamp = -math.inf
         self._collisions = 0
         self._running = True
         self._thread = threading.Thread(target=self._loop, name="sim-truth", daemon=True)
@@ -61,6 +62,7 @@ class SimTruth:
                 for s in self._r_odom.take(N=64):
                     if isinstance(s, m.Odometry):
                         self._odom = convert.pose2d_of(s.pose.pose)
+                        self._odom_stamp = max(self._odom_stamp, s.header.stamp.to_sec())
 
     def wait_ready(self, timeout: float = 10.0) -> None:
         deadline = time.monotonic() + timeout
@@ -81,10 +83,16 @@ class SimTruth:
 
     # ---------------------------------------------------------------- the ground truth the harness reads
     def ground_truth_pose(self) -> Pose2D:
-        with self._lock:
-            if self._gt is None:
-                raise RobotNavError(f"no ground truth received on {GROUND_TRUTH_TOPIC}")
-            return self._gt[1]
+        """The newest ground-truth pose, once it is as new as the newest odometry seen (both are published
+        together each tick; waits at most 0.2 s for the ground truth to catch up)."""
+        deadline = time.monotonic() + 0.2
+        while True:
+            with self._lock:
+                if self._gt is None:
+                    raise RobotNavError(f"no ground truth received on {GROUND_TRUTH_TOPIC}")
+                if self._gt[0] >= self._odom_stamp or time.monotonic() > deadline:
+                    return self._gt[1]
+            time.sleep(0.002)
 
     @property
     def collisions(self) -> int:

@@ -1,7 +1,6 @@
 """ROS 2 message types over loopback DDS: every type round-trips; conversions to the robot types."""
 
 # no `from __future__ import annotations`: cyclonedds resolves the IDL annotations at run time
-import math
 import time
 
 import numpy as np
@@ -135,7 +134,7 @@ def test_image_and_camera_conversions() -> None:
 def test_pose_conversions() -> None:
     for yaw in (-3.0, -0.5, 0.0, 1.0, 3.1):
         q = m.Quaternion.from_yaw(yaw)
-        assert math.isclose(q.yaw(), yaw, abs_tol=1e-12)
+        assert q.yaw() == yaw  # bit for bit: the served simulator's odometry equals the in-process one
     odom = convert.odometry_message(Pose2D(1.0, 2.0, 0.5), 0.2, 0.1, 3.25)
     assert convert.pose2d_of(odom.pose.pose) == pytest.approx(Pose2D(1.0, 2.0, 0.5))
     assert odom.header.stamp.to_sec() == 3.25 and m.Time.from_sec(1.9999999999).sec == 2

@@ -3,8 +3,6 @@ reproduces the in-process run of the same episode and seed (metrics from the /si
 
 from __future__ import annotations
 
-import math
-
 import pytest
 
 from robot_nav.drivers.ros2_robot import Ros2Config
@@ -30,9 +28,8 @@ def test_lockstep_run_over_ros2_reproduces_the_in_process_run(domain, serve_sim)
     remote, remote_path = run(ros2_driver(Ros2Config(domain_id=domain, connect_timeout=60.0, lockstep=True)))
     assert remote.metrics is not None and remote.steps == local.steps
     assert any("Ros2Robot" in n for n in remote.notes)
-    gaps = [math.dist(a, b) for a, b in zip(local_path, remote_path, strict=True)]
-    assert max(gaps) < 0.05, gaps  # [m] the same path (physics chunking differs below a millimetre a step)
-    assert remote.metrics.tl == pytest.approx(local.metrics.tl, abs=0.05)
+    assert remote_path == local_path  # the same path, bit for bit: lock step reproduces the in-process run
+    assert remote.metrics.tl == local.metrics.tl and remote.metrics.success == local.metrics.success
     assert remote.collisions == local.collisions and remote.limit_violations == 0
 
 
