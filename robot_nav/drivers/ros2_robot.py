@@ -272,7 +272,8 @@ class Ros2Robot(Robot):
         if (intr.width, intr.height) != (spec_intr.width, spec_intr.height):
             raise Ros2ConnectError(
                 f"{cfg.camera_info_topic}: camera {intr.width}x{intr.height} != the robot spec's "
-                f"{spec_intr.width}x{spec_intr.height} (set the spec's image size, --image-width/height)"
+                f"{spec_intr.width}x{spec_intr.height} (resize the camera stream to it, e.g. with "
+                "image_proc's resize node)"
             )
         self.intrinsics = intr
 
