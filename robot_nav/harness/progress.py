@@ -80,7 +80,7 @@ class RunProgress:
             self.on_start(context)
         self.bar.update(1)
         episode = context.episode
-        if episode is not None:
+        if episode is not None and context.sim is not None:  # a driver may have no ground truth
             pose = context.sim.ground_truth_pose()
             d = distance_to_goal((pose.x, pose.y), episode.goals_xy())
             self.bar.set_postfix_str(f"to goal {d:.1f} m, {context.sim.collisions} collisions")
