@@ -52,9 +52,7 @@ def _baselines() -> str:
     for split in ("val_unseen", "test"):
         p = _json(f"closed_loop/baselines/encoder_v3/{split}/summary.json")["tasks"]["r2r"]["paired_vs_first"]
         v = p["vlfm"]
-        parts.append(
-            f"{split} (n {v['n']}): SR {_ci(v['diff']['success'])}, SPL {_ci(v['diff']['spl'])}"
-        )
+        parts.append(f"{split} (n {v['n']}): SR {_ci(v['diff']['success'])}, SPL {_ci(v['diff']['spl'])}")
     pooled = _json("closed_loop/baselines/encoder_v3/pooled.json")["r2r"]
     parts.append(f"pooled: SR {_ci(pooled['success'], 'diff')}, SPL {_ci(pooled['spl'], 'diff')}")
     return "; ".join(parts)
@@ -114,6 +112,68 @@ def _install() -> str:
     return "; ".join(keep) + f" (Python 3.11, code at {code}, no environment variable)"
 
 
+def _limiter_adversarial() -> str:
+    d = _json("limiter_adversarial/summary.json")
+    n = sum(r["commands"] for r in d.values())
+    exc = sum(r["exceptions"] for r in d.values())
+    vio = sum(r["violations"] for r in d.values())
+    return (
+        f"{n:,} random and adversarial commands over {len(d)} robots: **{exc} exceptions, {vio} limit "
+        f"violations**; {sum(r['braking_fallbacks'] for r in d.values()):,} braking fallbacks"
+    )
+
+
+def _harness_equivalence() -> str:
+    d = _json("harness_equivalence/report.json")
+    same = sum(1 for p in d["per_pair"] if not p.get("differ") and "missing_in" not in p)
+    return f"{same} of {d['pairs']} (episode, variant) records identical field by field"
+
+
+def _throughput() -> str:
+    d = _json("eval_throughput/throughput.json")
+    parts = []
+    for v in ("vistav2", "vlfm"):
+        r = d[v]
+        parts.append(
+            f"{v} {r['speedup']:.2f}x episodes per CPU-hour ({r['old']['cpu_ms_per_decision']:.0f} -> "
+            f"{r['new']['cpu_ms_per_decision']:.0f} CPU ms per decision), wall {r['wall_speedup']:.2f}x, "
+            f"records identical: {r['outcomes_identical']}"
+        )
+    return "; ".join(parts) + " (targets 4x / 2x **not reached**)"
+
+
+def _profile() -> str:
+    d = _json("episode_profile/profile.json")["variants"]
+    parts = []
+    for v in ("frontier", "vlfm", "vistav2"):
+        ep = d[v]["episodes"][0]
+        share = ep["parts_share"]
+        top = max(share, key=share.get)
+        per = 1000 * ep["episode_cpu_s"] / ep["decisions"]
+        parts.append(f"{v} {per:.0f} ms ({top.replace('_', ' ')} {100 * share[top]:.0f} %)")
+    return "CPU per decision over a whole episode: " + "; ".join(parts)
+
+
+def _i2v_cues() -> str:
+    rows = {r["row"]: r for r in _json("i2v_cues/imagined.json")["rows"]}
+    old, new = rows["current head (legacy, progress)"], rows["all cues, goal_region"]
+    return (
+        f"goal-region pixel AUC val_seen {old['val_seen']['auc_region']:.3f} -> "
+        f"{new['val_seen']['auc_region']:.3f}, val_unseen {old['val_unseen']['auc_region']:.3f} -> "
+        f"{new['val_unseen']['auc_region']:.3f}; correlation with geodesic progress val_unseen "
+        f"{old['val_unseen']['corr_progress']:+.2f} -> {new['val_unseen']['corr_progress']:+.2f}"
+    )
+
+
+def _ros2_latency() -> str:
+    parts = []
+    for hz in (50, 100):
+        d = _json(f"ros2_latency/latency_{hz}hz.json")
+        parts.append(f"serve-sim {hz} Hz: median {d['median_ms']:.1f} ms, p95 {d['p95_ms']:.1f} ms")
+    d = _json("ros2_latency/latency_50hz.json")
+    return "; ".join(parts) + f"; DDS alone {d['transport_one_way_median_ms']:.2f} ms one way"
+
+
 ROWS: tuple[Row, ...] = (
     Row(
         "limiter sweep, rn_diffbot",
@@ -160,6 +220,44 @@ ROWS: tuple[Row, ...] = (
         ("reliability/reliability_guard.json",),
         _guard,
         "`python benchmarks/reliability/reliability_guard.py --json F`",
+    ),
+    Row(
+        "limiter under 10^6 adversarial commands per robot (NaN, inf, huge, sign flips, extreme limits)",
+        ("limiter_adversarial/summary.json",),
+        _limiter_adversarial,
+        "`python benchmarks/limiter_adversarial/adversarial.py --commands 1000000 --out DIR`",
+    ),
+    Row(
+        "the run harness reproduces the eval records of the code before it moved (val_seen, frontier + vlfm)",
+        ("harness_equivalence/report.json",),
+        _harness_equivalence,
+        "`python benchmarks/harness_equivalence/compare_records.py OLD/results.jsonl NEW/results.jsonl`",
+    ),
+    Row(
+        "where an episode's CPU time goes (one val_seen episode per variant, shared 2-core EPYC)",
+        ("episode_profile/profile.json",),
+        _profile,
+        "`python benchmarks/episode_profile/episode_profile.py --variants frontier,vlfm,vistav2 "
+        "--max-steps 500 --out F`",
+    ),
+    Row(
+        "`eval --batch 8` (lockstep, batched world model) vs one episode at a time, 8 val_seen episodes",
+        ("eval_throughput/throughput.json",),
+        _throughput,
+        "`python benchmarks/eval_throughput/eval_throughput.py --variants vistav2 --episodes 8 --batch 8 "
+        "--max-steps 32 --out F`",
+    ),
+    Row(
+        "I2V head with goal-bearing cues, fitted to the goal region on train scenes, imagined frames",
+        ("i2v_cues/imagined.json",),
+        _i2v_cues,
+        "`python benchmarks/i2v_cues/ablate.py` (`benchmarks/i2v_cues/README.md`)",
+    ),
+    Row(
+        "ROS 2: command to observed motion over DDS on loopback",
+        ("ros2_latency/latency_50hz.json", "ros2_latency/latency_100hz.json"),
+        _ros2_latency,
+        "`python benchmarks/ros2_latency/latency.py --trials 40 --odom-hz 50`",
     ),
     Row(
         "fresh non-editable install, `robot-nav run --max-steps 20` from an empty directory",
