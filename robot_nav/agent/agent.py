@@ -250,7 +250,7 @@ class Agent:
                     )
         t_reason = time.perf_counter()
 
-        context = ScoreContext(self._step, self.instruction, obs, state, v_prior)
+        context = ScoreContext(self._step, self.instruction, obs, state, v_prior, planner=self.planner)
         scoring = _Scoring(self.terms, context)
         plan: PlanResult | None = None
         term_scores = np.zeros((len(self.terms), 0))

@@ -7,10 +7,10 @@ alignment of imagined RGB) and, for `vistav2`, the I2V head (`weights/i2v_head.s
 head parameters when it is missing), and returns an `ImaginationTerm` — a `robot_nav.agent.interfaces`
 `ScoreTerm` (and `ValueConcentrationSource`).
 
-Per decision, only on the planner's final beam layer (candidates with n*H actions): the candidates are
-pre-ranked by S_base + the variant's V_prior term (the same `PriorTermConfig` the agent uses), the top K
-(default 8) get one batched world-model rollout (K candidates x S samples; every `frame_stride` candidate
-actions composed into one model step), and
+Per decision, by default only on the planner's final beam layer (candidates with n*H actions): the
+candidates are pre-ranked by S_base + the variant's V_prior term (the same `PriorTermConfig` the agent
+uses), the top K (default 8) get one batched world-model rollout (K candidates x S samples; every
+`frame_stride` candidate actions composed into one model step), and
 
 - `vista`:   S_img = l1 * sum_tau gamma_img^tau frame_score(imagined RGB_tau)  (mean over samples; no map,
              no traversability, no gating);
@@ -23,6 +23,19 @@ Candidates outside the top K (and gated ones) get 0; with `FusionConfig.center` 
 on their mean, so the term re-ranks and never rewards merely being imagined. The context is the last m
 observations spaced `frame_stride` decisions apart (padded with the oldest at the episode start).
 `term.last_debug` (`ImaginationDebug`) holds the step's imagined frames, maps, gate and timings.
+
+Options for deciding between targets (docs/imagination_decisions.md), each off by default:
+
+- `FusionConfig.reading = "route"`: V_img is read over the cells the imagined frames observe along the
+  candidate's route toward its target (observed cells only), not at x_tau, which no imagined frame sees;
+- `layer = "first"`: the term acts on the first beam layer, where the beam decides which targets survive:
+  the best candidate of every target (up to K) is extended along its path to n*H actions
+  (`Planner.extend`) and imagined; the resulting per-target term is added to every candidate of that
+  target in every layer of this decision, so it can change which target is pursued;
+- `FusionConfig.target_scale = "gap"`: the term's spread is scaled to the pre-score gap between targets;
+- `frames = "oracle"`: the true frames the robot would see at each imagined camera pose, rendered by a
+  `FrameSource` the harness attaches (simulator only, privileged), fed to the same head, gate, fusion and
+  search as the world model's frames: the upper bound of what imagination can do.
 
     robot-nav run --variant vistav2 --max-steps 20
 """
@@ -41,7 +54,7 @@ import cv2
 import numpy as np
 import torch
 
-from robot_nav.agent.interfaces import ScoreContext
+from robot_nav.agent.interfaces import FrameSource, ScoreContext
 from robot_nav.agent.planner import Candidate
 from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
 from robot_nav.agent.stop import ValueConcentration
@@ -56,13 +69,25 @@ from robot_nav.value.fusion import (
     lse_aggregate,
     path_points,
     path_scores,
+    route_polyline,
+    route_scores,
+    scale_to_gap,
     value_concentration,
 )
 from robot_nav.value.head import CueConfig, I2VHead, default_head_path, dense_cues, load_head
-from robot_nav.value.projection import EgoGridConfig, ego_from_map, scale_intrinsics, splat
+from robot_nav.value.projection import (
+    EgoGridConfig,
+    FloorView,
+    ego_from_map,
+    floor_view,
+    scale_intrinsics,
+    splat,
+)
 
 TERM_VARIANTS = ("vista", "vistav2")
 SELECTIONS = ("top", "per_target")  # ImaginationTermConfig.selection
+FRAME_SOURCES = ("model", "oracle")  # ImaginationTermConfig.frames
+LAYERS = ("final", "first")  # ImaginationTermConfig.layer
 WM_WEIGHTS_ENV = "ROBOT_NAV_WM_WEIGHTS"
 HEAD_WEIGHTS_ENV = "ROBOT_NAV_I2V_WEIGHTS"
 
@@ -85,6 +110,14 @@ class ImaginationTermConfig:
     # = round robin over the targets, best candidate of every target first, then every target's second, ...
     selection: str = "top"
     final_actions: int = 8  # [actions] candidates with at least this many actions are the final layer
+    first_actions: int = 4  # [actions] candidates with this many actions are the first beam layer (H)
+    # where the term acts (LAYERS): "final" = on the final layer's top K (the term before 2026-12-20);
+    # "first" = on the first layer, one imagined candidate per target (the best of the K best targets),
+    # extended along its path to final_actions; its term is added to all of the target's candidates
+    layer: str = "final"
+    # imagined frames from (FRAME_SOURCES): "model" = the world model; "oracle" = the true frames rendered
+    # at the imagined camera poses by an attached FrameSource (simulator only; privileged upper bound)
+    frames: str = "model"
     bf16: bool | None = None  # bf16 (True) / fp32 (False) world model; None = bf16 only where the CPU
     # has bf16 hardware (AMX / AVX512-BF16; `rollout.inference_dtype`). Sampler arithmetic stays fp32.
     seed: int = 0  # [-] rollout noise seed (reset per episode)
@@ -107,7 +140,13 @@ class ImaginationTermConfig:
             raise ConfigError(
                 f"ImaginationTermConfig.sample_steps must be None or an int >= 1, got {self.sample_steps!r}"
             )
-        for name in ("samples", "decode_every", "resolution", "top_k", "final_actions"):
+        if self.frames not in FRAME_SOURCES:
+            raise ConfigError(
+                f"ImaginationTermConfig.frames must be one of {FRAME_SOURCES}, got {self.frames!r}"
+            )
+        if self.layer not in LAYERS:
+            raise ConfigError(f"ImaginationTermConfig.layer must be one of {LAYERS}, got {self.layer!r}")
+        for name in ("samples", "decode_every", "resolution", "top_k", "final_actions", "first_actions"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"ImaginationTermConfig.{name} must be an int >= 1, got {value!r}")
@@ -163,6 +202,15 @@ class ImaginationDebug:
     final_targets: int = 0  # [-] distinct targets among all final-layer candidates the term was given
     target_gap: float = math.nan  # S_base + V_prior of the best candidate of the best target minus that of
     #                               the second-best target (what the term must overcome to change target)
+    frames: str = "model"  # FRAME_SOURCES: where the imagined frames came from
+    layer: str = "final"  # LAYERS: the beam layer the term imagined at
+    reading: str = "poses"  # FusionConfig.reading: where V_img was read
+    regions: np.ndarray | None = None  # (K, G, G) bool the cells V_img was read from ("route": the corridor)
+    region_cells: np.ndarray | None = None  # (K,) observed cells of each region ("route"; nan raw below min)
+    routes_ego: tuple[np.ndarray, ...] = ()  # per candidate its route (P, 2) egocentric ("route" reading)
+    floor: FloorView | None = None  # the camera's floor geometry (blind zone, range) at the model resolution
+    target_scores: dict[tuple[float, float], float] = field(default_factory=dict)  # target -> term added to
+    #                               each of its candidates ("first" layer; empty for "final")
 
 
 class ImaginationTerm:
@@ -190,7 +238,14 @@ class ImaginationTerm:
         self.stride = int(getattr(cdit_cfg, "frame_stride", 1))
         self.model_horizon = int(cdit_cfg.horizon)
         self.last_debug: ImaginationDebug | None = None
+        self.frame_source: FrameSource | None = None  # frames = "oracle": attached by the harness
         self.reset("")
+
+    def set_frame_source(self, source: FrameSource | None) -> None:
+        """Attach (or detach, None) the renderer of true future frames that `frames = "oracle"` needs."""
+        if source is not None and not isinstance(source, FrameSource):
+            raise ConfigError(f"a frame source needs name and render(poses, ego), got {type(source).__name__}")
+        self.frame_source = source
 
     # ------------------------------------------------------------------------------------------ state
     def reset(self, instruction: str) -> None:
@@ -205,6 +260,8 @@ class ImaginationTerm:
         )  # (384,)
         self._gen = torch.Generator().manual_seed(self.config.seed)
         self.last_debug = None
+        # layer = "first": (decision step, target -> term) of the layer the term acted on, for later layers
+        self._target_terms: tuple[int, dict[tuple[float, float], float]] = (-1, {})
 
     def _observe(self, obs: Observation) -> None:
         key = (id(obs), float(obs.stamp))
@@ -258,37 +315,41 @@ class ImaginationTerm:
         cfg = self.config
         self._observe(context.observation)
         out = np.zeros(len(candidates))
-        if not candidates or min(len(c.actions) for c in candidates) < max(cfg.final_actions, self.stride):
+        if not candidates:
+            return out
+        n_actions = min(len(c.actions) for c in candidates)
+        if cfg.layer == "first":
+            if n_actions != cfg.first_actions:  # a later layer: the per-target terms of this decision
+                step, terms = self._target_terms
+                if step == context.step:
+                    out[:] = [terms.get(c.target, 0.0) for c in candidates]
+                return out
+        elif n_actions < max(cfg.final_actions, self.stride):
             return out  # an earlier beam layer: the world model runs on the final layer only
         pre = np.array([c.S_base for c in candidates], dtype=np.float64)
         if self.prior_term is not None:
             pre = pre + self.prior_term.score(candidates, context)
-        top = select_candidates(pre, [c.target for c in candidates], cfg.top_k, cfg.selection)
+        targets = [c.target for c in candidates]
+        if cfg.layer == "first":  # the best candidate of each of the K best targets
+            top = select_candidates(pre, targets, min(cfg.top_k, len(set(targets))), "per_target")
+        else:
+            top = select_candidates(pre, targets, cfg.top_k, cfg.selection)
         best_per_target: dict[tuple[float, float], float] = {}
         for c, p in zip(candidates, pre, strict=True):
             best_per_target[c.target] = max(p, best_per_target.get(c.target, -math.inf))
         ranked = sorted(best_per_target.values(), reverse=True)
         target_gap = ranked[0] - ranked[1] if len(ranked) > 1 else math.nan
         chosen = [candidates[i] for i in top]
+        if cfg.layer == "first" and context.planner is not None:  # imagine as far as the final layer reaches
+            chosen = [context.planner.extend(c, cfg.final_actions - len(c.actions)) for c in chosen]
         actions, steps = self.model_actions(chosen)
         if steps < 1:
             return out
         t_roll = time.perf_counter()
-        prev_threads = torch.get_num_threads()
-        if cfg.threads:
-            torch.set_num_threads(cfg.threads)
-        try:
-            res = self.wm.rollout(  # type: ignore[attr-defined]
-                self.context_latents(),
-                actions,
-                self._text,
-                samples=cfg.samples,
-                decode_every=cfg.decode_every,
-                generator=self._gen,
-            )
-        finally:
-            if cfg.threads:
-                torch.set_num_threads(prev_threads)
+        if cfg.frames == "oracle":
+            res = self._oracle_rollout(chosen, steps, context)
+        else:
+            res = self._model_rollout(actions)
         t_i2v = time.perf_counter()
         taus = np.asarray(res.decoded_steps, dtype=np.int64)
         rgb = res.rgb.float()  # (K, S, H', 3, R, R)
@@ -300,6 +361,8 @@ class ImaginationTerm:
         if context.v_prior is not None:
             v_prior_ego = ego_from_map(context.v_prior, context.map_state, ego, cfg.grid)
         v_img = observed = v_fused = fused_map = frame_sc = None
+        regions = cells = None
+        routes: tuple[np.ndarray, ...] = ()
         if cfg.variant == "vista":
             flat = rgb.flatten(0, 2)  # (K*S*H', 3, R, R)
             fs = np.asarray(self.scorer.frame_scores(flat, self.instruction), dtype=np.float64)  # type: ignore[attr-defined]
@@ -307,16 +370,33 @@ class ImaginationTerm:
             raw = frame_sc @ (cfg.fusion.gamma_img ** taus.astype(np.float64))  # (K,)
             keep, thr = np.ones(K, dtype=bool), math.inf
         else:
-            v_img, observed, raw = self._value_maps(chosen, rgb, depth, res, taus, context)
+            v_img, observed, raw, regions, cells, routes = self._value_maps(
+                chosen, rgb, depth, res, taus, context
+            )
             keep, thr = gate(sigma, cfg.fusion.theta)
             kept = np.where(observed & keep[:, None, None], v_img, 0.0)
             v_fused = kept.max(axis=0).astype(np.float32) if K else None
-        scores = apply_gate(raw, keep, cfg.fusion.l1, cfg.fusion.center)
-        out[top] = scores
+        scored = keep & np.isfinite(raw)  # "route": a region with too few observed cells carries no term
+        raw_f = np.where(np.isfinite(raw), raw, 0.0)
+        if cfg.fusion.target_scale == "gap":
+            fu = cfg.fusion
+            scores = scale_to_gap(raw_f, scored, fu.l1, fu.center, target_gap, fu.spread_floor)
+        else:
+            scores = apply_gate(raw_f, scored, cfg.fusion.l1, cfg.fusion.center)
+        target_terms: dict[tuple[float, float], float] = {}
+        if cfg.layer == "first":  # every candidate of an imagined target gets its target's term
+            for c, sc in zip(chosen, scores, strict=True):
+                target_terms[c.target] = float(sc)
+            out[:] = [target_terms.get(t, 0.0) for t in targets]
+            self._target_terms = (context.step, target_terms)
+        else:
+            out[top] = scores
         if v_fused is not None:
             l2 = self.prior_term.config.l2 if self.prior_term is not None else 0.0
             fused_map = cfg.fusion.l1 * v_fused + (l2 * v_prior_ego if v_prior_ego is not None else 0.0)
         t_end = time.perf_counter()
+        R = rgb.shape[-1]
+        obs = context.observation
         self.last_debug = ImaginationDebug(
             step=context.step,
             variant=cfg.variant,
@@ -347,8 +427,62 @@ class ImaginationTerm:
             pre_scores=pre[top],
             final_targets=len(best_per_target),
             target_gap=float(target_gap),
+            frames=cfg.frames,
+            layer=cfg.layer,
+            reading=cfg.fusion.reading,
+            regions=regions,
+            region_cells=cells,
+            routes_ego=routes,
+            floor=floor_view(scale_intrinsics(obs.intrinsics, R, R), obs.T_base_camera),
+            target_scores=target_terms,
         )
         return out
+
+    def _model_rollout(self, actions: torch.Tensor) -> object:
+        """The world model's imagined frames of the candidates' model-step actions (K, H_m, 4)."""
+        cfg = self.config
+        prev_threads = torch.get_num_threads()
+        if cfg.threads:
+            torch.set_num_threads(cfg.threads)
+        try:
+            res = self.wm.rollout(  # type: ignore[attr-defined]
+                self.context_latents(),
+                actions,
+                self._text,
+                samples=cfg.samples,
+                decode_every=cfg.decode_every,
+                generator=self._gen,
+            )
+        finally:
+            if cfg.threads:
+                torch.set_num_threads(prev_threads)
+        return res
+
+    def _oracle_rollout(self, chosen: Sequence[Candidate], steps: int, context: ScoreContext) -> OracleFrames:
+        """The true frames at the camera poses the world model would imagine (frames = "oracle"): the same
+        decoded model steps and poses c_tau, rendered by the attached FrameSource, resized like the real
+        observations (RGB INTER_AREA, depth INTER_NEAREST); one "sample", no spread, sigma_A = 0."""
+        cfg = self.config
+        if self.frame_source is None:
+            raise ConfigError(
+                "imagination frames 'oracle' need a frame source: the true future frames are rendered by the "
+                "simulator (robot-nav run / eval attach one); no other driver can provide them"
+            )
+        dec = tuple(range(cfg.decode_every, steps + 1, cfg.decode_every)) or (steps,)
+        poses = np.array(
+            [c.poses[min(t * self.stride, len(c.poses)) - 1] for c in chosen for t in dec], dtype=np.float64
+        )
+        rgb_n, depth_n = self.frame_source.render(poses, context.observation.odom)
+        R = cfg.resolution
+        rgb = np.stack([cv2.resize(f, (R, R), interpolation=cv2.INTER_AREA) for f in rgb_n])
+        depth = np.stack(
+            [cv2.resize(d.astype(np.float32), (R, R), interpolation=cv2.INTER_NEAREST) for d in depth_n]
+        )
+        K, Hd = len(chosen), len(dec)
+        rgb_t = torch.from_numpy(rgb).float().div(255.0).permute(0, 3, 1, 2).reshape(K, 1, Hd, 3, R, R)
+        depth_t = torch.from_numpy(depth).float().reshape(K, 1, Hd, R, R)
+        zeros = torch.zeros(K, Hd, R, R)
+        return OracleFrames(dec, rgb_t, depth_t, torch.zeros(K), zeros, zeros.clone())
 
     def _value_maps(
         self,
@@ -358,8 +492,9 @@ class ImaginationTerm:
         res: object,
         taus: np.ndarray,
         context: ScoreContext,
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """I2V -> splat -> LSE -> fusion: (V_img (K, G, G), observed (K, G, G), raw term (K,))."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, tuple]:
+        """I2V -> splat -> LSE -> fusion: (V_img (K, G, G), observed (K, G, G), raw term (K,), and for the
+        "route" reading the regions read (K, G, G), their observed cells (K,) and the routes (egocentric))."""
         cfg = self.config
         K, Hd, R = rgb.shape[0], rgb.shape[2], rgb.shape[-1]
         obs = context.observation
@@ -391,6 +526,13 @@ class ImaginationTerm:
         v_img, observed = lse_aggregate(
             proj.reshape(K, Hd, G, G), seen.reshape(K, Hd, G, G), taus, cfg.fusion.beta, cfg.fusion.gamma_img
         )
+        fu = cfg.fusion
+        if fu.reading == "route":
+            routes = tuple(self.route_ego(c, ego) for c in chosen)
+            raw, cells, regions = route_scores(
+                v_img, observed, list(routes), cfg.grid, fu.corridor, fu.route_gamma, fu.min_cells
+            )
+            return v_img, observed, raw, regions, cells, routes
         T = min(len(c.poses) for c in chosen)
         poses_ego = relative_poses(np.stack([c.poses[:T] for c in chosen]), ego)  # (K, T, 3)
         raw = fusion_scores(v_img, observed, poses_ego, cfg.grid, cfg.fusion.gamma)
@@ -402,7 +544,18 @@ class ImaginationTerm:
                 paths.append(relative_poses(pts3, ego)[:, :2])
             disc_end = cfg.fusion.gamma**T
             raw = raw + cfg.fusion.l_path * disc_end * path_scores(v_img, observed, paths, cfg.grid)
-        return v_img, observed, raw
+        return v_img, observed, raw, None, None, ()
+
+    def route_ego(self, candidate: Candidate, ego: Pose2D) -> np.ndarray:
+        """The candidate's route (P, 2) in the egocentric frame of `ego`: the robot, x_1..x_T, its grid path
+        on to the target, `FusionConfig.route_beyond` past it (`value.fusion.route_polyline`)."""
+        route = route_polyline(
+            np.vstack([[ego.x, ego.y], np.asarray(candidate.poses)[:, :2]]),
+            candidate.path,
+            None,
+            self.config.fusion.route_beyond,
+        )
+        return relative_poses(np.column_stack([route, np.zeros(len(route))]), ego)[:, :2]
 
     # ---------------------------------------------------------------------------------- stop cue
     def concentration(self, context: ScoreContext) -> ValueConcentration | None:
@@ -414,6 +567,18 @@ class ImaginationTerm:
         seen = (d.observed & d.keep[:, None, None]).any(axis=0)
         mass = value_concentration(d.v_img_fused, seen, d.grid, self.config.fusion.concentration_radius)
         return ValueConcentration(mass_near=mass)
+
+
+@dataclass(frozen=True, eq=False)
+class OracleFrames:
+    """True frames in the layout of `rollout.RolloutResult` (what the term reads of it), S = 1."""
+
+    decoded_steps: tuple[int, ...]  # model steps tau (1-based) rendered
+    rgb: torch.Tensor  # (K, 1, H', 3, R, R) float in [0, 1]
+    depth: torch.Tensor  # (K, 1, H', R, R) [m]
+    sigma: torch.Tensor  # (K,) zeros: the truth has no spread
+    rgb_spread: torch.Tensor  # (K, H', R, R) zeros
+    depth_spread: torch.Tensor  # (K, H', R, R) zeros
 
 
 def select_candidates(
@@ -484,8 +649,8 @@ def build_score_term(variant: str, config: ImaginationTermConfig | None = None) 
             head.source = f"default parameters ({head_path.name} not found)"
     agent_cfg = variant_config(variant)
     final = agent_cfg.planner.horizon * agent_cfg.planner.beam_layers
-    if final != cfg.final_actions:
-        cfg = _replace(cfg, final_actions=final)
+    if final != cfg.final_actions or agent_cfg.planner.horizon != cfg.first_actions:
+        cfg = _replace(cfg, final_actions=final, first_actions=agent_cfg.planner.horizon)
     return ImaginationTerm(cfg, wm, scorer, text_encoder, prior=agent_cfg.prior, head=head)
 
 
@@ -496,7 +661,10 @@ def _replace(cfg: ImaginationTermConfig, **kw: object) -> ImaginationTermConfig:
 
 
 __all__ = [
+    "FRAME_SOURCES",
+    "LAYERS",
     "SELECTIONS",
+    "OracleFrames",
     "ImaginationDebug",
     "ImaginationTerm",
     "ImaginationTermConfig",

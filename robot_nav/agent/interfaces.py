@@ -14,10 +14,10 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from robot_nav.agent.planner import Candidate
+from robot_nav.agent.planner import Candidate, Planner
 from robot_nav.agent.stop import GoalSignal, ValueConcentration
 from robot_nav.mapping.mapper import MapState
-from robot_nav.robot.types import Observation
+from robot_nav.robot.types import Observation, Pose2D
 
 
 @runtime_checkable
@@ -43,6 +43,7 @@ class ScoreContext:
     observation: Observation
     map_state: MapState
     v_prior: np.ndarray | None  # (H, W) aligned with map_state, or None when the variant has no prior
+    planner: Planner | None = None  # the agent's planner (read-only: e.g. `extend` a candidate along its path)
 
 
 @runtime_checkable
@@ -54,6 +55,22 @@ class ScoreTerm(Protocol):
     def reset(self, instruction: str) -> None: ...
 
     def score(self, candidates: Sequence[Candidate], context: ScoreContext) -> np.ndarray: ...
+
+
+@runtime_checkable
+class FrameSource(Protocol):
+    """True future frames for the imagination term in place of the world model's (privileged: only a
+    simulator can render what the robot *would* see; `--imagination-frames oracle`). The harness
+    implements it with the simulator (`robot_nav.harness.frames.SimFrameSource`); the agent never
+    imports the simulator."""
+
+    name: str  # recorded with the frames ("oracle")
+
+    def render(self, poses: np.ndarray, ego: Pose2D) -> tuple[np.ndarray, np.ndarray]:
+        """poses (N, 3) base poses (x, y, yaw) in the agent's odom frame, `ego` the agent's pose estimate
+        at this decision (the frame's anchor) -> (rgb (N, H, W, 3) uint8, depth (N, H, W) float32 [m], 0 =
+        no return) at the robot camera's own resolution and intrinsics."""
+        ...
 
 
 @runtime_checkable

@@ -45,6 +45,7 @@ rollout of a layer, the limit falls to `collide_fallback`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -589,6 +590,30 @@ class Planner:
             frontier_id=r.seed.frontier_id,
             is_goal=r.seed.is_goal,
             offsets=r.offsets,
+        )
+
+    def extend(self, candidate: Candidate, steps: int) -> Candidate:
+        """`candidate` continued by `steps` more pure-pursuit actions along its own grid path (heading
+        offset 0, from its last pose and last commanded speeds; no collision check, S_base unchanged): what
+        the next beam layer's offset-0 child would do. The imagination term uses it to imagine a first-layer
+        candidate as far as the final layer reaches."""
+        if steps < 1 or len(candidate.poses) == 0 or len(candidate.path) == 0:
+            return candidate
+        T = self.config.kappa * self.limits.control_dt
+        last = candidate.actions[-1]
+        chord, dth = math.hypot(last.dx, last.dy), last.dtheta
+        arc = chord * (0.5 * dth / math.sin(0.5 * dth)) if abs(dth) > 1e-6 else chord
+        path = np.asarray(candidate.path, dtype=np.float64).reshape(-1, 2)
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+        start = np.asarray(candidate.poses[-1], dtype=np.float64)
+        progress = int(np.argmin(np.hypot(path[:, 0] - start[0], path[:, 1] - start[1])))
+        seed = _Seed(path, cum, candidate.target, 0.0, candidate.frontier_id, candidate.is_goal, False)
+        acts, poses, *_ = self._rollout(seed, start, arc / T, dth / T, progress, 0.0, steps)
+        return dataclasses.replace(
+            candidate,
+            actions=candidate.actions + tuple(acts),
+            poses=np.vstack([candidate.poses, poses]),
+            offsets=(*candidate.offsets, 0.0),
         )
 
     # ------------------------------------------------------------------------------------------ plan

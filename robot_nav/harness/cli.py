@@ -52,6 +52,11 @@ LOCALIZATION_CHOICES: tuple[str, ...] = ("scan_match", "odometry")
 
 # = harness.config.IMAGINATION_SELECTIONS = agent.imagination_term.SELECTIONS (tests check they agree)
 IMAGINATION_SELECTION_CHOICES: tuple[str, ...] = ("top", "per_target")
+# = harness.config.IMAGINATION_{FRAMES,LAYERS,READINGS,SCALES} (tests check they agree)
+IMAGINATION_FRAMES_CHOICES: tuple[str, ...] = ("model", "oracle")
+IMAGINATION_LAYER_CHOICES: tuple[str, ...] = ("final", "first")
+IMAGINATION_READING_CHOICES: tuple[str, ...] = ("poses", "route")
+IMAGINATION_SCALE_CHOICES: tuple[str, ...] = ("none", "gap")
 
 
 def _add_localization_arg(p: argparse.ArgumentParser) -> None:
@@ -105,6 +110,42 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         help="denoising steps of the world model's student sampler (default: the checkpoint's; "
         "fewer = faster rollouts, docs/value.md)",
     )
+    g.add_argument(
+        "--imagination-frames",
+        choices=IMAGINATION_FRAMES_CHOICES,
+        default="model",
+        help="where the imagined frames come from: model = the world model (default); oracle = the true "
+        "frames the robot would see at each imagined camera pose, rendered by the simulator (privileged "
+        "upper bound; simulator only; docs/imagination_decisions.md)",
+    )
+    g.add_argument(
+        "--imagination-reading",
+        choices=IMAGINATION_READING_CHOICES,
+        default=None,
+        help="where V_img is read: poses = at the candidate's poses x_tau + along its path (default); route "
+        "= the observed cells along its route toward its target",
+    )
+    g.add_argument(
+        "--imagination-layer",
+        choices=IMAGINATION_LAYER_CHOICES,
+        default=None,
+        help="beam layer the term acts on: final (default) = the final layer's top K; first = one imagined "
+        "candidate per target on the first layer, so it can change which target is pursued",
+    )
+    g.add_argument(
+        "--imagination-scale",
+        choices=IMAGINATION_SCALE_CHOICES,
+        default=None,
+        help="scale of the term: none = l1 * centred value (default); gap = spread scaled to l1 times the "
+        "pre-score gap between the best and the second-best target",
+    )
+    g.add_argument(
+        "--imagination-route-gamma",
+        type=float,
+        default=None,
+        metavar="G",
+        help="route reading: weight G ** s of a cell s metres along the route (default 1: no discount)",
+    )
 
 
 def _imagination_options(args: argparse.Namespace) -> Any:
@@ -115,6 +156,11 @@ def _imagination_options(args: argparse.Namespace) -> Any:
         selection=args.imagination_selection,
         l1=args.imagination_l1,
         sample_steps=args.sample_steps,
+        frames=args.imagination_frames,
+        reading=args.imagination_reading,
+        layer=args.imagination_layer,
+        target_scale=args.imagination_scale,
+        route_gamma=args.imagination_route_gamma,
     )
 
 

@@ -80,6 +80,10 @@ class RunConfig:
 
 
 IMAGINATION_SELECTIONS = ("top", "per_target")  # = agent.imagination_term.SELECTIONS (tested)
+IMAGINATION_FRAMES = ("model", "oracle")  # = agent.imagination_term.FRAME_SOURCES (tested)
+IMAGINATION_LAYERS = ("final", "first")  # = agent.imagination_term.LAYERS (tested)
+IMAGINATION_READINGS = ("poses", "route")  # = value.fusion.READINGS (tested)
+IMAGINATION_SCALES = ("none", "gap")  # = value.fusion.TARGET_SCALES (tested)
 
 
 @dataclass(frozen=True)
@@ -91,6 +95,13 @@ class ImaginationOptions:
     selection: str | None = None  # [-] which candidates are imagined (ImaginationTermConfig.selection)
     l1: float | None = None  # [-] weight of the imagination term (FusionConfig.l1), >= 0
     sample_steps: int | None = None  # [steps] student sampler's denoising steps, >= 1; None = checkpoint's
+    # where the imagined frames come from: "model" (the world model, default) or "oracle" (the true frames
+    # at the imagined camera poses, rendered by the simulator: privileged, refused on any other driver)
+    frames: str = "model"
+    reading: str | None = None  # [-] where V_img is read (FusionConfig.reading: poses | route)
+    layer: str | None = None  # [-] the beam layer the term acts on (ImaginationTermConfig.layer: final | first)
+    target_scale: str | None = None  # [-] FusionConfig.target_scale: none | gap
+    route_gamma: float | None = None  # [1/m] FusionConfig.route_gamma, in (0, 1]
 
     def __post_init__(self) -> None:
         theta = self.gate_theta
@@ -111,17 +122,34 @@ class ImaginationOptions:
         steps = self.sample_steps
         if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
             raise ConfigError(f"--sample-steps must be an int >= 1, got {steps!r}")
+        for name, flag, choices in (
+            ("frames", "--imagination-frames", IMAGINATION_FRAMES),
+            ("reading", "--imagination-reading", IMAGINATION_READINGS),
+            ("layer", "--imagination-layer", IMAGINATION_LAYERS),
+            ("target_scale", "--imagination-scale", IMAGINATION_SCALES),
+        ):
+            value = getattr(self, name)
+            if (value is not None or name == "frames") and value not in choices:
+                raise ConfigError(f"{flag} must be one of {', '.join(choices)}, got {value!r}")
+        g = self.route_gamma
+        if g is not None:
+            number = isinstance(g, int | float) and not isinstance(g, bool)
+            if not number or not 0.0 < g <= 1.0:
+                raise ConfigError(f"--imagination-route-gamma must be a number in (0, 1], got {g!r}")
 
     def is_default(self) -> bool:
         return self == ImaginationOptions()
 
     def for_variant(self, variant: str) -> ImaginationOptions:
-        """Only the overrides `variant` uses (vista has no gate)."""
-        return self if variant == "vistav2" else dataclasses.replace(self, gate_theta=None)
+        """Only the overrides `variant` uses (vista has no gate and no value map to read)."""
+        if variant == "vistav2":
+            return self
+        return dataclasses.replace(self, gate_theta=None, reading=None, route_gamma=None)
 
     def key(self) -> str:
-        """A stable text form of the overrides set (component cache key)."""
-        return ",".join(f"{k}={v!r}" for k, v in sorted(dataclasses.asdict(self).items()) if v is not None)
+        """A stable text form of the overrides set (component cache key; the default frames are not named)."""
+        items = sorted(dataclasses.asdict(self).items())
+        return ",".join(f"{k}={v!r}" for k, v in items if v is not None and not (k == "frames" and v == "model"))
 
     def apply(self, config: Any, variant: str) -> Any:
         """`config` (an ImaginationTermConfig) with these overrides applied (the gate only for vistav2)."""
@@ -135,7 +163,18 @@ class ImaginationOptions:
             out = dataclasses.replace(out, selection=self.selection)
         if self.sample_steps is not None:
             out = dataclasses.replace(out, sample_steps=self.sample_steps)
-        return out
+        if self.frames != "model":
+            out = dataclasses.replace(out, frames=self.frames)
+        if self.layer is not None:
+            out = dataclasses.replace(out, layer=self.layer)
+        fusion = out.fusion
+        if self.reading is not None and variant == "vistav2":
+            fusion = dataclasses.replace(fusion, reading=self.reading)
+        if self.route_gamma is not None and variant == "vistav2":
+            fusion = dataclasses.replace(fusion, route_gamma=float(self.route_gamma))
+        if self.target_scale is not None:
+            fusion = dataclasses.replace(fusion, target_scale=self.target_scale)
+        return dataclasses.replace(out, fusion=fusion)
 
 
 # RunConfig.localization: "scan_match" = odometry corrected against the map (robot_nav.mapping.scan_match);

@@ -99,7 +99,17 @@ _RESUME_DEFAULTS: dict[str, Any] = {
     "selection": "scenes",
     "localization": "odometry",  # before scan matching existed (2026-12-17)
     # the shipped term; a directory written before a field existed has the field's default (None)
-    "imagination_options": {"gate_theta": None, "selection": None, "l1": None, "sample_steps": None},
+    "imagination_options": {
+        "gate_theta": None,
+        "selection": None,
+        "l1": None,
+        "sample_steps": None,
+        "frames": "model",  # before true-future frames existed (2026-12-20): the world model's
+        "reading": None,
+        "layer": None,
+        "target_scale": None,
+        "route_gamma": None,
+    },
 }
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in
 # proportion; "scenes" = interleave scenes in file order (before 2026-12-17: a small N drew procedural

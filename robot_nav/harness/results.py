@@ -114,6 +114,7 @@ RECORD_FIELDS: tuple[str, ...] = (
     "pose_heading_error_rad",
     "scan_match_rate",
     "imagination",
+    "imagination_frames",
     "latency",
     "step_times",
     "sim_time_s",
@@ -158,6 +159,9 @@ class RunResult:
     pose_heading_error_rad: float = 0.0  # [rad] final |estimate yaw - ground-truth yaw|
     scan_match_rate: float = 0.0  # [-] fraction of frames whose pose the scan matcher corrected
     imagination: ImaginationStats | None = None  # vista / vistav2: what the imagination term did; else None
+    # where the imagination term's frames came from: "model" (world model) | "oracle" (true frames rendered
+    # by the simulator: privileged); None for variants without imagination
+    imagination_frames: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         from robot_nav.viz.jsonable import to_jsonable

@@ -32,6 +32,7 @@ from robot_nav.agent.stop import StopReason
 from robot_nav.errors import ConfigError, EpisodeError
 from robot_nav.harness.components import ComponentRegistry, shared_components
 from robot_nav.harness.config import RunConfig
+from robot_nav.harness.frames import FRAMES_ORACLE, attach_frame_source, detach_frame_source
 from robot_nav.harness.results import ImaginationTally, RunResult
 from robot_nav.harness.watched import WatchedRobot
 from robot_nav.robot.interface import Robot
@@ -141,6 +142,12 @@ def execute_run(
         agent_config=hooks.agent_config,
     )
     notes.extend(agent_notes)
+    frames = config.imagination_options.frames if agent.config.use_imagination else None
+    if frames == FRAMES_ORACLE and config.realtime:
+        raise ConfigError(
+            "--imagination-frames oracle renders in the planner's thread while the simulator steps: "
+            "not with --realtime"
+        )
     if episode is not None:
         start: Pose2D | None = Pose2D(episode.start_position[0], episode.start_position[1], episode.start_yaw)
     else:
@@ -158,6 +165,7 @@ def execute_run(
     sim = SimRobot(spec, scene, resolved.sim)
     robot = WatchedRobot(sim, record=recorder is not None)
     try:
+        attach_frame_source(agent, sim, frames or "model")  # oracle: the true frames (simulator only)
         robot.connect()
         robot.reset(start, seed=config.seed)
         if recorder is not None:
@@ -253,6 +261,7 @@ def execute_run(
             pose_heading_error_rad=pose_yaw_err,
             scan_match_rate=match_rate,
             imagination=tally.stats() if tally is not None else None,
+            imagination_frames=frames,
         )
         if recorder is not None:
             recorder.log_result(result)
@@ -261,6 +270,7 @@ def execute_run(
             recorder.rec.log_event(f"run aborted: {type(exc).__name__}: {exc}", level="ERROR")
         raise
     finally:
+        detach_frame_source(agent)  # the term outlives this run (shared components); the sim does not
         robot.close()
         if recorder is not None:
             recorder.close()

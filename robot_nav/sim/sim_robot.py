@@ -411,11 +411,26 @@ class SimRobot(Robot):
     def _render(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self._frame_step == self._steps and self._frame is not None:
             return self._frame
+        rgb, depth, seg = self._render_camera(self.camera_pose(), self.config.render_segmentation)
+        if self.config.render_segmentation:
+            assert self.loaded_scene is not None
+            inst = self.loaded_scene.instances_from_mask(seg)
+        else:
+            inst = np.full(depth.shape, -1, dtype=np.int32)
+        self._frame = (rgb, depth, inst)
+        self._frame_step = self._steps
+        return self._frame
+
+    def _render_camera(
+        self, T_map_camera: np.ndarray, segmentation: bool = False
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """RGB uint8, metric z-depth float32 and the raw segmentation buffer of the robot's camera (spec
+        intrinsics) with its optical frame at `T_map_camera` (4, 4)."""
         intr = self.spec.intrinsics
-        T = self.camera_pose()
+        T = np.asarray(T_map_camera, dtype=np.float64)
         eye = T[:3, 3]
         view = p.computeViewMatrix(eye.tolist(), (eye + T[:3, 2]).tolist(), (-T[:3, 1]).tolist())
-        flags = 0 if self.config.render_segmentation else p.ER_NO_SEGMENTATION_MASK
+        flags = 0 if segmentation else p.ER_NO_SEGMENTATION_MASK
         _, _, rgba, depth_buf, seg = p.getCameraImage(
             intr.width,
             intr.height,
@@ -428,14 +443,23 @@ class SimRobot(Robot):
         h, w = intr.height, intr.width
         rgb = np.ascontiguousarray(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3])
         depth = linearize_depth(np.asarray(depth_buf).reshape(h, w), intr.near, intr.far)
-        if self.config.render_segmentation:
-            assert self.loaded_scene is not None
-            inst = self.loaded_scene.instances_from_mask(np.asarray(seg).reshape(h, w))
-        else:
-            inst = np.full((h, w), -1, dtype=np.int32)
-        self._frame = (rgb, depth, inst)
-        self._frame_step = self._steps
-        return self._frame
+        return rgb, depth, np.asarray(seg).reshape(h, w)
+
+    def render_at(self, pose: Pose2D) -> tuple[np.ndarray, np.ndarray]:
+        """What the camera would see with base_link at `pose` (map frame, level, on the floor):
+        (RGB (H, W, 3) uint8, z-depth (H, W) float32 [m], 0 = no return), without faults. Sim-only ground
+        truth: nothing moves, no physics step runs, the cached observation frame is untouched (the robot's
+        own body stays where it is and is drawn if the camera looks at it)."""
+        if self._client is None:
+            raise RobotNavError("SimRobot.render_at before connect() or after close()")
+        for name, value in (("x", pose.x), ("y", pose.y), ("yaw", pose.yaw)):
+            if not math.isfinite(value):
+                raise RobotNavError(f"render_at pose {name} must be finite, got {value!r}")
+        c, s_ = math.cos(pose.yaw), math.sin(pose.yaw)
+        z = float(self.base_pose_3d()[2, 3])  # base_link's height now (the floor)
+        T_map_base = np.array([[c, -s_, 0, pose.x], [s_, c, 0, pose.y], [0, 0, 1, z], [0, 0, 0, 1]])
+        rgb, depth, _ = self._render_camera(T_map_base @ np.asarray(self.spec.T_base_camera, dtype=np.float64))
+        return rgb, depth
 
     def _sensor_frame(self) -> tuple[np.ndarray, np.ndarray, bool]:
         """The rendered frame as the (possibly faulty) camera delivers it, once per physics step."""

@@ -17,6 +17,23 @@ along the route; `l_path = 0` gives the bare formula.
 
 A gated-out candidate's imagination term is dropped (set to the neutral value, see `FusionConfig.center`).
 
+`FusionConfig.reading` chooses where V_img is read. "poses" is the formula above. It reads V_img where
+no imagined frame can see: the camera of the shipped robot (0.90 m up, level, 79 deg vertical field of
+view) first sees the floor 1.09 m ahead of itself (`projection.floor_view`), while a candidate's n*H poses
+lie within ~0.7 m of the robot, so the pose sum is ~0 and what is left of the path part mostly
+says whether the route lies in the imagined field of view (unobserved cells count 0). "route" reads the
+region the imagined frames observe along the candidate's route toward its target, with observed cells only:
+
+    S_img(A) = l1 * sum_{c in R_A, observed} w(c) V_img_A(c) / sum_{c in R_A, observed} w(c)  (`route_scores`)
+    R_A = the grid cells within `corridor` of A's route (robot -> x_1..x_T -> its grid path to the target
+          -> `route_beyond` further along the last segment), w(c) = route_gamma ** s(c), s(c) the arc length [m]
+          of the route point nearest c;
+
+a candidate whose region has fewer than `min_cells` observed cells carries no imagination term (like a gated
+one). `target_scale = "gap"` rescales the centred term so that its spread over the scored candidates is l1
+times the pre-score gap between the best and the second-best target (`scale_to_gap`), so that l1 = 1 lets
+the imagination's favourite overturn the planner's choice when it prefers it strongly enough.
+
     python -c "from robot_nav.value.fusion import FusionConfig; print(FusionConfig())"
 """
 
@@ -30,6 +47,9 @@ import numpy as np
 from robot_nav.errors import ConfigError
 from robot_nav.value.projection import EgoGridConfig, sample_ego
 
+READINGS = ("poses", "route")  # FusionConfig.reading
+TARGET_SCALES = ("none", "gap")  # FusionConfig.target_scale
+
 
 @dataclass(frozen=True)
 class FusionConfig:
@@ -42,13 +62,36 @@ class FusionConfig:
     concentration_radius: float = 1.5  # [m] radius around the robot of the value-concentration stop cue
     l_path: float = 1.0  # [-] weight of mean V_img along the grid path beyond x_end; 0 = the bare formula
     path_lookahead: float = 1.5  # [m] how far along the candidate's path beyond x_end that mean reaches
+    # where V_img is read (READINGS): "poses" = sum over x_tau + l_path part (the formula above; the term
+    # before 2026-12-20); "route" = weighted mean over the observed cells of the corridor along the route
+    reading: str = "poses"
+    corridor: float = 0.45  # [m] "route": half-width of the region read along the route
+    route_gamma: float = 1.0  # [1/m] "route": weight route_gamma ** s of a cell s metres along the route
+    route_beyond: float = 1.0  # [m] "route": the route continues this far past the target (what lies beyond)
+    min_cells: int = 3  # [cells] "route": fewer observed region cells -> no imagination term (neutral)
+    # scale of the term (TARGET_SCALES): "none" = l1 * (raw - mean); "gap" = that, normalised to a spread
+    # of l1 * (pre-score gap between the best and the second-best target)
+    target_scale: str = "none"
+    spread_floor: float = 0.05  # [-] "gap": raw spreads below this are not blown up to the gap
 
     def __post_init__(self) -> None:
-        for name in ("l1", "beta", "concentration_radius", "l_path", "path_lookahead"):
+        if self.reading not in READINGS:
+            raise ConfigError(f"FusionConfig.reading must be one of {READINGS}, got {self.reading!r}")
+        if self.target_scale not in TARGET_SCALES:
+            raise ConfigError(
+                f"FusionConfig.target_scale must be one of {TARGET_SCALES}, got {self.target_scale!r}"
+            )
+        if not (isinstance(self.min_cells, int) and self.min_cells >= 1):
+            raise ConfigError(f"FusionConfig.min_cells must be an int >= 1, got {self.min_cells!r}")
+        for name in ("corridor", "spread_floor"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"FusionConfig.{name} must be finite and > 0, got {value!r}")
+        for name in ("l1", "beta", "concentration_radius", "l_path", "path_lookahead", "route_beyond"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ConfigError(f"FusionConfig.{name} must be finite and >= 0, got {value!r}")
-        for name in ("gamma", "gamma_img"):
+        for name in ("gamma", "gamma_img", "route_gamma"):
             value = getattr(self, name)
             if not (0.0 < value <= 1.0):
                 raise ConfigError(f"FusionConfig.{name} must be in (0, 1], got {value!r}")
@@ -134,6 +177,111 @@ def path_scores(
         if len(pts):
             out[k] = float(sample_ego(v_img[k], observed[k], pts, grid).mean())
     return out
+
+
+def route_polyline(
+    poses_xy: np.ndarray, path: np.ndarray, target_xy: np.ndarray | None = None, beyond: float = 0.0
+) -> np.ndarray:
+    """A candidate's route (P, 2) in one frame: its poses x_1..x_T (preceded by whatever the caller puts
+    first, e.g. the robot), then its grid path from the path point nearest x_T to the end, then `beyond`
+    [m] further along the direction of the route's last metre (the space past a frontier)."""
+    poses_xy = np.asarray(poses_xy, dtype=np.float64).reshape(-1, 2)
+    path = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    parts = [poses_xy]
+    if len(path):
+        end = poses_xy[-1] if len(poses_xy) else path[0]
+        j0 = int(np.argmin(np.hypot(path[:, 0] - end[0], path[:, 1] - end[1])))
+        parts.append(path[j0 + 1 :] if j0 + 1 < len(path) else path[-1:])
+    if target_xy is not None:
+        parts.append(np.asarray(target_xy, dtype=np.float64).reshape(1, 2))
+    route = np.vstack(parts) if any(len(p) for p in parts) else np.zeros((0, 2))
+    if beyond > 0 and len(route) >= 2:
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route, axis=0).T))])
+        back = np.interp(max(cum[-1] - 1.0, 0.0), cum, np.arange(len(route)))  # 1 m back along the route
+        i = int(np.floor(back))
+        f = back - i
+        ref = route[i] * (1 - f) + route[min(i + 1, len(route) - 1)] * f
+        d = route[-1] - ref
+        n = float(np.hypot(*d))
+        if n > 1e-6:
+            route = np.vstack([route, route[-1] + d / n * beyond])
+    return route
+
+
+def route_region(route: np.ndarray, grid: EgoGridConfig, corridor: float) -> tuple[np.ndarray, np.ndarray]:
+    """Cells of the egocentric grid within `corridor` [m] of the polyline `route` (P, 2) (egocentric
+    metres): (region (G, G) bool, s (G, G) [m] the smallest arc length at which the route passes within
+    `corridor` of the cell centre, inf outside the region). The route is resampled every half cell."""
+    G, res = grid.cells, grid.resolution
+    s_grid = np.full((G, G), np.inf)
+    route = np.asarray(route, dtype=np.float64).reshape(-1, 2)
+    if len(route) == 0:
+        return np.zeros((G, G), dtype=bool), s_grid
+    if len(route) >= 2:
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(route, axis=0).T))])
+        s = np.arange(0.0, cum[-1] + 1e-9, 0.5 * res)
+        pts = np.column_stack([np.interp(s, cum, route[:, 0]), np.interp(s, cum, route[:, 1])])
+    else:
+        s, pts = np.zeros(1), route[:1]
+    r = int(math.ceil(corridor / res)) + 1
+    oy, ox = np.mgrid[-r : r + 1, -r : r + 1]
+    cx = np.floor((pts[:, 0] + 0.5 * grid.size) / res).astype(np.int64)  # cell of each route point
+    cy = np.floor((pts[:, 1] + 0.5 * grid.size) / res).astype(np.int64)
+    ix = cx[:, None] + ox.reshape(1, -1)
+    iy = cy[:, None] + oy.reshape(1, -1)
+    centre_x = (ix + 0.5) * res - 0.5 * grid.size
+    centre_y = (iy + 0.5) * res - 0.5 * grid.size
+    near = np.hypot(centre_x - pts[:, 0:1], centre_y - pts[:, 1:2]) <= corridor
+    near &= (ix >= 0) & (ix < G) & (iy >= 0) & (iy < G)
+    ss = np.broadcast_to(s[:, None], near.shape)
+    np.minimum.at(s_grid, (iy[near], ix[near]), ss[near])
+    return np.isfinite(s_grid), s_grid
+
+
+def route_scores(
+    v_img: np.ndarray,
+    observed: np.ndarray,
+    routes_ego: list[np.ndarray],
+    grid: EgoGridConfig,
+    corridor: float,
+    gamma: float = 1.0,
+    min_cells: int = 1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Weighted mean V_img_k over the observed cells of each candidate's route region (the "route" reading).
+
+    v_img, observed (K, G, G); routes_ego: K egocentric polylines (P_k, 2) (`route_polyline`).
+    Returns (raw (K,) — nan where fewer than `min_cells` region cells are observed, observed region cells
+    (K,) int, region (K, G, G) bool — the cells of the corridor, observed or not)."""
+    K = len(routes_ego)
+    raw = np.full(K, np.nan)
+    cells = np.zeros(K, dtype=np.int64)
+    regions = np.zeros((K, grid.cells, grid.cells), dtype=bool)
+    for k, route in enumerate(routes_ego):
+        region, s = route_region(route, grid, corridor)
+        regions[k] = region
+        seen = region & np.asarray(observed[k], dtype=bool)
+        cells[k] = int(seen.sum())
+        if cells[k] >= min_cells:
+            w = np.power(gamma, s[seen])
+            raw[k] = float((w * np.asarray(v_img[k], dtype=np.float64)[seen]).sum() / max(w.sum(), 1e-12))
+    return raw, cells, regions
+
+
+def scale_to_gap(raw: np.ndarray, keep: np.ndarray, l1: float, center: bool, gap: float, floor: float):
+    """`apply_gate(raw, keep, l1, center)` rescaled to the gap between targets (`target_scale = "gap"`):
+    l1 * (raw - mean) * gap / max(spread of raw over the kept candidates, floor), so that a spread of raw
+    values of at least `floor` becomes a spread of l1 * `gap` in the fused score (gap: the pre-score gap
+    between the best and the second-best target). Without a finite gap (one target) the term is 0: there is
+    no target choice to change. Returns (K,)."""
+    raw = np.asarray(raw, dtype=np.float64)
+    keep = np.asarray(keep, dtype=bool)
+    out = apply_gate(raw, keep, l1, center)
+    if not math.isfinite(gap):
+        return np.zeros_like(out)
+    if keep.sum() < 2:
+        return out * 0.0 if center else out
+    spread = float(raw[keep].max() - raw[keep].min())
+    return out * (gap / max(spread, floor))
 
 
 def apply_gate(raw: np.ndarray, keep: np.ndarray, l1: float, center: bool) -> np.ndarray:

@@ -8,7 +8,16 @@ weight-normalised mean of the pixels that landed there; cells no pixel reached a
 field of view). A light morphological closing (OpenCV, disk of the robot's footprint radius) fills the
 gaps between the sparse far-range pixels and gives every value the robot's footprint.
 
+`floor_view(intrinsics, T_base_camera)` is the camera's floor geometry: how far ahead of its own pose a
+camera of that height / pitch / vertical field of view first sees the floor (the blind zone) and how far
+it sees it. For the shipped robot (optical centre 0.90 m up, 0.045 m ahead of base_link, no pitch, 79 deg
+vertical field of view) the floor is first seen 1.09 m ahead of the camera (1.14 m ahead of base_link):
+a value read at an imagined pose x_tau, or anywhere within ~1.1 m of it, was never observed by that
+pose's own frame (docs/imagination_decisions.md).
+
     python -c "from robot_nav.value.projection import EgoGridConfig; print(EgoGridConfig())"
+    python -c "from robot_nav.robot.spec import load_robot_spec as L; from robot_nav.value.projection \
+import floor_view; s = L(); print(floor_view(s.intrinsics, s.T_base_camera))"
 """
 
 from __future__ import annotations
@@ -52,6 +61,48 @@ class EgoGridConfig:
         c = (np.arange(self.cells) + 0.5) * self.resolution - 0.5 * self.size
         xx, yy = np.meshgrid(c, c)
         return np.stack([xx, yy], axis=-1)
+
+
+@dataclass(frozen=True)
+class FloorView:
+    """Where a camera sees a flat floor (base_link on the floor, z up): from `floor_view`."""
+
+    height: float  # [m] optical centre above the floor
+    ahead: float  # [m] optical centre ahead of base_link (x)
+    pitch_down: float  # [rad] optical axis below the horizontal (0: level)
+    vfov: float  # [rad] vertical field of view (bottom edge to top edge of the image)
+    blind: float  # [m] horizontal distance camera -> nearest floor point in view (centre of the bottom edge)
+    far: float  # [m] farthest floor point in view (centre of the top edge; inf when it looks above horizon)
+
+    @property
+    def blind_from_base(self) -> float:  # [m] the blind zone measured from base_link
+        return self.ahead + self.blind
+
+
+def floor_view(k: CameraIntrinsics, T_base_camera: np.ndarray) -> FloorView:
+    """The floor geometry of a camera with intrinsics `k` at `T_base_camera` (REP-103 optical frame in
+    base_link, base_link on the floor): the nearest and farthest floor points seen along the image's centre
+    column. A camera of height h whose lowest ray points alpha below the horizontal first sees the floor
+    h / tan(alpha) ahead (alpha = pitch + the lower half of the vertical field of view)."""
+    T = np.asarray(T_base_camera, dtype=np.float64).reshape(4, 4)
+    R, t = T[:3, :3], T[:3, 3]
+    h = float(t[2])
+    axis = R @ np.array([0.0, 0.0, 1.0])
+    down = R @ np.array([0.0, 1.0, 0.0])  # the image's "down" direction in base_link
+    ahead = axis[:2] if math.hypot(axis[0], axis[1]) > 1e-9 else -down[:2]  # the camera's horizontal heading
+    ahead = ahead / math.hypot(ahead[0], ahead[1])
+    pitch = math.atan2(-axis[2], float(axis[:2] @ ahead))
+
+    def down_angle(v: float) -> float:  # angle below the horizontal of the centre-column ray at row v,
+        ray = R @ np.array([0.0, (v - k.cy) / k.fy, 1.0])  # measured from the heading (> 90 deg: past vertical)
+        return math.atan2(-ray[2], float(ray[:2] @ ahead))
+
+    low, high = down_angle(k.height - 0.5), down_angle(-0.5)  # bottom and top image edges
+    blind = h / math.tan(low) if 1e-9 < low < 0.5 * math.pi else math.inf
+    if low >= 0.5 * math.pi:  # its lowest ray points straight down or beyond: the floor below is seen
+        blind = 0.0
+    far = h / math.tan(high) if 1e-9 < high < 0.5 * math.pi else (0.0 if high >= 0.5 * math.pi else math.inf)
+    return FloorView(h, float(t[0]), pitch, low - high, blind, far)
 
 
 def _bilinear_corners(

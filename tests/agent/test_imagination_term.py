@@ -402,3 +402,114 @@ def test_per_target_selection_imagines_every_target(tiny_wm: Path) -> None:
     s = tally.stats()
     assert s.imagined_targets == s.final_targets  # every target of the final layer (fewer than K = 8 here)
     assert s.term_spread >= 0.0
+
+
+class FakeFrames:
+    """A FrameSource over the synthetic world: true depth at each pose (odom = world here), grey RGB."""
+
+    name = "oracle"
+
+    def __init__(self) -> None:
+        self.calls: list[np.ndarray] = []
+
+    def render(self, poses, ego):
+        from robot_nav.mapping.synthetic import render_depth
+
+        self.calls.append(np.asarray(poses).copy())
+        depth = np.stack([render_depth(WORLD, Pose2D(*p), INTR, forward_camera(0.3)) for p in poses])
+        depth = np.where(depth >= INTR.far, 0.0, depth).astype(np.float32)
+        rgb = np.full((*depth.shape, 3), 128, np.uint8)
+        rgb[..., 0] = np.clip(depth * 40, 0, 255).astype(np.uint8)
+        return rgb, depth
+
+
+def test_oracle_frames_feed_the_same_head_gate_and_fusion(tiny_wm: Path) -> None:
+    """frames = "oracle": the true frames at the imagined camera poses c_tau replace the world model's;
+    without an attached source the term refuses (only the simulator can render them)."""
+    term = make_term(tiny_wm, frames="oracle")
+    agent, robot = make_agent(term)
+    with pytest.raises(ConfigError, match="frame source"):
+        agent.step(robot.observe())
+    rolled = []
+    term.wm.rollout = lambda *a, **kw: rolled.append(1)  # must not be called
+    src = FakeFrames()
+    term.set_frame_source(src)
+    with pytest.raises(ConfigError, match="frame source"):
+        term.set_frame_source(object())  # type: ignore[arg-type]
+    agent.reset("go to the box")
+    info = agent.step(robot.observe())
+    d = term.last_debug
+    assert not rolled and d.frames == "oracle" and len(src.calls) == 1
+    K = len(d.candidates)
+    assert src.calls[0].shape == (K * 2, 3)
+    expect = np.array([c.poses[i] for c in d.candidates for i in d.pose_index])
+    assert np.allclose(src.calls[0], expect)  # rendered exactly at c_tau
+    assert np.all(d.sigma == 0) and d.keep.all()  # the truth has no spread: nothing is gated
+    assert d.rgb.shape == (K, 2, 64, 64, 3) and d.observed.any() and np.all(np.isfinite(info.term_scores))
+
+
+def test_layer_first_imagines_one_candidate_per_target_and_carries_to_the_final_layer(tiny_wm: Path) -> None:
+    from robot_nav.value.fusion import FusionConfig
+
+    fusion = FusionConfig(reading="route", target_scale="gap", l1=2.0)
+    term = make_term(tiny_wm, layer="first", fusion=fusion, first_actions=4, final_actions=8)
+    calls = []
+    orig = term.wm.rollout
+
+    def spy(ctx, actions, *a, **kw):
+        calls.append(actions.shape)
+        return orig(ctx, actions, *a, **kw)
+
+    term.wm.rollout = spy
+    agent, robot = make_agent(term)
+    info = agent.step(robot.observe())
+    d = term.last_debug
+    assert d.layer == "first" and d.reading == "route" and len(calls) == 1 and calls[0][1] == 4
+    targets = [c.target for c in d.candidates]
+    assert len(set(targets)) == len(targets) == len(d.target_scores)  # one imagined candidate per target
+    assert all(len(c.actions) == 8 and len(c.poses) == 8 for c in d.candidates)  # extended to the final layer
+    # the final layer's term row is the target's term for every candidate of an imagined target
+    row = info.term_scores[1]
+    for c, s in zip(info.plan.candidates, row, strict=True):
+        assert math.isclose(s, d.target_scores.get(c.target, 0.0), abs_tol=1e-12)
+    assert d.regions.shape == (len(targets), 80, 80) and d.region_cells.shape == (len(targets),)
+    assert len(d.routes_ego) == len(targets) and all(r.shape[1] == 2 for r in d.routes_ego)
+    assert d.floor is not None and math.isclose(d.floor.blind, 0.3 / math.tan(math.radians(39.5)), rel_tol=0.02)
+    scored = d.keep & np.isfinite(d.raw)
+    if scored.sum() >= 2 and math.isfinite(d.target_gap):  # the term's spread is l1 x the target gap
+        spread = d.scores[scored].max() - d.scores[scored].min()
+        raw_spread = d.raw[scored].max() - d.raw[scored].min()
+        assert math.isclose(spread, 2.0 * d.target_gap * raw_spread / max(raw_spread, 0.05), rel_tol=1e-6)
+
+
+def test_planner_extend_continues_a_candidate_along_its_path() -> None:
+    from robot_nav.agent.planner import Candidate, Planner, PlannerConfig
+    from robot_nav.robot.types import Action
+
+    planner = Planner(PlannerConfig(), LIMITS)
+    path = np.column_stack([np.linspace(0.0, 3.0, 31), np.zeros(31)])
+    acts = tuple(Action(0.08, 0.0, 0.0, 2.0) for _ in range(4))
+    poses = np.array([[0.08 * (i + 1), 0.0, 0.0] for i in range(4)])
+    cand = Candidate(acts, poses, path, (3.0, 0.0), 1.5, 0)
+    ext = planner.extend(cand, 4)
+    assert len(ext.actions) == 8 and ext.actions[:4] == acts and np.array_equal(ext.poses[:4], poses)
+    assert np.all(np.diff(ext.poses[:, 0]) > 0) and np.allclose(ext.poses[4:, 1], 0.0, atol=1e-9)
+    assert ext.S_base == cand.S_base and ext.target == cand.target
+    step = np.hypot(*np.diff(ext.poses[:, :2], axis=0).T)
+    assert np.all(step <= LIMITS.v_max * 2.0 * LIMITS.control_dt + 1e-9)  # within the robot's limits
+    assert planner.extend(cand, 0) is cand
+
+
+def test_attach_frame_source_refuses_any_driver_but_the_simulator(tiny_wm: Path) -> None:
+    from robot_nav.harness.frames import SimFrameSource, attach_frame_source, detach_frame_source
+
+    term = make_term(tiny_wm, frames="oracle")
+    agent, robot = make_agent(term)
+    with pytest.raises(ConfigError, match="privileged.*SegmentWorldRobot"):
+        attach_frame_source(agent, robot, "oracle")
+    with pytest.raises(ConfigError, match="simulator"):
+        SimFrameSource(robot)
+    assert attach_frame_source(agent, robot, "model") is None and term.frame_source is None
+    term.set_frame_source(FakeFrames())
+    detach_frame_source(agent)
+    assert term.frame_source is None

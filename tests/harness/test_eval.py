@@ -261,7 +261,13 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
         "selection": None,
         "l1": None,
         "sample_steps": None,
+        "frames": "model",
+        "reading": None,
+        "layer": None,
+        "target_scale": None,
+        "route_gamma": None,
     }
+    assert rec["imagination_frames"] is None  # named in every record (None: no imagination term)
     del old["imagination_options"]  # written before the key existed: the shipped term
     cfg_path.write_text(json.dumps(old))
     run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
@@ -269,6 +275,13 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
     old["imagination_options"] = {"gate_theta": None, "selection": None, "l1": None}
     cfg_path.write_text(json.dumps(old))
     run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
+    # written before true-future frames existed: resumes with the world model's frames, not the oracle's
+    old["imagination_options"] = {"gate_theta": None, "selection": None, "l1": None, "sample_steps": None}
+    cfg_path.write_text(json.dumps(old))
+    run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
+    oracle = ImaginationOptions(frames="oracle")
+    with pytest.raises(ConfigError, match="imagination_options"):
+        run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, imagination_options=oracle))
     steps2 = ImaginationOptions(sample_steps=2)
     with pytest.raises(ConfigError, match="imagination_options"):
         run_eval(

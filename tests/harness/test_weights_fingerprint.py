@@ -77,3 +77,41 @@ def test_imagination_options_give_their_own_term_and_are_validated() -> None:
             ImaginationOptions(**bad)
     with pytest.raises(ConfigError, match="imagination_options"):
         RunConfig(imagination_options=0.3)  # type: ignore[arg-type]
+
+
+def test_decision_options_reach_the_term_and_choices_agree() -> None:
+    """--imagination-frames / -reading / -layer / -scale / -route-gamma: validated, in the cache key (the
+    default frames are not), applied to the term config; the CLI's choices are the term's."""
+    from robot_nav.agent.imagination_term import FRAME_SOURCES, LAYERS
+    from robot_nav.errors import ConfigError
+    from robot_nav.harness import cli
+    from robot_nav.harness import config as hc
+    from robot_nav.harness.config import ImaginationOptions
+    from robot_nav.value.fusion import READINGS, TARGET_SCALES
+
+    assert cli.IMAGINATION_FRAMES_CHOICES == hc.IMAGINATION_FRAMES == FRAME_SOURCES
+    assert cli.IMAGINATION_LAYER_CHOICES == hc.IMAGINATION_LAYERS == LAYERS
+    assert cli.IMAGINATION_READING_CHOICES == hc.IMAGINATION_READINGS == READINGS
+    assert cli.IMAGINATION_SCALE_CHOICES == hc.IMAGINATION_SCALES == TARGET_SCALES
+    assert ImaginationOptions().is_default() and ImaginationOptions().key() == ""
+    assert ImaginationOptions(frames="model").is_default()
+    opts = ImaginationOptions(frames="oracle", reading="route", layer="first", target_scale="gap", route_gamma=0.8)
+    assert "frames='oracle'" in opts.key() and "layer='first'" in opts.key()
+    term = REG.load("imagination", "vistav2", imagination=opts)
+    cfg = term.config
+    assert (cfg.frames, cfg.layer, cfg.first_actions, cfg.final_actions) == ("oracle", "first", 4, 8)
+    assert (cfg.fusion.reading, cfg.fusion.target_scale, cfg.fusion.route_gamma) == ("route", "gap", 0.8)
+    assert term is not REG.load("imagination", "vistav2")
+    vista = opts.for_variant("vista")  # no value map: no reading, no route discount
+    assert vista.reading is None and vista.route_gamma is None and vista.frames == "oracle"
+    for bad in (
+        {"frames": "truth"},
+        {"frames": None},
+        {"reading": "x_tau"},
+        {"layer": "second"},
+        {"target_scale": "z"},
+        {"route_gamma": 0.0},
+        {"route_gamma": 1.5},
+    ):
+        with pytest.raises(ConfigError, match=r"--imagination-"):
+            ImaginationOptions(**bad)

@@ -222,3 +222,28 @@ def test_context_manager_closes(spec, room):
 def test_sim_config_validation_names_the_field(kwargs, field):
     with pytest.raises(ConfigError, match=field):
         SimConfig(**kwargs)
+
+
+def test_render_at_is_the_camera_at_that_pose_and_touches_nothing(make_robot, spec):
+    """SimRobot.render_at: the true frame the camera would see with base_link at a pose (the oracle frame
+    source of the imagination term): at the robot's own pose it is the observation; rendering elsewhere
+    moves nothing, steps no physics and leaves the cached observation frame alone."""
+    from robot_nav.errors import RobotNavError
+    from robot_nav.robot.types import Pose2D
+
+    robot = make_robot(SimConfig.noiseless(render_segmentation=False))
+    obs = robot.reset()
+    pose = robot.ground_truth_pose()
+    rgb, depth = robot.render_at(pose)
+    assert rgb.shape == obs.rgb.shape and rgb.dtype == np.uint8 and depth.dtype == np.float32
+    assert np.mean(np.abs(rgb.astype(int) - obs.rgb.astype(int))) < 1.0
+    assert np.mean(np.abs(depth - obs.depth)) < 0.01
+    t, frame = robot.sim_time, robot._frame
+    ahead = Pose2D(pose.x + 0.5 * math.cos(pose.yaw), pose.y + 0.5 * math.sin(pose.yaw), pose.yaw + 0.8)
+    rgb2, depth2 = robot.render_at(ahead)
+    assert not np.array_equal(depth2, depth)  # another view
+    assert robot.sim_time == t and robot._frame is frame and robot.ground_truth_pose() == pose
+    again = robot.observe()
+    assert np.array_equal(again.rgb, obs.rgb)
+    with pytest.raises(RobotNavError, match="finite"):
+        robot.render_at(Pose2D(float("nan"), 0.0, 0.0))

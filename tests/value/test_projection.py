@@ -132,3 +132,45 @@ def test_sample_ego_is_bilinear_and_zero_outside() -> None:
 def test_splat_rejects_mismatched_shapes() -> None:
     with pytest.raises(ValueError, match="must both be"):
         splat(np.ones((1, 64, 64)), np.ones((1, 32, 32)), np.zeros((1, 3)), K64, CAM, GRID)
+
+
+def _floor_z_depth(k: CameraIntrinsics, T: np.ndarray) -> np.ndarray:
+    """z-depth of an exact flat floor (z = 0 in base_link) for any camera pose; 0 where the ray misses it."""
+    from robot_nav.value.projection import pixel_rays
+
+    rays = pixel_rays(k) @ np.asarray(T)[:3, :3].T  # (H, W, 3) in base_link, optical z = 1
+    h = float(T[2, 3])
+    with np.errstate(divide="ignore"):
+        d = np.where(rays[..., 2] < -1e-9, -h / rays[..., 2], 0.0)
+    return np.where(d < 50.0, d, 0.0)
+
+
+def test_floor_view_of_the_shipped_camera_and_any_other() -> None:
+    """The blind zone follows height, pitch and field of view: h / tan(pitch + vfov / 2)."""
+    from robot_nav.value.projection import floor_view
+
+    k128 = CameraIntrinsics.from_hfov(128, 128, 79.0)
+    shipped = floor_view(k128, forward_camera(0.9, x=0.045))  # rn_diffbot: 0.90 m up, level, 79 deg
+    assert math.isclose(shipped.height, 0.9) and abs(shipped.pitch_down) < 1e-12
+    assert math.isclose(math.degrees(shipped.vfov), 79.0, abs_tol=1e-6)
+    assert math.isclose(shipped.blind, 0.9 / math.tan(math.radians(39.5)), rel_tol=1e-9)  # 1.092 m
+    assert 1.09 < shipped.blind < 1.095 and math.isclose(shipped.blind_from_base, shipped.blind + 0.045)
+    assert shipped.far == math.inf  # a level camera sees the floor up to the horizon
+    # the same at the term's 64 px (scaled intrinsics keep the field of view)
+    assert math.isclose(floor_view(scale_intrinsics(k128, 64, 64), forward_camera(0.9)).blind, shipped.blind)
+    pitched = floor_view(k128, forward_camera(0.9, pitch=math.radians(20.0)))
+    assert math.isclose(pitched.pitch_down, math.radians(20.0), abs_tol=1e-9)
+    assert math.isclose(pitched.blind, 0.9 / math.tan(math.radians(59.5)), rel_tol=1e-9)
+    assert pitched.far == math.inf  # its top edge still looks 19.5 deg above the horizon
+    steep = floor_view(k128, forward_camera(0.9, pitch=math.radians(45.0)))
+    assert math.isclose(steep.far, 0.9 / math.tan(math.radians(5.5)), rel_tol=1e-9)
+    low = floor_view(k128, forward_camera(0.3))
+    assert math.isclose(low.blind, shipped.blind / 3.0, rel_tol=1e-9)
+    down = floor_view(k128, forward_camera(0.9, pitch=math.radians(60.0)))
+    assert down.blind == 0.0  # the lowest ray points past the vertical: the floor under the camera is seen
+    # the geometry agrees with the splat: the nearest floor cell any pixel reaches is ~blind ahead
+    k = K64
+    T = forward_camera(0.9)
+    depth = _floor_z_depth(k, T)
+    pts = points_in_base(depth[None], k, T)[0]
+    assert math.isclose(float(pts[..., 0][depth > 0].min()), floor_view(k, T).blind, rel_tol=0.02)

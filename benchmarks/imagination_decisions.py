@@ -1,0 +1,521 @@
+"""Can imagination change target decisions for the better? Decision-level benchmark of issue 20.
+
+    python benchmarks/imagination_decisions.py --split val_seen --episodes 10 --max-steps 150 --workers 2 \\
+        --out benchmarks/imagination_decisions/val_seen
+    python benchmarks/imagination_decisions.py --out benchmarks/imagination_decisions/val_seen --summary-only
+    python benchmarks/imagination_decisions.py --out benchmarks/imagination_decisions/val_unseen \\
+        --summary-only --tuned benchmarks/imagination_decisions/val_seen/decisions.json
+
+The agent drives closed loop with the planner's own choice (vistav2 with l1 = 0, so every decision is
+vlfm's) through the ordinary eval machinery (`plan_eval` / `run_job`, the eval's episodes and seeds,
+resumable). At every decision the imagination term acts where the target is chosen (`layer = "first"`: the
+best candidate of each of the K = 8 best targets, extended along its path to the final layer's 8 actions)
+twice, on the same state: with the world model's frames (the term the agent carries) and with the true
+frames at the same imagined camera poses (a second term with `frames = "oracle"`, added by the RunHooks'
+`on_start` and given a `SimFrameSource`). Neither changes the decision (l1 = 0): this is a probe, so
+every rule is judged on the same states.
+
+Per decision and imagined target the step hook records: the pre-score (S_base + V_prior of the target's
+best first-layer candidate), the planner's path length to the target, the true geodesic from the target to
+the goal (mapped from the agent's frame to the world through the robot's true pose), sigma_A, and the
+imagination's raw value of the target under several readings of the same V_img maps:
+`route_g{G}` (the observed cells along the route, weight G ** metres; `value.fusion.route_scores`), `view`
+(all observed cells), `poses` (the term before issue 20: sum over x_tau + the l_path part). The chosen
+(final) target, the target gap and the stop-cue concentrations (model / oracle / V_prior alone, with the
+robot's true geodesic to the goal) are recorded too.
+
+Oracle cost of a target = path length + geodesic to the goal; a rule's regret = its target's cost minus the
+best target's. Rules over decisions with >= 2 imagined targets of known geodesic:
+  - `random` (expected), `planner` (the target the agent pursued = vlfm's choice), `pre` (argmax pre-score
+    of the first layer: the planner's ranking where the term acts),
+  - `{model,oracle}:{reading}:alone` (argmax raw among kept targets; the model's gate replayed at theta),
+  - `{model,oracle}:{reading}:{none,gap}:l1={L}[:theta={T}]` (argmax pre + the term the agent would add:
+    `value.fusion.apply_gate` / `scale_to_gap`, exactly what `ImaginationTerm.score` computes).
+`--summary-only` tunes reading, scale, l1 and theta per frame source on the split it summarises (run it on
+val_seen), writes them to OUT/decisions.json; `--tuned FILE` evaluates those tuned rules on another split
+(val_unseen) instead of tuning there. 95 % CIs resample whole episodes (decisions within an episode are
+not independent). Writes OUT/probes.jsonl (one line per episode) and OUT/decisions.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+PROBES_FILE = "probes.jsonl"
+SUMMARY_FILE = "decisions.json"
+ROUTE_GAMMAS = (0.6, 0.8, 0.9, 1.0)  # [1/m] route_gamma values recorded per decision
+READINGS = tuple(f"route_g{g:g}" for g in ROUTE_GAMMAS) + ("view", "poses")
+L1 = {"none": (0.5, 1.0, 2.0, 5.0, 10.0, 20.0), "gap": (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0)}
+THETAS = (0.4, 0.6, 0.8, 1.0)  # model gate percentiles replayed on the recorded sigma_A
+PROBE_OPTIONS = {"l1": 0.0, "layer": "first", "reading": "route"}  # the driving term: neutral, acts first
+
+
+def _path_length(path: np.ndarray) -> float:
+    p = np.asarray(path, dtype=np.float64).reshape(-1, 2)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
+
+
+# ------------------------------------------------------------------------------------------- probing
+def readings(d: Any, term: Any) -> dict[str, list[float | None]]:
+    """Raw value per imagined candidate of debug `d` under each of READINGS (None: too few cells)."""
+    from robot_nav.robot.kinematics import relative_poses
+    from robot_nav.value.fusion import fusion_scores, path_points, path_scores, route_scores
+
+    fu, grid = term.config.fusion, d.grid
+    v, obs = np.asarray(d.v_img, dtype=np.float64), np.asarray(d.observed, dtype=bool)
+    routes = list(d.routes_ego) or [term.route_ego(c, d.ego) for c in d.candidates]
+    out: dict[str, list[float | None]] = {}
+    for g in ROUTE_GAMMAS:
+        raw, _, _ = route_scores(v, obs, routes, grid, fu.corridor, g, fu.min_cells)
+        out[f"route_g{g:g}"] = [float(x) if math.isfinite(x) else None for x in raw]
+    view = []
+    for k in range(len(d.candidates)):
+        n = int(obs[k].sum())
+        view.append(float(v[k][obs[k]].mean()) if n >= fu.min_cells else None)
+    out["view"] = view
+    T = min(len(c.poses) for c in d.candidates)
+    poses_ego = relative_poses(np.stack([c.poses[:T] for c in d.candidates]), d.ego)
+    raw = fusion_scores(v, obs, poses_ego, grid, fu.gamma)
+    paths = []
+    for c in d.candidates:
+        pts = path_points(c.path, c.poses[-1, :2], fu.path_lookahead, grid.resolution)
+        paths.append(relative_poses(np.column_stack([pts, np.zeros(len(pts))]), d.ego)[:, :2])
+    raw = raw + fu.l_path * fu.gamma**T * path_scores(v, obs, paths, grid)
+    out["poses"] = [float(x) for x in raw]
+    return out
+
+
+def concentrations(d: Any, radius: float) -> dict[str, float]:
+    """Stop cue: share of the value mass within `radius` of the robot, from the term's fused V_img and
+    from V_prior alone on the same observed cells (the paper's cue and its no-imagination control)."""
+    from robot_nav.value.fusion import value_concentration
+
+    if d.v_img_fused is None or d.observed is None:
+        return {}
+    seen = (np.asarray(d.observed, bool) & np.asarray(d.keep, bool)[:, None, None]).any(axis=0)
+    out = {"imagined": value_concentration(d.v_img_fused, seen, d.grid, radius)}
+    if d.v_prior_ego is not None:
+        out["prior_same_cells"] = value_concentration(d.v_prior_ego, seen, d.grid, radius)
+        out["prior_window"] = value_concentration(d.v_prior_ego, np.ones_like(seen), d.grid, radius)
+    return out
+
+
+def probe(sim: Any, info: Any, dist_fn: Any, terms: dict[str, Any]) -> dict[str, Any] | None:
+    """One decision -> {step, chosen, gap, targets: [{pre, path_m, d_goal_m, model: {...}, oracle: {...}}]}
+    (None when the terms did not act at this decision)."""
+    from robot_nav.robot.types import Pose2D
+
+    debug = {}
+    for name, term in terms.items():
+        d = term.last_debug
+        if d is None or d.step != info.step or not len(d.candidates) or d.v_img is None:
+            return None
+        debug[name] = d
+    dm = debug["model"]
+    gt, est = sim.ground_truth_pose(), info.map_state.pose
+    targets = []
+    reads = {name: readings(d, terms[name]) for name, d in debug.items()}
+    index = {name: {c.target: k for k, c in enumerate(d.candidates)} for name, d in debug.items()}
+    for k, c in enumerate(dm.candidates):
+        w = gt.compose(Pose2D(float(c.target[0]), float(c.target[1]), 0.0).relative_to(est))
+        dg = float(dist_fn(np.array([[w.x, w.y]]))[0])
+        row: dict[str, Any] = {
+            "pre": float(dm.pre_scores[k]),
+            "path_m": _path_length(c.path),
+            "d_goal_m": dg if math.isfinite(dg) else None,
+        }
+        for name, d in debug.items():
+            j = index[name].get(c.target)
+            if j is None:
+                row[name] = None
+                continue
+            row[name] = {"sigma": float(d.sigma[j]), "cells": int(d.region_cells[j]) if d.region_cells is not None else None,
+                         **{r: vals[j] for r, vals in reads[name].items()}}  # fmt: skip
+        targets.append(row)
+    chosen = info.plan.best.target if info.plan is not None and info.plan.best is not None else None
+    pos = sim.ground_truth_pose()
+    d_robot = float(dist_fn(np.array([[pos.x, pos.y]]))[0])
+    radius = terms["model"].config.fusion.concentration_radius
+    return {
+        "step": int(info.step),
+        "chosen": [k for k, c in enumerate(dm.candidates) if c.target == chosen][:1] or [None],
+        "gap": float(dm.target_gap) if math.isfinite(dm.target_gap) else None,
+        "final_targets": int(dm.final_targets),
+        "d_goal_robot_m": d_robot if math.isfinite(d_robot) else None,
+        "conc": {name: concentrations(d, radius) for name, d in debug.items()},
+        "rollout_s": {name: float(d.rollout_s) for name, d in debug.items()},
+        "total_s": float(info.timings.total_s),
+        "targets": targets,
+    }
+
+
+def oracle_term(model_term: Any, agent: Any) -> Any:
+    """A second imagination term with the same world model, scorer, head and config, on true frames."""
+    from robot_nav.agent.imagination_term import ImaginationTerm
+
+    cfg = dataclasses.replace(model_term.config, frames="oracle")
+    term = ImaginationTerm(
+        cfg, model_term.wm, model_term.scorer, model_term.text_encoder, prior=agent.config.prior,
+        head=model_term.head,
+    )  # fmt: skip
+    term.name = "imagination_oracle"
+    return term
+
+
+def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """One episode in a worker: the eval record and the probed decisions."""
+    from robot_nav.harness.evaluate import run_job
+    from robot_nav.harness.frames import SimFrameSource
+    from robot_nav.harness.run import RunHooks
+    from robot_nav.tasks.metrics import goal_distance_fn, metric_grid
+
+    rows: list[dict[str, Any]] = []
+    dist_fn = goal_distance_fn(metric_grid(job.episode.scene_id), job.episode.goals_xy())
+    terms: dict[str, Any] = {}
+
+    def on_start(ctx: Any) -> None:
+        model = next(t for t in ctx.agent.terms if t.name == "imagination")
+        oracle = oracle_term(model, ctx.agent)
+        oracle.set_frame_source(SimFrameSource(ctx.sim))
+        oracle.reset(ctx.agent.instruction)
+        ctx.agent.terms = (*ctx.agent.terms, oracle)  # probes only: l1 = 0 adds nothing to the scores
+        terms.update(model=model, oracle=oracle)
+
+    def on_step(ctx: Any, info: Any) -> None:
+        row = probe(ctx.sim, info, dist_fn, terms)
+        if row is not None:
+            rows.append(row)
+
+    rec = run_job(job, RunHooks(on_start=on_start, on_step=on_step))
+    return rec, rows
+
+
+# ------------------------------------------------------------------------------------------ analysis
+def _raw(t: dict[str, Any], src: str, reading: str) -> float | None:
+    s = t.get(src)
+    return None if s is None else s.get(reading)
+
+
+def _term(ts: list[dict[str, Any]], src: str, reading: str, scale: str, l1: float, theta: float,
+          gap: float | None) -> np.ndarray:  # fmt: skip
+    """The term the agent would add to each target (`ImaginationTerm.score`, layer "first")."""
+    from robot_nav.value.fusion import FusionConfig, apply_gate, gate, scale_to_gap
+
+    raw = np.array([np.nan if _raw(t, src, reading) is None else _raw(t, src, reading) for t in ts])
+    sig = np.array([t[src]["sigma"] for t in ts])
+    keep = gate(sig, theta)[0] if src == "model" else np.ones(len(ts), dtype=bool)
+    keep = keep & np.isfinite(raw)
+    raw0 = np.where(np.isfinite(raw), raw, 0.0)
+    if scale == "gap":
+        g = gap if gap is not None else math.nan
+        return scale_to_gap(raw0, keep, l1, True, g, FusionConfig().spread_floor)
+    return apply_gate(raw0, keep, l1, True)
+
+
+def rule_names(sources: tuple[str, ...] = ("model", "oracle")) -> list[str]:
+    names = ["random", "planner", "pre"]
+    for src in sources:
+        for r in READINGS:
+            thetas = THETAS if src == "model" else (1.0,)
+            names += [f"{src}:{r}:alone" + (f":theta={th:g}" if src == "model" else "") for th in thetas]
+            for scale, l1s in L1.items():
+                for l1 in l1s:
+                    for th in thetas:
+                        names.append(f"{src}:{r}:{scale}:l1={l1:g}" + (f":theta={th:g}" if src == "model" else ""))
+    return names
+
+
+def parse_rule(rule: str) -> dict[str, Any]:
+    parts = rule.split(":")
+    out: dict[str, Any] = {"src": parts[0], "reading": parts[1], "theta": 1.0}
+    if parts[2] == "alone":
+        out["alone"] = True
+        rest = parts[3:]
+    else:
+        out["alone"], out["scale"], out["l1"] = False, parts[2], float(parts[3].split("=")[1])
+        rest = parts[4:]
+    for p in rest:
+        if p.startswith("theta="):
+            out["theta"] = float(p.split("=")[1])
+    return out
+
+
+def decision_choices(row: dict[str, Any], rules: list[str]) -> dict[str, tuple[float, float]] | None:
+    """Per rule: (regret [m], agrees with the oracle) at one decision; None with < 2 usable targets.
+
+    Terms are computed over all imagined targets of the decision (gate and centring as the term does); the
+    choice is made among the usable ones (known geodesic)."""
+    from robot_nav.value.fusion import gate
+
+    alltargets = [t for t in row["targets"] if t.get("model") and t.get("oracle")]
+    use = [i for i, t in enumerate(alltargets) if t["d_goal_m"] is not None]
+    if len(use) < 2:
+        return None
+    cost = np.array([alltargets[i]["path_m"] + alltargets[i]["d_goal_m"] for i in use])
+    best = float(cost.min())
+    pre = np.array([t["pre"] for t in alltargets])
+
+    def res(i: int) -> tuple[float, float]:  # i: index into alltargets (a usable one)
+        c = cost[use.index(i)]
+        return float(c - best), float(c <= best + 1e-9)
+
+    def pick(score: np.ndarray) -> int:
+        return use[int(np.argmax(score[use]))]
+
+    out: dict[str, tuple[float, float]] = {"random": (float((cost - best).mean()), 1.0 / len(use))}
+    out["pre"] = res(pick(pre))
+    ch = row["chosen"][0]
+    if ch is not None and row["targets"][ch] in alltargets:
+        i = next(j for j, t in enumerate(alltargets) if t is row["targets"][ch])
+        if i in use:
+            out["planner"] = res(i)
+    for rule in rules:
+        if rule in ("random", "planner", "pre"):
+            continue
+        p = parse_rule(rule)
+        if p["alone"]:
+            vals = [_raw(t, p["src"], p["reading"]) for t in alltargets]
+            raw = np.array([np.nan if v is None else v for v in vals])
+            ok = np.isfinite(raw)
+            if p["src"] == "model":
+                keep, _ = gate(np.array([t["model"]["sigma"] for t in alltargets]), p["theta"])
+                ok &= keep
+            okuse = [i for i in use if ok[i]]
+            if len(okuse) >= 2:
+                out[rule] = res(okuse[int(np.argmax(raw[okuse]))])
+            continue
+        term = _term(alltargets, p["src"], p["reading"], p["scale"], p["l1"], p["theta"], row.get("gap"))
+        out[rule] = res(pick(pre + term))
+    return out
+
+
+def _boot(eps: list[np.ndarray], rng: np.random.Generator, n: int = 2000) -> tuple[np.ndarray, np.ndarray]:
+    """95 % percentile-bootstrap CI of the pooled mean, resampling whole episodes: (low, high) per column."""
+    boots = []
+    for _ in range(n):
+        pick = rng.integers(0, len(eps), len(eps))
+        boots.append(np.concatenate([eps[i] for i in pick]).mean(axis=0))
+    lo, hi = np.percentile(np.asarray(boots), [2.5, 97.5], axis=0)
+    return lo, hi
+
+
+def rule_table(episodes: list[dict[str, Any]], rules: list[str], seed: int = 0, boot: int = 2000) -> dict:
+    """Mean regret / agreement per rule and the paired regret difference rule - planner, with CIs."""
+    per_ep: list[list[dict[str, tuple[float, float]]]] = []
+    n_dec = 0
+    for ep in episodes:
+        rows = []
+        for row in ep["decisions"]:
+            n_dec += 1
+            ch = decision_choices(row, rules)
+            if ch is not None and "planner" in ch:
+                rows.append(ch)
+        if rows:
+            per_ep.append(rows)
+    rng = np.random.default_rng(seed)
+    table = {}
+    for rule in rules:
+        eps = [np.array([ch[rule] for ch in rows if rule in ch]) for rows in per_ep]
+        diffs = [np.array([[ch[rule][0] - ch["planner"][0]] for ch in rows if rule in ch]) for rows in per_ep]
+        keep = [i for i, e in enumerate(eps) if len(e)]
+        if not keep:
+            continue
+        eps, diffs = [eps[i] for i in keep], [diffs[i] for i in keep]
+        allv, alld = np.concatenate(eps), np.concatenate(diffs)
+        entry = {"n": len(allv), "regret_m": float(allv[:, 0].mean()), "agree": float(allv[:, 1].mean()),
+                 "regret_minus_planner_m": float(alld.mean())}  # fmt: skip
+        if boot:
+            lo, hi = _boot(eps, rng, boot)
+            dlo, dhi = _boot(diffs, rng, boot)
+            entry.update(regret_ci=[float(lo[0]), float(hi[0])], agree_ci=[float(lo[1]), float(hi[1])],
+                         regret_minus_planner_ci=[float(dlo[0]), float(dhi[0])])  # fmt: skip
+        table[rule] = entry
+    return {"episodes": len(per_ep), "decisions": n_dec,
+            "decisions_used": sum(len(r) for r in per_ep), "rules": table}  # fmt: skip
+
+
+def tune(episodes: list[dict[str, Any]]) -> dict[str, str]:
+    """Per frame source: the fused rule (reading, scale, l1, theta) of lowest mean regret, and the best
+    'alone' rule (no CIs needed to choose; the choice is then re-evaluated with CIs)."""
+    table = rule_table(episodes, rule_names(), boot=0)["rules"]
+    out = {}
+    for src in ("model", "oracle"):
+        fused = {r: v for r, v in table.items() if r.startswith(src + ":") and ":alone" not in r}
+        alone = {r: v for r, v in table.items() if r.startswith(src + ":") and ":alone" in r}
+        if fused:
+            out[f"{src}_fused"] = min(fused, key=lambda r: (fused[r]["regret_m"], r))
+        if alone:
+            out[f"{src}_alone"] = min(alone, key=lambda r: (alone[r]["regret_m"], r))
+    return out
+
+
+def fixed_rules() -> list[str]:
+    """Rules always reported (untuned): the term as the agent would carry it at a few settings."""
+    out = []
+    for src in ("model", "oracle"):
+        th = ":theta=0.6" if src == "model" else ""
+        out += [f"{src}:route_g1:alone{th}", f"{src}:poses:alone{th}", f"{src}:view:alone{th}",
+                f"{src}:route_g1:gap:l1=1{th}", f"{src}:poses:none:l1=1{th}"]  # fmt: skip
+    return out
+
+
+def stop_cue(episodes: list[dict[str, Any]], near: float = 1.0) -> dict[str, Any] | None:
+    """How well each concentration cue separates decisions within `near` m (geodesic) of the goal from the
+    rest: ROC AUC (Mann-Whitney) per cue, pooled over decisions."""
+    rows = [(r["d_goal_robot_m"], r["conc"]) for ep in episodes for r in ep["decisions"]
+            if r.get("d_goal_robot_m") is not None and r.get("conc")]  # fmt: skip
+    if not rows:
+        return None
+    y = np.array([d <= near for d, _ in rows])
+    out: dict[str, Any] = {"decisions": len(rows), "near_goal": int(y.sum()), "near_m": near}
+    cues = {"model:imagined": ("model", "imagined"), "oracle:imagined": ("oracle", "imagined"),
+            "prior_same_cells": ("model", "prior_same_cells"), "prior_window": ("model", "prior_window")}  # fmt: skip
+    for name, (src, key) in cues.items():
+        x = np.array([c.get(src, {}).get(key, np.nan) for _, c in rows], dtype=np.float64)
+        ok = np.isfinite(x)
+        pos, neg = x[ok & y], x[ok & ~y]
+        if len(pos) and len(neg):
+            ranks = np.argsort(np.argsort(np.concatenate([pos, neg]))) + 1.0
+            auc = (ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg))
+            out[name] = {"auc": float(auc), "mean_near": float(pos.mean()), "mean_far": float(neg.mean())}
+    return out
+
+
+def summarise(episodes: list[dict[str, Any]], tuned: dict[str, str] | None = None) -> dict[str, Any]:
+    tuned_here = tuned is None
+    tuned = tune(episodes) if tuned is None else tuned
+    rules = ["random", "planner", "pre", *fixed_rules(), *dict.fromkeys(tuned.values())]
+    rules = list(dict.fromkeys(rules))
+    out = rule_table(episodes, rules)
+    out["tuned"] = tuned
+    out["tuned_on"] = "this split" if tuned_here else "another split (--tuned)"
+    out["stop_cue"] = stop_cue(episodes)
+    lat = [r["rollout_s"] for ep in episodes for r in ep["decisions"]]
+    if lat:
+        out["rollout_median_s"] = {k: float(np.median([x[k] for x in lat])) for k in lat[0]}
+    tts = [r["total_s"] for ep in episodes for r in ep["decisions"]]
+    if tts:
+        out["probe_decision_median_s"] = float(np.median(tts))
+    ts = [len(r["targets"]) for ep in episodes for r in ep["decisions"]]
+    out["imagined_targets_mean"] = float(np.mean(ts)) if ts else None
+    flips = {}
+    for key in ("model_fused", "oracle_fused"):
+        if key in tuned:
+            n = tot = 0
+            for ep in episodes:
+                for row in ep["decisions"]:
+                    ch = decision_choices(row, [tuned[key]])
+                    if ch is None or "planner" not in ch or tuned[key] not in ch:
+                        continue
+                    tot += 1
+                    n += ch[tuned[key]][0] != ch["planner"][0]
+            flips[key] = {"decisions": tot, "changed_regret": n}
+    out["changed"] = flips
+    return out
+
+
+def markdown(summary: dict[str, Any]) -> str:
+    lines = [
+        f"{summary['episodes']} episodes, {summary['decisions']} probed decisions, "
+        f"{summary['decisions_used']} with >= 2 imagined targets of known geodesic; "
+        f"rules tuned on {summary['tuned_on']}: " + ", ".join(f"{k} = `{v}`" for k, v in summary["tuned"].items()),
+        "",
+        "| choose the target by | decisions | regret [m] (95 % CI) | regret - planner, paired [m] | "
+        "agrees with the oracle (95 % CI) |",
+        "|---|---|---|---|---|",
+    ]
+    for rule, r in summary["rules"].items():
+        d, dci = r["regret_minus_planner_m"], r["regret_minus_planner_ci"]
+        lines.append(
+            f"| {rule} | {r['n']} | {r['regret_m']:.2f} [{r['regret_ci'][0]:.2f}, {r['regret_ci'][1]:.2f}] | "
+            f"{d:+.2f} [{dci[0]:+.2f}, {dci[1]:+.2f}] | "
+            f"{r['agree']:.2f} [{r['agree_ci'][0]:.2f}, {r['agree_ci'][1]:.2f}] |"
+        )
+    sc = summary.get("stop_cue")
+    if sc:
+        lines += ["", f"Stop cue ({sc['decisions']} decisions, {sc['near_goal']} within {sc['near_m']:g} m of "
+                  "the goal): ROC AUC of value concentration near the robot: "
+                  + ", ".join(f"{k} {v['auc']:.2f}" for k, v in sc.items() if isinstance(v, dict))]  # fmt: skip
+    return "\n".join(lines)
+
+
+def read_probes(path: Path) -> list[dict[str, Any]]:
+    if not path.is_file():
+        return []
+    out: dict[str, dict[str, Any]] = {}
+    for line in path.read_text().splitlines():
+        try:
+            ep = json.loads(line)
+        except json.JSONDecodeError:
+            continue  # a torn last line of an interrupted run
+        out[ep["episode_id"]] = ep  # a rerun episode: its last run
+    return list(out.values())
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--split", default="val_seen")
+    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--task", choices=("r2r", "objectnav"), default=None)
+    ap.add_argument("--max-steps", type=int, default=150)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--summary-only", action="store_true")
+    ap.add_argument("--tuned", type=Path, default=None, help="decisions.json whose tuned rules to evaluate")
+    args = ap.parse_args(argv)
+    out = args.out
+    probes = out / PROBES_FILE
+    if not args.summary_only:
+        from robot_nav.harness.config import ImaginationOptions
+        from robot_nav.harness.evaluate import EvalConfig, ResultWriter, execute_jobs, finish_eval, plan_eval
+
+        config = EvalConfig(
+            split=args.split,
+            variants=("vistav2",),
+            episodes=args.episodes,
+            out_dir=out,
+            workers=args.workers,
+            seed=args.seed,
+            max_steps=args.max_steps,
+            task=args.task,
+            imagination_options=ImaginationOptions(**PROBE_OPTIONS),
+            progress=False,
+        )
+        plan = plan_eval(config)
+        jobs = list(plan.jobs)
+        writer = ResultWriter(plan.results_path)
+        t0 = time.perf_counter()
+        for job, (rec, rows) in execute_jobs(jobs, config, plan.results_path, worker=work):
+            with probes.open("a") as f:  # before the record: a pair is skipped only once both exist
+                f.write(json.dumps({"episode_id": job.episode.episode_id, "task": job.episode.task,
+                                    "decisions": rows}) + "\n")  # fmt: skip
+            writer.write(rec)
+            print(f"{job.episode.episode_id}: {rec.get('status')} {len(rows)} decisions", flush=True)
+        writer.close()
+        finish_eval(plan, len(jobs), t0)
+    tuned = json.loads(args.tuned.read_text())["tuned"] if args.tuned is not None else None
+    summary = summarise(read_probes(probes), tuned)
+    summary["command"] = " ".join(["python", "benchmarks/imagination_decisions.py", *(argv or sys.argv[1:])])
+    old = out / SUMMARY_FILE
+    if args.summary_only and old.is_file():
+        summary["run_command"] = json.loads(old.read_text()).get("run_command")
+    elif not args.summary_only:
+        summary["run_command"] = summary["command"]
+    out.mkdir(parents=True, exist_ok=True)
+    old.write_text(json.dumps(summary, indent=1) + "\n")
+    print(markdown(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
