@@ -53,7 +53,7 @@ import numpy as np
 PROBES_FILE = "probes.jsonl"
 SUMMARY_FILE = "decisions.json"
 ROUTE_GAMMAS = (0.6, 0.8, 0.9, 1.0)  # [1/m] route_gamma values recorded per decision
-READINGS = tuple(f"route_g{g:g}" for g in ROUTE_GAMMAS) + ("view", "poses")
+READINGS = (*(f"route_g{g:g}" for g in ROUTE_GAMMAS), "view", "poses")
 L1 = {"none": (0.5, 1.0, 2.0, 5.0, 10.0, 20.0), "gap": (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0)}
 THETAS = (0.4, 0.6, 0.8, 1.0)  # model gate percentiles replayed on the recorded sigma_A
 PROBE_OPTIONS = {"l1": 0.0, "layer": "first", "reading": "route"}  # the driving term: neutral, acts first
@@ -138,7 +138,8 @@ def probe(sim: Any, info: Any, dist_fn: Any, terms: dict[str, Any]) -> dict[str,
             if j is None:
                 row[name] = None
                 continue
-            row[name] = {"sigma": float(d.sigma[j]), "cells": int(d.region_cells[j]) if d.region_cells is not None else None,
+            cells = int(d.region_cells[j]) if d.region_cells is not None else None
+            row[name] = {"sigma": float(d.sigma[j]), "cells": cells,
                          **{r: vals[j] for r, vals in reads[name].items()}}  # fmt: skip
         targets.append(row)
     chosen = info.plan.best.target if info.plan is not None and info.plan.best is not None else None
@@ -230,7 +231,9 @@ def rule_names(sources: tuple[str, ...] = ("model", "oracle")) -> list[str]:
             for scale, l1s in L1.items():
                 for l1 in l1s:
                     for th in thetas:
-                        names.append(f"{src}:{r}:{scale}:l1={l1:g}" + (f":theta={th:g}" if src == "model" else ""))
+                        names.append(
+                            f"{src}:{r}:{scale}:l1={l1:g}" + (f":theta={th:g}" if src == "model" else "")
+                        )
     return names
 
 
@@ -377,8 +380,12 @@ def stop_cue(episodes: list[dict[str, Any]], near: float = 1.0) -> dict[str, Any
         return None
     y = np.array([d <= near for d, _ in rows])
     out: dict[str, Any] = {"decisions": len(rows), "near_goal": int(y.sum()), "near_m": near}
-    cues = {"model:imagined": ("model", "imagined"), "oracle:imagined": ("oracle", "imagined"),
-            "prior_same_cells": ("model", "prior_same_cells"), "prior_window": ("model", "prior_window")}  # fmt: skip
+    cues = {
+        "model:imagined": ("model", "imagined"),
+        "oracle:imagined": ("oracle", "imagined"),
+        "prior_same_cells": ("model", "prior_same_cells"),
+        "prior_window": ("model", "prior_window"),
+    }
     for name, (src, key) in cues.items():
         x = np.array([c.get(src, {}).get(key, np.nan) for _, c in rows], dtype=np.float64)
         ok = np.isfinite(x)
@@ -427,7 +434,8 @@ def markdown(summary: dict[str, Any]) -> str:
     lines = [
         f"{summary['episodes']} episodes, {summary['decisions']} probed decisions, "
         f"{summary['decisions_used']} with >= 2 imagined targets of known geodesic; "
-        f"rules tuned on {summary['tuned_on']}: " + ", ".join(f"{k} = `{v}`" for k, v in summary["tuned"].items()),
+        f"rules tuned on {summary['tuned_on']}: "
+        + ", ".join(f"{k} = `{v}`" for k, v in summary["tuned"].items()),
         "",
         "| choose the target by | decisions | regret [m] (95 % CI) | regret - planner, paired [m] | "
         "agrees with the oracle (95 % CI) |",
@@ -442,9 +450,9 @@ def markdown(summary: dict[str, Any]) -> str:
         )
     sc = summary.get("stop_cue")
     if sc:
-        lines += ["", f"Stop cue ({sc['decisions']} decisions, {sc['near_goal']} within {sc['near_m']:g} m of "
-                  "the goal): ROC AUC of value concentration near the robot: "
-                  + ", ".join(f"{k} {v['auc']:.2f}" for k, v in sc.items() if isinstance(v, dict))]  # fmt: skip
+        aucs = ", ".join(f"{k} {v['auc']:.2f}" for k, v in sc.items() if isinstance(v, dict))
+        lines += ["", f"Stop cue ({sc['decisions']} decisions, {sc['near_goal']} within {sc['near_m']:g} m "
+                  f"of the goal): ROC AUC of value concentration near the robot: {aucs}"]  # fmt: skip
     return "\n".join(lines)
 
 

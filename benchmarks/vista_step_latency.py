@@ -5,6 +5,7 @@
     python benchmarks/vista_step_latency.py --sim --variant vista                 # PyBullet test room
     python benchmarks/vista_step_latency.py --compare-dtypes --steps 20   # fp32 vs bf16 frames and scores
     python benchmarks/vista_step_latency.py --threads 2 --steps 15 --sample-steps 2   # fewer denoising steps
+    python benchmarks/vista_step_latency.py --threads 1 --layer first --reading route --scale gap  # issue 20
 
 K = 8 candidates (beam width), H = 4 model steps (8 planned actions, frame_stride 2 composed into 4), the
 shipped 2-step student (`weights/wm_student_2step.pt`; bf16 where the CPU has bf16 hardware, else fp32:
@@ -29,6 +30,7 @@ import os
 import platform
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -79,8 +81,10 @@ def stats(values: list[float]) -> dict[str, float]:
 def run(args: argparse.Namespace, weights: Path) -> dict:
     from robot_nav.agent.imagination_term import ImaginationTermConfig, build_score_term
     from robot_nav.language.prior import LanguageReasoner
+    from robot_nav.value.fusion import FusionConfig
 
     bf16 = {"auto": None, "on": True, "off": False}[args.bf16]
+    fusion = FusionConfig(reading=args.reading, target_scale=args.scale)
     term = build_score_term(
         args.variant,
         ImaginationTermConfig(
@@ -90,6 +94,8 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
             bf16=bf16,
             sample_steps=args.sample_steps,
             selection=args.selection,
+            layer=args.layer,
+            fusion=fusion,
         ),
     )
     if args.sim:
@@ -116,7 +122,13 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
     i2v: list[float] = []
     targets: list[tuple[int, int, float, float]] = []  # final-layer targets, imagined targets, gap, spread
 
+    cpu: list[float] = []  # [s] process CPU time between consecutive decisions (agent + the analytic world)
+    last_cpu = [time.process_time()]
+
     def on_step(info: StepInfo, _profile: object) -> None:
+        now = time.process_time()
+        cpu.append(now - last_cpu[0])
+        last_cpu[0] = now
         infos.append(info)
         d = term.last_debug
         if d is not None and d.step == info.step:
@@ -140,6 +152,9 @@ def run(args: argparse.Namespace, weights: Path) -> dict:
         "search": stats([x.planning_s - s for x, s in zip(t, other_terms, strict=True)]),
         "scoring_all_terms": stats(other_terms),
         "total": stats([x.total_s for x in t]),
+        # CPU time per decision: on a loaded machine the wall times above are inflated, this is not (it
+        # sums the threads: at --threads 1 it is what an idle core would take)
+        "cpu_per_decision": stats(cpu[args.warmup :]),
         "imagined_decisions": len(rolls),
         # what the term can change (benchmarks/imagination_targets/README.md): distinct targets among the
         # final-layer candidates and among the imagined ones, pre-score gap best vs second target, spread of
@@ -247,6 +262,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--selection", choices=("top", "per_target"), default="top", help="which candidates are imagined"
     )
+    ap.add_argument("--layer", choices=("final", "first"), default="final", help="beam layer of the term")
+    ap.add_argument("--reading", choices=("poses", "route"), default="poses", help="where V_img is read")
+    ap.add_argument("--scale", choices=("none", "gap"), default="none", help="scale of the term")
     ap.add_argument("--steps", type=int, default=30, help="timed decisions")
     ap.add_argument("--warmup", type=int, default=3, help="decisions not timed")
     ap.add_argument("--sim", action="store_true", help="PyBullet test room instead of the analytic world")
@@ -280,6 +298,9 @@ def main(argv: list[str] | None = None) -> int:
             "samples": args.samples,
             "sample_steps": args.sample_steps or "checkpoint",
             "selection": args.selection,
+            "layer": args.layer,
+            "reading": args.reading,
+            "scale": args.scale,
             "world": "sim test_room" if args.sim else "analytic two rooms 8x5 m",
             "machine": platform.processor() or platform.machine(),
             "cpu_bf16_hardware": bf16_is_fast(),

@@ -244,7 +244,9 @@ class ImaginationTerm:
     def set_frame_source(self, source: FrameSource | None) -> None:
         """Attach (or detach, None) the renderer of true future frames that `frames = "oracle"` needs."""
         if source is not None and not isinstance(source, FrameSource):
-            raise ConfigError(f"a frame source needs name and render(poses, ego), got {type(source).__name__}")
+            raise ConfigError(
+                f"a frame source needs name and render(poses, ego), got {type(source).__name__}"
+            )
         self.frame_source = source
 
     # ------------------------------------------------------------------------------------------ state
@@ -664,10 +666,10 @@ __all__ = [
     "FRAME_SOURCES",
     "LAYERS",
     "SELECTIONS",
-    "OracleFrames",
     "ImaginationDebug",
     "ImaginationTerm",
     "ImaginationTermConfig",
+    "OracleFrames",
     "build_score_term",
     "default_term_config",
     "select_candidates",

@@ -43,7 +43,9 @@ class ScoreContext:
     observation: Observation
     map_state: MapState
     v_prior: np.ndarray | None  # (H, W) aligned with map_state, or None when the variant has no prior
-    planner: Planner | None = None  # the agent's planner (read-only: e.g. `extend` a candidate along its path)
+    planner: Planner | None = (
+        None  # the agent's planner (read-only: e.g. `extend` a candidate along its path)
+    )
 
 
 @runtime_checkable

@@ -99,7 +99,9 @@ class ImaginationOptions:
     # at the imagined camera poses, rendered by the simulator: privileged, refused on any other driver)
     frames: str = "model"
     reading: str | None = None  # [-] where V_img is read (FusionConfig.reading: poses | route)
-    layer: str | None = None  # [-] the beam layer the term acts on (ImaginationTermConfig.layer: final | first)
+    layer: str | None = (
+        None  # [-] the beam layer the term acts on (ImaginationTermConfig.layer: final | first)
+    )
     target_scale: str | None = None  # [-] FusionConfig.target_scale: none | gap
     route_gamma: float | None = None  # [1/m] FusionConfig.route_gamma, in (0, 1]
 
@@ -149,7 +151,9 @@ class ImaginationOptions:
     def key(self) -> str:
         """A stable text form of the overrides set (component cache key; the default frames are not named)."""
         items = sorted(dataclasses.asdict(self).items())
-        return ",".join(f"{k}={v!r}" for k, v in items if v is not None and not (k == "frames" and v == "model"))
+        return ",".join(
+            f"{k}={v!r}" for k, v in items if v is not None and not (k == "frames" and v == "model")
+        )
 
     def apply(self, config: Any, variant: str) -> Any:
         """`config` (an ImaginationTermConfig) with these overrides applied (the gate only for vistav2)."""

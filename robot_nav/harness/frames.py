@@ -28,7 +28,9 @@ class SimFrameSource:
     name = FRAMES_ORACLE
 
     def __init__(self, sim: Any) -> None:
-        if not callable(getattr(sim, "render_at", None)) or not callable(getattr(sim, "ground_truth_pose", None)):
+        if not callable(getattr(sim, "render_at", None)) or not callable(
+            getattr(sim, "ground_truth_pose", None)
+        ):
             raise ConfigError(
                 "--imagination-frames oracle renders the true future frames with the simulator; "
                 f"{type(sim).__name__} cannot render from an arbitrary pose (only SimRobot can)"
@@ -48,7 +50,9 @@ class SimFrameSource:
         self.frames += len(poses)
         intr = self.sim.spec.intrinsics
         if not rgb:
-            return np.zeros((0, intr.height, intr.width, 3), np.uint8), np.zeros((0, intr.height, intr.width), np.float32)
+            return np.zeros((0, intr.height, intr.width, 3), np.uint8), np.zeros(
+                (0, intr.height, intr.width), np.float32
+            )
         return np.stack(rgb), np.stack(depth)
 
 
@@ -85,4 +89,10 @@ def detach_frame_source(agent: Any) -> None:
         t.set_frame_source(None)
 
 
-__all__ = ["FRAMES_ORACLE", "SimFrameSource", "attach_frame_source", "detach_frame_source", "imagination_terms"]
+__all__ = [
+    "FRAMES_ORACLE",
+    "SimFrameSource",
+    "attach_frame_source",
+    "detach_frame_source",
+    "imagination_terms",
+]

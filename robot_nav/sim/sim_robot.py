@@ -458,7 +458,9 @@ class SimRobot(Robot):
         c, s_ = math.cos(pose.yaw), math.sin(pose.yaw)
         z = float(self.base_pose_3d()[2, 3])  # base_link's height now (the floor)
         T_map_base = np.array([[c, -s_, 0, pose.x], [s_, c, 0, pose.y], [0, 0, 1, z], [0, 0, 0, 1]])
-        rgb, depth, _ = self._render_camera(T_map_base @ np.asarray(self.spec.T_base_camera, dtype=np.float64))
+        rgb, depth, _ = self._render_camera(
+            T_map_base @ np.asarray(self.spec.T_base_camera, dtype=np.float64)
+        )
         return rgb, depth
 
     def _sensor_frame(self) -> tuple[np.ndarray, np.ndarray, bool]:

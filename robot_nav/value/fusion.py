@@ -26,8 +26,8 @@ region the imagined frames observe along the candidate's route toward its target
 
     S_img(A) = l1 * sum_{c in R_A, observed} w(c) V_img_A(c) / sum_{c in R_A, observed} w(c)  (`route_scores`)
     R_A = the grid cells within `corridor` of A's route (robot -> x_1..x_T -> its grid path to the target
-          -> `route_beyond` further along the last segment), w(c) = route_gamma ** s(c), s(c) the arc length [m]
-          of the route point nearest c;
+          -> `route_beyond` further along the last segment), w(c) = route_gamma ** s(c), s(c) the arc
+          length [m] at which the route first passes within `corridor` of c;
 
 a candidate whose region has fewer than `min_cells` observed cells carries no imagination term (like a gated
 one). `target_scale = "gap"` rescales the centred term so that its spread over the scored candidates is l1
@@ -223,7 +223,7 @@ def route_region(route: np.ndarray, grid: EgoGridConfig, corridor: float) -> tup
         pts = np.column_stack([np.interp(s, cum, route[:, 0]), np.interp(s, cum, route[:, 1])])
     else:
         s, pts = np.zeros(1), route[:1]
-    r = int(math.ceil(corridor / res)) + 1
+    r = math.ceil(corridor / res) + 1
     oy, ox = np.mgrid[-r : r + 1, -r : r + 1]
     cx = np.floor((pts[:, 0] + 0.5 * grid.size) / res).astype(np.int64)  # cell of each route point
     cy = np.floor((pts[:, 1] + 0.5 * grid.size) / res).astype(np.int64)

@@ -94,7 +94,9 @@ def floor_view(k: CameraIntrinsics, T_base_camera: np.ndarray) -> FloorView:
     pitch = math.atan2(-axis[2], float(axis[:2] @ ahead))
 
     def down_angle(v: float) -> float:  # angle below the horizontal of the centre-column ray at row v,
-        ray = R @ np.array([0.0, (v - k.cy) / k.fy, 1.0])  # measured from the heading (> 90 deg: past vertical)
+        ray = R @ np.array(
+            [0.0, (v - k.cy) / k.fy, 1.0]
+        )  # measured from the heading (> 90 deg: past vertical)
         return math.atan2(-ray[2], float(ray[:2] @ ahead))
 
     low, high = down_angle(k.height - 0.5), down_angle(-0.5)  # bottom and top image edges

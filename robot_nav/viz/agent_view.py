@@ -336,6 +336,9 @@ class AgentRecorder:
             return
         chosen = info.chosen
         k_best = next((k for k, c in enumerate(d.candidates) if c is chosen), None)
+        if k_best is None and chosen is not None and getattr(d, "layer", "final") == "first":
+            # first-layer imagination: one (extended) candidate per target; the chosen one is its target's
+            k_best = next((k for k, c in enumerate(d.candidates) if c.target == chosen.target), None)
         if k_best is not None:
             for j, tau in enumerate(d.decoded_steps):
                 self._pending.append((info.step + d.pose_index[j] + 1, int(tau), d.rgb[k_best, j]))
@@ -382,6 +385,72 @@ class AgentRecorder:
                 f"agent/imagination/{name}/candidates",
                 rr.LineStrips2D(strips, colors=colors, radii=0.4, labels=labels),
             )
+        self._log_imagination_targets(info, d, k_best, ego_img, ego_px)
+
+    def _log_imagination_targets(
+        self, info: Any, d: Any, k_best: int | None, ego_img: Any, ego_px: Any
+    ) -> None:
+        """Per decision, per imagined target: the region its value was read from (`agent/imagination/read`:
+        V_img of each candidate over the cells it was read from, unobserved region cells grey, its route),
+        and why the chosen target won (`agent/imagination/targets`: pre-score + imagination term per
+        target, the frames' source, the layer, the camera's blind zone)."""
+        rr, rec = self.rr, self.rec
+        K = len(d.candidates)
+        regions = getattr(d, "regions", None)
+        if regions is not None and d.v_img is not None and d.observed is not None:
+            G = d.grid.cells
+            img = np.full((G, G, 3), 40, dtype=np.uint8)
+            best = np.full((G, G), -1.0)
+            for k in range(K):
+                read = regions[k] & d.observed[k]
+                img[ego_img(regions[k] & ~d.observed[k]) > 0.5] = (110, 110, 110)  # in the region, unseen
+                v = np.where(read, np.asarray(d.v_img[k], dtype=np.float64), -1.0)
+                best = np.maximum(best, v)
+            seen = best >= 0
+            if seen.any():
+                col = _colormap(ego_img(np.clip(best, 0.0, 1.0)), _cv2_const("COLORMAP_INFERNO"))
+                mask = ego_img(seen.astype(np.float64)) > 0.5
+                img[mask] = col[mask]
+            rec.log("agent/imagination/read", rr.Image(img))
+            routes = [ego_px(np.asarray(r)) for r in getattr(d, "routes_ego", ())]
+            if routes:
+                cols = [(230, 40, 40) if k == k_best else (40, 200, 60) for k in range(len(routes))]
+                labs = [
+                    f"target {k}: read {d.raw[k]:.3f} over {int(d.region_cells[k])} cells"
+                    for k in range(len(routes))
+                ]
+                rec.log(
+                    "agent/imagination/read/routes",
+                    rr.LineStrips2D(routes, colors=cols, radii=0.5, labels=labs),
+                )
+        pre = getattr(d, "pre_scores", None)
+        if pre is None:
+            return
+        order = np.argsort(-(np.asarray(pre) + np.asarray(d.scores)))
+        fl = getattr(d, "floor", None)
+        head = (
+            f"step {d.step}: {getattr(d, 'frames', 'model')} frames, layer {getattr(d, 'layer', 'final')}, "
+            f"reading {getattr(d, 'reading', 'poses')}; target gap {d.target_gap:.2f}"
+        )
+        if fl is not None:
+            head += f"; floor seen from {fl.blind_from_base:.2f} m ahead of each imagined pose"
+        lines = [head, "rank | target (odom) | pre | read V_img | term | pre + term"]
+        for r, k in enumerate(order):
+            c = d.candidates[k]
+            tag = " <- chosen" if k == k_best else ""
+            gated = "" if d.keep[k] else " (gated)"
+            goal = " goal" if c.is_goal else ""
+            lines.append(
+                f"{r} | ({c.target[0]:.2f}, {c.target[1]:.2f}){goal} | {pre[k]:.2f} | "
+                f"{d.raw[k]:.3f}{gated} | {d.scores[k]:+.2f} | {pre[k] + d.scores[k]:.2f}{tag}"
+            )
+        if k_best is not None and len(order) > 1:
+            alt = next(k for k in order if k != k_best)
+            lines.append(
+                f"chosen over the runner-up by {pre[k_best] - pre[alt]:+.2f} pre-score and "
+                f"{d.scores[k_best] - d.scores[alt]:+.2f} imagination"
+            )
+        rec.log("agent/imagination/targets", rr.TextDocument("\n".join(lines)))
 
     # ------------------------------------------------------------------ end
     def log_result(self, result: Any) -> None:

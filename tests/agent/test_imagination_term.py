@@ -311,6 +311,7 @@ def test_recorder_logs_imagination(tiny_wm: Path, tmp_path: Path) -> None:
     text = subprocess.run([rerun_cli, "rrd", "print", str(path)], capture_output=True, text=True, timeout=60)
     out = text.stdout + text.stderr
     for entity in (
+        "agent/imagination/targets",
         "agent/imagination/frames",
         "agent/imagination/v_img",
         "agent/imagination/fused",
@@ -474,7 +475,9 @@ def test_layer_first_imagines_one_candidate_per_target_and_carries_to_the_final_
         assert math.isclose(s, d.target_scores.get(c.target, 0.0), abs_tol=1e-12)
     assert d.regions.shape == (len(targets), 80, 80) and d.region_cells.shape == (len(targets),)
     assert len(d.routes_ego) == len(targets) and all(r.shape[1] == 2 for r in d.routes_ego)
-    assert d.floor is not None and math.isclose(d.floor.blind, 0.3 / math.tan(math.radians(39.5)), rel_tol=0.02)
+    assert d.floor is not None and math.isclose(
+        d.floor.blind, 0.3 / math.tan(math.radians(39.5)), rel_tol=0.02
+    )
     scored = d.keep & np.isfinite(d.raw)
     if scored.sum() >= 2 and math.isfinite(d.target_gap):  # the term's spread is l1 x the target gap
         spread = d.scores[scored].max() - d.scores[scored].min()
@@ -505,7 +508,7 @@ def test_attach_frame_source_refuses_any_driver_but_the_simulator(tiny_wm: Path)
 
     term = make_term(tiny_wm, frames="oracle")
     agent, robot = make_agent(term)
-    with pytest.raises(ConfigError, match="privileged.*SegmentWorldRobot"):
+    with pytest.raises(ConfigError, match=r"privileged.*SegmentWorldRobot"):
         attach_frame_source(agent, robot, "oracle")
     with pytest.raises(ConfigError, match="simulator"):
         SimFrameSource(robot)
@@ -513,3 +516,31 @@ def test_attach_frame_source_refuses_any_driver_but_the_simulator(tiny_wm: Path)
     term.set_frame_source(FakeFrames())
     detach_frame_source(agent)
     assert term.frame_source is None
+
+
+def test_recorder_logs_what_each_target_saw_and_why_the_chosen_one_won(tiny_wm: Path, tmp_path: Path) -> None:
+    import shutil
+    import subprocess
+    import sys
+
+    pytest.importorskip("rerun")
+    rerun_cli = shutil.which("rerun") or str(Path(sys.executable).parent / "rerun")
+    if not Path(rerun_cli).is_file():
+        pytest.skip("rerun CLI not found")
+    from robot_nav.value.fusion import FusionConfig
+    from robot_nav.viz.agent_view import AgentRecorder
+
+    term = make_term(tiny_wm, layer="first", fusion=FusionConfig(reading="route", target_scale="gap"))
+    agent, robot = make_agent(term)
+    path = tmp_path / "targets.rrd"
+    rec = AgentRecorder(path, config={"test": 1}, name="targets test", instruction="go to the box")
+    for _ in range(2):
+        obs = robot.observe()
+        info = agent.step(obs)
+        rec._log_imagination(info, obs)
+        robot.apply(info.action)
+    rec.rec.close()
+    text = subprocess.run([rerun_cli, "rrd", "print", str(path)], capture_output=True, text=True, timeout=60)
+    out = text.stdout + text.stderr
+    for entity in ("agent/imagination/read", "agent/imagination/read/routes", "agent/imagination/targets"):
+        assert entity in out, entity

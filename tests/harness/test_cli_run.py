@@ -197,3 +197,48 @@ def test_execute_run_calls_the_step_hook_after_every_decision() -> None:
     hooks = RunHooks(on_step=lambda ctx, info: seen.append((info.step, ctx.sim.collisions)))
     res = execute_run(cfg, None, hooks=hooks)
     assert [s for s, _ in seen] == [0, 1, 2] and res.steps == 3
+
+
+def test_oracle_frames_are_named_in_the_result_and_refused_where_they_cannot_be_rendered() -> None:
+    """--imagination-frames: None in the result of a variant without imagination (the option is ignored);
+    refused with --realtime (the planner's thread would render while the simulator steps)."""
+    from robot_nav.harness.config import ImaginationOptions
+    from robot_nav.harness.run import execute_run
+
+    oracle = ImaginationOptions(frames="oracle")
+    cfg = RunConfig(scene="test_room", instruction="walk to the bed", variant="frontier", max_steps=2,
+                    grounding=False, imagination_options=oracle)  # fmt: skip
+    res = execute_run(cfg, None)
+    assert res.imagination_frames is None and res.to_record()["imagination_frames"] is None
+    import dataclasses
+
+    from robot_nav.harness.components import ComponentRegistry
+
+    class FakeTerm:  # an imagination term that takes a frame source
+        name = "imagination"
+
+        def __init__(self) -> None:
+            self.source = "unset"
+
+        def reset(self, instruction: str) -> None:
+            pass
+
+        def score(self, candidates, context):
+            return [0.0] * len(candidates)
+
+        def set_frame_source(self, source) -> None:
+            self.source = source
+
+    term = FakeTerm()
+    reg = ComponentRegistry({"reasoner": lambda *a: None, "imagination": lambda *a: term})
+    from robot_nav.harness.run import RunHooks
+
+    no_prior = RunHooks(agent_config=lambda c: dataclasses.replace(c, prior=None))
+    with pytest.raises(ConfigError, match="realtime"):
+        execute_run(dataclasses.replace(cfg, variant="vistav2", realtime=True), None, hooks=no_prior,
+                    components=reg)  # fmt: skip
+    seen = []
+    hooks = dataclasses.replace(no_prior, on_start=lambda ctx: seen.append(type(term.source).__name__))
+    res = execute_run(dataclasses.replace(cfg, variant="vistav2"), None, hooks=hooks, components=reg)
+    assert seen == ["SimFrameSource"] and term.source is None  # attached for the run, detached after it
+    assert res.imagination_frames == "oracle" and res.to_record()["imagination_frames"] == "oracle"

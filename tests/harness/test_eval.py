@@ -281,7 +281,9 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
     run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2))
     oracle = ImaginationOptions(frames="oracle")
     with pytest.raises(ConfigError, match="imagination_options"):
-        run_eval(_cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, imagination_options=oracle))
+        run_eval(
+            _cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, imagination_options=oracle)
+        )
     steps2 = ImaginationOptions(sample_steps=2)
     with pytest.raises(ConfigError, match="imagination_options"):
         run_eval(

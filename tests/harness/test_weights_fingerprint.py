@@ -59,9 +59,7 @@ def test_imagination_options_give_their_own_term_and_are_validated() -> None:
     fast = REG.load("imagination", "vistav2", imagination=ImaginationOptions(sample_steps=1))
     assert fast.config.sample_steps == 1 and fast.wm.sample_steps == 1
     gate_only = ImaginationOptions(gate_theta=0.3)  # vista has no gate: its shipped term
-    assert REG.load("imagination", "vista", imagination=gate_only) is REG.load(
-        "imagination", "vista"
-    )
+    assert REG.load("imagination", "vista", imagination=gate_only) is REG.load("imagination", "vista")
     for bad in (
         {"gate_theta": 1.2},
         {"gate_theta": float("nan")},
@@ -95,7 +93,9 @@ def test_decision_options_reach_the_term_and_choices_agree() -> None:
     assert cli.IMAGINATION_SCALE_CHOICES == hc.IMAGINATION_SCALES == TARGET_SCALES
     assert ImaginationOptions().is_default() and ImaginationOptions().key() == ""
     assert ImaginationOptions(frames="model").is_default()
-    opts = ImaginationOptions(frames="oracle", reading="route", layer="first", target_scale="gap", route_gamma=0.8)
+    opts = ImaginationOptions(
+        frames="oracle", reading="route", layer="first", target_scale="gap", route_gamma=0.8
+    )
     assert "frames='oracle'" in opts.key() and "layer='first'" in opts.key()
     term = REG.load("imagination", "vistav2", imagination=opts)
     cfg = term.config

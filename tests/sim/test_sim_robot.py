@@ -240,7 +240,7 @@ def test_render_at_is_the_camera_at_that_pose_and_touches_nothing(make_robot, sp
     assert np.mean(np.abs(depth - obs.depth)) < 0.01
     t, frame = robot.sim_time, robot._frame
     ahead = Pose2D(pose.x + 0.5 * math.cos(pose.yaw), pose.y + 0.5 * math.sin(pose.yaw), pose.yaw + 0.8)
-    rgb2, depth2 = robot.render_at(ahead)
+    _, depth2 = robot.render_at(ahead)
     assert not np.array_equal(depth2, depth)  # another view
     assert robot.sim_time == t and robot._frame is frame and robot.ground_truth_pose() == pose
     again = robot.observe()
