@@ -20,7 +20,8 @@ best first-layer candidate), the planner's path length to the target, the true g
 the goal (mapped from the agent's frame to the world through the robot's true pose), sigma_A, and the
 imagination's raw value of the target under several readings of the same V_img maps:
 `route_g{G}` (the observed cells along the route, weight G ** metres; `value.fusion.route_scores`), `view`
-(all observed cells), `poses` (the term before issue 20: sum over x_tau + the l_path part). The chosen
+(all observed cells), `poses` (the term before issue 20: sum over x_tau + the l_path part), and one cue
+alone as the value (`A_route_g1` / `A_view`: the language alignment; `F_route_g1`: the floor-ness). The chosen
 (final) target, the target gap and the stop-cue concentrations (model / oracle / V_prior alone, with the
 robot's true geodesic to the goal) are recorded too.
 
@@ -53,7 +54,8 @@ import numpy as np
 PROBES_FILE = "probes.jsonl"
 SUMMARY_FILE = "decisions.json"
 ROUTE_GAMMAS = (0.6, 0.8, 0.9, 1.0)  # [1/m] route_gamma values recorded per decision
-READINGS = (*(f"route_g{g:g}" for g in ROUTE_GAMMAS), "view", "poses")
+CUE_READINGS = ("A_route_g1", "A_view", "F_route_g1")  # one cue alone as the value (A alignment, F floor)
+READINGS = (*(f"route_g{g:g}" for g in ROUTE_GAMMAS), "view", "poses", *CUE_READINGS)
 L1 = {"none": (0.5, 1.0, 2.0, 5.0, 10.0, 20.0), "gap": (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0)}
 THETAS = (0.4, 0.6, 0.8, 1.0)  # model gate percentiles replayed on the recorded sigma_A
 PROBE_OPTIONS = {"l1": 0.0, "layer": "first", "reading": "route"}  # the driving term: neutral, acts first
@@ -94,6 +96,48 @@ def readings(d: Any, term: Any) -> dict[str, list[float | None]]:
     return out
 
 
+def cue_readings(d: Any, term: Any, obs: Any) -> dict[str, list[float | None]]:
+    """One I2V cue alone as the value map, read like the head's: the language alignment A (the cue that
+    could carry the instruction) and the floor-ness F (what the fitted head mostly is), each per pixel of
+    the term's imagined frames (sample 0; the oracle's only frame), splatted at c_tau, LSE over tau, read
+    over the route region (gamma 1) and, for A, over every observed cell. Diagnoses the value design on
+    the same decisions: if A read on true frames does not rank targets, no head built on it will."""
+    import torch
+
+    from robot_nav.robot.kinematics import relative_poses
+    from robot_nav.value.fusion import lse_aggregate, route_scores
+    from robot_nav.value.head import dense_cues
+    from robot_nav.value.projection import scale_intrinsics, splat
+
+    cfg, fu, grid = term.config, term.config.fusion, d.grid
+    K, Hd, R = d.rgb.shape[0], d.rgb.shape[1], d.rgb.shape[2]
+    frames = torch.from_numpy(np.ascontiguousarray(d.rgb)).float().div(255.0).permute(0, 1, 4, 2, 3)
+    align = np.asarray(term.scorer.align(frames.reshape(K * Hd, 3, R, R), term.instruction).s, np.float32)
+    depth = np.asarray(d.depth, dtype=np.float32).reshape(K * Hd, R, R)
+    k_int = scale_intrinsics(obs.intrinsics, R, R)
+    cues, valid = dense_cues(
+        align.reshape(K * Hd, R, R), depth, k_int, obs.T_base_camera, None, None, cfg.cues
+    )
+    c_tau = np.array([c.poses[i] for c in d.candidates for i in d.pose_index])
+    c_ego = relative_poses(c_tau, d.ego)
+    taus = np.asarray(d.decoded_steps)
+    routes = list(d.routes_ego) or [term.route_ego(c, d.ego) for c in d.candidates]
+    out: dict[str, list[float | None]] = {}
+    G = grid.cells
+    for name, ch in (("A", 0), ("F", 1)):
+        proj, seen = splat(cues[:, ch], depth, c_ego, k_int, obs.T_base_camera, grid, valid)
+        v, o = lse_aggregate(
+            proj.reshape(K, Hd, G, G), seen.reshape(K, Hd, G, G), taus, fu.beta, fu.gamma_img
+        )
+        raw, _, _ = route_scores(v, o, routes, grid, fu.corridor, 1.0, fu.min_cells)
+        out[f"{name}_route_g1"] = [float(x) if math.isfinite(x) else None for x in raw]
+        if name == "A":
+            out["A_view"] = [
+                float(v[k][o[k]].mean()) if o[k].sum() >= fu.min_cells else None for k in range(K)
+            ]
+    return out
+
+
 def concentrations(d: Any, radius: float) -> dict[str, float]:
     """Stop cue: share of the value mass within `radius` of the robot, from the term's fused V_img and
     from V_prior alone on the same observed cells (the paper's cue and its no-imagination control)."""
@@ -109,7 +153,7 @@ def concentrations(d: Any, radius: float) -> dict[str, float]:
     return out
 
 
-def probe(sim: Any, info: Any, dist_fn: Any, terms: dict[str, Any]) -> dict[str, Any] | None:
+def probe(sim: Any, info: Any, dist_fn: Any, terms: dict[str, Any], obs: Any = None) -> dict[str, Any] | None:
     """One decision -> {step, chosen, gap, targets: [{pre, path_m, d_goal_m, model: {...}, oracle: {...}}]}
     (None when the terms did not act at this decision)."""
     from robot_nav.robot.types import Pose2D
@@ -124,6 +168,9 @@ def probe(sim: Any, info: Any, dist_fn: Any, terms: dict[str, Any]) -> dict[str,
     gt, est = sim.ground_truth_pose(), info.map_state.pose
     targets = []
     reads = {name: readings(d, terms[name]) for name, d in debug.items()}
+    if obs is not None:  # the cues alone (the camera's intrinsics and pose come with the observation)
+        for name, d in debug.items():
+            reads[name].update(cue_readings(d, terms[name], obs))
     index = {name: {c.target: k for k, c in enumerate(d.candidates)} for name, d in debug.items()}
     for k, c in enumerate(dm.candidates):
         w = gt.compose(Pose2D(float(c.target[0]), float(c.target[1]), 0.0).relative_to(est))
@@ -192,7 +239,7 @@ def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
         terms.update(model=model, oracle=oracle)
 
     def on_step(ctx: Any, info: Any) -> None:
-        row = probe(ctx.sim, info, dist_fn, terms)
+        row = probe(ctx.sim, info, dist_fn, terms, ctx.robot.last_obs)
         if row is not None:
             rows.append(row)
 
