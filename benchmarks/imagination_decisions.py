@@ -393,14 +393,18 @@ def rule_table(episodes: list[dict[str, Any]], rules: list[str], seed: int = 0, 
             "decisions_used": sum(len(r) for r in per_ep), "rules": table}  # fmt: skip
 
 
-def tune(episodes: list[dict[str, Any]]) -> dict[str, str]:
+def tune(episodes: list[dict[str, Any]], coverage: float = 0.8) -> dict[str, str]:
     """Per frame source: the fused rule (reading, scale, l1, theta) of lowest mean regret, and the best
-    'alone' rule (no CIs needed to choose; the choice is then re-evaluated with CIs)."""
-    table = rule_table(episodes, rule_names(), boot=0)["rules"]
+    'alone' rule among those that decide at >= `coverage` of the decisions (a rule that only decides where
+    two targets pass a tight gate would be picked for its few easy decisions). No CIs are needed to choose;
+    the chosen rules are then re-evaluated with CIs (and on another split with --tuned)."""
+    res = rule_table(episodes, rule_names(), boot=0)
+    table, used = res["rules"], res["decisions_used"]
     out = {}
     for src in ("model", "oracle"):
-        fused = {r: v for r, v in table.items() if r.startswith(src + ":") and ":alone" not in r}
-        alone = {r: v for r, v in table.items() if r.startswith(src + ":") and ":alone" in r}
+        ok = {r: v for r, v in table.items() if r.startswith(src + ":") and v["n"] >= coverage * used}
+        fused = {r: v for r, v in ok.items() if ":alone" not in r}
+        alone = {r: v for r, v in ok.items() if ":alone" in r}
         if fused:
             out[f"{src}_fused"] = min(fused, key=lambda r: (fused[r]["regret_m"], r))
         if alone:
@@ -418,29 +422,56 @@ def fixed_rules() -> list[str]:
     return out
 
 
-def stop_cue(episodes: list[dict[str, Any]], near: float = 1.0) -> dict[str, Any] | None:
-    """How well each concentration cue separates decisions within `near` m (geodesic) of the goal from the
-    rest: ROC AUC (Mann-Whitney) per cue, pooled over decisions."""
+def _auc(pos: np.ndarray, neg: np.ndarray) -> float:
+    """ROC AUC (Mann-Whitney U / (n_pos n_neg)), ties counted half."""
+    x = np.concatenate([pos, neg])
+    order = np.argsort(x, kind="mergesort")
+    ranks = np.empty(len(x))
+    ranks[order] = np.arange(1, len(x) + 1)
+    for v in np.unique(x):  # average ranks of ties
+        tie = x == v
+        ranks[tie] = ranks[tie].mean()
+    return float((ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg)))
+
+
+STOP_NEAR_M = (1.0, 2.0, 3.0)  # [m] geodesic distance to the goal below which a decision counts as "near"
+
+
+def stop_cue(episodes: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """How well each value-concentration cue (share of the value mass within 1.5 m of the robot) separates
+    decisions near the goal (geodesic <= each of STOP_NEAR_M) from the rest: ROC AUC per cue, pooled over
+    decisions, and the Spearman correlation of the cue with the robot's geodesic distance to the goal
+    (negative: the cue rises as the goal comes near). Imagined cues against V_prior alone on the same
+    observed cells and on the whole window (the control that credits any gain to imagination)."""
     rows = [(r["d_goal_robot_m"], r["conc"]) for ep in episodes for r in ep["decisions"]
             if r.get("d_goal_robot_m") is not None and r.get("conc")]  # fmt: skip
     if not rows:
         return None
-    y = np.array([d <= near for d, _ in rows])
-    out: dict[str, Any] = {"decisions": len(rows), "near_goal": int(y.sum()), "near_m": near}
+    dist = np.array([d for d, _ in rows])
     cues = {
         "model:imagined": ("model", "imagined"),
         "oracle:imagined": ("oracle", "imagined"),
         "prior_same_cells": ("model", "prior_same_cells"),
         "prior_window": ("model", "prior_window"),
     }
+    out: dict[str, Any] = {
+        "decisions": len(rows),
+        "near": {f"{m:g}": int((dist <= m).sum()) for m in STOP_NEAR_M},
+    }
     for name, (src, key) in cues.items():
         x = np.array([c.get(src, {}).get(key, np.nan) for _, c in rows], dtype=np.float64)
         ok = np.isfinite(x)
-        pos, neg = x[ok & y], x[ok & ~y]
-        if len(pos) and len(neg):
-            ranks = np.argsort(np.argsort(np.concatenate([pos, neg]))) + 1.0
-            auc = (ranks[: len(pos)].sum() - len(pos) * (len(pos) + 1) / 2) / (len(pos) * len(neg))
-            out[name] = {"auc": float(auc), "mean_near": float(pos.mean()), "mean_far": float(neg.mean())}
+        entry: dict[str, Any] = {}
+        for m in STOP_NEAR_M:
+            y = dist <= m
+            pos, neg = x[ok & y], x[ok & ~y]
+            if len(pos) and len(neg):
+                entry[f"auc_{m:g}m"] = _auc(pos, neg)
+        if ok.sum() > 2:
+            rx = np.argsort(np.argsort(x[ok])).astype(float)
+            rd = np.argsort(np.argsort(dist[ok])).astype(float)
+            entry["spearman_vs_distance"] = float(np.corrcoef(rx, rd)[0, 1])
+        out[name] = entry
     return out
 
 
@@ -497,9 +528,23 @@ def markdown(summary: dict[str, Any]) -> str:
         )
     sc = summary.get("stop_cue")
     if sc:
-        aucs = ", ".join(f"{k} {v['auc']:.2f}" for k, v in sc.items() if isinstance(v, dict))
-        lines += ["", f"Stop cue ({sc['decisions']} decisions, {sc['near_goal']} within {sc['near_m']:g} m "
-                  f"of the goal): ROC AUC of value concentration near the robot: {aucs}"]  # fmt: skip
+        near = ", ".join(f"{n} within {m} m" for m, n in sc["near"].items())
+        head = " | ".join(f"AUC near <= {m:g} m" for m in STOP_NEAR_M)
+        lines += [
+            "",
+            f"Stop cue: value concentration within 1.5 m of the robot ({sc['decisions']} decisions; {near})",
+            "",
+            f"| cue | {head} | Spearman vs distance |",
+            "|---|" + "---|" * (len(STOP_NEAR_M) + 1),
+        ]
+        for name, e in sc.items():
+            if not isinstance(e, dict) or name == "near":
+                continue
+            cells = [f"{e[f'auc_{m:g}m']:.2f}" if f"auc_{m:g}m" in e else "-" for m in STOP_NEAR_M]
+            rho = e.get("spearman_vs_distance")
+            lines.append(
+                f"| {name} | " + " | ".join(cells) + (f" | {rho:+.2f} |" if rho is not None else " | - |")
+            )
     return "\n".join(lines)
 
 

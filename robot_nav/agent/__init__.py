@@ -5,7 +5,7 @@ Public surface:
 - `Planner`, `PlannerConfig`, `PlannerLimits`, `Candidate`, `GoalTarget`, `PlanResult` (planner.py)
 - `StopRule`, `StopConfig`, `StopDecision`, `StopReason`, `GoalSignal`, `ValueConcentration`, `StopInputs`,
   `first_stop` (stop.py)
-- `Reasoner`, `ScoreTerm`, `ScoreContext`, `ValueConcentrationSource` (interfaces.py)
+- `Reasoner`, `ScoreTerm`, `ScoreContext`, `ValueConcentrationSource`, `FrameSource` (interfaces.py)
 - `PriorValueTerm`, `PriorTermConfig` (scoring.py); `run_episode`, `EpisodeTrace` (loop.py)
 """
 
@@ -18,7 +18,13 @@ from robot_nav.agent.agent import (
     StepTimings,
     variant_config,
 )
-from robot_nav.agent.interfaces import Reasoner, ScoreContext, ScoreTerm, ValueConcentrationSource
+from robot_nav.agent.interfaces import (
+    FrameSource,
+    Reasoner,
+    ScoreContext,
+    ScoreTerm,
+    ValueConcentrationSource,
+)
 from robot_nav.agent.loop import EpisodeTrace, run_episode
 from robot_nav.agent.planner import Candidate, GoalTarget, Planner, PlannerConfig, PlannerLimits, PlanResult
 from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
@@ -39,6 +45,7 @@ __all__ = [
     "AgentConfig",
     "Candidate",
     "EpisodeTrace",
+    "FrameSource",
     "GoalSignal",
     "GoalTarget",
     "PlanResult",
