@@ -30,8 +30,9 @@ best target's. Rules over decisions with >= 2 imagined targets of known geodesic
   - `random` (expected), `planner` (the target the agent pursued = vlfm's choice), `pre` (argmax pre-score
     of the first layer: the planner's ranking where the term acts),
   - `{model,oracle}:{reading}:alone` (argmax raw among kept targets; the model's gate replayed at theta),
-  - `{model,oracle}:{reading}:{none,gap}:l1={L}[:theta={T}]` (argmax pre + the term the agent would add:
-    `value.fusion.apply_gate` / `scale_to_gap`, exactly what `ImaginationTerm.score` computes).
+  - `{model,oracle}:{reading}:{none,gap,gapn}:l1={L}[:theta={T}]` (argmax pre + the term the agent would
+    add: `value.fusion.apply_gate` / `scale_to_gap`, exactly what `ImaginationTerm.score` computes; `gapn` is
+    `gap` with `FusionConfig.spread_floor` ~0, i.e. only the ranking of the raw values counts).
 `--summary-only` tunes reading, scale, l1 and theta per frame source on the split it summarises (run it on
 val_seen), writes them to OUT/decisions.json; `--tuned FILE` evaluates those tuned rules on another split
 (val_unseen) instead of tuning there. 95 % CIs resample whole episodes (decisions within an episode are
@@ -56,7 +57,12 @@ SUMMARY_FILE = "decisions.json"
 ROUTE_GAMMAS = (0.6, 0.8, 0.9, 1.0)  # [1/m] route_gamma values recorded per decision
 CUE_READINGS = ("A_route_g1", "A_view", "F_route_g1")  # one cue alone as the value (A alignment, F floor)
 READINGS = (*(f"route_g{g:g}" for g in ROUTE_GAMMAS), "view", "poses", *CUE_READINGS)
-L1 = {"none": (0.5, 1.0, 2.0, 5.0, 10.0, 20.0), "gap": (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0)}
+L1 = {
+    "none": (0.5, 1.0, 2.0, 5.0, 10.0, 20.0),
+    "gap": (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0),
+    "gapn": (0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 4.0),  # "gap" without the spread floor: scale-free (cues ~1e-6)
+}
+GAPN_FLOOR = 1e-12  # FusionConfig.spread_floor of the "gapn" rules
 THETAS = (0.4, 0.6, 0.8, 1.0)  # model gate percentiles replayed on the recorded sigma_A
 PROBE_OPTIONS = {"l1": 0.0, "layer": "first", "reading": "route"}  # the driving term: neutral, acts first
 
@@ -263,9 +269,10 @@ def _term(ts: list[dict[str, Any]], src: str, reading: str, scale: str, l1: floa
     keep = gate(sig, theta)[0] if src == "model" else np.ones(len(ts), dtype=bool)
     keep = keep & np.isfinite(raw)
     raw0 = np.where(np.isfinite(raw), raw, 0.0)
-    if scale == "gap":
+    if scale in ("gap", "gapn"):
         g = gap if gap is not None else math.nan
-        return scale_to_gap(raw0, keep, l1, True, g, FusionConfig().spread_floor)
+        floor = FusionConfig().spread_floor if scale == "gap" else GAPN_FLOOR
+        return scale_to_gap(raw0, keep, l1, True, g, floor)
     return apply_gate(raw0, keep, l1, True)
 
 
@@ -475,6 +482,40 @@ def stop_cue(episodes: list[dict[str, Any]]) -> dict[str, Any] | None:
     return out
 
 
+CONTRASTS = (  # (a, b): paired regret a - b on the decisions where both decide
+    ("model:route_g1:alone:theta=1", "model:poses:alone:theta=1"),  # reading where the frames see
+    ("oracle:route_g1:alone", "oracle:poses:alone"),
+    ("oracle:route_g1:alone", "model:route_g1:alone:theta=1"),  # true futures vs the world model's
+    ("oracle:A_view:alone", "model:A_view:alone:theta=1"),
+    ("oracle:A_view:alone", "oracle:route_g1:alone"),  # the alignment cue vs the fitted head
+)
+
+
+def contrasts(episodes: list[dict[str, Any]], tuned: dict[str, str], seed: int = 1) -> dict[str, Any]:
+    """Paired regret differences between rules (CONTRASTS, and the tuned oracle rules against the tuned
+    model rules: the gap between true-future and world-model imagination), CIs resampling episodes."""
+    pairs = list(CONTRASTS)
+    for kind in ("fused", "alone"):
+        if f"oracle_{kind}" in tuned and f"model_{kind}" in tuned:
+            pairs.append((tuned[f"oracle_{kind}"], tuned[f"model_{kind}"]))
+    rules = list(dict.fromkeys(r for pair in pairs for r in pair))
+    per_ep = []
+    for ep in episodes:
+        rows = [decision_choices(row, rules) for row in ep["decisions"]]
+        per_ep.append([r for r in rows if r is not None])
+    rng = np.random.default_rng(seed)
+    out = {}
+    for a, b in pairs:
+        eps = [np.array([[ch[a][0] - ch[b][0]] for ch in rows if a in ch and b in ch]) for rows in per_ep]
+        eps = [e for e in eps if len(e)]
+        if not eps:
+            continue
+        lo, hi = _boot(eps, rng)
+        out[f"{a} - {b}"] = {"n": int(sum(len(e) for e in eps)), "mean_m": float(np.concatenate(eps).mean()),
+                             "ci": [float(lo[0]), float(hi[0])]}  # fmt: skip
+    return out
+
+
 def summarise(episodes: list[dict[str, Any]], tuned: dict[str, str] | None = None) -> dict[str, Any]:
     tuned_here = tuned is None
     tuned = tune(episodes) if tuned is None else tuned
@@ -484,6 +525,7 @@ def summarise(episodes: list[dict[str, Any]], tuned: dict[str, str] | None = Non
     out["tuned"] = tuned
     out["tuned_on"] = "this split" if tuned_here else "another split (--tuned)"
     out["stop_cue"] = stop_cue(episodes)
+    out["contrasts"] = contrasts(episodes, tuned)
     lat = [r["rollout_s"] for ep in episodes for r in ep["decisions"]]
     if lat:
         out["rollout_median_s"] = {k: float(np.median([x[k] for x in lat])) for k in lat[0]}
@@ -526,6 +568,11 @@ def markdown(summary: dict[str, Any]) -> str:
             f"{d:+.2f} [{dci[0]:+.2f}, {dci[1]:+.2f}] | "
             f"{r['agree']:.2f} [{r['agree_ci'][0]:.2f}, {r['agree_ci'][1]:.2f}] |"
         )
+    con = summary.get("contrasts")
+    if con:
+        lines += ["", "| paired contrast (regret a - b) | decisions | mean [m] (95 % CI) |", "|---|---|---|"]
+        for name, c in con.items():
+            lines.append(f"| {name} | {c['n']} | {c['mean_m']:+.2f} [{c['ci'][0]:+.2f}, {c['ci'][1]:+.2f}] |")
     sc = summary.get("stop_cue")
     if sc:
         near = ", ".join(f"{n} within {m} m" for m, n in sc["near"].items())
