@@ -36,7 +36,8 @@ best target's. Rules over decisions with >= 2 imagined targets of known geodesic
 `--summary-only` tunes reading, scale, l1 and theta per frame source on the split it summarises (run it on
 val_seen), writes them to OUT/decisions.json; `--tuned FILE` evaluates those tuned rules on another split
 (val_unseen) instead of tuning there. 95 % CIs resample whole episodes (decisions within an episode are
-not independent). Writes OUT/probes.jsonl (one line per episode) and OUT/decisions.json.
+not independent). Writes OUT/probes.jsonl (one line per episode; committed gzipped as probes.jsonl.gz,
+which --summary-only reads when probes.jsonl is absent) and OUT/decisions.json.
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ def readings(d: Any, term: Any) -> dict[str, list[float | None]]:
 
     fu, grid = term.config.fusion, d.grid
     v, obs = np.asarray(d.v_img, dtype=np.float64), np.asarray(d.observed, dtype=bool)
-    routes = list(d.routes_ego) or [term.route_ego(c, d.ego) for c in d.candidates]
+    routes = list(d.routes_ego) if d.reading == "route" else [term.route_ego(c, d.ego) for c in d.candidates]
     out: dict[str, list[float | None]] = {}
     for g in ROUTE_GAMMAS:
         raw, _, _ = route_scores(v, obs, routes, grid, fu.corridor, g, fu.min_cells)
@@ -127,7 +128,7 @@ def cue_readings(d: Any, term: Any, obs: Any) -> dict[str, list[float | None]]:
     c_tau = np.array([c.poses[i] for c in d.candidates for i in d.pose_index])
     c_ego = relative_poses(c_tau, d.ego)
     taus = np.asarray(d.decoded_steps)
-    routes = list(d.routes_ego) or [term.route_ego(c, d.ego) for c in d.candidates]
+    routes = list(d.routes_ego) if d.reading == "route" else [term.route_ego(c, d.ego) for c in d.candidates]
     out: dict[str, list[float | None]] = {}
     G = grid.cells
     for name, ch in (("A", 0), ("F", 1)):
@@ -425,6 +426,7 @@ def fixed_rules() -> list[str]:
     for src in ("model", "oracle"):
         th = ":theta=0.6" if src == "model" else ""
         out += [f"{src}:route_g1:alone{th}", f"{src}:poses:alone{th}", f"{src}:view:alone{th}",
+                f"{src}:A_view:alone{th}", f"{src}:F_route_g1:alone{th}",
                 f"{src}:route_g1:gap:l1=1{th}", f"{src}:poses:none:l1=1{th}"]  # fmt: skip
     return out
 
@@ -596,10 +598,18 @@ def markdown(summary: dict[str, Any]) -> str:
 
 
 def read_probes(path: Path) -> list[dict[str, Any]]:
-    if not path.is_file():
+    """The probed episodes of OUT/probes.jsonl (or the committed, gzipped probes.jsonl.gz)."""
+    gz = path.with_name(path.name + ".gz")
+    if path.is_file():
+        text = path.read_text()
+    elif gz.is_file():
+        import gzip
+
+        text = gzip.decompress(gz.read_bytes()).decode()
+    else:
         return []
     out: dict[str, dict[str, Any]] = {}
-    for line in path.read_text().splitlines():
+    for line in text.splitlines():
         try:
             ep = json.loads(line)
         except json.JSONDecodeError:

@@ -205,9 +205,11 @@ class ImaginationDebug:
     frames: str = "model"  # FRAME_SOURCES: where the imagined frames came from
     layer: str = "final"  # LAYERS: the beam layer the term imagined at
     reading: str = "poses"  # FusionConfig.reading: where V_img was read
-    regions: np.ndarray | None = None  # (K, G, G) bool the cells V_img was read from ("route": the corridor)
-    region_cells: np.ndarray | None = None  # (K,) observed cells of each region ("route"; nan raw below min)
-    routes_ego: tuple[np.ndarray, ...] = ()  # per candidate its route (P, 2) egocentric ("route" reading)
+    regions: np.ndarray | None = None  # (K, G, G) bool the cells V_img was read from ("route": the corridor;
+    #                                   "poses": the cells of the lookups at x_tau and the path points)
+    region_cells: np.ndarray | None = None  # (K,) observed cells of each region ("route": nan raw below min)
+    routes_ego: tuple[np.ndarray, ...] = ()  # per candidate what was read along (P, 2) egocentric: its route
+    #                                   ("route") / its poses then its path points ("poses")
     floor: FloorView | None = None  # the camera's floor geometry (blind zone, range) at the model resolution
     target_scores: dict[tuple[float, float], float] = field(default_factory=dict)  # target -> term added to
     #                               each of its candidates ("first" layer; empty for "final")
@@ -538,6 +540,7 @@ class ImaginationTerm:
         T = min(len(c.poses) for c in chosen)
         poses_ego = relative_poses(np.stack([c.poses[:T] for c in chosen]), ego)  # (K, T, 3)
         raw = fusion_scores(v_img, observed, poses_ego, cfg.grid, cfg.fusion.gamma)
+        paths = [np.zeros((0, 2)) for _ in chosen]
         if cfg.fusion.l_path > 0:
             paths = []
             for c in chosen:
@@ -546,7 +549,10 @@ class ImaginationTerm:
                 paths.append(relative_poses(pts3, ego)[:, :2])
             disc_end = cfg.fusion.gamma**T
             raw = raw + cfg.fusion.l_path * disc_end * path_scores(v_img, observed, paths, cfg.grid)
-        return v_img, observed, raw, None, None, ()
+        # what was read (for the recording): the cells of the bilinear lookups at x_tau and the path points
+        read = [np.vstack([poses_ego[k, :, :2], paths[k]]) for k in range(K)]
+        regions = np.stack([_lookup_cells(pts, cfg.grid) for pts in read])
+        return v_img, observed, raw, regions, (regions & observed).sum(axis=(1, 2)), tuple(read)
 
     def route_ego(self, candidate: Candidate, ego: Pose2D) -> np.ndarray:
         """The candidate's route (P, 2) in the egocentric frame of `ego`: the robot, x_1..x_T, its grid path
@@ -569,6 +575,21 @@ class ImaginationTerm:
         seen = (d.observed & d.keep[:, None, None]).any(axis=0)
         mass = value_concentration(d.v_img_fused, seen, d.grid, self.config.fusion.concentration_radius)
         return ValueConcentration(mass_near=mass)
+
+
+def _lookup_cells(xy: np.ndarray, grid: EgoGridConfig) -> np.ndarray:
+    """(G, G) bool: the cells a bilinear lookup (`projection.sample_ego`) at egocentric points xy reads."""
+    G, res = grid.cells, grid.resolution
+    out = np.zeros((G, G), dtype=bool)
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    fx = np.floor((xy[:, 0] + 0.5 * grid.size) / res - 0.5).astype(np.int64)
+    fy = np.floor((xy[:, 1] + 0.5 * grid.size) / res - 0.5).astype(np.int64)
+    for dx in (0, 1):
+        for dy in (0, 1):
+            ix, iy = fx + dx, fy + dy
+            ok = (ix >= 0) & (ix < G) & (iy >= 0) & (iy < G)
+            out[iy[ok], ix[ok]] = True
+    return out
 
 
 @dataclass(frozen=True, eq=False)

@@ -193,6 +193,10 @@ def test_vistav2_in_the_agent_loop(tiny_wm: Path) -> None:
     assert d.v_prior_ego is not None and np.allclose(d.v_prior_ego[40, 40], 0.5)
     assert d.sigma.shape == (K,) and np.all(d.sigma > 0)
     assert d.keep.sum() == np.sum(d.sigma <= np.quantile(d.sigma, 0.6) + 1e-12)
+    # the shipped "poses" reading: what it read are the cells at x_tau and along the path (for the view)
+    assert d.reading == "poses" and d.layer == "final" and d.frames == "model"
+    assert d.regions.shape == (K, 80, 80) and np.all(d.region_cells <= d.regions.sum(axis=(1, 2)))
+    assert len(d.routes_ego) == K
     assert np.all(d.scores[~d.keep] == 0) and math.isclose(float(d.scores[d.keep].mean()), 0.0, abs_tol=1e-9)
     assert d.rollout_s > 0 and d.i2v_s > 0 and d.total_s >= d.rollout_s + d.i2v_s
     # the term's row in the agent's breakdown is what the term returned for those candidates
