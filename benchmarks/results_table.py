@@ -165,6 +165,29 @@ def _i2v_cues() -> str:
     )
 
 
+def _imagination_decisions() -> str:
+    parts = []
+    for split in ("val_seen", "val_unseen"):
+        d = _json(f"imagination_decisions/{split}/decisions.json")
+        tuned = _json("imagination_decisions/val_seen/decisions.json")["tuned"]
+        cells = []
+        for label, key in (("world model", "model_fused"), ("true futures", "oracle_fused")):
+            r = d["rules"][tuned[key]]
+            lo, hi = r["regret_minus_planner_ci"]
+            cells.append(f"{label} {r['regret_minus_planner_m']:+.2f} [{lo:+.2f}, {hi:+.2f}] m")
+        parts.append(f"{split} ({d['decisions_used']:,} decisions): " + ", ".join(cells))
+    return "target regret minus the planner's, tuned fusion: " + "; ".join(parts) + " (previous I2V head)"
+
+
+def _refusal() -> str:
+    cases = _json("bad_output_path/time_to_refusal.json")["cases"].values()
+    med = [c["wall_s_median"] for c in cases]
+    mx = [c["wall_s_max"] for c in cases]
+    lines = {n for c in cases for n in c["stderr_lines"]}
+    assert lines == {1}, lines
+    return f"exit 2 with one line in {min(med):.2f}-{max(med):.2f} s median ({max(mx):.2f} s max), {len(med)} cases"
+
+
 def _ros2_latency() -> str:
     parts = []
     for hz in (50, 100):
@@ -222,6 +245,13 @@ ROWS: tuple[Row, ...] = (
         "`python benchmarks/reliability/reliability_guard.py --json F`",
     ),
     Row(
+        "does imagination pick better targets than the planner? (every target imagined, route reading)",
+        ("imagination_decisions/*/decisions.json",),
+        _imagination_decisions,
+        "`python benchmarks/imagination_decisions/imagination_decisions.py --split val_seen --episodes 14 "
+        "--max-steps 120 --workers 2 --out DIR` (`benchmarks/imagination_decisions/README.md`)",
+    ),
+    Row(
         "limiter under 10^6 adversarial commands per robot (NaN, inf, huge, sign flips, extreme limits)",
         ("limiter_adversarial/summary.json",),
         _limiter_adversarial,
@@ -252,6 +282,12 @@ ROWS: tuple[Row, ...] = (
         ("i2v_cues/imagined.json",),
         _i2v_cues,
         "`python benchmarks/i2v_cues/ablate.py` (`benchmarks/i2v_cues/README.md`)",
+    ),
+    Row(
+        "`robot-nav run --json PATH` with an unwritable PATH (below a file, a directory, /sys), idle machine",
+        ("bad_output_path/time_to_refusal.json",),
+        _refusal,
+        "`python benchmarks/bad_output_path/time_to_refusal.py --repeats 5 --json F`",
     ),
     Row(
         "ROS 2: command to observed motion over DDS on loopback",
