@@ -185,7 +185,10 @@ def _refusal() -> str:
     mx = [c["wall_s_max"] for c in cases]
     lines = {n for c in cases for n in c["stderr_lines"]}
     assert lines == {1}, lines
-    return f"exit 2 with one line in {min(med):.2f}-{max(med):.2f} s median ({max(mx):.2f} s max), {len(med)} cases"
+    return (
+        f"exit 2 with one line in {min(med):.2f}-{max(med):.2f} s median ({max(mx):.2f} s max), "
+        f"{len(med)} cases"
+    )
 
 
 def _ros2_latency() -> str:
@@ -322,6 +325,11 @@ def _commit(files: list[Path]) -> str:
             ["git", "log", "-1", "--follow", "--diff-filter=AM", "--format=%ct %h", "--", str(f)],
             cwd=ROOT, capture_output=True, text=True, check=False,
         ).stdout.split()  # fmt: skip
+        if len(out) != 2:  # moved in a merge, where --follow loses the add: the commit that placed it here
+            out = subprocess.run(
+                ["git", "log", "-1", "--format=%ct %h", "--", str(f)],
+                cwd=ROOT, capture_output=True, text=True, check=False,
+            ).stdout.split()  # fmt: skip
         if len(out) == 2 and (best is None or int(out[0]) > best[0]):
             best = (int(out[0]), out[1])
     return best[1] if best else "not committed"
