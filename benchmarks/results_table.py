@@ -191,6 +191,18 @@ def _refusal() -> str:
     )
 
 
+def _ros2_rehearsal() -> str:
+    parts = []
+    for f in sorted((RESULTS / "ros2_rehearsal").glob("*.json")):
+        d = json.loads(f.read_text())
+        cells = [f"{r['mode']} SR {r['success']:.0f} SPL {r['spl']:.2f}" for r in d["records"]]
+        gap = max(r.get("final_gap_to_inproc_m") or 0.0 for r in d["records"] if r["mode"] == "lockstep")
+        parts.append(
+            f"seed {d['config']['seed']}: " + ", ".join(cells) + f" (lock-step path gap {gap:.2f} m)"
+        )
+    return "; ".join(parts)
+
+
 def _ros2_latency() -> str:
     parts = []
     for hz in (50, 100):
@@ -291,6 +303,13 @@ ROWS: tuple[Row, ...] = (
         ("bad_output_path/time_to_refusal.json",),
         _refusal,
         "`python benchmarks/bad_output_path/time_to_refusal.py --repeats 5 --json F`",
+    ),
+    Row(
+        "ROS 2 rehearsal: `run --driver ros2` against `serve-sim` vs the in-process simulator "
+        "(frontier, a test floor-plan object-goal episode)",
+        ("ros2_rehearsal/*.json",),
+        _ros2_rehearsal,
+        "`python benchmarks/ros2_rehearsal/compare.py` (`benchmarks/ros2_rehearsal/README.md`)",
     ),
     Row(
         "ROS 2: command to observed motion over DDS on loopback",
