@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -22,17 +21,9 @@ import tempfile
 import time
 from pathlib import Path
 
+from robot_nav.machine import cpu_model
+
 REPO = Path(__file__).resolve().parents[2]
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.machine()
 
 
 def main() -> int:
@@ -49,7 +40,12 @@ def main() -> int:
     blocker.write_text("x")
     cases = {"below_a_file": str(blocker / "run.json"), "a_directory": str(tmp), "sysfs": "/sys/run.json"}
     env = {**os.environ, "PYTHONPATH": args.pythonpath}
-    out: dict = {"pythonpath": args.pythonpath, "cpu": _cpu(), "load_avg_1m": os.getloadavg()[0], "cases": {}}
+    out: dict = {
+        "pythonpath": args.pythonpath,
+        "cpu": cpu_model(),
+        "load_avg_1m": os.getloadavg()[0],
+        "cases": {},
+    }
     for name, path in cases.items():
         walls, codes, lines = [], [], []
         for _ in range(args.repeats):

@@ -42,6 +42,8 @@ import threading
 import time
 from pathlib import Path
 
+from robot_nav.machine import cpu_model
+
 # (file suffix, function) -> part; a sample goes to the innermost frame of its stack that is listed here
 PARTS: dict[tuple[str, str], str] = {
     ("sim/sim_robot.py", "connect"): "scene_loading",
@@ -247,7 +249,7 @@ def main(argv: list[str] | None = None) -> int:
     out: dict[str, object] = {
         "command": "python " + " ".join(sys.argv),
         "cpu": platform.processor() or platform.machine(),
-        "cpu_model": _cpu_model(),
+        "cpu_model": cpu_model(),
         "split": args.split,
         "max_steps": args.max_steps,
         "episode_ids": ids,
@@ -266,16 +268,6 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=2) + "\n")
     return 0
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.partition(":")[2].strip()
-    except OSError:
-        pass
-    return ""
 
 
 if __name__ == "__main__":

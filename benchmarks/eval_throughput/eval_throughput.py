@@ -26,8 +26,11 @@ import platform
 import resource
 import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
+
+from robot_nav.machine import cpu_model
 
 TIMING = {"step_times", "latency", "latency_parts", "wall_time_s", "realtime"}
 
@@ -107,7 +110,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--batch", type=int, default=8, help="episodes per lockstep batch (new path)")
     ap.add_argument("--max-steps", type=int, default=500)
-    ap.add_argument("--work", type=Path, default=Path("/tmp/eval_throughput"), help="eval directories")
+    ap.add_argument(
+        "--work", type=Path, default=None, help="eval directories (default: a new temporary directory)"
+    )
     ap.add_argument("--out", type=Path, default=Path("benchmarks/results/eval_throughput/throughput.json"))
     ap.add_argument(
         "--merge", type=Path, nargs="+", help="only merge these result files (one per variant) into --out"
@@ -130,13 +135,15 @@ def main(argv: list[str] | None = None) -> int:
     from robot_nav.agent.agent import variant_config
     from robot_nav.harness.components import shared_components, variant_requirements
 
+    if args.work is None:
+        args.work = Path(tempfile.mkdtemp(prefix="eval_throughput_"))
     variants = args.variants.split(",")
     for v in variants:  # the parent's own loads (plan_eval checks the components) happen before timing
         for comp in variant_requirements(variant_config(v)):
             shared_components().load(comp, v)
     result: dict[str, object] = {
         "command": "python " + " ".join(sys.argv),
-        "cpu_model": _cpu_model(),
+        "cpu_model": cpu_model(),
         "machine": platform.machine(),
         "split": args.split,
         "episodes": args.episodes,
@@ -166,16 +173,6 @@ def main(argv: list[str] | None = None) -> int:
         args.out.write_text(json.dumps(result, indent=2) + "\n")  # checkpoint after every variant
     print(json.dumps({v: result[v]["speedup"] for v in variants}))  # type: ignore[index]
     return 0
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.partition(":")[2].strip()
-    except OSError:
-        pass
-    return ""
 
 
 if __name__ == "__main__":

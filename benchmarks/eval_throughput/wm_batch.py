@@ -14,13 +14,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+
+from robot_nav.machine import cpu_model
 
 
 def _cpu_per(fn, repeats: int) -> float:
@@ -119,14 +120,7 @@ def main(argv: list[str] | None = None) -> int:
     out = {
         "command": "python " + " ".join(sys.argv),
         "rollout_op_share": op_share,
-        "cpu_model": next(
-            (
-                ln.partition(":")[2].strip()
-                for ln in Path("/proc/cpuinfo").read_text().splitlines()
-                if ln.startswith("model name")
-            ),
-            platform.machine(),
-        ),
+        "cpu_model": cpu_model(),
         "dtype": str(dtype),
         "note": "CPU time of one process, one torch thread, on a machine shared with other jobs",
         "rows": rows,

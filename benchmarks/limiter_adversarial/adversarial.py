@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import platform
 import subprocess
 import sys
 import time
@@ -36,6 +35,7 @@ import numpy as np
 
 from robot_nav import paths
 from robot_nav.errors import ConfigError
+from robot_nav.machine import cpu_model
 from robot_nav.robot import Limiter, RobotSpec, load_robot_spec, violation_mask
 
 try:
@@ -227,7 +227,7 @@ def _write(
         "commands_per_s": round(totals["commands"] / wall, 1) if wall > 0 else None,
         "first_exception": exc,
         "first_violation": viol,
-        "cpu": _cpu_name(),
+        "cpu": cpu_model(),
         "python": sys.version.split()[0],
         "code_sha": _START_SHA,
         "done": totals["commands"] >= target,
@@ -253,16 +253,6 @@ def _code_sha() -> str | None:
 
 
 _START_SHA = _code_sha()  # the commit the limiter was imported from (HEAD may move while a run goes on)
-
-
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
 
 
 def main() -> int:

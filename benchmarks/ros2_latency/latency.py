@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import random
 import subprocess
 import sys
@@ -29,6 +28,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from robot_nav.machine import cpu_model
 
 REPO = Path(__file__).resolve().parents[2]
 OUT = REPO / "benchmarks" / "results" / "ros2_latency"
@@ -88,16 +89,6 @@ def transport(domain: int, trials: int) -> list[float]:
         node.close()
         proc.wait(timeout=30)
     return out
-
-
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.machine()
 
 
 def main() -> None:
@@ -192,7 +183,7 @@ def main() -> None:
         "p95_ms": float(np.percentile(lat, 95)) if lat.size else None,
         "min_ms": float(lat.min()) if lat.size else None,
         "max_ms": float(lat.max()) if lat.size else None,
-        "cpu": _cpu_name(),
+        "cpu": cpu_model(),
         "cpu_count": os.cpu_count(),
         "load_avg": os.getloadavg(),
         "latencies_ms": [round(float(x), 3) for x in lat],

@@ -21,13 +21,14 @@ import dataclasses
 import json
 import math
 import os
-import platform
 import random
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
+
+from robot_nav.machine import cpu_model
 
 REPO = Path(__file__).resolve().parents[2]
 OUT = REPO / "benchmarks" / "results" / "ros2_rehearsal"
@@ -70,16 +71,6 @@ def _record(mode: str, res, wall: float) -> dict:
         "median_step_s": res.latency.median_s,
         "notes": list(res.notes),
     }
-
-
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.machine()
 
 
 def main() -> None:
@@ -143,7 +134,7 @@ def main() -> None:
         json.dumps(
             {
                 "config": dataclasses.asdict(cfg) | {"robot": None, "sim": None, "imagination_options": None},
-                "cpu": _cpu_name(),
+                "cpu": cpu_model(),
                 "load_avg": os.getloadavg(),
                 "records": records,
             },
