@@ -59,12 +59,11 @@ def _baselines() -> str:
 
 
 def _decision_latency() -> str:
-    runs = sorted((RESULTS / "latency" / "decision_epyc_zen5_bf16").glob("run*_student2.json"))
-    med = [json.loads(f.read_text())["parts"]["total"]["median_ms"] for f in runs]
-    p95 = [json.loads(f.read_text())["parts"]["total"]["p95_ms"] for f in runs]
+    total = _json("latency/decision_epyc_zen5_bf16/goal_head_student2.json")["parts"]["total"]
+    verdict = "met" if total["median_ms"] <= 500 else "missed"
     return (
-        f"median {min(med):.0f}-{max(med):.0f} ms, p95 {min(p95):.0f}-{max(p95):.0f} ms over "
-        f"{len(runs)} runs (the 0.5 s limit met in all)"
+        f"median {total['median_ms']:.0f} ms, p95 {total['p95_ms']:.0f} ms, shipped defaults "
+        f"(the 0.5 s limit {verdict})"
     )
 
 
@@ -228,8 +227,8 @@ ROWS: tuple[Row, ...] = (
         "--b vlfm DIR1 DIR2`",
     ),
     Row(
-        "vistav2 decision, 2-step world model, 2 threads, bf16, EPYC",
-        ("latency/decision_epyc_zen5_bf16/run*_student2.json",),
+        "vistav2 decision, shipped defaults (2-step world model, goal-bearing head), 2 threads, bf16, EPYC",
+        ("latency/decision_epyc_zen5_bf16/goal_head_student2.json",),
         _decision_latency,
         "`python benchmarks/latency/vista_step_latency.py --threads 2 --steps 30 --json F`",
     ),
