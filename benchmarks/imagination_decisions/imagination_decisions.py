@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import math
 import sys
@@ -192,7 +193,9 @@ def probe(sim: Any, info: Any, dist_fn: Any, terms: dict[str, Any], obs: Any = N
                 row[name] = None
                 continue
             cells = int(d.region_cells[j]) if d.region_cells is not None else None
+            far = d.candidates[j].poses[d.pose_index[-1]]  # the last decoded camera pose
             row[name] = {"sigma": float(d.sigma[j]), "cells": cells,
+                         "far_m": float(math.hypot(far[0] - d.ego.x, far[1] - d.ego.y)),
                          **{r: vals[j] for r, vals in reads[name].items()}}  # fmt: skip
         targets.append(row)
     chosen = info.plan.best.target if info.plan is not None and info.plan.best is not None else None
@@ -212,20 +215,49 @@ def probe(sim: Any, info: Any, dist_fn: Any, terms: dict[str, Any], obs: Any = N
     }
 
 
-def oracle_term(model_term: Any, agent: Any) -> Any:
-    """A second imagination term with the same world model, scorer, head and config, on true frames."""
+def source_spec(name: str) -> tuple[str, float]:
+    """A probe source's (frames, reach [m]): "model" / "oracle" (as far as the final layer reaches) or
+    "model_r{M}" / "oracle_r{M}" (imagined M metres along each target's route, every model step decoded)."""
+    frames, _, reach = name.partition("_r")
+    if frames not in ("model", "oracle") or (reach and not reach.replace(".", "", 1).isdigit()):
+        raise SystemExit(f"unknown probe source {name!r}: model, oracle, model_r<metres>, oracle_r<metres>")
+    return frames, float(reach or 0.0)
+
+
+def extra_term(model_term: Any, agent: Any, name: str) -> Any:
+    """A further imagination term with the same world model, scorer, head and config, on the frames and at
+    the reach of probe source `name` (`source_spec`)."""
     from robot_nav.agent.imagination_term import ImaginationTerm
 
-    cfg = dataclasses.replace(model_term.config, frames="oracle")
+    frames, reach = source_spec(name)
+    cfg = dataclasses.replace(model_term.config, frames=frames, reach=reach)
+    if reach > 0:  # every model step decoded: frames spread along the whole reach
+        cfg = dataclasses.replace(cfg, decode_every=1)
     term = ImaginationTerm(
         cfg, model_term.wm, model_term.scorer, model_term.text_encoder, prior=agent.config.prior,
         head=model_term.head,
     )  # fmt: skip
-    term.name = "imagination_oracle"
+    term.name = f"imagination_{name}"
     return term
 
 
-def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+def is_model(src: str) -> bool:
+    """Whether probe source `src` has world-model frames (a sigma_A gate to replay)."""
+    return source_spec(src)[0] == "model"
+
+
+def episode_sources(episodes: list[dict[str, Any]]) -> tuple[str, ...]:
+    """The probe sources recorded in `episodes` ("model" first), from the stop-cue entries."""
+    found: dict[str, None] = {}
+    for ep in episodes:
+        for row in ep["decisions"]:
+            found.update(dict.fromkeys(row.get("conc", {})))
+    return tuple(sorted(found, key=lambda s: (s != "model", s)))
+
+
+def work(
+    job: Any, sources: tuple[str, ...] = ("model", "oracle")
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """One episode in a worker: the eval record and the probed decisions."""
     from robot_nav.harness.evaluate import run_job
     from robot_nav.harness.frames import SimFrameSource
@@ -238,11 +270,16 @@ def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
 
     def on_start(ctx: Any) -> None:
         model = next(t for t in ctx.agent.terms if t.name == "imagination")
-        oracle = oracle_term(model, ctx.agent)
-        oracle.set_frame_source(SimFrameSource(ctx.sim))
-        oracle.reset(ctx.agent.instruction)
-        ctx.agent.terms = (*ctx.agent.terms, oracle)  # probes only: l1 = 0 adds nothing to the scores
-        terms.update(model=model, oracle=oracle)
+        terms["model"] = model
+        for name in sources:
+            if name == "model":
+                continue
+            term = extra_term(model, ctx.agent, name)
+            if source_spec(name)[0] == "oracle":
+                term.set_frame_source(SimFrameSource(ctx.sim))
+            term.reset(ctx.agent.instruction)
+            ctx.agent.terms = (*ctx.agent.terms, term)  # probes only: l1 = 0 adds nothing to the scores
+            terms[name] = term
 
     def on_step(ctx: Any, info: Any) -> None:
         row = probe(ctx.sim, info, dist_fn, terms, ctx.robot.last_obs)
@@ -266,7 +303,7 @@ def _term(ts: list[dict[str, Any]], src: str, reading: str, scale: str, l1: floa
 
     raw = np.array([np.nan if _raw(t, src, reading) is None else _raw(t, src, reading) for t in ts])
     sig = np.array([t[src]["sigma"] for t in ts])
-    keep = gate(sig, theta)[0] if src == "model" else np.ones(len(ts), dtype=bool)
+    keep = gate(sig, theta)[0] if is_model(src) else np.ones(len(ts), dtype=bool)
     keep = keep & np.isfinite(raw)
     raw0 = np.where(np.isfinite(raw), raw, 0.0)
     if scale in ("gap", "gapn"):
@@ -279,15 +316,14 @@ def _term(ts: list[dict[str, Any]], src: str, reading: str, scale: str, l1: floa
 def rule_names(sources: tuple[str, ...] = ("model", "oracle")) -> list[str]:
     names = ["random", "planner", "pre"]
     for src in sources:
+        gated = is_model(src)
         for r in READINGS:
-            thetas = THETAS if src == "model" else (1.0,)
-            names += [f"{src}:{r}:alone" + (f":theta={th:g}" if src == "model" else "") for th in thetas]
+            thetas = THETAS if gated else (1.0,)
+            names += [f"{src}:{r}:alone" + (f":theta={th:g}" if gated else "") for th in thetas]
             for scale, l1s in L1.items():
                 for l1 in l1s:
                     for th in thetas:
-                        names.append(
-                            f"{src}:{r}:{scale}:l1={l1:g}" + (f":theta={th:g}" if src == "model" else "")
-                        )
+                        names.append(f"{src}:{r}:{scale}:l1={l1:g}" + (f":theta={th:g}" if gated else ""))
     return names
 
 
@@ -313,7 +349,8 @@ def decision_choices(row: dict[str, Any], rules: list[str]) -> dict[str, tuple[f
     choice is made among the usable ones (known geodesic)."""
     from robot_nav.value.fusion import gate
 
-    alltargets = [t for t in row["targets"] if t.get("model") and t.get("oracle")]
+    sources = tuple(row.get("conc", {})) or ("model", "oracle")
+    alltargets = [t for t in row["targets"] if all(t.get(s) for s in sources)]
     use = [i for i, t in enumerate(alltargets) if t["d_goal_m"] is not None]
     if len(use) < 2:
         return None
@@ -343,8 +380,8 @@ def decision_choices(row: dict[str, Any], rules: list[str]) -> dict[str, tuple[f
             vals = [_raw(t, p["src"], p["reading"]) for t in alltargets]
             raw = np.array([np.nan if v is None else v for v in vals])
             ok = np.isfinite(raw)
-            if p["src"] == "model":
-                keep, _ = gate(np.array([t["model"]["sigma"] for t in alltargets]), p["theta"])
+            if is_model(p["src"]):
+                keep, _ = gate(np.array([t[p["src"]]["sigma"] for t in alltargets]), p["theta"])
                 ok &= keep
             okuse = [i for i in use if ok[i]]
             if len(okuse) >= 2:
@@ -405,10 +442,11 @@ def tune(episodes: list[dict[str, Any]], coverage: float = 0.8) -> dict[str, str
     'alone' rule among those that decide at >= `coverage` of the decisions (a rule that only decides where
     two targets pass a tight gate would be picked for its few easy decisions). No CIs are needed to choose;
     the chosen rules are then re-evaluated with CIs (and on another split with --tuned)."""
-    res = rule_table(episodes, rule_names(), boot=0)
+    sources = episode_sources(episodes)
+    res = rule_table(episodes, rule_names(sources), boot=0)
     table, used = res["rules"], res["decisions_used"]
     out = {}
-    for src in ("model", "oracle"):
+    for src in sources:
         ok = {r: v for r, v in table.items() if r.startswith(src + ":") and v["n"] >= coverage * used}
         fused = {r: v for r, v in ok.items() if ":alone" not in r}
         alone = {r: v for r, v in ok.items() if ":alone" in r}
@@ -419,11 +457,11 @@ def tune(episodes: list[dict[str, Any]], coverage: float = 0.8) -> dict[str, str
     return out
 
 
-def fixed_rules() -> list[str]:
+def fixed_rules(sources: tuple[str, ...] = ("model", "oracle")) -> list[str]:
     """Rules always reported (untuned): the term as the agent would carry it at a few settings."""
     out = []
-    for src in ("model", "oracle"):
-        th = ":theta=0.6" if src == "model" else ""
+    for src in sources:
+        th = ":theta=0.6" if is_model(src) else ""
         out += [f"{src}:route_g1:alone{th}", f"{src}:poses:alone{th}", f"{src}:view:alone{th}",
                 f"{src}:A_view:alone{th}", f"{src}:F_route_g1:alone{th}",
                 f"{src}:route_g1:gap:l1=1{th}", f"{src}:poses:none:l1=1{th}"]  # fmt: skip
@@ -456,9 +494,8 @@ def stop_cue(episodes: list[dict[str, Any]]) -> dict[str, Any] | None:
     if not rows:
         return None
     dist = np.array([d for d, _ in rows])
-    cues = {
-        "model:imagined": ("model", "imagined"),
-        "oracle:imagined": ("oracle", "imagined"),
+    cues = {f"{src}:imagined": (src, "imagined") for src in episode_sources(episodes)}
+    cues |= {
         "prior_same_cells": ("model", "prior_same_cells"),
         "prior_window": ("model", "prior_window"),
     }
@@ -495,10 +532,16 @@ CONTRASTS = (  # (a, b): paired regret a - b on the decisions where both decide
 def contrasts(episodes: list[dict[str, Any]], tuned: dict[str, str], seed: int = 1) -> dict[str, Any]:
     """Paired regret differences between rules (CONTRASTS, and the tuned oracle rules against the tuned
     model rules: the gap between true-future and world-model imagination), CIs resampling episodes."""
-    pairs = list(CONTRASTS)
+    sources = episode_sources(episodes)
+    pairs = [p for p in CONTRASTS if all(r.split(":")[0] in sources for r in p)]
     for kind in ("fused", "alone"):
-        if f"oracle_{kind}" in tuned and f"model_{kind}" in tuned:
-            pairs.append((tuned[f"oracle_{kind}"], tuned[f"model_{kind}"]))
+        for src in sources:  # every source's tuned rule against the world model's (the gap to the truth)
+            if src != "model" and f"{src}_{kind}" in tuned and f"model_{kind}" in tuned:
+                pairs.append((tuned[f"{src}_{kind}"], tuned[f"model_{kind}"]))
+        for src in sources:  # each reach against the final layer's, same frames
+            frames, reach = source_spec(src)
+            if reach > 0 and f"{src}_{kind}" in tuned and f"{frames}_{kind}" in tuned:
+                pairs.append((tuned[f"{src}_{kind}"], tuned[f"{frames}_{kind}"]))
     rules = list(dict.fromkeys(r for pair in pairs for r in pair))
     per_ep = []
     for ep in episodes:
@@ -520,7 +563,13 @@ def contrasts(episodes: list[dict[str, Any]], tuned: dict[str, str], seed: int =
 def summarise(episodes: list[dict[str, Any]], tuned: dict[str, str] | None = None) -> dict[str, Any]:
     tuned_here = tuned is None
     tuned = tune(episodes) if tuned is None else tuned
-    rules = ["random", "planner", "pre", *fixed_rules(), *dict.fromkeys(tuned.values())]
+    rules = [
+        "random",
+        "planner",
+        "pre",
+        *fixed_rules(episode_sources(episodes)),
+        *dict.fromkeys(tuned.values()),
+    ]
     rules = list(dict.fromkeys(rules))
     out = rule_table(episodes, rules)
     out["tuned"] = tuned
@@ -535,8 +584,18 @@ def summarise(episodes: list[dict[str, Any]], tuned: dict[str, str] | None = Non
         out["probe_decision_median_s"] = float(np.median(tts))
     ts = [len(r["targets"]) for ep in episodes for r in ep["decisions"]]
     out["imagined_targets_mean"] = float(np.mean(ts)) if ts else None
+    far: dict[str, list[float]] = {}
+    for ep in episodes:
+        for r in ep["decisions"]:
+            for t in r["targets"]:
+                for src, v in t.items():
+                    if isinstance(v, dict) and "far_m" in v:
+                        far.setdefault(src, []).append(v["far_m"])
+    if far:  # how far ahead each source's last imagined camera was
+        out["far_camera_m"] = {src: {"median": float(np.median(v)), "p90": float(np.percentile(v, 90))}
+                               for src, v in far.items()}  # fmt: skip
     flips = {}
-    for key in ("model_fused", "oracle_fused"):
+    for key in [f"{src}_fused" for src in episode_sources(episodes)]:
         if key in tuned:
             n = tot = 0
             for ep in episodes:
@@ -628,6 +687,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--summary-only", action="store_true")
     ap.add_argument("--tuned", type=Path, default=None, help="decisions.json whose tuned rules to evaluate")
+    ap.add_argument(
+        "--sources",
+        default="model,oracle",
+        help="probe sources: model, oracle, model_r<M>, oracle_r<M> (M metres along each route)",
+    )
     args = ap.parse_args(argv)
     out = args.out
     probes = out / PROBES_FILE
@@ -651,7 +715,11 @@ def main(argv: list[str] | None = None) -> int:
         jobs = list(plan.jobs)
         writer = ResultWriter(plan.results_path)
         t0 = time.perf_counter()
-        for job, (rec, rows) in execute_jobs(jobs, config, plan.results_path, worker=work):
+        sources = tuple(dict.fromkeys(["model", *args.sources.split(",")]))
+        for name in sources:
+            source_spec(name)  # fail before any episode runs
+        worker = functools.partial(work, sources=sources)
+        for job, (rec, rows) in execute_jobs(jobs, config, plan.results_path, worker=worker):
             with probes.open("a") as f:  # before the record: a pair is skipped only once both exist
                 f.write(json.dumps({"episode_id": job.episode.episode_id, "task": job.episode.task,
                                     "decisions": rows}) + "\n")  # fmt: skip

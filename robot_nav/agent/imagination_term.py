@@ -118,6 +118,11 @@ class ImaginationTermConfig:
     # imagined frames from (FRAME_SOURCES): "model" = the world model; "oracle" = the true frames rendered
     # at the imagined camera poses by an attached FrameSource (simulator only; privileged upper bound)
     frames: str = "model"
+    # [m] with layer "first": imagine along each target's route this far (the candidate continued along its
+    # grid path by pure pursuit, stopping at the target facing its frontier), the model's horizon split
+    # evenly over it (one model step = the composition of that many actions); 0 = as far as the final beam
+    # layer's actions reach (~0.7 m for the shipped planner)
+    reach: float = 0.0
     bf16: bool | None = None  # bf16 (True) / fp32 (False) world model; None = bf16 only where the CPU
     # has bf16 hardware (AMX / AVX512-BF16; `rollout.inference_dtype`). Sampler arithmetic stays fp32.
     seed: int = 0  # [-] rollout noise seed (reset per episode)
@@ -146,6 +151,16 @@ class ImaginationTermConfig:
             )
         if self.layer not in LAYERS:
             raise ConfigError(f"ImaginationTermConfig.layer must be one of {LAYERS}, got {self.layer!r}")
+        reach = self.reach
+        if isinstance(reach, bool) or not isinstance(reach, (int, float)) or not (0.0 <= reach <= 20.0):
+            raise ConfigError(
+                f"ImaginationTermConfig.reach must be a number of metres in [0, 20], got {reach!r}"
+            )
+        if reach > 0 and self.layer != "first":
+            raise ConfigError(
+                f"ImaginationTermConfig.reach {reach!r} needs layer 'first' (it imagines along each "
+                "target's route)"
+            )
         for name in ("samples", "decode_every", "resolution", "top_k", "final_actions", "first_actions"):
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
@@ -174,7 +189,8 @@ class ImaginationDebug:
     variant: str
     candidates: tuple[Candidate, ...]  # the K imagined candidates (same objects as in the PlanResult)
     decoded_steps: tuple[int, ...]  # model steps tau (1-based) of the decoded frames
-    pose_index: tuple[int, ...]  # index into Candidate.poses of c_tau for each decoded step (tau*stride-1)
+    pose_index: tuple[int, ...]  # index into Candidate.poses of c_tau for each decoded step (tau*stride-1;
+    #                             with `reach`, the end of model step tau's share of the actions minus 1)
     frame_stride: int  # [decisions] per model step
     rgb: np.ndarray  # (K, H', R, R, 3) uint8 imagined frames (sample 0)
     depth: np.ndarray  # (K, H', R, R) float16 [m] imagined depth (sample 0)
@@ -307,18 +323,38 @@ class ImaginationTerm:
                 self._latents[i] = zi
         return torch.stack([self._latents[i] for i in idx])  # type: ignore[misc]
 
+    def step_ends(self, n_actions: int) -> list[int]:
+        """End (exclusive action index) of each model step over candidates of `n_actions` actions: every
+        `frame_stride` actions up to the model's horizon, or with `reach` the horizon split evenly over all
+        of them (the candidate was continued as far as the reach)."""
+        if self.config.reach > 0:
+            steps = min(self.model_horizon, n_actions)
+            return [round((t + 1) * n_actions / steps) for t in range(steps)]
+        steps = min(self.model_horizon, n_actions // self.stride)
+        return [(t + 1) * self.stride for t in range(steps)]
+
     def model_actions(self, candidates: Sequence[Candidate]) -> tuple[torch.Tensor, int]:
-        """(K, H_m, 4) model-step actions (every `frame_stride` candidate actions composed), H_m."""
+        """(K, H_m, 4) model-step actions (each model step's share of the candidate actions composed), H_m."""
         from robot_nav.imagination.data import compose_actions
 
-        n = min(len(c.actions) for c in candidates)
-        steps = min(self.model_horizon, n // self.stride)
-        out = np.zeros((len(candidates), steps, 4))
+        ends = self.step_ends(min(len(c.actions) for c in candidates))
+        out = np.zeros((len(candidates), len(ends), 4))
         for k, c in enumerate(candidates):
             acts = np.array([[a.dx, a.dy, a.dtheta, a.kappa] for a in c.actions], dtype=np.float64)
-            for t in range(steps):
-                out[k, t] = compose_actions(acts[t * self.stride : (t + 1) * self.stride])
-        return torch.from_numpy(out).float(), steps
+            for t, end in enumerate(ends):
+                out[k, t] = compose_actions(acts[(ends[t - 1] if t else 0) : end])
+        return torch.from_numpy(out).float(), len(ends)
+
+    def pose_indices(self, candidates: Sequence[Candidate], taus: Sequence[int]) -> list[int]:
+        """Index into Candidate.poses of the camera pose c_tau of each model step tau (1-based)."""
+        ends = self.step_ends(min(len(c.actions) for c in candidates))
+        n_poses = min(len(c.poses) for c in candidates)
+        return [min(ends[int(t) - 1], n_poses) - 1 for t in taus]
+
+    def reach_actions(self, candidate: Candidate, planner: object) -> int:
+        """[actions] how many actions `candidate` needs to travel `reach` metres at the planner's v_max."""
+        step = float(planner.limits.v_max) * float(planner.config.kappa) * float(planner.limits.control_dt)  # type: ignore[attr-defined]
+        return max(self.config.final_actions, math.ceil(self.config.reach / max(step, 1e-3)))
 
     # ------------------------------------------------------------------------------------------ score
     def score(self, candidates: Sequence[Candidate], context: ScoreContext) -> np.ndarray:
@@ -352,7 +388,8 @@ class ImaginationTerm:
         target_gap = ranked[0] - ranked[1] if len(ranked) > 1 else math.nan
         chosen = [candidates[i] for i in top]
         if cfg.layer == "first" and context.planner is not None:  # imagine as far as the final layer reaches
-            chosen = [context.planner.extend(c, cfg.final_actions - len(c.actions)) for c in chosen]
+            n = cfg.final_actions if cfg.reach <= 0 else self.reach_actions(chosen[0], context.planner)
+            chosen = [context.planner.extend(c, n - len(c.actions)) for c in chosen]
         actions, steps = self.model_actions(chosen)
         if steps < 1:
             return out
@@ -413,7 +450,7 @@ class ImaginationTerm:
             variant=cfg.variant,
             candidates=tuple(chosen),
             decoded_steps=tuple(int(t) for t in taus),
-            pose_index=tuple(int(t) * self.stride - 1 for t in taus),
+            pose_index=tuple(self.pose_indices(chosen, taus)),
             frame_stride=self.stride,
             rgb=(rgb[:, 0].permute(0, 1, 3, 4, 2).clamp(0, 1).numpy() * 255).round().astype(np.uint8),
             depth=depth[:, 0].numpy().astype(np.float16),
@@ -480,9 +517,8 @@ class ImaginationTerm:
                 "simulator (robot-nav run / eval attach one); no other driver can provide them"
             )
         dec = tuple(range(cfg.decode_every, steps + 1, cfg.decode_every)) or (steps,)
-        poses = np.array(
-            [c.poses[min(t * self.stride, len(c.poses)) - 1] for c in chosen for t in dec], dtype=np.float64
-        )
+        idx = self.pose_indices(chosen, dec)
+        poses = np.array([c.poses[i] for c in chosen for i in idx], dtype=np.float64)
         rgb_n, depth_n = self.frame_source.render(poses, context.observation.odom)
         R = cfg.resolution
         rgb = np.stack([cv2.resize(f, (R, R), interpolation=cv2.INTER_AREA) for f in rgb_n])
@@ -524,10 +560,8 @@ class ImaginationTerm:
         )
         pi = self.head.confidence(cues)  # (K*H', R, R)
         ego = obs.odom
-        pose_idx = [min(int(t) * self.stride, len(c.poses)) - 1 for c in chosen for t in taus]
-        c_tau = np.array(
-            [c.poses[i] for c, i in zip([c for c in chosen for _ in taus], pose_idx, strict=True)]
-        )
+        idx = self.pose_indices(chosen, taus)
+        c_tau = np.array([c.poses[i] for c in chosen for i in idx])
         c_tau_ego = relative_poses(c_tau, ego)  # (K*H', 3)
         proj, seen = splat(
             pi, depth_m.reshape(K * Hd, R, R), c_tau_ego, k_int, obs.T_base_camera, cfg.grid, valid

@@ -146,6 +146,14 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         metavar="G",
         help="route reading: weight G ** s of a cell s metres along the route (default 1: no discount)",
     )
+    g.add_argument(
+        "--imagination-reach",
+        type=float,
+        default=None,
+        metavar="M",
+        help="with --imagination-layer first: imagine M metres along each target's route (the model's "
+        "steps spread over it; default 0 = as far as the final beam layer reaches, ~0.7 m)",
+    )
 
 
 def _imagination_options(args: argparse.Namespace) -> Any:
@@ -161,6 +169,7 @@ def _imagination_options(args: argparse.Namespace) -> Any:
         layer=args.imagination_layer,
         target_scale=args.imagination_scale,
         route_gamma=args.imagination_route_gamma,
+        reach=args.imagination_reach,
     )
 
 

@@ -110,6 +110,8 @@ class ImaginationOptions:
     )
     target_scale: str | None = None  # [-] FusionConfig.target_scale: none | gap
     route_gamma: float | None = None  # [1/m] FusionConfig.route_gamma, in (0, 1]
+    reach: float | None = None  # [m] ImaginationTermConfig.reach (layer "first": imagine this far along
+    #                             each target's route), in [0, 20]
 
     def __post_init__(self) -> None:
         theta = self.gate_theta
@@ -144,6 +146,11 @@ class ImaginationOptions:
             number = isinstance(g, int | float) and not isinstance(g, bool)
             if not number or not 0.0 < g <= 1.0:
                 raise ConfigError(f"--imagination-route-gamma must be a number in (0, 1], got {g!r}")
+        r = self.reach
+        if r is not None:
+            number = isinstance(r, int | float) and not isinstance(r, bool)
+            if not number or not 0.0 <= r <= 20.0:
+                raise ConfigError(f"--imagination-reach must be a number of metres in [0, 20], got {r!r}")
 
     def is_default(self) -> bool:
         return self == ImaginationOptions()
@@ -177,6 +184,8 @@ class ImaginationOptions:
             out = dataclasses.replace(out, frames=self.frames)
         if self.layer is not None:
             out = dataclasses.replace(out, layer=self.layer)
+        if self.reach is not None:
+            out = dataclasses.replace(out, reach=float(self.reach))
         fusion = out.fusion
         if self.reading is not None and variant == "vistav2":
             fusion = dataclasses.replace(fusion, reading=self.reading)

@@ -111,6 +111,7 @@ _RESUME_DEFAULTS: dict[str, Any] = {
         "layer": None,
         "target_scale": None,
         "route_gamma": None,
+        "reach": None,
     },
 }
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in

@@ -26,9 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument(
         "--out", type=Path, default=None, help="weights file (.safetensors; a .json goes next to it)"
     )
-    t.add_argument(
-        "--views-per-scene", type=int, default=None, help="training renders per scene"
-    )
+    t.add_argument("--views-per-scene", type=int, default=None, help="training renders per scene")
     t.add_argument(
         "--eval-views-per-scene",
         type=int,

@@ -114,7 +114,7 @@ def _scene_sources() -> dict[str, str]:
 
 
 def scene_source(scene_id: str) -> str | None:
-    """"procedural" / "floorplan" / ... of a registered scene (None: not registered)."""
+    """ "procedural" / "floorplan" / ... of a registered scene (None: not registered)."""
     return _scene_sources().get(scene_id)
 
 

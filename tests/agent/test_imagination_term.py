@@ -489,6 +489,52 @@ def test_layer_first_imagines_one_candidate_per_target_and_carries_to_the_final_
         assert math.isclose(spread, 2.0 * d.target_gap * raw_spread / max(raw_spread, 0.05), rel_tol=1e-6)
 
 
+def test_reach_imagines_along_each_targets_route(tiny_wm: Path) -> None:
+    """reach = R m (layer "first"): every imagined candidate is continued along its route as far as R at the
+    planner's v_max (stopping at its target), the model's horizon is spread over all of its actions, and
+    the world model's actions, the oracle's render poses and c_tau are the ends of those model steps."""
+    from robot_nav.value.fusion import FusionConfig
+
+    fusion = FusionConfig(reading="route")
+    short = make_term(tiny_wm, layer="first", fusion=fusion, first_actions=4, final_actions=8)
+    far = make_term(tiny_wm, layer="first", fusion=fusion, first_actions=4, final_actions=8, reach=2.0)
+    calls = []
+    orig = far.wm.rollout
+
+    def spy(ctx, actions, *a, **kw):
+        calls.append(actions.clone())
+        return orig(ctx, actions, *a, **kw)
+
+    far.wm.rollout = spy
+    dists = {}
+    for name, term in (("short", short), ("far", far)):
+        agent, robot = make_agent(term)
+        agent.step(robot.observe())
+        d = term.last_debug
+        last = [c.poses[d.pose_index[-1]] for c in d.candidates]
+        dists[name] = max(math.hypot(p[0] - d.ego.x, p[1] - d.ego.y) for p in last)
+        if name == "far":
+            n = len(d.candidates[0].actions)
+            assert n == math.ceil(2.0 / (LIMITS.v_max * 2.0 * LIMITS.control_dt))  # 2 m at v_max, kappa 2
+            ends = far.step_ends(n)
+            assert (
+                len(ends) == far.model_horizon
+                and ends[-1] == n
+                and d.pose_index == (ends[1] - 1, ends[3] - 1)
+            )
+            acts = np.array([[a.dx, a.dy, a.dtheta, a.kappa] for a in d.candidates[0].actions])
+            first = compose_actions(acts[: ends[0]])
+            assert np.allclose(
+                calls[0][0, 0].numpy(), first, atol=1e-6
+            )  # one model step = its share composed
+    assert dists["far"] > dists["short"] + 0.3  # it looks farther along the route
+    with pytest.raises(ConfigError, match="reach"):
+        ImaginationTermConfig(reach=1.0)  # needs layer "first"
+    for bad in (-0.5, math.inf, math.nan, "2"):
+        with pytest.raises(ConfigError, match="reach"):
+            ImaginationTermConfig(layer="first", reach=bad)
+
+
 def test_planner_extend_continues_a_candidate_along_its_path() -> None:
     from robot_nav.agent.planner import Candidate, Planner, PlannerConfig
     from robot_nav.robot.types import Action

@@ -6,6 +6,7 @@ python -m pytest tests/harness/test_weights_fingerprint.py -q
 from __future__ import annotations
 
 import hashlib
+import math
 
 import pytest
 
@@ -94,13 +95,14 @@ def test_decision_options_reach_the_term_and_choices_agree() -> None:
     assert ImaginationOptions().is_default() and ImaginationOptions().key() == ""
     assert ImaginationOptions(frames="model").is_default()
     opts = ImaginationOptions(
-        frames="oracle", reading="route", layer="first", target_scale="gap", route_gamma=0.8
+        frames="oracle", reading="route", layer="first", target_scale="gap", route_gamma=0.8, reach=2.5
     )
     assert "frames='oracle'" in opts.key() and "layer='first'" in opts.key()
     term = REG.load("imagination", "vistav2", imagination=opts)
     cfg = term.config
     assert (cfg.frames, cfg.layer, cfg.first_actions, cfg.final_actions) == ("oracle", "first", 4, 8)
     assert (cfg.fusion.reading, cfg.fusion.target_scale, cfg.fusion.route_gamma) == ("route", "gap", 0.8)
+    assert cfg.reach == 2.5
     assert term is not REG.load("imagination", "vistav2")
     vista = opts.for_variant("vista")  # no value map: no reading, no route discount
     assert vista.reading is None and vista.route_gamma is None and vista.frames == "oracle"
@@ -112,6 +114,9 @@ def test_decision_options_reach_the_term_and_choices_agree() -> None:
         {"target_scale": "z"},
         {"route_gamma": 0.0},
         {"route_gamma": 1.5},
+        {"reach": -1.0},
+        {"reach": math.nan},
+        {"reach": True},
     ):
         with pytest.raises(ConfigError, match=r"--imagination-"):
             ImaginationOptions(**bad)
