@@ -154,6 +154,13 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         help="with --imagination-layer first: imagine M metres along each target's route (the model's "
         "steps spread over it; default 0 = as far as the final beam layer reaches, ~0.7 m)",
     )
+    g.add_argument(
+        "--imagination-decode-every",
+        type=int,
+        default=None,
+        metavar="N",
+        help="decode (and read) every N-th imagined model step (default: the shipped 2; 1 = every step)",
+    )
 
 
 def _imagination_options(args: argparse.Namespace) -> Any:
@@ -170,6 +177,7 @@ def _imagination_options(args: argparse.Namespace) -> Any:
         target_scale=args.imagination_scale,
         route_gamma=args.imagination_route_gamma,
         reach=args.imagination_reach,
+        decode_every=args.imagination_decode_every,
     )
 
 

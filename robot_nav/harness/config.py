@@ -112,6 +112,7 @@ class ImaginationOptions:
     route_gamma: float | None = None  # [1/m] FusionConfig.route_gamma, in (0, 1]
     reach: float | None = None  # [m] ImaginationTermConfig.reach (layer "first": imagine this far along
     #                             each target's route), in [0, 20]
+    decode_every: int | None = None  # [model steps] ImaginationTermConfig.decode_every (1 = every step)
 
     def __post_init__(self) -> None:
         theta = self.gate_theta
@@ -151,6 +152,9 @@ class ImaginationOptions:
             number = isinstance(r, int | float) and not isinstance(r, bool)
             if not number or not 0.0 <= r <= 20.0:
                 raise ConfigError(f"--imagination-reach must be a number of metres in [0, 20], got {r!r}")
+        n = self.decode_every
+        if n is not None and (not isinstance(n, int) or isinstance(n, bool) or n < 1):
+            raise ConfigError(f"--imagination-decode-every must be an int >= 1, got {n!r}")
 
     def is_default(self) -> bool:
         return self == ImaginationOptions()
@@ -186,6 +190,8 @@ class ImaginationOptions:
             out = dataclasses.replace(out, layer=self.layer)
         if self.reach is not None:
             out = dataclasses.replace(out, reach=float(self.reach))
+        if self.decode_every is not None:
+            out = dataclasses.replace(out, decode_every=self.decode_every)
         fusion = out.fusion
         if self.reading is not None and variant == "vistav2":
             fusion = dataclasses.replace(fusion, reading=self.reading)

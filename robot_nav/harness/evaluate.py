@@ -112,6 +112,7 @@ _RESUME_DEFAULTS: dict[str, Any] = {
         "target_scale": None,
         "route_gamma": None,
         "reach": None,
+        "decode_every": None,
     },
 }
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in

@@ -95,14 +95,20 @@ def test_decision_options_reach_the_term_and_choices_agree() -> None:
     assert ImaginationOptions().is_default() and ImaginationOptions().key() == ""
     assert ImaginationOptions(frames="model").is_default()
     opts = ImaginationOptions(
-        frames="oracle", reading="route", layer="first", target_scale="gap", route_gamma=0.8, reach=2.5
+        frames="oracle",
+        reading="route",
+        layer="first",
+        target_scale="gap",
+        route_gamma=0.8,
+        reach=2.5,
+        decode_every=1,
     )
     assert "frames='oracle'" in opts.key() and "layer='first'" in opts.key()
     term = REG.load("imagination", "vistav2", imagination=opts)
     cfg = term.config
     assert (cfg.frames, cfg.layer, cfg.first_actions, cfg.final_actions) == ("oracle", "first", 4, 8)
     assert (cfg.fusion.reading, cfg.fusion.target_scale, cfg.fusion.route_gamma) == ("route", "gap", 0.8)
-    assert cfg.reach == 2.5
+    assert cfg.reach == 2.5 and cfg.decode_every == 1
     assert term is not REG.load("imagination", "vistav2")
     vista = opts.for_variant("vista")  # no value map: no reading, no route discount
     assert vista.reading is None and vista.route_gamma is None and vista.frames == "oracle"
@@ -117,6 +123,8 @@ def test_decision_options_reach_the_term_and_choices_agree() -> None:
         {"reach": -1.0},
         {"reach": math.nan},
         {"reach": True},
+        {"decode_every": 0},
+        {"decode_every": 1.5},
     ):
         with pytest.raises(ConfigError, match=r"--imagination-"):
             ImaginationOptions(**bad)
