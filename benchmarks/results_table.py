@@ -166,16 +166,22 @@ def _i2v_cues() -> str:
 
 def _imagination_decisions() -> str:
     parts = []
+    tuned = _json("imagination_decisions/val_seen/decisions.json")["tuned"]
     for split in ("val_seen", "val_unseen"):
         d = _json(f"imagination_decisions/{split}/decisions.json")
-        tuned = _json("imagination_decisions/val_seen/decisions.json")["tuned"]
         cells = []
-        for label, key in (("world model", "model_fused"), ("true futures", "oracle_fused")):
+        for label, key in (
+            ("world model", "model_fused"),
+            ("true futures", "oracle_fused"),
+            ("true futures 3 m along the route", "oracle_r3_fused"),
+        ):
+            if key not in tuned:
+                continue
             r = d["rules"][tuned[key]]
             lo, hi = r["regret_minus_planner_ci"]
             cells.append(f"{label} {r['regret_minus_planner_m']:+.2f} [{lo:+.2f}, {hi:+.2f}] m")
         parts.append(f"{split} ({d['decisions_used']:,} decisions): " + ", ".join(cells))
-    return "target regret minus the planner's, tuned fusion: " + "; ".join(parts) + " (previous I2V head)"
+    return "target regret minus the planner's, fusion tuned on val_seen: " + "; ".join(parts)
 
 
 def _refusal() -> str:
@@ -263,7 +269,8 @@ ROWS: tuple[Row, ...] = (
         ("imagination_decisions/*/decisions.json",),
         _imagination_decisions,
         "`python benchmarks/imagination_decisions/imagination_decisions.py --split val_seen --episodes 14 "
-        "--max-steps 120 --workers 2 --out DIR` (`benchmarks/imagination_decisions/README.md`)",
+        "--max-steps 120 --workers 2 --sources oracle,oracle_r3,model_r3 --out DIR` "
+        "(`benchmarks/imagination_decisions/README.md`)",
     ),
     Row(
         "limiter under 10^6 adversarial commands per robot (NaN, inf, huge, sign flips, extreme limits)",
