@@ -1,0 +1,241 @@
+"""Where and why the robot collides: `robot-nav eval` pairs with planner / agent overrides and a record of
+every collision event (the decision it happened in, what the map and the plan showed there).
+
+    python benchmarks/collisions/collisions.py --split val_seen --variant vlfm --task r2r --episodes 12 \
+        --max-steps 300 --set planner.squeeze_margin=None --out DIR
+    python benchmarks/collisions/collisions.py --report DIR1 DIR2 ...       # per-directory tallies
+
+`--set SECTION.FIELD=VALUE` (repeatable) replaces one field of the variant's AgentConfig (`planner.*`,
+`mapper.*`, or a top-level field); VALUE is a Python literal (None, 0.02, True, (0.0, 0.4)). The
+overrides are written to DIR/overrides.json and into every record (`overrides`), so a directory is one
+condition; results.jsonl / summary.json are the eval's own files (same selection and per-episode seeds
+as `robot-nav eval` with the same split / episodes / seed / max-steps), plus per record `collision_log`:
+one entry per decision in which the collision count rose, with
+
+- step, mode (spin / plan / search), hits (collision events), bodies (scene instances touched),
+- the commanded forward speed of the decision's action and the peak speed the limiter let through,
+- clear_map: map clearance [m] at the agent's pose estimate before and after the action (obstacle cells
+  the map holds: what the planner kept its distance from), on_trail (the pose was on the driven path,
+  where the planner's collision test is off),
+- plan_min_clear: the smallest map clearance along the chosen candidate's poses, and collide_below (the
+  clearance the planner demanded of it: the footprint radius, or less when the robot started closer),
+- gt_xy: the ground-truth position after the action.
+
+The language weights come from the checkout (`ROBOT_NAV_ROOT` points elsewhere for other weights).
+Runs in this process (one worker, one torch thread).
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import json
+import math
+import sys
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from robot_nav.agent.agent import AgentConfig, StepInfo
+from robot_nav.harness.evaluate import (
+    EvalConfig,
+    ResultWriter,
+    _worker_init,
+    finish_eval,
+    plan_eval,
+    run_job,
+)
+from robot_nav.harness.run import RunContext, RunHooks
+
+
+def parse_sets(items: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for item in items:
+        key, _, raw = item.partition("=")
+        if not key or not _:
+            raise SystemExit(f"--set needs SECTION.FIELD=VALUE, got {item!r}")
+        try:
+            out[key] = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            out[key] = raw
+    return out
+
+
+def apply_overrides(config: AgentConfig, overrides: dict[str, Any]) -> AgentConfig:
+    for key, value in overrides.items():
+        if "." in key:
+            section, name = key.split(".", 1)
+            sub = getattr(config, section)
+            if isinstance(value, list):
+                value = tuple(value)
+            config = dataclasses.replace(config, **{section: dataclasses.replace(sub, **{name: value})})
+        else:
+            config = dataclasses.replace(config, **{key: value})
+    return config
+
+
+class CollisionLog:
+    """on_step hook: one entry per decision whose action raised the simulator's collision count."""
+
+    def __init__(self) -> None:
+        self.entries: list[dict[str, Any]] = []
+        self.prev_count = 0
+        self.prev_events = 0
+        self.before_clear = math.nan
+        self.before_trail = False
+
+    def on_start(self, ctx: RunContext) -> None:
+        self.prev_count = int(ctx.sim.collisions)
+        self.prev_events = len(ctx.sim.collision_events)
+
+    def on_step(self, ctx: RunContext, info: StepInfo) -> None:
+        ms = info.map_state
+        pose = np.array([[ms.pose.x, ms.pose.y]])
+        clear_now = float(ms.sample(ms.clearance, pose, fill=math.nan)[0])
+        trail = ms.trail is not None and float(ms.sample(ms.trail, pose, fill=0.0)[0]) >= 0.5
+        count = int(ctx.sim.collisions)
+        if count > self.prev_count:
+            events = ctx.sim.collision_events[self.prev_events :]
+            chosen = info.chosen
+            plan_min = math.nan
+            if chosen is not None:
+                plan_min = float(ms.sample(ms.clearance, chosen.poses[:, :2], fill=math.nan).min())
+            a = info.action
+            T = max(a.kappa * 0.1, 1e-9)
+            gt = ctx.sim.ground_truth_pose()
+            self.entries.append(
+                {
+                    "step": info.step,
+                    "mode": info.mode.value,
+                    "hits": count - self.prev_count,
+                    "bodies": sorted({str(name) for _, name in events}),
+                    "v_cmd": math.hypot(a.dx, a.dy) / T,
+                    "w_cmd": a.dtheta / T,
+                    "clear_map_before": self.before_clear,
+                    "clear_map_after": clear_now,
+                    "on_trail": self.before_trail,
+                    "plan_min_clear": plan_min,
+                    "gt_xy": [float(gt.x), float(gt.y)],
+                }
+            )
+        self.prev_count = count
+        self.prev_events = len(ctx.sim.collision_events)
+        self.before_clear, self.before_trail = clear_now, trail
+
+
+def run(args: argparse.Namespace) -> None:
+    overrides = parse_sets(args.set or [])
+    config = EvalConfig(
+        split=args.split,
+        variants=(args.variant,),
+        episodes=args.episodes,
+        out_dir=Path(args.out),
+        workers=0,
+        seed=args.seed,
+        max_steps=args.max_steps,
+        task=args.task,
+        progress=False,
+        guard=args.guard,
+    )
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ov_path = out / "overrides.json"
+    if ov_path.is_file() and json.loads(ov_path.read_text()) != overrides:
+        raise SystemExit(f"{out} holds another condition ({ov_path.read_text().strip()}); use a fresh --out")
+    ov_path.write_text(json.dumps(overrides, indent=2) + "\n")
+    plan = plan_eval(config)
+    _worker_init()
+    writer = ResultWriter(plan.results_path)
+    import time
+
+    t0 = time.perf_counter()
+    try:
+        for job in plan.jobs:
+            log = CollisionLog()
+            hooks = RunHooks(
+                agent_config=(lambda c: apply_overrides(c, overrides)) if overrides else None,
+                on_start=log.on_start,
+                on_step=log.on_step,
+            )
+            rec = run_job(job, hooks=hooks)
+            rec["overrides"] = overrides
+            rec["collision_log"] = log.entries
+            writer.write(rec)
+            m = rec.get("metrics") or {}
+            print(
+                f"{job.episode.episode_id}: {rec.get('steps')} steps, {rec.get('collisions')} collisions, "
+                f"success {m.get('success')}, {rec.get('wall_time_s', 0):.0f} s",
+                flush=True,
+            )
+    finally:
+        writer.close()
+    finish_eval(plan, len(plan.jobs), t0)
+
+
+def report(dirs: list[str]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for d in dirs:
+        recs = [json.loads(line) for line in (Path(d) / "results.jsonl").read_text().splitlines() if line]
+        recs = [r for r in recs if r.get("status") == "ok"]
+        log = [e for r in recs for e in r.get("collision_log", [])]
+        n = len(recs)
+        hits = sum(e["hits"] for e in log)
+        clear = np.array([e["clear_map_before"] for e in log], dtype=float)
+        after = np.array([e["clear_map_after"] for e in log], dtype=float)
+        row = {
+            "episodes": n,
+            "collisions": sum(int(r["collisions"]) for r in recs),
+            "per_episode": sum(int(r["collisions"]) for r in recs) / max(n, 1),
+            "episodes_with_collision": sum(1 for r in recs if r["collisions"]),
+            "sr": float(np.mean([r["metrics"]["success"] for r in recs])) if n else math.nan,
+            "spl": float(np.mean([r["metrics"]["spl"] for r in recs])) if n else math.nan,
+            "hits_by_mode": dict(Counter({e["mode"]: 0 for e in log}) + Counter()),
+            "logged_hits": hits,
+            "on_trail": sum(e["hits"] for e in log if e["on_trail"]),
+            "map_clear_before_median": float(np.nanmedian(clear)) if len(clear) else math.nan,
+            "map_clear_after_median": float(np.nanmedian(after)) if len(after) else math.nan,
+            "map_clear_before_lt_footprint": int(np.sum(clear < 0.265)),
+            "map_clear_before_inf_or_nan": int(np.sum(~np.isfinite(clear) | (clear > 5))),
+            "reverse_or_turn": sum(e["hits"] for e in log if e["v_cmd"] < 0.02),
+            "bodies": Counter(b.split("_")[0] for e in log for b in e["bodies"]).most_common(8),
+        }
+        modes: Counter = Counter()
+        for e in log:
+            modes[e["mode"]] += e["hits"]
+        row["hits_by_mode"] = dict(modes)
+        out[d] = row
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--split", default="val_seen")
+    ap.add_argument("--variant", default="vlfm")
+    ap.add_argument("--task", default="r2r")
+    ap.add_argument("--episodes", type=int, default=12)
+    ap.add_argument("--max-steps", type=int, default=300)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--guard", action="store_true")
+    ap.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE")
+    ap.add_argument("--out")
+    ap.add_argument("--report", nargs="+", metavar="DIR")
+    ap.add_argument("--json", help="with --report: write the tallies here")
+    args = ap.parse_args(argv)
+    if args.report:
+        rows = report(args.report)
+        text = json.dumps(rows, indent=2)
+        print(text)
+        if args.json:
+            Path(args.json).write_text(text + "\n")
+        return 0
+    if not args.out:
+        ap.error("--out is required")
+    run(args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
