@@ -38,12 +38,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import torch
 
 from robot_nav.agent.agent import AgentConfig, StepInfo
 from robot_nav.harness.evaluate import (
     EvalConfig,
     ResultWriter,
-    _worker_init,
+    code_fingerprint,
     finish_eval,
     plan_eval,
     run_job,
@@ -147,7 +148,8 @@ def run(args: argparse.Namespace) -> None:
         raise SystemExit(f"{out} holds another condition ({ov_path.read_text().strip()}); use a fresh --out")
     ov_path.write_text(json.dumps(overrides, indent=2) + "\n")
     plan = plan_eval(config)
-    _worker_init()
+    code_fingerprint()  # of the sources imported now, as an eval worker records it
+    torch.set_num_threads(1)  # one thread, as an eval worker
     writer = ResultWriter(plan.results_path)
     import time
 

@@ -6,13 +6,15 @@ Public surface:
 - `StopRule`, `StopConfig`, `StopDecision`, `StopReason`, `GoalSignal`, `ValueConcentration`, `StopInputs`,
   `first_stop` (stop.py)
 - `Reasoner`, `ScoreTerm`, `ScoreContext`, `ValueConcentrationSource`, `FrameSource` (interfaces.py)
-- `PriorValueTerm`, `PriorTermConfig` (scoring.py); `run_episode`, `EpisodeTrace` (loop.py)
+- `PriorValueTerm`, `PriorTermConfig`, `PointGoalTerm` (scoring.py); `PointGoalConfig` (agent.py);
+  `run_episode`, `EpisodeTrace` (loop.py)
 """
 
 from robot_nav.agent.agent import (
     VARIANTS,
     Agent,
     AgentConfig,
+    PointGoalConfig,
     StepInfo,
     StepMode,
     StepTimings,
@@ -27,7 +29,7 @@ from robot_nav.agent.interfaces import (
 )
 from robot_nav.agent.loop import EpisodeTrace, run_episode
 from robot_nav.agent.planner import Candidate, GoalTarget, Planner, PlannerConfig, PlannerLimits, PlanResult
-from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
+from robot_nav.agent.scoring import PointGoalTerm, PriorTermConfig, PriorValueTerm
 from robot_nav.agent.stop import (
     GoalSignal,
     StopConfig,
@@ -52,6 +54,8 @@ __all__ = [
     "Planner",
     "PlannerConfig",
     "PlannerLimits",
+    "PointGoalConfig",
+    "PointGoalTerm",
     "PriorTermConfig",
     "PriorValueTerm",
     "Reasoner",

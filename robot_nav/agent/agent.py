@@ -33,12 +33,25 @@ import numpy as np
 
 from robot_nav.agent.interfaces import Reasoner, ScoreContext, ScoreTerm, ValueConcentrationSource
 from robot_nav.agent.planner import Candidate, GoalTarget, Planner, PlannerConfig, PlannerLimits, PlanResult
-from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
+from robot_nav.agent.scoring import PointGoalTerm, PriorTermConfig, PriorValueTerm
 from robot_nav.agent.stop import GoalSignal, StopConfig, StopDecision, StopReason, StopRule
 from robot_nav.errors import ConfigError
 from robot_nav.mapping.mapper import Mapper, MapperConfig, MapState
 from robot_nav.mapping.scan_match import MatchResult, ScanMatchConfig, ScanMatcher
 from robot_nav.robot.types import Action, Observation
+
+
+@dataclass(frozen=True)
+class PointGoalConfig:
+    """The `pointgoal` ceiling: the goal position is given (odom frame, `Agent.reset(point_goal=...)`)
+    instead of grounded from language; the same mapper, planner and stop rule run on it."""
+
+    w_goal: float = 1.0  # [1/m] cost of the straight-line distance from a candidate's target to the goal
+    #                      (PointGoalTerm): frontiers towards the goal win while the goal is unexplored
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.w_goal) and self.w_goal >= 0):
+            raise ConfigError(f"PointGoalConfig.w_goal must be finite and >= 0, got {self.w_goal!r}")
 
 
 @dataclass(frozen=True)
@@ -62,6 +75,8 @@ class AgentConfig:
     #                            whatever its targets -> all of them are given up (catches switching between
     #                            targets); off by default: neutral on SR/SPL on val_seen (docs/agent.md)
     retry_blocked: bool = True  # when no target is left, given-up targets are unblocked (once each)
+    # the goal position given instead of language (the `pointgoal` ceiling); None = language-guided
+    point_goal: PointGoalConfig | None = None
 
     def __post_init__(self) -> None:
         if not self.variant or not isinstance(self.variant, str):
@@ -82,6 +97,10 @@ class AgentConfig:
             raise ConfigError(
                 f"AgentConfig.stuck_progress must be finite and >= 0, got {self.stuck_progress!r}"
             )
+        if self.point_goal is not None and (self.prior is not None or self.use_imagination):
+            raise ConfigError(
+                f"AgentConfig {self.variant!r}: a point-goal agent uses no language prior or imagination"
+            )
 
 
 VARIANTS: dict[str, AgentConfig] = {
@@ -90,6 +109,8 @@ VARIANTS: dict[str, AgentConfig] = {
     # imagination variants: the term comes from robot_nav.agent.imagination_term.build_score_term(name)
     "vista": AgentConfig(variant="vista", prior=PriorTermConfig(), use_imagination=True),
     "vistav2": AgentConfig(variant="vistav2", prior=PriorTermConfig(), use_imagination=True),
+    # ceiling, not a method: the goal position is given (PointNav), no language; same mapper / planner / stop
+    "pointgoal": AgentConfig(variant="pointgoal", point_goal=PointGoalConfig()),
 }
 
 
@@ -174,14 +195,27 @@ class Agent:
             terms.append(PriorValueTerm(config.prior))
         if imagination is not None:
             terms.append(imagination)
+        self._point_term = PointGoalTerm(config.point_goal) if config.point_goal is not None else None
+        if self._point_term is not None:
+            terms.append(self._point_term)
         self.terms: tuple[ScoreTerm, ...] = tuple(terms)
         self.instruction = ""
         self._last: StepInfo | None = None
         self.reset("")
 
     # ------------------------------------------------------------------------------------------ API
-    def reset(self, instruction: str) -> None:
+    def reset(self, instruction: str, point_goal: tuple[float, float] | None = None) -> None:
+        """New episode. `point_goal` [m]: the goal position in the odom frame (the frame at this reset) for a
+        point-goal agent (`AgentConfig.point_goal`); ignored by language-guided ones."""
         self.instruction = instruction
+        if point_goal is not None:
+            gx, gy = (float(v) for v in point_goal)
+            if not (math.isfinite(gx) and math.isfinite(gy)):
+                raise ConfigError(f"Agent.reset: point_goal must be finite, got {point_goal!r}")
+            point_goal = (gx, gy)
+        self.point_goal = point_goal if self.config.point_goal is not None else None
+        if self._point_term is not None:
+            self._point_term.goal = self.point_goal
         self.mapper.reset()
         if self.localizer is not None:
             self.localizer.reset()
@@ -239,7 +273,11 @@ class Agent:
 
         goal = GoalSignal.none()
         v_prior: np.ndarray | None = None
-        if self.reasoner is not None:
+        if cfg.point_goal is not None:  # the given goal stands in for grounding (same stop rule, same target)
+            if self.point_goal is None:
+                raise ConfigError(f"agent variant {cfg.variant!r} needs a goal: Agent.reset(point_goal=...)")
+            goal = GoalSignal(1.0, math.dist(xy, self.point_goal), self.point_goal)
+        elif self.reasoner is not None:
             goal = self.reasoner.goal_confidence(self.instruction, obs, state)
             if cfg.prior is not None:
                 v_prior = np.asarray(self.reasoner.prior(self.instruction, obs, state), dtype=np.float64)
@@ -430,6 +468,7 @@ __all__ = [
     "VARIANTS",
     "Agent",
     "AgentConfig",
+    "PointGoalConfig",
     "StepInfo",
     "StepMode",
     "StepTimings",

@@ -36,9 +36,11 @@ S_base (higher is better), every term in metres / square metres / radians:
            - w_offset * sum |heading offsets|     the beam's deviations from path following [rad]
            + w_persist * [target within persist_radius of the previous target]   (hysteresis)
 
-Rollouts whose poses come closer than `robot_radius` to an obstacle cell are dropped (collision), except
-poses on the map's trail (`MapState.trail`, the odometry path already driven); when that drops every
-rollout of a layer, the limit falls to `collide_fallback`.
+Rollouts whose poses come closer than `robot_radius` + `clearance_margin` to an obstacle cell are dropped
+(collision), except poses on the map's trail (`MapState.trail`, the odometry path already driven) while
+`trail_exempt`; a robot already closer may move but not get closer; when that drops every rollout of a
+layer, the limit falls to `collide_fallback`. With `slow_clearance` the planned forward speed also falls
+with the map clearance (the limiter follows the planned speeds, so its command stream slows too).
 
     python -c "from robot_nav.agent.planner import PlannerConfig; print(PlannerConfig())"
 """
@@ -141,6 +143,13 @@ class PlannerConfig:
     #                                      body touches door jambs); None = the fixed clearance only;
     #                                      0.02 measured on val_seen
     #                                      (benchmarks/results/closed_loop/planner_squeeze/README.md)
+    clearance_margin: float = 0.0  # [m] hard margin: rollout poses closer than robot_radius + this to an
+    #                                obstacle cell are collisions (a robot starting closer may not get closer)
+    trail_exempt: bool = True  # poses on the driven trail (MapState.trail) are never collisions; False: the
+    #                            trail is tested like any other cell (it also runs past walls the body hit)
+    slow_clearance: float = 0.0  # [m] if > 0, planned forward speed <= v_max * (clearance - robot_radius) /
+    #                              this (at least slow_min_scale * v_max): slower where the map is tight
+    slow_min_scale: float = 0.3  # [-] smallest speed fraction of the clearance slowdown
     w_gain: float = 1.0  # [1/m^2] weight of frontier exploration gain
     goal_gain: float = 6.0  # [m^2] gain of a goal target of value 1
     w_distance: float = 0.5  # [1/m] weight of travelled + remaining path length
@@ -184,6 +193,8 @@ class PlannerConfig:
             "persist_radius",
             "blocked_radius",
             "frontier_approach",
+            "clearance_margin",
+            "slow_clearance",
         ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -194,6 +205,8 @@ class PlannerConfig:
             raise ConfigError(
                 f"PlannerConfig.squeeze_margin must be None or finite >= 0, got {self.squeeze_margin!r}"
             )
+        if not (0.0 <= self.slow_min_scale <= 1.0):
+            raise ConfigError(f"PlannerConfig.slow_min_scale must be in [0, 1], got {self.slow_min_scale!r}")
         if not (self.squeeze_clearance >= 0):  # inf allowed (off); NaN fails
             raise ConfigError(f"PlannerConfig.squeeze_clearance must be >= 0, got {self.squeeze_clearance!r}")
         if not self.branch_offsets or not all(math.isfinite(o) for o in self.branch_offsets):
@@ -463,13 +476,24 @@ class Planner:
 
     # --------------------------------------------------------------------------------------- rollout
     def _rollout(
-        self, seed: _Seed, start: np.ndarray, v0: float, w0: float, progress: int, offset: float, steps: int
+        self,
+        seed: _Seed,
+        start: np.ndarray,
+        v0: float,
+        w0: float,
+        progress: int,
+        offset: float,
+        steps: int,
+        state: MapState | None = None,
     ) -> tuple[list[Action], np.ndarray, float, float, float, float, int]:
         """Pure pursuit from `start` with speed (v0, w0); returns actions, poses, v_end, w_end, length, turn,
         path progress index. Speeds ramp by at most a_max*T / alpha_max*T per step (when the limits give
         them) and follow braking curves v <= sqrt(2 b a_max d), |w| <= sqrt(2 b alpha_max |err|)
-        (b = brake_margin), so the commanded motion is one the limiter can actually follow."""
+        (b = brake_margin), so the commanded motion is one the limiter can actually follow. With
+        `slow_clearance` > 0 and a `state`, the forward speed is also capped by the map clearance at the
+        pose the step starts from."""
         cfg, lim = self.config, self.limits
+        slow = cfg.slow_clearance > 0 and state is not None
         T = cfg.kappa * lim.control_dt
         x, y, yaw = float(start[0]), float(start[1]), float(start[2])
         v_prev, w_prev = v0, w0
@@ -490,6 +514,11 @@ class Planner:
                 err = _wrap(desired - yaw)
                 v = 0.0 if abs(err) > cfg.turn_in_place else lim.v_max * math.cos(err)
                 v = min(v, remaining / T)
+                if slow:
+                    assert state is not None
+                    c = float(state.sample(state.clearance, np.array([x, y]), fill=1e6))
+                    frac = (c - self.robot_radius) / cfg.slow_clearance
+                    v = min(v, lim.v_max * min(1.0, max(cfg.slow_min_scale, frac)))
                 if lim.a_max is not None:  # brake for the distance left after this step's ramp
                     left = max(remaining - 0.5 * v_prev * T, 0.0)
                     v = min(v, math.sqrt(2.0 * cfg.brake_margin * lim.a_max * left))
@@ -539,11 +568,13 @@ class Planner:
     ) -> _Rollout:
         steps = self.config.horizon
         if parent is None:
-            acts, poses, v_end, w_end, trav, turn, prog = self._rollout(seed, start, v0, w0, 0, offset, steps)
+            acts, poses, v_end, w_end, trav, turn, prog = self._rollout(
+                seed, start, v0, w0, 0, offset, steps, state
+            )
             base = (tuple(acts), poses, trav, turn, (offset,))
         else:
             acts, poses, v_end, w_end, trav, turn, prog = self._rollout(
-                seed, parent.poses[-1], parent.v_end, parent.w_end, parent.progress, offset, steps
+                seed, parent.poses[-1], parent.v_end, parent.w_end, parent.progress, offset, steps, state
             )
             base = (
                 parent.actions + tuple(acts),
@@ -556,7 +587,9 @@ class Planner:
         clear = state.sample(state.clearance, all_poses[:, :2], fill=1e6)
         # colliding = inside the footprint of an obstacle cell, unless already there and not getting closer
         too_close = clear < collide_below
-        if state.trail is not None and too_close.any():  # poses on the driven path are not collisions
+        if (
+            self.config.trail_exempt and state.trail is not None and too_close.any()
+        ):  # driven path: no collision
             too_close &= state.sample(state.trail, all_poses[:, :2], fill=0.0) < 0.5
         collided = bool(np.any(too_close))
         prox = np.clip(1.0 - clear / self.config.clearance_distance, 0.0, 1.0)
@@ -643,7 +676,7 @@ class Planner:
         # colliding = closer to an obstacle cell than the footprint radius; a robot already that close may
         # move but not get closer
         start_clear = float(state.sample(state.clearance, start[None, :2], fill=1e6)[0])
-        collide_below = min(self.robot_radius, start_clear - 1e-6)
+        collide_below = min(self.robot_radius + cfg.clearance_margin, start_clear - 1e-6)
         n_scored = 0
         empty = np.zeros(0)
         # when every rollout of a layer comes too close (a robot squeezing through a gap whose walls are

@@ -1,6 +1,7 @@
-"""Score terms shipped with the agent: the `vlfm` language-prior term.
+"""Score terms shipped with the agent: the `vlfm` language-prior term and the `pointgoal` distance term.
 
     PriorValueTerm:  l2 * sum_tau gamma^tau V_prior(x_tau, y_tau)  +  l_target * V_prior(target)
+    PointGoalTerm:   -w_goal * |target - goal|      (straight line; the goal position is given)
 
 x_tau are the candidate's poses after each of its n*H actions. The second (VLFM-style frontier value)
 term reads V_prior at the candidate's path end, because a short horizon alone barely separates
@@ -64,3 +65,24 @@ class PriorValueTerm:
                 win = v[max(iy - r, 0) : min(iy + r + 1, h), max(ix - r, 0) : min(ix + r + 1, w)]
                 out[i] += cfg.l_target * (float(win.max()) if win.size else 0.0)
         return out
+
+
+class PointGoalTerm:
+    """`pointgoal`: -w_goal times the straight-line distance [m] from each candidate's target (path end) to
+    the given goal, so that while the goal is unexplored the frontiers towards it win. `goal` is set by the
+    agent at reset (odom frame); None scores 0."""
+
+    name = "point_goal"
+
+    def __init__(self, config: object) -> None:
+        self.w_goal = float(getattr(config, "w_goal", 1.0))
+        self.goal: tuple[float, float] | None = None
+
+    def reset(self, instruction: str) -> None:  # the goal comes with Agent.reset, not the instruction
+        return None
+
+    def score(self, candidates: Sequence[Candidate], context: ScoreContext) -> np.ndarray:
+        if self.goal is None or not candidates:
+            return np.zeros(len(candidates))
+        ends = np.array([c.target for c in candidates], dtype=np.float64).reshape(-1, 2)
+        return -self.w_goal * np.hypot(ends[:, 0] - self.goal[0], ends[:, 1] - self.goal[1])

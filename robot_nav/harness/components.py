@@ -188,7 +188,9 @@ class ComponentRegistry:
             except RobotNavError as exc:
                 raise RobotNavError(f"variant {variant!r} cannot run here: {exc}") from None
         reasoner = None
-        if grounding or "reasoner" in required:
+        if config.point_goal is not None:  # the goal position is given: no language at all
+            notes.append("point goal: the goal position is given, no language reasoner")
+        elif grounding or "reasoner" in required:
             try:
                 reasoner = self.load("reasoner", variant, goal_signal)
             except RobotNavError as exc:
@@ -219,9 +221,10 @@ def variant_requirements(config: AgentConfig) -> tuple[str, ...]:
 
 
 def preferred_variants() -> tuple[str, ...]:
-    """Registered variants, most preferred first."""
+    """Registered variants, most preferred first (without the point-goal ceilings)."""
     known = [v for v in VARIANT_PREFERENCE if v in VARIANTS]
-    return tuple(known + sorted(v for v in VARIANTS if v not in known))
+    rest = sorted(v for v in VARIANTS if v not in known and VARIANTS[v].point_goal is None)
+    return tuple(known + rest)  # point-goal ceilings need an episode's goal: never a default
 
 
 __all__ = [

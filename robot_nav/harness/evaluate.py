@@ -865,6 +865,23 @@ def format_stat(stat: dict[str, Any] | None, digits: int = 2) -> str:
     return f"{stat['mean']:.{digits}f} [{stat['ci_low']:.{digits}f}, {stat['ci_high']:.{digits}f}]"
 
 
+# oracle-stop row: table column -> the metric read for it (SR: had it stopped at its closest point = OSR)
+ORACLE_STOP_METRICS: dict[str, str] = {"success": "osr", "spl": "oracle_spl", "ne": "oracle_ne"}
+
+
+def _oracle_cells(entry: dict[str, Any]) -> list[str] | None:
+    """The TABLE_METRICS cells of a variant's oracle-stop row (SR, SPL, NE had it stopped at the point of its
+    path closest to the goal; "–" elsewhere), or None when its records predate `oracle_spl`."""
+    metrics = entry.get("metrics") or {}
+    stat = metrics.get("oracle_spl")
+    if not stat or not stat.get("n"):
+        return None
+    return [
+        format_stat(metrics.get(ORACLE_STOP_METRICS[f])) if f in ORACLE_STOP_METRICS else "–"
+        for _, f in TABLE_METRICS
+    ]
+
+
 def markdown_table(summary: dict[str, Any]) -> str:
     """results.md: one table per task (mean [95% CI]) and one of paired differences vs the first variant."""
     cfg = summary.get("config", {})
@@ -873,7 +890,8 @@ def markdown_table(summary: dict[str, Any]) -> str:
         f"variants {', '.join(summary['variants'])}",
         "",
         f"Base seed {cfg.get('seed')}, max {cfg.get('max_steps')} steps; mean [95% bootstrap CI]; "
-        "latency = agent compute per decision, pooled over steps.",
+        'latency = agent compute per decision, pooled over steps; an "(oracle stop)" row is the variant had '
+        "it stopped at the point of its path closest to the goal (SR = OSR).",
         "",
     ]
     for task, block in summary["tasks"].items():
@@ -892,6 +910,11 @@ def markdown_table(summary: dict[str, Any]) -> str:
                 cells.append(format_stat(e["metrics"].get(f)))
             cells += [str(e["n_failed"]), lat_s]
             lines.append("| " + " | ".join(cells) + " |")
+            oracle = _oracle_cells(e)
+            if oracle is not None:
+                lines.append(
+                    "| " + " | ".join([f"{v} (oracle stop)", str(e["n_ok"]), *oracle, "", ""]) + " |"
+                )
         if block["paired_vs_first"]:
             lines.append("")
             lines.append(f"Paired difference (variant − {summary['variants'][0]}) on episodes both finished:")

@@ -110,6 +110,25 @@ def run_episode_cli(
         bar.close()
 
 
+def _point_goal(
+    agent: Any, episode: Episode | None, sim: Any, start: Pose2D | None
+) -> tuple[float, float] | None:
+    """The episode's goal in the odom frame the agent starts in, for a point-goal variant (else None): the
+    goal nearest the start (object goals: the nearest instance's approach point, straight line), relative to
+    the pose at reset (the simulator's odom origin; a driver without one: the episode's start pose)."""
+    if agent.config.point_goal is None:
+        return None
+    if episode is None:
+        raise ConfigError(f"variant {agent.config.variant!r} needs an episode (its goal position is given)")
+    origin = getattr(sim, "odom_origin", None) if sim is not None else None
+    if not isinstance(origin, Pose2D):
+        origin = start if start is not None else Pose2D(0.0, 0.0, 0.0)
+    goals = np.asarray(episode.goals_xy(), dtype=np.float64).reshape(-1, 2)
+    k = int(np.argmin(np.hypot(goals[:, 0] - origin.x, goals[:, 1] - origin.y)))
+    rel = Pose2D(float(goals[k, 0]), float(goals[k, 1]), 0.0).relative_to(origin)
+    return (rel.x, rel.y)
+
+
 def _guard_snapshot(driver: Any) -> Any:
     """A copy of a GuardedRobot's counters (GuardStats is mutable)."""
     stats = driver.stats
@@ -203,7 +222,7 @@ def execute_run(
         robot.reset(start, seed=config.seed)
         if recorder is not None:
             recorder.log_static(scene, spec, sim.odom_origin, episode)
-        agent.reset(instruction)
+        agent.reset(instruction, point_goal=_point_goal(agent, episode, sim, start))
         context = RunContext(config=resolved, episode=episode, sim=sim, robot=robot, agent=agent)
         if hooks.on_start is not None:
             hooks.on_start(context)

@@ -15,6 +15,10 @@ Definitions (habitat-lab `habitat/tasks/nav/nav.py`, VLN-CE `habitat_extensions/
   the same library (`fastdtw.fastdtw`, or its exact `fastdtw.dtw` with `MetricsConfig.exact_dtw=True`).
 - `sdtw` = success * ndtw.
 - `success_1m`, `spl_1m`, `osr_1m`: the same at a 1 m radius (reported alongside R2R's 3 m).
+- Oracle stop (the ceiling of a perfect stop decision on the path driven): had the agent stopped at the
+  recorded position closest to the goal (geodesic; the first one if several), `oracle_ne` is that distance,
+  its success is `oracle_ne < radius` (= `osr`) and `oracle_spl` = osr * l / max(l, p_closest), p_closest
+  the path length up to that position.
 - `collisions`, `steps`: counted by the runner and passed through.
 
 Object-goal episodes (RoboTHOR-style) have one goal per instance of the category, each a navigable point
@@ -121,6 +125,10 @@ class EpisodeMetrics:
     geodesic_start: float  # [m] l: geodesic start -> goal
     collisions: int  # [-]
     steps: int  # [-]
+    oracle_ne: float | None = (
+        None  # [m] geodesic distance at the closest recorded position (None: older records)
+    )
+    oracle_spl: float | None = None  # [0, 1] SPL had the agent stopped there (success there = osr)
 
 
 METRIC_NAMES: tuple[str, ...] = tuple(
@@ -235,6 +243,9 @@ def compute_episode_metrics(
     success_1m = float(stop and ne < cfg.secondary_radius)
     osr = float(np.any(d < radius))
     osr_1m = float(np.any(d < cfg.secondary_radius))
+    closest = int(np.argmin(np.where(np.isfinite(d), d, np.inf)))
+    oracle_ne = float(d[closest])
+    oracle_spl = spl(float(oracle_ne < radius), l_start, path_length(pos[: closest + 1]))
     nd: float | None = None
     sd: float | None = None
     if reference_path is not None and len(reference_path) > 0:
@@ -258,6 +269,8 @@ def compute_episode_metrics(
         geodesic_start=l_start,
         collisions=int(trajectory.collisions),
         steps=int(trajectory.steps),
+        oracle_ne=oracle_ne,
+        oracle_spl=oracle_spl,
     )
 
 

@@ -291,3 +291,40 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
         )
     with pytest.raises(ConfigError, match="ImaginationOptions"):
         EvalConfig(imagination_options={"gate_theta": 0.4})  # type: ignore[arg-type]
+
+
+def test_pointgoal_row_and_oracle_stop_rows_sit_beside_the_variants(tmp_path: Path, episodes) -> None:
+    out = tmp_path / "pg"
+    res = run_eval(_cfg(out, episodes[:2], variants=("frontier", "pointgoal")))
+    assert res.n_failed == 0
+    recs = {r["variant"]: r for r in _lines(out) if r["episode_id"] == episodes[0].episode_id}
+    assert any("point goal" in n for n in recs["pointgoal"]["notes"])
+    for rec in recs.values():
+        m = rec["metrics"]
+        assert m["oracle_ne"] <= m["ne"] + 1e-9 and (m["oracle_spl"] > 0) == (m["osr"] == 1.0)
+    table = (out / TABLE_FILE).read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| ")]
+    names = [line.split(" | ")[0][2:] for line in rows]
+    assert names[:4] == ["variant", "frontier", "frontier (oracle stop)", "pointgoal"]
+    assert "pointgoal (oracle stop)" in names
+    summary = json.loads((out / SUMMARY_FILE).read_text())
+    assert "oracle_spl" in summary["tasks"]["r2r"]["variants"]["pointgoal"]["metrics"]
+    assert "pointgoal" in summary["tasks"]["r2r"]["paired_vs_first"]
+
+
+def test_pointgoal_gets_no_language_reasoner_even_with_grounding() -> None:
+    from robot_nav.agent.planner import PlannerLimits
+    from robot_nav.harness.components import ComponentRegistry, preferred_variants
+
+    loaded: list[str] = []
+
+    def reasoner(registry, variant, goal_signal, options):
+        loaded.append(variant)
+        raise AssertionError("a point-goal agent must not load the language reasoner")
+
+    registry = ComponentRegistry(loaders={"reasoner": reasoner})
+    limits = PlannerLimits(v_max=0.5, omega_max=1.5)
+    agent, grounding, notes = registry.build_agent("pointgoal", limits, grounding=True)
+    assert agent.reasoner is None and grounding == "none" and not loaded
+    assert any("point goal" in n for n in notes)
+    assert "pointgoal" not in preferred_variants()  # never the "best available" default of `run`

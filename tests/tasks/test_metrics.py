@@ -235,3 +235,19 @@ def test_goal_distance_on_a_navgrid_goes_around_walls(apartment):
     assert not np.isfinite(f(np.array([[1.2, 2.9]])))[0]
     two = goal_distance_fn(grid, [(8.9, 4.5), (5.0, 1.0)])(np.array([[1.5, 1.0]]))
     assert two[0] == pytest.approx(grid.geodesic_distance((1.5, 1.0), (5.0, 1.0)), abs=0.1)
+
+
+def test_oracle_stop_is_the_closest_point_of_the_path():
+    # out to x = 9 (1 m from the goal), then back to x = 4 (NE 6): stopping at x = 9 would have succeeded
+    path = [[float(x), 0.0] for x in range(10)] + [[float(x), 0.0] for x in range(8, 3, -1)]
+    m = run(path)
+    assert m.success == 0.0 and m.osr == 1.0
+    assert m.oracle_ne == pytest.approx(1.0)
+    assert m.oracle_spl == pytest.approx(10.0 / max(10.0, 9.0))  # path up to x = 9 is 9 m < l = 10 m
+    detour = run([[0, 0], [0, 5], [10, 5], [10, 1], [10, 4]], stop=False)  # closest at (10, 1): 19 m
+    assert detour.oracle_ne == pytest.approx(1.0) and detour.oracle_spl == pytest.approx(10.0 / 19.0)
+    never = run([[0, 0], [2, 0], [1, 0]])  # never within 3 m: the oracle stop fails too
+    assert never.osr == 0.0 and never.oracle_spl == 0.0 and never.oracle_ne == pytest.approx(8.0)
+    # records written before the oracle fields existed still load (None)
+    old = {k: v for k, v in m.__dict__.items() if k not in ("oracle_ne", "oracle_spl")}
+    assert EpisodeMetrics(**old).oracle_spl is None
