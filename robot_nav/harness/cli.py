@@ -332,9 +332,14 @@ def _eval(args: argparse.Namespace) -> int:
         for v, e in block["variants"].items():
             sr = e["metrics"].get("success", {}).get("mean")
             spl = e["metrics"].get("spl", {}).get("mean")
+            osr = e["metrics"].get("osr", {}).get("mean")
             sr_s = f"{sr:.3f}" if sr is not None else "-"
             spl_s = f"{spl:.3f}" if spl is not None else "-"
-            print(f"  {task:9s} {v:10s} n={e['n_ok']:4d} SR {sr_s} SPL {spl_s} failed {e['n_failed']}")
+            osr_s = f"{osr:.3f}" if osr is not None else "-"
+            print(
+                f"  {task:9s} {v:10s} n={e['n_ok']:4d} SR {sr_s} SPL {spl_s} oracle-stop SR {osr_s} "
+                f"failed {e['n_failed']}"
+            )
     return 0
 
 
