@@ -5,7 +5,8 @@ every collision event (the decision it happened in, what the map and the plan sh
         --max-steps 300 --set planner.squeeze_margin=None --out DIR
     python benchmarks/collisions/collisions.py --report DIR1 DIR2 ...       # per-directory tallies
 
-`--set SECTION.FIELD=VALUE` (repeatable) replaces one field of the variant's AgentConfig (`planner.*`,
+`--episode-ids A,B` runs those episodes of the split instead. `--set SECTION.FIELD=VALUE` (repeatable)
+replaces one field of the variant's AgentConfig (`planner.*`,
 `mapper.*`, or a top-level field); VALUE is a Python literal (None, 0.02, True, (0.0, 0.4)). The
 overrides are written to DIR/overrides.json and into every record (`overrides`), so a directory is one
 condition; results.jsonl / summary.json are the eval's own files (same selection and per-episode seeds
@@ -129,10 +130,16 @@ class CollisionLog:
 
 def run(args: argparse.Namespace) -> None:
     overrides = parse_sets(args.set or [])
+    chosen = None
+    if args.episode_ids:
+        from robot_nav.tasks.splits import find_episode
+
+        chosen = tuple(find_episode(args.split, e) for e in args.episode_ids.split(",") if e)
     config = EvalConfig(
+        episode_list=chosen,
         split=args.split,
         variants=(args.variant,),
-        episodes=args.episodes,
+        episodes=len(chosen) if chosen else args.episodes,
         out_dir=Path(args.out),
         workers=0,
         seed=args.seed,
@@ -221,6 +228,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-steps", type=int, default=300)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--guard", action="store_true")
+    ap.add_argument("--episode-ids", help="comma-separated episodes of --split (not the first --episodes)")
     ap.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE")
     ap.add_argument("--out")
     ap.add_argument("--report", nargs="+", metavar="DIR")
