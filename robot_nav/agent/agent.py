@@ -55,6 +55,24 @@ class PointGoalConfig:
 
 
 @dataclass(frozen=True)
+class EscapeConfig:
+    """Back away from an obstacle the robot is already inside the footprint of. A diff-drive base turning on
+    the spot sweeps its full footprint radius (rn_diffbot: the wheels, 0.265 m), so a robot whose centre is
+    nearer than that to a mapped obstacle ahead hits it whatever way it turns; reversing along its heading,
+    over explored free cells that lie farther from obstacles, is the one motion that cannot."""
+
+    margin: float = 0.02  # [m] escape while the map clearance at the pose is < footprint radius + this
+    speed: float = 0.15  # [m/s] reverse speed
+    front: float = 1.75  # [rad] only when the nearest obstacle cell is within this bearing of the heading
+
+    def __post_init__(self) -> None:
+        for name in ("margin", "speed", "front"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"EscapeConfig.{name} must be finite and >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
 class AgentConfig:
     variant: str = "frontier"  # name recorded in logs/results
     mapper: MapperConfig = field(default_factory=MapperConfig)
@@ -75,6 +93,7 @@ class AgentConfig:
     #                            whatever its targets -> all of them are given up (catches switching between
     #                            targets); off by default: neutral on SR/SPL on val_seen (docs/agent.md)
     retry_blocked: bool = True  # when no target is left, given-up targets are unblocked (once each)
+    escape: EscapeConfig | None = None  # reverse out of obstacles inside the footprint; None = off
     # the goal position given instead of language (the `pointgoal` ceiling); None = language-guided
     point_goal: PointGoalConfig | None = None
 
@@ -126,6 +145,7 @@ class StepMode(enum.Enum):
     SPIN = "spin"  # initial look-around
     PLAN = "plan"  # executing the best candidate's first action
     SEARCH = "search"  # no candidate: turning in place
+    ESCAPE = "escape"  # reversing out of an obstacle inside the footprint (AgentConfig.escape)
     STOP = "stop"
 
 
@@ -298,7 +318,11 @@ class Agent:
             if self._spin_turned >= 2 * math.pi - 0.2:
                 self._spin_left = 0
         self._spin_last_yaw = obs.odom.yaw
-        if self._spin_left > 0:
+        escape = self._escape_action(state) if cfg.escape is not None and self._spin_left <= 0 else None
+        if escape is not None:
+            has_candidates = True  # a way out exists: not evidence of an exhausted map
+            mode = StepMode.ESCAPE
+        elif self._spin_left > 0:
             self._spin_left -= 1
             has_candidates = True  # still looking around: not evidence of an exhausted map
             mode = StepMode.SPIN
@@ -322,6 +346,8 @@ class Agent:
         kappa = cfg.planner.kappa
         if decision.stop:
             action, mode = Action.make_stop(kappa), StepMode.STOP
+        elif escape is not None:
+            action = escape
         elif mode is StepMode.PLAN:
             assert plan is not None and plan.best is not None
             action = plan.best.first_action
@@ -358,6 +384,42 @@ class Agent:
         self._step += 1
         self._last = info
         return info
+
+    def _escape_action(self, state: MapState) -> Action | None:
+        """A straight reverse step when the map clearance at the pose is below the footprint radius (+
+        margin), the nearest obstacle cell is ahead, and the cells behind are explored, free and farther
+        from obstacles; else None."""
+        esc = self.config.escape
+        assert esc is not None
+        radius = self.planner.robot_radius
+        pose = state.pose
+        here = float(state.sample(state.clearance, np.array([pose.x, pose.y]), fill=1e6))
+        if here >= radius + esc.margin:
+            return None
+        r = math.ceil((radius + esc.margin) / state.resolution) + 1
+        iy, ix = (int(v) for v in state.world_to_cell(np.array([pose.x, pose.y])))
+        h, w = state.shape
+        ya, yb, xa, xb = max(iy - r, 0), min(iy + r + 1, h), max(ix - r, 0), min(ix + r + 1, w)
+        cells = np.argwhere(state.obstacle[ya:yb, xa:xb])
+        if len(cells) == 0:
+            return None
+        xy = state.cell_to_world(cells + np.array([ya, xa]))
+        k = int(np.argmin(np.hypot(xy[:, 0] - pose.x, xy[:, 1] - pose.y)))
+        bearing = math.atan2(xy[k, 1] - pose.y, xy[k, 0] - pose.x) - pose.yaw
+        if abs(math.atan2(math.sin(bearing), math.cos(bearing))) > esc.front:
+            return None  # the obstacle is beside or behind: forward candidates move away from it
+        kappa = self.config.planner.kappa
+        step = esc.speed * kappa * self.limits.control_dt
+        back = np.array(
+            [
+                [pose.x - f * step * math.cos(pose.yaw), pose.y - f * step * math.sin(pose.yaw)]
+                for f in (0.5, 1.0, 2.0)
+            ]
+        )
+        free = state.sample(state.explored & ~state.obstacle, back, fill=0.0) > 0.5
+        if not free.all() or float(state.sample(state.clearance, back[-1:], fill=0.0)[0]) <= here:
+            return None
+        return Action(-step, 0.0, 0.0, kappa)
 
     def _plan(
         self, state: MapState, obs: Observation, goals: Sequence[GoalTarget], scoring: _Scoring
@@ -468,6 +530,7 @@ __all__ = [
     "VARIANTS",
     "Agent",
     "AgentConfig",
+    "EscapeConfig",
     "PointGoalConfig",
     "StepInfo",
     "StepMode",
