@@ -7,7 +7,8 @@ every collision event (the decision it happened in, what the map and the plan sh
 
 `--episode-ids A,B` runs those episodes of the split instead. `--set SECTION.FIELD=VALUE` (repeatable)
 replaces one field of the variant's AgentConfig (`planner.*`,
-`mapper.*`, or a top-level field); VALUE is a Python literal (None, 0.02, True, (0.0, 0.4)). The
+`mapper.*`, `escape.*`, or a top-level field; `--set escape=on` turns the escape on at its defaults);
+VALUE is a Python literal (None, 0.02, True, (0.0, 0.4)). The
 overrides are written to DIR/overrides.json and into every record (`overrides`), so a directory is one
 condition; results.jsonl / summary.json are the eval's own files (same selection and per-episode seeds
 as `robot-nav eval` with the same split / episodes / seed / max-steps), plus per record `collision_log`:
@@ -41,7 +42,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from robot_nav.agent.agent import AgentConfig, StepInfo
+from robot_nav.agent.agent import AgentConfig, EscapeConfig, StepInfo
 from robot_nav.harness.evaluate import (
     EvalConfig,
     ResultWriter,
@@ -66,11 +67,20 @@ def parse_sets(items: list[str]) -> dict[str, Any]:
     return out
 
 
+# optional AgentConfig sections (None = off): `--set escape=on` switches one on at its defaults
+OPTIONAL_SECTIONS = {"escape": EscapeConfig}
+
+
 def apply_overrides(config: AgentConfig, overrides: dict[str, Any]) -> AgentConfig:
     for key, value in overrides.items():
+        if key in OPTIONAL_SECTIONS and value == "on":
+            config = dataclasses.replace(config, **{key: OPTIONAL_SECTIONS[key]()})
+            continue
         if "." in key:
             section, name = key.split(".", 1)
             sub = getattr(config, section)
+            if sub is None and section in OPTIONAL_SECTIONS:
+                sub = OPTIONAL_SECTIONS[section]()
             if isinstance(value, list):
                 value = tuple(value)
             config = dataclasses.replace(config, **{section: dataclasses.replace(sub, **{name: value})})
