@@ -4,7 +4,8 @@
 
 Pairs records by (episode_id, variant) and compares every field except those that measure the machine
 (wall / sim / step times, latency) or name the code (code_sha). Exit 0 when every pair is identical, 1
-otherwise; the report lists the fields that differ per pair.
+otherwise; the report lists the fields that differ per pair. `--common-metrics` compares `metrics` on
+the keys both records have (B's code may add metric fields that A's records predate).
 """
 
 from __future__ import annotations
@@ -27,7 +28,18 @@ def load(path: Path) -> dict[tuple[str, str], dict]:
     return out
 
 
-def compare(a: dict, b: dict) -> dict:
+def _common_metrics(ra: dict, rb: dict) -> tuple[dict, dict]:
+    ma, mb = ra.get("metrics"), rb.get("metrics")
+    if not isinstance(ma, dict) or not isinstance(mb, dict):
+        return ra, rb
+    keys = set(ma) & set(mb)
+    return (
+        {**ra, "metrics": {k: ma[k] for k in keys}},
+        {**rb, "metrics": {k: mb[k] for k in keys}},
+    )
+
+
+def compare(a: dict, b: dict, common_metrics: bool = False) -> dict:
     pairs = []
     for key in sorted(set(a) | set(b)):
         if key not in a or key not in b:
@@ -35,9 +47,8 @@ def compare(a: dict, b: dict) -> dict:
                 {"episode_id": key[0], "variant": key[1], "missing_in": "a" if key not in a else "b"}
             )
             continue
-        fields = sorted(
-            f for f in set(a[key]) | set(b[key]) if f not in VOLATILE and a[key].get(f) != b[key].get(f)
-        )
+        ra, rb = _common_metrics(a[key], b[key]) if common_metrics else (a[key], b[key])
+        fields = sorted(f for f in set(ra) | set(rb) if f not in VOLATILE and ra.get(f) != rb.get(f))
         pairs.append(
             {"episode_id": key[0], "variant": key[1], "steps": a[key].get("steps"), "differ": fields}
         )
@@ -50,8 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("a", type=Path)
     ap.add_argument("b", type=Path)
     ap.add_argument("--json", type=Path, default=None, help="write the report here")
+    ap.add_argument("--common-metrics", action="store_true", help="compare metrics on shared keys only")
     args = ap.parse_args(argv)
-    report = compare(load(args.a), load(args.b))
+    report = compare(load(args.a), load(args.b), args.common_metrics)
     text = json.dumps(report, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

@@ -143,12 +143,14 @@ class PlannerConfig:
     #                                      body touches door jambs); None = the fixed clearance only;
     #                                      0.02 measured on val_seen
     #                                      (benchmarks/results/closed_loop/planner_squeeze/README.md)
-    clearance_margin: float = 0.0  # [m] hard margin: rollout poses closer than robot_radius + this to an
-    #                                obstacle cell are collisions (a robot starting closer may not get closer)
-    trail_exempt: bool = True  # poses on the driven trail (MapState.trail) are never collisions; False: the
-    #                            trail is tested like any other cell (it also runs past walls the body hit)
-    slow_clearance: float = 0.0  # [m] if > 0, planned forward speed <= v_max * (clearance - robot_radius) /
-    #                              this (at least slow_min_scale * v_max): slower where the map is tight
+    clearance_margin: float = 0.04  # [m] hard margin: rollout poses closer than robot_radius + this to an
+    #                                 obstacle cell are collisions (a robot starting closer may not get
+    #                                 closer); 0 = the footprint radius alone
+    trail_exempt: bool = False  # True: poses on the driven trail (MapState.trail) are never collisions (the
+    #                             trail also runs past walls the body hit); False: tested like any cell
+    slow_clearance: float = 0.3  # [m] if > 0, planned forward speed <= v_max * (clearance - robot_radius) /
+    #                              this (at least slow_min_scale * v_max): slower where the map is tight;
+    #                              0 = off. These three defaults: benchmarks/results/collisions/README.md
     slow_min_scale: float = 0.3  # [-] smallest speed fraction of the clearance slowdown
     w_gain: float = 1.0  # [1/m^2] weight of frontier exploration gain
     goal_gain: float = 6.0  # [m^2] gain of a goal target of value 1

@@ -19,6 +19,8 @@ INTR = CameraIntrinsics.from_hfov(128, 128, 79.0)
 CAM = forward_camera(0.5)
 LIMITS = PlannerLimits(v_max=0.5, omega_max=1.5, control_dt=0.1, a_max=1.0, alpha_max=3.0, robot_radius=0.18)
 RES = 0.05
+# the clearance options off (the planner before them), each test switches one on
+OFF = PlannerConfig(clearance_margin=0.0, trail_exempt=True, slow_clearance=0.0)
 
 
 def gap_state(start: Pose2D, gap: float = 0.8) -> MapState:
@@ -42,10 +44,10 @@ def min_clearance(state: MapState, poses: np.ndarray) -> float:
 def test_clearance_margin_keeps_every_pose_that_far_from_the_map() -> None:
     start = Pose2D(3.2, 1.5, 0.0)  # 0.8 m in front of a 0.8 m gap: free-space clearance 0.4 m at its centre
     state = gap_state(start)
-    plain = Planner(PlannerConfig(), LIMITS).plan(state, start)
+    plain = Planner(OFF, LIMITS).plan(state, start)
     assert plain.candidates
     assert min(min_clearance(state, c.poses) for c in plain.candidates) < 0.18 + 0.3  # would enter the gap
-    strict = Planner(PlannerConfig(clearance_margin=0.3), LIMITS).plan(state, start)
+    strict = Planner(dataclasses.replace(OFF, clearance_margin=0.3), LIMITS).plan(state, start)
     assert strict.candidates  # it still moves, but stops short of the gap
     for cand in strict.candidates:
         assert min_clearance(state, cand.poses) >= 0.18 + 0.3 - 1e-6
@@ -55,8 +57,8 @@ def test_clearance_margin_keeps_every_pose_that_far_from_the_map() -> None:
 def test_slow_clearance_lowers_planned_speed_near_obstacles_only() -> None:
     start = Pose2D(3.2, 1.5, 0.0)
     state = gap_state(start)
-    cfg = PlannerConfig(slow_clearance=0.5, slow_min_scale=0.2)
-    fast = Planner(PlannerConfig(), LIMITS).plan(state, start).best
+    cfg = dataclasses.replace(OFF, slow_clearance=0.5, slow_min_scale=0.2)
+    fast = Planner(OFF, LIMITS).plan(state, start).best
     slow = Planner(cfg, LIMITS).plan(state, start).best
     assert fast is not None and slow is not None
 
@@ -72,7 +74,7 @@ def test_slow_clearance_lowers_planned_speed_near_obstacles_only() -> None:
     open_start = Pose2D(1.5, 1.5, 0.0)
     open_state = gap_state(open_start, gap=0.8)
     near = dataclasses.replace(cfg, slow_clearance=0.05)
-    a = Planner(PlannerConfig(), LIMITS).plan(open_state, open_start).best
+    a = Planner(OFF, LIMITS).plan(open_state, open_start).best
     b = Planner(near, LIMITS).plan(open_state, open_start).best
     assert a is not None and b is not None and np.allclose(a.poses, b.poses)
 
@@ -104,7 +106,7 @@ def _trail_state() -> tuple[MapState, Pose2D]:
 
 def test_the_trail_is_exempt_from_the_collision_test_unless_turned_off() -> None:
     state, start = _trail_state()
-    cfg = PlannerConfig(squeeze_clearance=math.inf, beam_layers=3)
+    cfg = dataclasses.replace(OFF, squeeze_clearance=math.inf, beam_layers=3)
     exempt = Planner(cfg, LIMITS).plan(state, start)
     assert exempt.candidates and min(min_clearance(state, c.poses) for c in exempt.candidates) < 0.18
     tested = Planner(dataclasses.replace(cfg, trail_exempt=False), LIMITS).plan(state, start)
@@ -116,4 +118,5 @@ def test_clearance_options_are_validated() -> None:
     for kw in ({"clearance_margin": -0.1}, {"slow_clearance": math.nan}, {"slow_min_scale": 1.5}):
         with pytest.raises(ConfigError, match=next(iter(kw))):
             PlannerConfig(**kw)
-    assert PlannerConfig().clearance_margin == 0.0 and PlannerConfig().trail_exempt
+    default = PlannerConfig()  # measured on val_seen: benchmarks/results/collisions/README.md
+    assert (default.clearance_margin, default.trail_exempt, default.slow_clearance) == (0.04, False, 0.3)

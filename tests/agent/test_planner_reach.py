@@ -4,6 +4,7 @@ path, the collision fallback, and the agent's retry of given-up targets before a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import cv2
@@ -152,8 +153,11 @@ def test_collide_fallback_only_when_every_rollout_is_too_close() -> None:
     start = Pose2D(2.0, 1.5, 0.0)
     # a footprint radius larger than any clearance in the room: every rollout "collides"
     huge = PlannerLimits(v_max=0.5, omega_max=1.5, control_dt=0.1, robot_radius=5.0)
-    assert Planner(PlannerConfig(collide_fallback=0.0), huge).plan(state, start).candidates == ()
-    rescued = Planner(PlannerConfig(collide_fallback=0.12), huge).plan(state, start)
+    # (at full speed: slowed by the clearance cap, some rollouts along the room's long axis keep the start
+    # clearance, which a robot already that close may)
+    full = PlannerConfig(slow_clearance=0.0)
+    assert Planner(dataclasses.replace(full, collide_fallback=0.0), huge).plan(state, start).candidates == ()
+    rescued = Planner(dataclasses.replace(full, collide_fallback=0.12), huge).plan(state, start)
     assert rescued.candidates
     for cand in rescued.candidates:
         assert np.all(state.sample(state.clearance, cand.poses[:, :2], fill=1e6) >= 0.12)
