@@ -5,7 +5,8 @@
 Pairs records by (episode_id, variant) and compares every field except those that measure the machine
 (wall / sim / step times, latency) or name the code (code_sha). Exit 0 when every pair is identical, 1
 otherwise; the report lists the fields that differ per pair. `--common-metrics` compares `metrics` on
-the keys both records have (B's code may add metric fields that A's records predate).
+the keys both records have (B's code may add metric fields that A's records predate); `--ignore FIELD`
+skips more fields (e.g. what a benchmark adds to eval records), `--variant V` compares V's records only.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ def _common_metrics(ra: dict, rb: dict) -> tuple[dict, dict]:
     )
 
 
-def compare(a: dict, b: dict, common_metrics: bool = False) -> dict:
+def compare(a: dict, b: dict, common_metrics: bool = False, ignore: frozenset[str] = frozenset()) -> dict:
+    skip = VOLATILE | ignore
     pairs = []
     for key in sorted(set(a) | set(b)):
         if key not in a or key not in b:
@@ -48,12 +50,12 @@ def compare(a: dict, b: dict, common_metrics: bool = False) -> dict:
             )
             continue
         ra, rb = _common_metrics(a[key], b[key]) if common_metrics else (a[key], b[key])
-        fields = sorted(f for f in set(ra) | set(rb) if f not in VOLATILE and ra.get(f) != rb.get(f))
+        fields = sorted(f for f in set(ra) | set(rb) if f not in skip and ra.get(f) != rb.get(f))
         pairs.append(
             {"episode_id": key[0], "variant": key[1], "steps": a[key].get("steps"), "differ": fields}
         )
     same = all(not p.get("differ") and "missing_in" not in p for p in pairs)
-    return {"pairs": len(pairs), "identical": same, "ignored_fields": sorted(VOLATILE), "per_pair": pairs}
+    return {"pairs": len(pairs), "identical": same, "ignored_fields": sorted(skip), "per_pair": pairs}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -62,8 +64,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("b", type=Path)
     ap.add_argument("--json", type=Path, default=None, help="write the report here")
     ap.add_argument("--common-metrics", action="store_true", help="compare metrics on shared keys only")
+    ap.add_argument("--ignore", action="append", default=[], metavar="FIELD", help="also skip this field")
+    ap.add_argument("--variant", default=None, help="only the records of this variant")
     args = ap.parse_args(argv)
-    report = compare(load(args.a), load(args.b), args.common_metrics)
+    a, b = load(args.a), load(args.b)
+    if args.variant is not None:
+        a = {k: r for k, r in a.items() if k[1] == args.variant}
+        b = {k: r for k, r in b.items() if k[1] == args.variant}
+    report = compare(a, b, args.common_metrics, frozenset(args.ignore))
     text = json.dumps(report, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
