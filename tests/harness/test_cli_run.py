@@ -130,6 +130,20 @@ def test_episode_seed_depends_on_all_parts() -> None:
             ["eval", "--variants", "vistav2", "--sample-steps", "0", "--episodes", "1", "--out", "x"],
             "--sample-steps",
         ),
+        (  # the point-goal ceiling needs an episode's goal position
+            [
+                "run",
+                "--variant",
+                "pointgoal",
+                "--scene",
+                "test_room",
+                "--instruction",
+                "go",
+                "--max-steps",
+                "1",
+            ],
+            "needs an episode",
+        ),
     ],
 )
 def test_bad_input_exits_2_with_one_line(
