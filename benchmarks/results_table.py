@@ -211,6 +211,27 @@ def _ros2_latency() -> str:
     return "; ".join(parts) + f"; DDS alone {d['transport_one_way_median_ms']:.2f} ms one way"
 
 
+def _collisions() -> str:
+    rows = _json("collisions/compare_new_vs_margin_notrail_slow.json")["rows"]
+    row = next(r for r in rows if r["task"] == "r2r" and r["variant"] == "vlfm")
+    m = row["paired"]
+    c, sr, spl = m["collisions"], m["success"], m["spl"]
+    return (
+        f"collisions per episode {c['mean_a']:.2f} -> **{c['mean_b']:.2f}** ({_ci(c, 'diff')}), SR "
+        f"{sr['mean_a']:.2f} -> {sr['mean_b']:.2f}, SPL {spl['mean_a']:.2f} -> {spl['mean_b']:.2f} "
+        f"(n {row['n']})"
+    )
+
+
+def _ceilings() -> str:
+    t = _json("ceilings/val_seen_r2r_12/summary.json")["tasks"]["r2r"]["variants"]
+    parts = []
+    for v in ("vlfm", "pointgoal"):
+        m = t[v]["metrics"]
+        parts.append(f"{v} SR {m['success']['mean']:.2f} (oracle stop {m['osr']['mean']:.2f})")
+    return "; ".join(parts) + f" (n {t['vlfm']['n_ok']})"
+
+
 ROWS: tuple[Row, ...] = (
     Row(
         "limiter sweep, rn_diffbot",
@@ -315,6 +336,21 @@ ROWS: tuple[Row, ...] = (
         ("ros2_latency/latency_50hz.json", "ros2_latency/latency_100hz.json"),
         _ros2_latency,
         "`python benchmarks/ros2_latency/latency.py --trials 40 --odom-hz 50`",
+    ),
+    Row(
+        "planner clearance defaults (margin 0.04 m, trail tested, speed scaled with clearance), vlfm, "
+        "val_seen R2R, 300 decisions, paired",
+        ("collisions/compare_new_vs_margin_notrail_slow.json",),
+        _collisions,
+        "`python benchmarks/collisions/collisions.py --split val_seen --variant vlfm --task r2r "
+        "--episodes 12 --max-steps 300 --out DIR` (`benchmarks/results/collisions/README.md`)",
+    ),
+    Row(
+        "ceilings: `pointgoal` and oracle stop beside `vlfm`, val_seen R2R, 300 decisions",
+        ("ceilings/val_seen_r2r_12/summary.json",),
+        _ceilings,
+        "`robot-nav eval --split val_seen --variants vlfm,pointgoal --task r2r --episodes 12 --max-steps 300 "
+        "--out DIR`",
     ),
     Row(
         "fresh non-editable install, `robot-nav run --max-steps 20` from an empty directory",
