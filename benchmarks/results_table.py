@@ -224,7 +224,7 @@ def _collisions() -> str:
 
 
 def _ceilings() -> str:
-    t = _json("ceilings/val_seen_r2r_12/summary.json")["tasks"]["r2r"]["variants"]
+    t = _json("ceilings/val_seen_r2r_12_672c655/summary.json")["tasks"]["r2r"]["variants"]
     parts = []
     for v in ("vlfm", "pointgoal"):
         m = t[v]["metrics"]
@@ -347,7 +347,7 @@ ROWS: tuple[Row, ...] = (
     ),
     Row(
         "ceilings: `pointgoal` and oracle stop beside `vlfm`, val_seen R2R, 300 decisions",
-        ("ceilings/val_seen_r2r_12/summary.json",),
+        ("ceilings/val_seen_r2r_12_672c655/summary.json",),
         _ceilings,
         "`robot-nav eval --split val_seen --variants vlfm,pointgoal --task r2r --episodes 12 --max-steps 300 "
         "--out DIR`",
