@@ -216,6 +216,102 @@ def _blur(grid: np.ndarray, sigma_cells: float) -> np.ndarray:
     return cv2.GaussianBlur(grid, (k, k), sigma_cells, borderType=cv2.BORDER_CONSTANT)
 
 
+def _blur_radius(sigma_cells: float) -> int:
+    """[cells] how far `_blur` spreads a cell (0: no blur)."""
+    return 0 if sigma_cells <= 0.3 else math.ceil(3 * sigma_cells)
+
+
+@dataclass(frozen=True, eq=False)
+class _FramePixels:
+    """One frame's splatted pixels (strided, valid depth, in range, below the ceiling): computed once per
+    frame and shared by every map splatted from it (alignment and goal)."""
+
+    xy: np.ndarray  # (N, 2) odom hit points [m]
+    u: np.ndarray  # (N,) pixel columns
+    v: np.ndarray  # (N,) pixel rows
+    conf: np.ndarray  # (N,) VLFM pixel confidence
+    cam: np.ndarray  # (2,) odom camera xy [m]
+
+
+def _frame_pixels(
+    depth: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    T_base_camera: np.ndarray,
+    pose: Pose2D,
+    cfg: PriorConfig,
+) -> _FramePixels:
+    depth = np.where(np.isfinite(depth) & (depth >= cfg.min_depth), depth, 0.0)
+    pts, uu, vv, cam = backproject(depth, intrinsics, T_base_camera, pose, cfg.pixel_stride)
+    rng = np.hypot(pts[:, 0] - cam[0], pts[:, 1] - cam[1])
+    keep = (rng <= cfg.max_range) & (pts[:, 2] <= cfg.max_height)
+    pts, uu, vv = pts[keep], uu[keep], vv[keep]
+    return _FramePixels(pts[:, :2], uu, vv, pixel_confidence(intrinsics, uu, cfg.conf_power), cam)
+
+
+def _cells(xy: np.ndarray, g: GridGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Grid cells (iy, ix) of odom points and the mask of the points inside the grid."""
+    ix = np.floor((xy[:, 0] - g.origin[0]) / g.resolution).astype(np.int64)
+    iy = np.floor((xy[:, 1] - g.origin[1]) / g.resolution).astype(np.int64)
+    inside = (ix >= 0) & (iy >= 0) & (ix < g.shape[1]) & (iy < g.shape[0])
+    return iy[inside], ix[inside], inside
+
+
+def _splat_cells(
+    iy: np.ndarray, ix: np.ndarray, w: np.ndarray, v: np.ndarray, g: GridGeometry, cfg: PriorConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-cell value and confidence of weighted samples at cells (iy, ix) (inside the grid).
+
+    Computed on the rows the samples hit, grown by the blur's radius, at the grid's full width; every cell
+    outside them has no support (value and confidence 0). Bit-identical to the whole grid: the blur's
+    arithmetic per cell depends on the row's width and position in it (a cropped width changes the
+    last bits), not on the number of rows.
+    """
+    value_full = np.zeros(g.shape, np.float32)
+    conf_full = np.zeros(g.shape, np.float32)
+    if iy.size == 0:
+        return value_full, conf_full
+    sigma = cfg.splat_sigma / g.resolution
+    r = _blur_radius(sigma)
+    y0, y1 = max(int(iy.min()) - r, 0), min(int(iy.max()) + r + 1, g.shape[0])
+    shape = (y1 - y0, g.shape[1])
+    flat = (iy - y0) * shape[1] + ix
+    n = shape[0] * shape[1]
+    # Lehmer mean (p = 2) of the pixel values per cell: sum w s^2 / sum w s. A landmark that covers only
+    # part of a cell's pixels (a picture on a wall column) is not averaged away by the wall around it.
+    num = np.bincount(flat, weights=w * v * v, minlength=n).reshape(shape).astype(np.float32)
+    mid = np.bincount(flat, weights=w * v, minlength=n).reshape(shape).astype(np.float32)
+    den = np.bincount(flat, weights=w, minlength=n).reshape(shape).astype(np.float32)
+    cnt = np.bincount(flat, minlength=n).reshape(shape).astype(np.float32)
+    lehmer = np.where(mid > 1e-12, num / np.maximum(mid, 1e-12), 0.0).astype(np.float32)  # per-cell value
+    vden, den, cnt = _blur(lehmer * den, sigma), _blur(den, sigma), _blur(cnt, sigma)
+    support = cnt >= cfg.support_min
+    value = np.where(support, vden / np.maximum(den, 1e-12), 0.0).astype(np.float32)
+    coverage = np.clip(cnt / cfg.full_coverage, 0.0, 1.0)  # fades out at the splat's rim
+    confidence = np.where(support, den / np.maximum(cnt, 1e-12) * coverage, 0.0).astype(np.float32)
+    np.clip(value, 0, 1, out=value_full[y0:y1])
+    np.clip(confidence, 0, 1, out=conf_full[y0:y1])
+    return value_full, conf_full
+
+
+def _splat_pixels(
+    values: np.ndarray, px: _FramePixels, geometry: GridGeometry, cfg: PriorConfig, rays: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """`splat_frame` on the frame's pixels `px`."""
+    val = np.clip(values[px.v, px.u].astype(np.float64), 0.0, 1.0)
+    conf = px.conf
+    xy, ww, vals = [px.xy], [conf], [val]
+    if rays and cfg.ray_weight > 0 and cfg.ray_samples > 0 and len(px.xy):
+        # deterministic per-pixel jitter (golden-ratio sequence) so the samples of many pixels cover the ray
+        jitter = np.mod(px.v * 0.6180339887 + px.u * 0.7548776662, 1.0)
+        for k in range(cfg.ray_samples):
+            t = (k + jitter) / (cfg.ray_samples + 0.5)
+            xy.append(px.cam + t[:, None] * (px.xy - px.cam))
+            ww.append(conf * cfg.ray_weight)
+            vals.append(val)
+    iy, ix, inside = _cells(np.concatenate(xy), geometry)
+    return _splat_cells(iy, ix, np.concatenate(ww)[inside], np.concatenate(vals)[inside], geometry, cfg)
+
+
 def splat_frame(
     values: np.ndarray,
     depth: np.ndarray,
@@ -233,56 +329,48 @@ def splat_frame(
     cfg = config or PriorConfig()
     if values.shape != depth.shape:
         raise ConfigError(f"alignment map {values.shape} and depth {depth.shape} differ in shape")
-    depth = np.where(np.isfinite(depth) & (depth >= cfg.min_depth), depth, 0.0)
-    pts, uu, vv, cam = backproject(depth, intrinsics, T_base_camera, pose, cfg.pixel_stride)
-    rng = np.hypot(pts[:, 0] - cam[0], pts[:, 1] - cam[1])
-    keep = (rng <= cfg.max_range) & (pts[:, 2] <= cfg.max_height)
-    pts, uu, vv = pts[keep], uu[keep], vv[keep]
-    val = np.clip(values[vv, uu].astype(np.float64), 0.0, 1.0)
-    conf = pixel_confidence(intrinsics, uu, cfg.conf_power)
-    xy, ww, vals = [pts[:, :2]], [conf], [val]
-    if rays and cfg.ray_weight > 0 and cfg.ray_samples > 0 and len(pts):
-        # deterministic per-pixel jitter (golden-ratio sequence) so the samples of many pixels cover the ray
-        jitter = np.mod(vv * 0.6180339887 + uu * 0.7548776662, 1.0)
-        for k in range(cfg.ray_samples):
-            t = (k + jitter) / (cfg.ray_samples + 0.5)
-            xy.append(cam + t[:, None] * (pts[:, :2] - cam))
-            ww.append(conf * cfg.ray_weight)
-            vals.append(val)
-    xy_a, w_a, v_a = np.concatenate(xy), np.concatenate(ww), np.concatenate(vals)
-    g = geometry
-    ix = np.floor((xy_a[:, 0] - g.origin[0]) / g.resolution).astype(np.int64)
-    iy = np.floor((xy_a[:, 1] - g.origin[1]) / g.resolution).astype(np.int64)
-    inside = (ix >= 0) & (iy >= 0) & (ix < g.shape[1]) & (iy < g.shape[0])
-    flat = iy[inside] * g.shape[1] + ix[inside]
-    n = g.shape[0] * g.shape[1]
-    w_in, v_in = w_a[inside], v_a[inside]
-    # Lehmer mean (p = 2) of the pixel values per cell: sum w s^2 / sum w s. A landmark that covers only
-    # part of a cell's pixels (a picture on a wall column) is not averaged away by the wall around it.
-    num = np.bincount(flat, weights=w_in * v_in * v_in, minlength=n).reshape(g.shape).astype(np.float32)
-    mid = np.bincount(flat, weights=w_in * v_in, minlength=n).reshape(g.shape).astype(np.float32)
-    den = np.bincount(flat, weights=w_in, minlength=n).reshape(g.shape).astype(np.float32)
-    cnt = np.bincount(flat, minlength=n).reshape(g.shape).astype(np.float32)
-    lehmer = np.where(mid > 1e-12, num / np.maximum(mid, 1e-12), 0.0).astype(np.float32)  # per-cell value
-    sigma = cfg.splat_sigma / g.resolution
-    vden, den, cnt = _blur(lehmer * den, sigma), _blur(den, sigma), _blur(cnt, sigma)
-    support = cnt >= cfg.support_min
-    value = np.where(support, vden / np.maximum(den, 1e-12), 0.0).astype(np.float32)
-    coverage = np.clip(cnt / cfg.full_coverage, 0.0, 1.0)  # fades out at the splat's rim
-    confidence = np.where(support, den / np.maximum(cnt, 1e-12) * coverage, 0.0).astype(np.float32)
-    return np.clip(value, 0, 1), np.clip(confidence, 0, 1)
+    px = _frame_pixels(depth, intrinsics, T_base_camera, pose, cfg)
+    return _splat_pixels(values, px, geometry, cfg, rays)
+
+
+def splat_frame_pair(
+    values: np.ndarray,
+    goal: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: CameraIntrinsics,
+    T_base_camera: np.ndarray,
+    pose: Pose2D,
+    geometry: GridGeometry,
+    config: PriorConfig | None = None,
+) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """`splat_frame` of the alignment map (with rays) and of the goal map (hit points only) of one frame,
+    back-projecting its pixels once: ((value, confidence), (goal value, goal confidence)), each equal to
+    its own `splat_frame` call."""
+    cfg = config or PriorConfig()
+    for m in (values, goal):
+        if m.shape != depth.shape:
+            raise ConfigError(f"alignment map {m.shape} and depth {depth.shape} differ in shape")
+    px = _frame_pixels(depth, intrinsics, T_base_camera, pose, cfg)
+    return _splat_pixels(values, px, geometry, cfg, True), _splat_pixels(goal, px, geometry, cfg, False)
 
 
 def fuse(
     value: np.ndarray, confidence: np.ndarray, frame_value: np.ndarray, frame_confidence: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """VLFM weighted running average: returns the new (value, confidence) grids."""
+    """VLFM weighted running average: returns the new (value, confidence) grids (new arrays; the inputs
+    are not written)."""
     c_sum = confidence + frame_confidence
-    seen = c_sum > 1e-9
-    safe = np.where(seen, c_sum, 1.0)
-    v = np.where(seen, (confidence * value + frame_confidence * frame_value) / safe, value)
-    c = np.where(seen, (confidence**2 + frame_confidence**2) / safe, confidence)
-    return v.astype(np.float32), c.astype(np.float32)
+    unseen = ~(c_sum > 1e-9)
+    np.copyto(c_sum, 1.0, where=unseen)  # the divisor, 1 where nothing was seen
+    v = confidence * value
+    v += frame_confidence * frame_value
+    v /= c_sum
+    np.copyto(v, value, where=unseen)
+    c = np.square(confidence)
+    c += np.square(frame_confidence)
+    c /= c_sum
+    np.copyto(c, confidence, where=unseen)
+    return v.astype(np.float32, copy=False), c.astype(np.float32, copy=False)
 
 
 def _rewindow(grid: np.ndarray, old: GridGeometry, new: GridGeometry) -> np.ndarray:
@@ -354,23 +442,27 @@ class PriorMap:
         pose: Pose2D,
     ) -> None:
         assert self.geometry is not None, "call ensure(geometry) first"
-        fv, fc = splat_frame(s, depth, intrinsics, T_base_camera, pose, self.geometry, self.config, rays=True)
-        self.value, self.confidence = fuse(self.value, self.confidence, fv, fc)
-        gv, gc = splat_frame(
-            goal, depth, intrinsics, T_base_camera, pose, self.geometry, self.config, rays=False
+        (fv, fc), (gv, gc) = splat_frame_pair(
+            s, goal, depth, intrinsics, T_base_camera, pose, self.geometry, self.config
         )
+        self.value, self.confidence = fuse(self.value, self.confidence, fv, fc)
         self.goal_value, self.goal_confidence = fuse(self.goal_value, self.goal_confidence, gv, gc)
         # multi-view evidence: a frame is a new view of a cell when it shows the goal there and its camera
         # is >= view_baseline from the camera of the cell's last counted view (turning in place is one view)
         T = np.asarray(T_base_camera, dtype=np.float64)
         c, s_ = math.cos(pose.yaw), math.sin(pose.yaw)
         cx, cy = pose.x + c * T[0, 3] - s_ * T[1, 3], pose.y + s_ * T[0, 3] + c * T[1, 3]
-        seen = (gv >= self.config.view_min_value) & (gc >= self.config.goal_min_confidence)
-        far = np.hypot(self.view_x - cx, self.view_y - cy) >= self.config.view_baseline
-        new = seen & ((self.goal_views < 0.5) | far)
-        self.goal_views = np.where(new, self.goal_views + 1.0, self.goal_views).astype(np.float32)
-        self.view_x = np.where(new, np.float32(cx), self.view_x).astype(np.float32)
-        self.view_y = np.where(new, np.float32(cy), self.view_y).astype(np.float32)
+        seen = np.flatnonzero(
+            (gv >= self.config.view_min_value) & (gc >= self.config.goal_min_confidence)
+        )  # the cells the frame shows the goal in: a few, so the test runs on those only
+        if seen.size:
+            vx, vy = self.view_x.ravel(), self.view_y.ravel()  # views of the map's own (contiguous) grids
+            far = np.hypot(vx[seen] - cx, vy[seen] - cy) >= self.config.view_baseline
+            views = self.goal_views.ravel()
+            new = seen[(views[seen] < 0.5) | far]
+            views[new] += 1.0
+            vx[new] = np.float32(cx)
+            vy[new] = np.float32(cy)
 
     def best_goal(self, pose: Pose2D) -> tuple[float, float, tuple[float, float] | None, int]:
         """(fused goal probability, distance [m] from pose, odom xy, views) of the goal, or (0, inf, None, 0).
@@ -391,9 +483,15 @@ class PriorMap:
             return 0.0, math.inf, None, 0
         value = float(self.goal_value.flat[idx])
         g = self.geometry
-        mask = (ok & (self.goal_value >= self.config.goal_near_fraction * value)).astype(np.uint8)
-        _, labels = cv2.connectedComponents(mask, connectivity=8)
-        iy, ix = np.nonzero(labels == labels.flat[idx])
+        mask = ok & (self.goal_value >= self.config.goal_near_fraction * value)
+        # the blob's components on the bounding box of the mask (the same components, a smaller image)
+        rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+        y0, x0 = int(rows[0]), int(cols[0])
+        sub = mask[y0 : int(rows[-1]) + 1, x0 : int(cols[-1]) + 1].astype(np.uint8)
+        _, labels = cv2.connectedComponents(sub, connectivity=8)
+        by, bx = divmod(idx, g.shape[1])
+        iy, ix = np.nonzero(labels == labels[by - y0, bx - x0])
+        iy, ix = iy + y0, ix + x0
         x = g.origin[0] + (ix + 0.5) * g.resolution
         y = g.origin[1] + (iy + 0.5) * g.resolution
         d = np.hypot(x - pose.x, y - pose.y)
@@ -539,15 +637,12 @@ class LanguageReasoner:
         region = self._goal_spec is not None and self._goal_spec.region
         grounding = GoalGrounding(conf, dist, xy, self._last_frame[0], self._last_frame[1], views, region)
         m = self._map
-        self._last = LanguagePrior(
-            geometry,
-            m.value.copy(),
-            m.confidence.copy(),
-            m.goal_value.copy(),
-            m.goal_confidence.copy(),
-            grounding,
-            frame_score,
-        )
+        # the map replaces these grids (fuse, rewindow) and never writes into them: the prior holds them
+        # read-only instead of copying them
+        grids = (m.value, m.confidence, m.goal_value, m.goal_confidence)
+        for grid in grids:
+            grid.setflags(write=False)
+        self._last = LanguagePrior(geometry, *grids, grounding, frame_score)
         self._last_key = key
         return self._last
 

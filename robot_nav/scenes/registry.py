@@ -88,27 +88,26 @@ def _manifest() -> tuple[SceneInfo, ...]:
     return _read_manifest(str(p), p.stat().st_mtime)
 
 
+def _available(s: SceneInfo, fp_dir: Path, have_fp: bool) -> SceneInfo:
+    avail = True if s.source != "floorplan" else have_fp and (fp_dir / str(s.floorplan)).is_file()
+    return replace(s, available=avail)
+
+
 def list_scenes(split: str | None = None) -> list[SceneInfo]:
     """Scenes of `split` (None: all). Floor-plan scenes carry available=False when shared/ is absent."""
     if split is not None and split not in SPLITS:
         raise SceneError(f"--split: must be one of {list(SPLITS)}, got {split!r}")
-    have_fp = floorplan_dir().is_dir()
+    fp_dir = floorplan_dir()  # once per call: resolving shared/ costs a few stat calls
+    have_fp = fp_dir.is_dir()
     want = "train" if split == "val_seen" else split
-    out = []
-    for s in _manifest():
-        if want is not None and s.split != want:
-            continue
-        avail = (
-            True if s.source != "floorplan" else have_fp and (floorplan_dir() / str(s.floorplan)).is_file()
-        )
-        out.append(replace(s, available=avail))
-    return out
+    return [_available(s, fp_dir, have_fp) for s in _manifest() if want is None or s.split == want]
 
 
 def scene_info(name: str) -> SceneInfo:
-    for s in list_scenes():
+    for s in _manifest():
         if s.name == name:
-            return s
+            fp_dir = floorplan_dir()
+            return _available(s, fp_dir, fp_dir.is_dir())
     raise SceneError(f"unknown scene {name!r} (see `robot-nav scenes list`)")
 
 

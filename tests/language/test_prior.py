@@ -311,3 +311,135 @@ def test_typed_goal_signal_config():
     assert PriorConfig(goal_signal="typed").goal_signal == "typed"
     with pytest.raises(ConfigError, match="room_match_similarity"):
         PriorConfig(room_match_similarity=2.0)
+
+
+# --- the prior's fast paths equal the plain whole-grid computation, bit for bit -------------------------
+
+
+def _reference_splat(values, depth, geo, cfg, rays, pose):
+    """splat_frame as a plain whole-grid computation (every grid op on the full grid)."""
+    import cv2
+
+    depth = np.where(np.isfinite(depth) & (depth >= cfg.min_depth), depth, 0.0)
+    pts, uu, vv, cam = backproject(depth, INTR, T_BC, pose, cfg.pixel_stride)
+    rng = np.hypot(pts[:, 0] - cam[0], pts[:, 1] - cam[1])
+    keep = (rng <= cfg.max_range) & (pts[:, 2] <= cfg.max_height)
+    pts, uu, vv = pts[keep], uu[keep], vv[keep]
+    val = np.clip(values[vv, uu].astype(np.float64), 0.0, 1.0)
+    conf = pixel_confidence(INTR, uu, cfg.conf_power)
+    xy, ww, vals = [pts[:, :2]], [conf], [val]
+    if rays and len(pts):
+        jitter = np.mod(vv * 0.6180339887 + uu * 0.7548776662, 1.0)
+        for k in range(cfg.ray_samples):
+            t = (k + jitter) / (cfg.ray_samples + 0.5)
+            xy.append(cam + t[:, None] * (pts[:, :2] - cam))
+            ww.append(conf * cfg.ray_weight)
+            vals.append(val)
+    xy_a, w_a, v_a = np.concatenate(xy), np.concatenate(ww), np.concatenate(vals)
+    ix = np.floor((xy_a[:, 0] - geo.origin[0]) / geo.resolution).astype(np.int64)
+    iy = np.floor((xy_a[:, 1] - geo.origin[1]) / geo.resolution).astype(np.int64)
+    inside = (ix >= 0) & (iy >= 0) & (ix < geo.shape[1]) & (iy < geo.shape[0])
+    flat, n = iy[inside] * geo.shape[1] + ix[inside], geo.shape[0] * geo.shape[1]
+    w_in, v_in = w_a[inside], v_a[inside]
+    num = np.bincount(flat, weights=w_in * v_in * v_in, minlength=n).reshape(geo.shape).astype(np.float32)
+    mid = np.bincount(flat, weights=w_in * v_in, minlength=n).reshape(geo.shape).astype(np.float32)
+    den = np.bincount(flat, weights=w_in, minlength=n).reshape(geo.shape).astype(np.float32)
+    cnt = np.bincount(flat, minlength=n).reshape(geo.shape).astype(np.float32)
+    lehmer = np.where(mid > 1e-12, num / np.maximum(mid, 1e-12), 0.0).astype(np.float32)
+    sigma = cfg.splat_sigma / geo.resolution
+    k = int(2 * math.ceil(3 * sigma) + 1)
+
+    def blur(g):
+        return g if sigma <= 0.3 else cv2.GaussianBlur(g, (k, k), sigma, borderType=cv2.BORDER_CONSTANT)
+
+    vden, den, cnt = blur(lehmer * den), blur(den), blur(cnt)
+    support = cnt >= cfg.support_min
+    value = np.where(support, vden / np.maximum(den, 1e-12), 0.0).astype(np.float32)
+    coverage = np.clip(cnt / cfg.full_coverage, 0.0, 1.0)
+    confidence = np.where(support, den / np.maximum(cnt, 1e-12) * coverage, 0.0).astype(np.float32)
+    return np.clip(value, 0, 1), np.clip(confidence, 0, 1)
+
+
+def _random_frame(rng):
+    depth = rng.uniform(0.3, 6.0, (64, 64)).astype(np.float32)
+    depth[rng.random((64, 64)) < 0.1] = np.nan
+    depth[rng.random((64, 64)) < 0.05] = 0.0
+    return rng.random((64, 64)).astype(np.float32), rng.random((64, 64)).astype(np.float32), depth
+
+
+@pytest.mark.parametrize("sigma", [0.0, 0.05, 0.12])
+def test_splat_frame_and_pair_equal_the_whole_grid_computation_bitwise(sigma):
+    from robot_nav.language.prior import splat_frame_pair
+
+    rng = np.random.default_rng(3)
+    cfg = PriorConfig(splat_sigma=sigma)
+    for i in range(12):
+        s, goal, depth = _random_frame(rng)
+        if i == 0:
+            depth[:] = 0.2  # a wall just ahead: a few rows of the grid
+        if i == 1:
+            depth[:] = np.nan  # nothing seen
+        pose = Pose2D(float(rng.uniform(-4.5, 4.5)), float(rng.uniform(-4.5, 4.5)), float(rng.uniform(-3, 3)))
+        ref_s = _reference_splat(s, depth, GEO, cfg, True, pose)
+        ref_g = _reference_splat(goal, depth, GEO, cfg, False, pose)
+        got_s = splat_frame(s, depth, INTR, T_BC, pose, GEO, cfg, rays=True)
+        pair = splat_frame_pair(s, goal, depth, INTR, T_BC, pose, GEO, cfg)
+        for got, ref in ((got_s, ref_s), (pair[0], ref_s), (pair[1], ref_g)):
+            for a, b in zip(got, ref, strict=True):
+                assert a.dtype == b.dtype == np.float32
+                assert a.tobytes() == b.tobytes()
+
+
+def test_fuse_equals_the_plain_formula_bitwise():
+    rng = np.random.default_rng(4)
+    v, c, fv, fc = (rng.random((50, 60)).astype(np.float32) for _ in range(4))
+    c[:10] = 0.0
+    fc[:5] = 0.0
+    fc[20:30] = 0.0
+    c_sum = c + fc
+    seen = c_sum > 1e-9
+    safe = np.where(seen, c_sum, 1.0)
+    ref_v = np.where(seen, (c * v + fc * fv) / safe, v).astype(np.float32)
+    ref_c = np.where(seen, (c**2 + fc**2) / safe, c).astype(np.float32)
+    inputs = [a.copy() for a in (v, c, fv, fc)]
+    got_v, got_c = fuse(v, c, fv, fc)
+    assert got_v.tobytes() == ref_v.tobytes() and got_c.tobytes() == ref_c.tobytes()
+    assert all(a.tobytes() == b.tobytes() for a, b in zip(inputs, (v, c, fv, fc), strict=True))
+
+
+def test_best_goal_blob_on_its_bounding_box_equals_the_whole_grid():
+    import cv2
+
+    rng = np.random.default_rng(5)
+    m = PriorMap()
+    m.ensure(GEO)
+    m.goal_confidence[:] = rng.random(GEO.shape).astype(np.float32)
+    m.goal_value[:] = 0.0
+    m.goal_value[40:60, 30:80] = rng.random((20, 50)).astype(np.float32)
+    m.goal_value[150:152, 150:190] = 0.95  # a second blob far away
+    m.goal_views[:] = rng.integers(0, 4, GEO.shape).astype(np.float32)
+    pose = Pose2D(1.0, -2.0, 0.0)
+    ok = m.goal_confidence >= m.config.goal_min_confidence
+    score = np.where(ok, m.goal_value * m.goal_confidence, -1.0)
+    idx = int(np.argmax(score))
+    value = float(m.goal_value.flat[idx])
+    mask = (ok & (m.goal_value >= m.config.goal_near_fraction * value)).astype(np.uint8)
+    _, labels = cv2.connectedComponents(mask, connectivity=8)
+    iy, ix = np.nonzero(labels == labels.flat[idx])
+    x, y = _cell_xy(GEO, iy, ix)
+    d = np.hypot(x - pose.x, y - pose.y)
+    k = int(np.argmin(d))
+    ref = (value, float(d[k]), (float(x[k]), float(y[k])), round(float(m.goal_views[iy, ix].max())))
+    assert m.best_goal(pose) == ref
+
+
+def test_reasoner_prior_grids_are_read_only_and_not_rewritten(monkeypatch):
+    m = PriorMap()
+    m.ensure(GEO)
+    s, goal, depth = _random_frame(np.random.default_rng(6))
+    m.integrate(s, goal, depth, INTR, T_BC, Pose2D(0, 0, 0))
+    held = m.value
+    held.setflags(write=False)  # as LanguageReasoner.update hands it out
+    before = held.copy()
+    m.integrate(s, goal, depth, INTR, T_BC, Pose2D(0.3, 0, 0.2))  # fuse makes new grids
+    assert m.value is not held and held.tobytes() == before.tobytes()

@@ -8,7 +8,7 @@ import pytest
 
 from robot_nav.errors import ConfigError, SceneError
 from robot_nav.scenes.cli import ListConfig, ShowConfig, run_list, run_show
-from robot_nav.scenes.registry import list_scenes, load_named_spec, resolve_spec
+from robot_nav.scenes.registry import list_scenes, load_named_spec, resolve_spec, scene_info
 from robot_nav.scenes.spec import load_scene_spec
 
 
@@ -50,6 +50,23 @@ def test_floorplans_unavailable_without_shared(monkeypatch, tmp_path):
     with pytest.raises(SceneError, match="not available"):
         load_named_spec(fp[0].name)
     assert load_named_spec("apt_demo").rooms  # quick start still works
+
+
+def test_scene_info_is_the_listed_entry_and_resolves_shared_once(monkeypatch, tmp_path):
+    import robot_nav.scenes.registry as registry
+
+    listed = list_scenes()
+    for s in (listed[0], next(s for s in listed if s.source == "floorplan")):
+        assert scene_info(s.name) == s
+    calls = []
+    real = registry.shared_dir
+    monkeypatch.setattr(registry, "shared_dir", lambda: calls.append(1) or real())
+    list_scenes()
+    scene_info(listed[-1].name)
+    assert len(calls) == 2  # once per call, not once per scene
+    monkeypatch.setenv("ROBOT_NAV_SHARED", str(tmp_path))
+    fp = next(s for s in listed if s.source == "floorplan")
+    assert scene_info(fp.name).available is False
 
 
 def test_cli_list_and_show(tmp_path, capsys):
