@@ -9,12 +9,27 @@ For every variant, the same val_seen episodes (the eval's own selection, R2R) ru
     old   --batch 1   one episode after the other (the eval as it was)
     new   --batch N   N episodes stepped in lockstep in threads of the worker, rollouts batched
 
+With `--old-tree DIR` the old side is another checkout instead (e.g. a git worktree of a base commit):
+
+    git worktree add --detach ../wt-base <base-commit>
+    python benchmarks/eval_throughput/eval_throughput.py --old-tree ../wt-base --old-batch 1 --batch 1 \
+        --variants vistav2,vlfm --episodes 8 --max-steps 32 \
+        --out benchmarks/results/eval_throughput/trees.json
+
+    old   DIR's code, --old-batch (default 1)       new   this checkout's code, --batch N
+
+Each side then runs `run_eval` in a fresh process whose `PYTHONPATH` is that side's checkout (cwd = the
+checkout, so its weights and scenes; ROBOT_NAV_CACHE, if set, is shared), and its CPU time is that process
+and its workers (`RUSAGE_CHILDREN`): interpreter start, imports and model loading are in both sides.
+`--rounds R` repeats the old/new pair R times (alternating the order) and sums the CPU time.
+
 Old and new alternate (vistav2: old then new; the next variant: new then old, ...) so that a change of load
 on the shared machine does not favour one side. CPU time = this process + its finished children
 (`resource.getrusage`, user + system), so the worker's model loading is in both; the parent's components
 are loaded before anything is timed. `episodes_per_cpu_hour` = episodes / CPU hours; `speedup` = new / old
-(the same as CPU old / CPU new); wall time is reported beside it. Per-episode outcomes are compared field by
-field (all record fields except the wall-clock timings): `identical` lists the pairs whose records match.
+(the same as CPU old / CPU new); wall time is reported beside it. Per-episode outcomes are compared field
+by field (all record fields except the wall-clock timings and `code_sha`): `identical` lists the pairs
+whose records match.
 """
 
 from __future__ import annotations
@@ -25,6 +40,7 @@ import os
 import platform
 import resource
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -33,6 +49,7 @@ from pathlib import Path
 from robot_nav.machine import cpu_model
 
 TIMING = {"step_times", "latency", "latency_parts", "wall_time_s", "realtime"}
+CODE = {"code_sha"}  # names the commit: differs between --old-tree and this checkout by design
 
 
 def _cpu() -> float:
@@ -52,31 +69,65 @@ def _records(out: Path) -> dict[str, dict]:
     return {r["episode_id"]: r for r in read_results(out / RESULTS_FILE)}
 
 
-def _run(variant: str, batch: int, args: argparse.Namespace, out: Path) -> dict:
+# one eval in a fresh process of a given checkout (--old-tree mode); argv: split variant episodes out
+# batch max_steps
+TREE_EVAL = """
+import sys, torch
+torch.set_num_threads(1)
+from pathlib import Path
+from robot_nav.harness.evaluate import EvalConfig, run_eval
+split, variant, episodes, out, batch, steps = sys.argv[1:7]
+cfg = EvalConfig(split=split, variants=(variant,), episodes=int(episodes), task="r2r", out_dir=Path(out),
+                 workers=1, batch=int(batch), max_steps=int(steps), progress=False)
+res = run_eval(cfg)
+print("failed", res.n_failed)
+"""
+
+
+def _children_cpu() -> float:
+    c = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return c.ru_utime + c.ru_stime
+
+
+def _run_tree(tree: Path, variant: str, batch: int, args: argparse.Namespace, out: Path) -> tuple:
+    """run_eval with `tree`'s code in a fresh process: (CPU s of it and its workers, wall s, failed)."""
+    env = dict(os.environ, PYTHONPATH=str(tree), OMP_NUM_THREADS="1")
+    cmd = [sys.executable, "-c", TREE_EVAL, args.split, variant, str(args.episodes), str(out.resolve())]
+    cmd += [str(batch), str(args.max_steps)]
+    c0, w0 = _children_cpu(), time.perf_counter()
+    res = subprocess.run(cmd, cwd=tree, env=env, check=True, capture_output=True, text=True)
+    cpu, wall = _children_cpu() - c0, time.perf_counter() - w0
+    return cpu, wall, int(res.stdout.split()[-1])
+
+
+def _run(variant: str, batch: int, args: argparse.Namespace, out: Path, tree: Path | None = None) -> dict:
     from robot_nav.harness.evaluate import EvalConfig, run_eval
 
     if out.exists():
         shutil.rmtree(out)  # a fresh directory: nothing resumed
-    cfg = EvalConfig(
-        split=args.split,
-        variants=(variant,),
-        episodes=args.episodes,
-        task="r2r",
-        out_dir=out,
-        workers=1,
-        batch=batch,
-        max_steps=args.max_steps,
-        progress=False,
-    )
-    c0, w0 = _cpu(), time.perf_counter()
-    res = run_eval(cfg)
-    cpu, wall = _cpu() - c0, time.perf_counter() - w0
+    if tree is not None:
+        cpu, wall, failed = _run_tree(tree, variant, batch, args, out)
+    else:
+        cfg = EvalConfig(
+            split=args.split,
+            variants=(variant,),
+            episodes=args.episodes,
+            task="r2r",
+            out_dir=out,
+            workers=1,
+            batch=batch,
+            max_steps=args.max_steps,
+            progress=False,
+        )
+        c0, w0 = _cpu(), time.perf_counter()
+        failed = run_eval(cfg).n_failed
+        cpu, wall = _cpu() - c0, time.perf_counter() - w0
     recs = _records(out)
     steps = sum(int(r.get("steps") or 0) for r in recs.values())
     return {
         "batch": batch,
         "episodes": len(recs),
-        "failed": res.n_failed,
+        "failed": failed,
         "decisions": steps,
         "cpu_s": round(cpu, 2),
         "wall_s": round(wall, 2),
@@ -84,6 +135,17 @@ def _run(variant: str, batch: int, args: argparse.Namespace, out: Path) -> dict:
         "episodes_per_wall_hour": round(len(recs) / (wall / 3600.0), 2),
         "cpu_ms_per_decision": round(1000 * cpu / max(steps, 1), 1),
     }
+
+
+def _add(a: dict, b: dict) -> dict:
+    """Two runs of the same side summed (--rounds): totals added, rates recomputed."""
+    out = dict(a)
+    for k in ("episodes", "failed", "decisions", "cpu_s", "wall_s"):
+        out[k] = round(a[k] + b[k], 2) if isinstance(a[k], float) else a[k] + b[k]
+    out["episodes_per_cpu_hour"] = round(out["episodes"] / (out["cpu_s"] / 3600.0), 2)
+    out["episodes_per_wall_hour"] = round(out["episodes"] / (out["wall_s"] / 3600.0), 2)
+    out["cpu_ms_per_decision"] = round(1000 * out["cpu_s"] / max(out["decisions"], 1), 1)
+    return out
 
 
 def compare(old: dict[str, dict], new: dict[str, dict]) -> dict:
@@ -94,7 +156,7 @@ def compare(old: dict[str, dict], new: dict[str, dict]) -> dict:
         if a is None or b is None:
             diff[eid] = ["missing"]
             continue
-        keys = sorted((set(a) | set(b)) - TIMING)
+        keys = sorted((set(a) | set(b)) - TIMING - CODE)
         bad = [k for k in keys if _text(a.get(k)) != _text(b.get(k))]
         if bad:
             diff[eid] = bad
@@ -110,6 +172,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--batch", type=int, default=8, help="episodes per lockstep batch (new path)")
     ap.add_argument("--max-steps", type=int, default=500)
+    ap.add_argument(
+        "--old-tree", type=Path, default=None, help="checkout whose code is the old side (default: this one)"
+    )
+    ap.add_argument("--old-batch", type=int, default=1, help="--batch of the old side")
+    ap.add_argument("--rounds", type=int, default=1, help="old/new pairs per variant (--old-tree mode)")
     ap.add_argument(
         "--work", type=Path, default=None, help="eval directories (default: a new temporary directory)"
     )
@@ -138,7 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.work is None:
         args.work = Path(tempfile.mkdtemp(prefix="eval_throughput_"))
     variants = args.variants.split(",")
-    for v in variants:  # the parent's own loads (plan_eval checks the components) happen before timing
+    for v in variants if args.old_tree is None else ():
+        # the parent's own loads (plan_eval checks the components) happen before timing
         for comp in variant_requirements(variant_config(v)):
             shared_components().load(comp, v)
     result: dict[str, object] = {
@@ -151,13 +219,27 @@ def main(argv: list[str] | None = None) -> int:
         "note": "CPU time = user + system of this process and its finished children (the eval worker); the "
         "machine is shared with other jobs, so old and new alternate within one run",
     }
+    trees = None
+    if args.old_tree is not None:
+        trees = {"old": args.old_tree.resolve(), "new": Path(__file__).resolve().parents[2]}
+        result["trees"] = {k: str(t) for k, t in trees.items()}
+        result["note"] = (
+            "CPU time = user + system of a fresh process per side (that side's checkout on PYTHONPATH) and "
+            "its eval worker: interpreter start, imports and model loading are in both; old and new "
+            "alternate within one run"
+        )
+    batches = {"old": args.old_batch if trees else 1, "new": args.batch}
     for i, v in enumerate(variants):
-        order = ("old", "new") if i % 2 == 0 else ("new", "old")
         runs: dict[str, dict] = {}
-        for side in order:
-            out = args.work / f"{side}_{v}"
-            runs[side] = _run(v, 1 if side == "old" else args.batch, args, out)
-            print(v, side, json.dumps(runs[side]), flush=True)
+        orders = []
+        for r in range(args.rounds if trees else 1):
+            order = ("old", "new") if (i + r) % 2 == 0 else ("new", "old")
+            orders.append(list(order))
+            for side in order:
+                out = args.work / f"{side}_{v}" if r == 0 else args.work / f"{side}_{v}_r{r}"
+                run = _run(v, batches[side], args, out, trees[side] if trees else None)
+                print(v, side, r, json.dumps(run), flush=True)
+                runs[side] = run if side not in runs else _add(runs[side], run)
         cmp = compare(_records(args.work / f"old_{v}"), _records(args.work / f"new_{v}"))
         old, new = runs["old"], runs["new"]
         result[v] = {
@@ -165,7 +247,7 @@ def main(argv: list[str] | None = None) -> int:
             "wall_speedup": round(old["wall_s"] / new["wall_s"], 3),
             "old": old,
             "new": new,
-            "order": list(order),
+            "order": orders[0] if len(orders) == 1 else orders,
             "outcomes_identical": not cmp["different"],
             **cmp,
         }

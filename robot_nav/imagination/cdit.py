@@ -81,17 +81,40 @@ def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch
 _GELU_C = math.sqrt(2.0 / math.pi)
 
 
+def _gelu_tanh_ops(x: torch.Tensor) -> torch.Tensor:
+    """GELU (tanh approximation) as a chain of in-place ops on one buffer (no autograd)."""
+    t = (x * x).mul_(_GELU_C * 0.044715).add_(_GELU_C).mul_(x).tanh_().add_(1.0)
+    return t.mul_(x).mul_(0.5)
+
+
+_BF16_GELU: torch.Tensor | None = None  # gelu_tanh of every bf16 bit pattern, indexed by bits + 32768
+
+
+def _bf16_gelu_table() -> torch.Tensor:
+    global _BF16_GELU
+    if _BF16_GELU is None:
+        bits = torch.arange(-32768, 32768, dtype=torch.int32).to(torch.int16)
+        with torch.no_grad():
+            _BF16_GELU = _gelu_tanh_ops(bits.view(torch.bfloat16))
+    return _BF16_GELU
+
+
 def gelu_tanh(x: torch.Tensor) -> torch.Tensor:
     """GELU, tanh approximation (= F.gelu(x, approximate="tanh") up to rounding).
 
     Without autograd it is computed in place on one buffer: on this project's CPU F.gelu's tanh variant
     took 2.7 ms for a (1024, 512) fp32 tensor, 7x a plain tanh; this chain of in-place ops is ~2x faster.
-    With autograd on (training) it is F.gelu itself.
+    In bf16 every op of the chain is elementwise and rounds to bf16, so the result is a function of the
+    input's 16 bits alone: it is looked up in a table of the chain's results for all 65536 inputs (the
+    same bits, 3.7x faster than the chain for a (1024, 512) tensor on an AVX512-BF16 EPYC). With
+    autograd on (training) it is F.gelu itself.
     """
     if torch.is_grad_enabled() and x.requires_grad:
         return F.gelu(x, approximate="tanh")
-    t = (x * x).mul_(_GELU_C * 0.044715).add_(_GELU_C).mul_(x).tanh_().add_(1.0)
-    return t.mul_(x).mul_(0.5)
+    if x.dtype == torch.bfloat16:
+        idx = x.reshape(-1).view(torch.int16).int().add_(32768)
+        return _bf16_gelu_table().index_select(0, idx).view(x.shape)
+    return _gelu_tanh_ops(x)
 
 
 class GELUTanh(nn.Module):

@@ -271,7 +271,11 @@ class WorldModel:
         for blk in zip(*parts, strict=True):
             ks = [k.expand(B, -1, -1, -1) for k, _ in blk]
             vs = [v.expand(B, -1, -1, -1) for _, v in blk]
-            out.append((torch.cat(ks, 2), torch.cat(vs, 2)))
+            if len(ks) == 1:  # the context alone: a broadcast view, not B copies (the same attention
+                # values; the copy cost about half of the cross-attention's time)
+                out.append((ks[0], vs[0]))
+            else:
+                out.append((torch.cat(ks, 2), torch.cat(vs, 2)))
         return out
 
     @torch.no_grad()

@@ -140,3 +140,25 @@ def test_inference_dtype_follows_cpu_bf16_hardware():
     assert not bf16_is_fast(plain) and not bf16_is_fast("")
     assert inference_dtype(True) == torch.bfloat16 and inference_dtype(False) == torch.float32
     assert inference_dtype(None) == (torch.bfloat16 if bf16_is_fast() else torch.float32)
+
+
+class _CopiedKV(WorldModel):
+    """The window's keys/values always materialised per row (as before the broadcast view)."""
+
+    def _window_kv(self, *args, **kw):
+        return [(k.contiguous(), v.contiguous()) for k, v in super()._window_kv(*args, **kw)]
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_shared_context_keys_are_a_broadcast_view_with_the_same_rollout(dtype):
+    base = _wm()
+    wm = WorldModel(base.vae, base.cdit, base.action_stats, base.sample_steps, dtype)
+    copied = _CopiedKV(base.vae, base.cdit, base.action_stats, base.sample_steps, dtype)
+    ctx = wm.encode_frames(torch.rand(4, 4, 16, 16) * 2 - 1)
+    kvs = wm._window_kv(ctx[None], [], 0, 6)
+    assert all(k.shape[0] == 6 and k.stride(0) == 0 for k, _ in kvs)  # tau = 0: one copy, not six
+    acts = torch.randn(3, 4, 4) * 0.1
+    text = torch.randn(384)
+    a = wm.rollout(ctx, acts, text, 2, None, 2, torch.Generator().manual_seed(1))
+    b = copied.rollout(ctx, acts, text, 2, None, 2, torch.Generator().manual_seed(1))
+    assert torch.equal(a.latents, b.latents) and torch.equal(a.rgb, b.rgb)
