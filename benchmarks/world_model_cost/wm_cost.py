@@ -75,7 +75,7 @@ def kernels() -> dict:
     import torch.nn.functional as F
     from torch.nn.attention import SDPBackend, sdpa_kernel
 
-    from robot_nav.imagination.cdit import _gelu_tanh_ops, gelu_tanh
+    from robot_nav.imagination.cdit import gelu_tanh, gelu_tanh_ops
 
     torch.set_num_threads(1)
     torch.manual_seed(0)
@@ -119,9 +119,9 @@ def kernels() -> dict:
     }
     x = (torch.randn(1024, 512) * 3).to(bf)
     with torch.no_grad():
-        ref = _gelu_tanh_ops(x)
+        ref = gelu_tanh_ops(x)
         out["gelu_tanh_1024x512"] = {
-            "in_place_chain (old)": _cpu_ms(lambda: _gelu_tanh_ops(x), 50),
+            "in_place_chain (old)": _cpu_ms(lambda: gelu_tanh_ops(x), 50),
             "table (new)": _cpu_ms(lambda: gelu_tanh(x), 50),
             "F.gelu_tanh": _cpu_ms(lambda: F.gelu(x, approximate="tanh"), 50),
             "table_max_diff": diff(gelu_tanh(x), ref),

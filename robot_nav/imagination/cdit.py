@@ -81,7 +81,7 @@ def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch
 _GELU_C = math.sqrt(2.0 / math.pi)
 
 
-def _gelu_tanh_ops(x: torch.Tensor) -> torch.Tensor:
+def gelu_tanh_ops(x: torch.Tensor) -> torch.Tensor:
     """GELU (tanh approximation) as a chain of in-place ops on one buffer (no autograd)."""
     t = (x * x).mul_(_GELU_C * 0.044715).add_(_GELU_C).mul_(x).tanh_().add_(1.0)
     return t.mul_(x).mul_(0.5)
@@ -95,7 +95,7 @@ def _bf16_gelu_table() -> torch.Tensor:
     if _BF16_GELU is None:
         bits = torch.arange(-32768, 32768, dtype=torch.int32).to(torch.int16)
         with torch.no_grad():
-            _BF16_GELU = _gelu_tanh_ops(bits.view(torch.bfloat16))
+            _BF16_GELU = gelu_tanh_ops(bits.view(torch.bfloat16))
     return _BF16_GELU
 
 
@@ -114,7 +114,7 @@ def gelu_tanh(x: torch.Tensor) -> torch.Tensor:
     if x.dtype == torch.bfloat16:
         idx = x.reshape(-1).view(torch.int16).int().add_(32768)
         return _bf16_gelu_table().index_select(0, idx).view(x.shape)
-    return _gelu_tanh_ops(x)
+    return gelu_tanh_ops(x)
 
 
 class GELUTanh(nn.Module):

@@ -161,15 +161,15 @@ def test_context_slots_embed_like_the_whole_window():
 
 
 def test_bf16_gelu_table_equals_the_in_place_chain_bitwise():
-    from robot_nav.imagination.cdit import _gelu_tanh_ops, gelu_tanh
+    from robot_nav.imagination.cdit import gelu_tanh, gelu_tanh_ops
 
     every = torch.arange(-32768, 32768, dtype=torch.int32).to(torch.int16).view(torch.bfloat16)
     torch.manual_seed(0)
     x = (torch.randn(3, 17, 40) * 4).to(torch.bfloat16)
     with torch.no_grad():
         for t in (every, x, x.transpose(1, 2)):  # every bit pattern (nan, inf, -0 included), a strided view
-            got, ref = gelu_tanh(t), _gelu_tanh_ops(t)
+            got, ref = gelu_tanh(t), gelu_tanh_ops(t)
             assert got.shape == t.shape and got.dtype == torch.bfloat16
             assert torch.equal(got.view(torch.int16), ref.view(torch.int16))
         xf = x.float()
-        assert torch.equal(gelu_tanh(xf), _gelu_tanh_ops(xf))  # fp32: the chain itself
+        assert torch.equal(gelu_tanh(xf), gelu_tanh_ops(xf))  # fp32: the chain itself
