@@ -3,8 +3,9 @@
     python benchmarks/harness_equivalence/compare_records.py A/results.jsonl B/results.jsonl [--json OUT]
 
 Pairs records by (episode_id, variant) and compares every field except those that measure the machine
-(wall / sim / step times, latency) or name the code (code_sha). Exit 0 when every pair is identical, 1
-otherwise; the report lists the fields that differ per pair.
+(wall / sim / step times, latency, the imagination term's rollout_s / i2v_s) or name the code
+(code_sha). Exit 0 when every pair is identical, 1 otherwise; the report lists the fields that differ per
+pair.
 """
 
 from __future__ import annotations
@@ -16,13 +17,23 @@ from pathlib import Path
 
 # fields that depend on the machine or the code version, not on what the robot did
 VOLATILE = frozenset({"wall_time_s", "sim_time_s", "latency", "step_times", "code_sha"})
+# wall-clock timings inside a field: (field, key)
+VOLATILE_NESTED = frozenset({("imagination", "rollout_s"), ("imagination", "i2v_s")})
+
+
+def _strip(rec: dict) -> dict:
+    out = dict(rec)
+    for field, key in VOLATILE_NESTED:
+        if isinstance(out.get(field), dict):
+            out[field] = {k: v for k, v in out[field].items() if k != key}
+    return out
 
 
 def load(path: Path) -> dict[tuple[str, str], dict]:
     out = {}
     for line in path.read_text().splitlines():
         if line.strip():
-            rec = json.loads(line)
+            rec = _strip(json.loads(line))
             out[(rec["episode_id"], rec["variant"])] = rec
     return out
 
@@ -42,7 +53,8 @@ def compare(a: dict, b: dict) -> dict:
             {"episode_id": key[0], "variant": key[1], "steps": a[key].get("steps"), "differ": fields}
         )
     same = all(not p.get("differ") and "missing_in" not in p for p in pairs)
-    return {"pairs": len(pairs), "identical": same, "ignored_fields": sorted(VOLATILE), "per_pair": pairs}
+    ignored = sorted(VOLATILE) + sorted(f"{a}.{b}" for a, b in VOLATILE_NESTED)
+    return {"pairs": len(pairs), "identical": same, "ignored_fields": ignored, "per_pair": pairs}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -15,7 +15,9 @@ Fusion across frames (VLFM): v <- (c v + c_f v_f) / (c + c_f), c <- (c^2 + c_f^2
 
 The goal landmark's probability map is splatted the same way (hit points only) and gives
 `GoalGrounding`: the fused goal probability at its best cell, where that cell is, and how far it is from
-the robot — the stop rule's signal.
+the robot — the stop rule's signal. `splat_frame_pair` splats both maps of a frame from one
+back-projection of its pixels; each map's grid work runs on the rows the frame touches (the same numbers
+as on the whole grid).
 
 `LanguageReasoner` is the `Reasoner` of the agent: `reset(instruction)`, `prior(instruction, obs, map)`.
 
