@@ -141,6 +141,28 @@ def _throughput() -> str:
     return "; ".join(parts) + " (targets 4x / 2x **not reached**)"
 
 
+def _cuts() -> str:
+    d = _json("eval_throughput/trees.json")
+    d2 = _json("eval_throughput/trees_vistav2_run2.json")["vistav2"]
+    parts = []
+    for v in ("vistav2", "vlfm"):
+        r = d[v]
+        second = f" / {d2['speedup']:.2f}x (two runs)" if v == "vistav2" else ""
+        same = r["outcomes_identical"] and (v != "vistav2" or d2["outcomes_identical"])
+        parts.append(f"{v} {r['speedup']:.2f}x{second} episodes per CPU-hour, records identical: {same}")
+    dc = _json("decision_cost/vlfm.json")
+    o, n = dc["old"]["parts_cpu_ms_per_decision"], dc["new"]["parts_cpu_ms_per_decision"]
+    dv = _json("decision_cost/vistav2.json")
+    wo, wn = dv["old"]["parts_cpu_ms_per_decision"], dv["new"]["parts_cpu_ms_per_decision"]
+    wm = _json("world_model_cost/wm_cost.json")
+    parts.append(
+        f"per decision: vlfm reasoner map {o['reasoner_map']:.1f} -> {n['reasoner_map']:.1f} CPU ms, vistav2 "
+        f"world model {wo['world_model']:.0f} -> {wn['world_model']:.0f} CPU ms (rollout outputs "
+        f"bit-identical: {wm['bit_identical']}) (targets 4x / 2x **not reached**)"
+    )
+    return "; ".join(parts)
+
+
 def _profile() -> str:
     d = _json("episode_profile/profile.json")["variants"]
     parts = []
@@ -283,6 +305,20 @@ ROWS: tuple[Row, ...] = (
         _profile,
         "`python benchmarks/episode_profile/episode_profile.py --variants frontier,vlfm,vistav2 "
         "--max-steps 500 --out F`",
+    ),
+    Row(
+        "per-decision cuts: base commit 750ce14 vs this code (`--old-tree`), 8 val_seen episodes x 32 "
+        "decisions",
+        (
+            "eval_throughput/trees.json",
+            "eval_throughput/trees_vistav2_run2.json",
+            "decision_cost/vlfm.json",
+            "decision_cost/vistav2.json",
+            "world_model_cost/wm_cost.json",
+        ),
+        _cuts,
+        "`python benchmarks/eval_throughput/eval_throughput.py --old-tree ../wt-base --old-batch 1 --batch 1 "
+        "--rounds 2 --variants vistav2,vlfm --episodes 8 --max-steps 32 --out F`",
     ),
     Row(
         "`eval --batch 8` (lockstep, batched world model) vs one episode at a time, 8 val_seen episodes",
