@@ -305,6 +305,88 @@ class ParseConfig:
             raise ConfigError(f"ParseConfig.max_phrase_words must be >= 1, got {self.max_phrase_words}")
 
 
+TURNS = ("left", "right", "around", "straight")  # Directions.turns values
+RELATIONS = (  # Directions.relations values: how the route relates to a landmark
+    "through", "past", "into", "out_of", "up", "down",
+    "across", "along", "toward", "until", "onto", "between",
+)  # fmt: skip
+# words that make a following "left" / "right" a turn ("turn left", "take a right", "veer slightly left",
+# "go left"), as opposed to a side ("the door on your left", "the table to the right")
+_TURN_VERBS = frozenset(
+    "turn turning turned make making take taking hang hanging veer veering bear bearing swing swinging go "
+    "going head heading walk walking step stepping move moving exit exiting curve curving hook hooking "
+    "keep keeping stay staying continue continuing proceed proceeding another".split()
+)
+_TURN_FILLERS = frozenset(
+    "a an the to your slight slightly sharp sharply hard immediate quick soft first second third next "
+    "ninety 90 degrees degree 45 forty-five".split()
+)
+_STRAIGHT = frozenset("straight forward forwards ahead".split())
+_RELATION_WORDS = {
+    "through": "through", "thru": "through", "past": "past", "passing": "past", "pass": "past",
+    "passed": "past", "into": "into", "enter": "into", "entering": "into", "up": "up", "upstairs": "up",
+    "ascend": "up", "climb": "up", "down": "down", "downstairs": "down", "descend": "down",
+    "across": "across", "cross": "across", "crossing": "across", "along": "along", "toward": "toward",
+    "towards": "toward", "until": "until", "till": "until", "onto": "onto", "between": "between",
+}  # fmt: skip
+_STOP_WORDS = frozenset("stop stopping halt wait waiting stand".split())
+
+
+@dataclass(frozen=True)
+class Directions:
+    """What one sub-instruction says about the route, beyond its landmarks (`parse_directions`)."""
+
+    turns: tuple[str, ...]  # in order, each one of TURNS ("turn left", "go straight", "turn around")
+    sides: tuple[str, ...]  # "left" / "right" that place a landmark ("the door on your left"), in order
+    relations: tuple[str, ...]  # in order, each one of RELATIONS ("walk past the sofa" -> "past")
+    stop: bool  # the clause asks the robot to stop or wait ("stop at the bed", "wait there")
+
+
+def parse_directions(sub_instruction: str) -> Directions:
+    """Turns, sides, route relations and a stop request of one sub-instruction, from closed word lists.
+
+    "left" / "right" is a turn when a motion verb comes at most six words before it with only fillers
+    ("a", "the", "to", "your", "slight", ...) in between ("turn left", "take a right", "veer slightly to the
+    left", "go left"), and a side otherwise ("on your left", "the room to the right"). "around" is a turn
+    after "turn" ("turn around"; "u-turn" too); "straight" / "forward" / "ahead" after a motion verb is a
+    straight-on turn ("go straight", "continue forward"). "out of" / "out the" / "exit" are `out_of`.
+    """
+    words = [w.lower().replace("’", "'") for w in _WORD.findall(sub_instruction)]
+    turns: list[str] = []
+    sides: list[str] = []
+    relations: list[str] = []
+    stop = False
+    for i, w in enumerate(words):
+        prev = words[max(0, i - 6) : i]
+        if w in ("left", "right"):
+            j = len(prev) - 1
+            while j >= 0 and prev[j] in _TURN_FILLERS:
+                j -= 1
+            if j >= 1 and prev[j] in ("and", "or", "then") and turns and prev[j - 1] in (*_STRAIGHT, *TURNS):
+                is_turn = True  # "go straight and slightly right": the same motion's second direction
+            else:
+                is_turn = j >= 0 and prev[j] in _TURN_VERBS and "on" not in prev[j + 1 :]
+            (turns if is_turn else sides).append(w)
+        elif w in ("u-turn", "uturn") or (
+            w == "around" and prev and prev[-1] in ("turn", "turning", "turned")
+        ):
+            turns.append("around")
+        elif w in _STRAIGHT and any(p in _TURN_VERBS for p in prev[-2:]):
+            if not turns or turns[-1] != "straight":
+                turns.append("straight")
+        elif w in ("exit", "exiting", "leave", "leaving") or (
+            w == "out" and i + 1 < len(words) and words[i + 1] in ("of", "the", "through", "into", "a")
+        ):
+            relations.append("out_of")
+        elif w in _RELATION_WORDS:
+            rel = _RELATION_WORDS[w]
+            if not relations or relations[-1] != rel:
+                relations.append(rel)
+        if w in _STOP_WORDS:
+            stop = True
+    return Directions(tuple(turns), tuple(sides), tuple(relations), stop)
+
+
 @dataclass(frozen=True)
 class ParsedInstruction:
     text: str  # sanitised instruction
@@ -312,6 +394,7 @@ class ParsedInstruction:
     landmarks: tuple[Landmark, ...]  # in order of mention (capped at ParseConfig.max_landmarks), goal last
     goal: Landmark | None  # the goal landmark (last one found); None when no landmark was found
     goal_phrase: str  # phrase to ground as the goal: goal.phrase, else the last sub-instruction, else ""
+    directions: tuple[Directions, ...] = ()  # per sub-instruction: turns, sides, relations, stop
 
     @property
     def has_goal(self) -> bool:
@@ -495,7 +578,8 @@ def parse_instruction(text: str, config: ParseConfig | None = None) -> ParsedIns
         landmarks.append(Landmark(dedup[-1][0], dedup[-1][1], config.goal_weight))
     goal = landmarks[-1] if landmarks else None
     goal_phrase = goal.phrase if goal else (subs[-1][:200].lower() if subs else "")
-    return ParsedInstruction(clean, tuple(subs), tuple(landmarks), goal, goal_phrase)
+    directions = tuple(parse_directions(sub) for sub in subs)
+    return ParsedInstruction(clean, tuple(subs), tuple(landmarks), goal, goal_phrase, directions)
 
 
 def r2r_goal_coverage(path: Path | None = None, limit: int | None = None) -> tuple[int, int, list[str]]:
@@ -517,6 +601,48 @@ def r2r_goal_coverage(path: Path | None = None, limit: int | None = None) -> tup
         if len(samples) < 20:
             samples.append(p.goal_phrase)
     return hits, len(texts), samples
+
+
+def r2r_direction_coverage(path: Path | None = None) -> dict[str, object]:
+    """How the parser reads the routes of the shared human R2R instructions: sub-instructions per
+    instruction, shares of sub-instructions with a turn / a side / a route relation / a stop, and the
+    counts of each turn and relation. Raises FileNotFoundError if the shared file is absent."""
+    import json
+    from collections import Counter
+
+    from robot_nav.paths import shared_dir
+
+    path = Path(path or shared_dir() / "instructions" / "R2R_val_unseen.json")
+    data = json.loads(path.read_text())
+    texts = [t for entry in data for t in entry["instructions"]]
+    subs = turned = sided = related = stops = with_turn = 0
+    turns: Counter[str] = Counter()
+    relations: Counter[str] = Counter()
+    for text in texts:
+        parsed = parse_instruction(text)
+        subs += len(parsed.directions)
+        with_turn += any(d.turns for d in parsed.directions)
+        for d in parsed.directions:
+            turned += bool(d.turns)
+            sided += bool(d.sides)
+            related += bool(d.relations)
+            stops += d.stop
+            turns.update(d.turns)
+            relations.update(d.relations)
+    n = max(subs, 1)
+    return {
+        "file": path.name,
+        "instructions": len(texts),
+        "sub_instructions": subs,
+        "sub_instructions_per_instruction": subs / max(len(texts), 1),
+        "instructions_with_a_turn": with_turn / max(len(texts), 1),
+        "share_with_turn": turned / n,
+        "share_with_side": sided / n,
+        "share_with_relation": related / n,
+        "share_with_stop": stops / n,
+        "turns": dict(turns.most_common()),
+        "relations": dict(relations.most_common()),
+    }
 
 
 def _main(argv: list[str]) -> int:

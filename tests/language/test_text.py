@@ -199,3 +199,61 @@ def test_grounding_goal_prefers_the_object_of_a_room_locative(text, goal, ground
 
 def test_grounding_goal_without_landmark_is_none():
     assert grounding_goal(parse_instruction("turn right. go forward. stop.")) is None
+
+
+@pytest.mark.parametrize(
+    "clause,turns,sides,relations,stop",
+    [
+        ("Turn left", ("left",), (), (), False),
+        ("take a right", ("right",), (), (), False),
+        ("hang a left into the kitchen", ("left",), (), ("into",), False),
+        ("veer slightly to the right past the couch", ("right",), (), ("past",), False),
+        ("turn ninety degrees to the right", ("right",), (), (), False),
+        ("another right to enter the bedroom", ("right",), (), ("into",), False),
+        ("turn around", ("around",), (), (), False),
+        ("Walk straight and slightly right down the hallway", ("straight", "right"), (), ("down",), False),
+        ("Walk past a bathroom on the left", (), ("left",), ("past",), False),
+        ("Go into the room on your right", (), ("right",), ("into",), False),
+        ("the table to the right of the sofa", (), ("right",), (), False),
+        ("Exit the room and go up the stairs", (), (), ("out_of", "up"), False),
+        ("walk out of the bedroom through the doorway", (), (), ("out_of", "through"), False),
+        ("Stop at the nightstand", (), (), (), True),
+        ("wait there", (), (), (), True),
+        ("Ve a la cocina", (), (), (), False),
+        ("", (), (), (), False),
+    ],
+)
+def test_parse_directions(clause, turns, sides, relations, stop):
+    from robot_nav.language.text import RELATIONS, TURNS, parse_directions
+
+    d = parse_directions(clause)
+    assert (d.turns, d.sides, d.relations, d.stop) == (turns, sides, relations, stop)
+    assert set(d.turns) <= set(TURNS) and set(d.relations) <= set(RELATIONS)
+
+
+def test_parsed_instruction_has_directions_per_sub_instruction():
+    text = (  # a human R2R instruction (val_unseen)
+        "Exit the room by the smaller of the two doorways.  Turn right and go down the stairs.  "
+        "At the landing, turn right, and go half way down the second flight of stairs.  Stop there."
+    )
+    p = parse_instruction(text)
+    assert len(p.directions) == len(p.sub_instructions)
+    assert [d.turns for d in p.directions if d.turns] == [("right",), ("right",)]
+    assert p.directions[0].relations == ("out_of",) and p.directions[-1].stop
+    assert parse_instruction("").directions == ()
+
+
+def test_r2r_direction_coverage():
+    from robot_nav.paths import shared_dir
+
+    path = shared_dir() / "instructions" / "R2R_val_unseen.json"
+    if not path.is_file():
+        pytest.skip("shared R2R instructions not available")
+    from robot_nav.language.text import r2r_direction_coverage
+
+    c = r2r_direction_coverage(path)
+    assert c["instructions"] == 2349 and c["sub_instructions"] > 2 * 2349
+    # most human R2R instructions name at least one turn; left and right are about equally common
+    assert c["instructions_with_a_turn"] > 0.6
+    assert 0.7 < c["turns"]["left"] / c["turns"]["right"] < 1.4
+    assert c["share_with_relation"] > 0.3 and c["share_with_stop"] > 0.1
