@@ -132,11 +132,15 @@ def replay(trace: Trace, config: StopConfig) -> Outcome:
 
 def evaluate(traces: list[Trace], config: StopConfig) -> dict[str, dict[str, float]]:
     by_variant: dict[str, list[Outcome]] = defaultdict(list)
+    reached: dict[str, list[bool]] = defaultdict(list)
     for t in traces:
         by_variant[t.variant].append(replay(t, config))
+        reached[t.variant].append(bool((t.goal_distance < t.radius).any()))
     out = {}
     for v, outs in sorted(by_variant.items()):
         reasons = [o.reason for o in outs]
+        goal_stops = [o for o in outs if o.reason == "goal_grounded"]
+        came = [o for o, r in zip(outs, reached[v], strict=True) if r]
         out[v] = {
             "n": len(outs),
             "sr": float(np.mean([o.success for o in outs])),
@@ -147,6 +151,13 @@ def evaluate(traces: list[Trace], config: StopConfig) -> dict[str, dict[str, flo
             "step_limit": reasons.count("step_limit"),
             "no_frontier": reasons.count("no_frontier"),
             "cut_short": reasons.count("none"),  # traces that ended (max steps) before any stop
+            # stop precision: goal stops inside the success radius / goal stops; recall: successes among
+            # the episodes whose traced run came within the success radius at some decision
+            "stop_precision": sum(o.success for o in goal_stops) / len(goal_stops)
+            if goal_stops
+            else math.nan,
+            "reached_radius": len(came),
+            "stop_recall": sum(o.success for o in came) / len(came) if came else math.nan,
         }
     return out
 
@@ -182,7 +193,9 @@ def signal_quality(traces: list[Trace]) -> dict[str, float]:
 def _fmt(res: dict[str, dict[str, float]]) -> str:
     return "  ".join(
         f"{v}: SR {m['sr']:.3f} SPL {m['spl']:.3f} NE {m['ne']:.2f} goal stops {m['goal_stops']} "
-        f"(false {m['false_goal_stops']}) step_limit {m['step_limit']}"
+        f"(false {m['false_goal_stops']}) step_limit {m['step_limit']} stop precision "
+        f"{m['stop_precision']:.2f} recall {m['stop_recall']:.2f} "
+        f"({m['reached_radius']} within the radius once)"
         for v, m in res.items()
     )
 
