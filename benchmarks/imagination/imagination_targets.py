@@ -39,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from robot_nav.tasks.metrics import episode_bootstrap_ci
+
 L1_SWEEP = (0.0, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 THETA_SWEEP = (0.2, 0.4, 0.6, 0.8, 1.0)  # gate percentiles replayed on the recorded sigma_A (decision level)
 DECISIONS_FILE = "decisions.jsonl"
@@ -176,18 +178,6 @@ def theta_choices(targets: list[dict[str, Any]], ts: list[dict[str, Any]], res: 
     return out
 
 
-def _boot_mean(
-    eps: list[np.ndarray], rng: np.random.Generator, n: int = 2000
-) -> tuple[np.ndarray, np.ndarray]:
-    """95 % percentile-bootstrap CI of the pooled mean, resampling whole episodes: (low, high) per column."""
-    boots = []
-    for _ in range(n):
-        pick = rng.integers(0, len(eps), len(eps))
-        boots.append(np.concatenate([eps[i] for i in pick]).mean(axis=0))
-    lo, hi = np.percentile(np.asarray(boots), [2.5, 97.5], axis=0)
-    return lo, hi
-
-
 def summarise(episodes: list[dict[str, Any]], l1s: tuple[float, ...] = L1_SWEEP, seed: int = 0) -> dict:
     """Mean regret and agreement per rule, and the paired regret difference rule - pre on the same decisions,
     each with a bootstrap CI over episodes (resampling episodes)."""
@@ -224,8 +214,8 @@ def summarise(episodes: list[dict[str, Any]], l1s: tuple[float, ...] = L1_SWEEP,
         ]
         diffs = [d for d in diffs if len(d)]
         allv = np.concatenate(eps)
-        lo, hi = _boot_mean(eps, rng)
-        dlo, dhi = _boot_mean(diffs, rng)
+        lo, hi = episode_bootstrap_ci(eps, rng)
+        dlo, dhi = episode_bootstrap_ci(diffs, rng)
         table[rule] = {
             "n": len(allv),
             "regret_m": float(allv[:, 0].mean()),
@@ -272,7 +262,7 @@ def summarise_novelty(episodes: list[dict[str, Any]], rng: np.random.Generator) 
     if not eps:
         return None
     allv = np.concatenate(eps)
-    lo, hi = _boot_mean(eps, rng)
+    lo, hi = episode_bootstrap_ci(eps, rng)
     return {
         "decisions": len(allv),
         "novel_fraction": float(allv[:, 0].mean()),

@@ -53,6 +53,8 @@ from typing import Any
 
 import numpy as np
 
+from robot_nav.tasks.metrics import episode_bootstrap_ci
+
 PROBES_FILE = "probes.jsonl"
 SUMMARY_FILE = "decisions.json"
 ROUTE_GAMMAS = (0.6, 0.8, 0.9, 1.0)  # [1/m] route_gamma values recorded per decision
@@ -392,16 +394,6 @@ def decision_choices(row: dict[str, Any], rules: list[str]) -> dict[str, tuple[f
     return out
 
 
-def _boot(eps: list[np.ndarray], rng: np.random.Generator, n: int = 2000) -> tuple[np.ndarray, np.ndarray]:
-    """95 % percentile-bootstrap CI of the pooled mean, resampling whole episodes: (low, high) per column."""
-    boots = []
-    for _ in range(n):
-        pick = rng.integers(0, len(eps), len(eps))
-        boots.append(np.concatenate([eps[i] for i in pick]).mean(axis=0))
-    lo, hi = np.percentile(np.asarray(boots), [2.5, 97.5], axis=0)
-    return lo, hi
-
-
 def rule_table(episodes: list[dict[str, Any]], rules: list[str], seed: int = 0, boot: int = 2000) -> dict:
     """Mean regret / agreement per rule and the paired regret difference rule - planner, with CIs."""
     per_ep: list[list[dict[str, tuple[float, float]]]] = []
@@ -428,8 +420,8 @@ def rule_table(episodes: list[dict[str, Any]], rules: list[str], seed: int = 0, 
         entry = {"n": len(allv), "regret_m": float(allv[:, 0].mean()), "agree": float(allv[:, 1].mean()),
                  "regret_minus_planner_m": float(alld.mean())}  # fmt: skip
         if boot:
-            lo, hi = _boot(eps, rng, boot)
-            dlo, dhi = _boot(diffs, rng, boot)
+            lo, hi = episode_bootstrap_ci(eps, rng, boot)
+            dlo, dhi = episode_bootstrap_ci(diffs, rng, boot)
             entry.update(regret_ci=[float(lo[0]), float(hi[0])], agree_ci=[float(lo[1]), float(hi[1])],
                          regret_minus_planner_ci=[float(dlo[0]), float(dhi[0])])  # fmt: skip
         table[rule] = entry
@@ -554,7 +546,7 @@ def contrasts(episodes: list[dict[str, Any]], tuned: dict[str, str], seed: int =
         eps = [e for e in eps if len(e)]
         if not eps:
             continue
-        lo, hi = _boot(eps, rng)
+        lo, hi = episode_bootstrap_ci(eps, rng)
         out[f"{a} - {b}"] = {"n": int(sum(len(e) for e in eps)), "mean_m": float(np.concatenate(eps).mean()),
                              "ci": [float(lo[0]), float(hi[0])]}  # fmt: skip
     return out

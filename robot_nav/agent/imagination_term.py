@@ -351,8 +351,8 @@ class ImaginationTerm:
         n_poses = min(len(c.poses) for c in candidates)
         return [min(ends[int(t) - 1], n_poses) - 1 for t in taus]
 
-    def reach_actions(self, candidate: Candidate, planner: object) -> int:
-        """[actions] how many actions `candidate` needs to travel `reach` metres at the planner's v_max."""
+    def reach_actions(self, planner: object) -> int:
+        """[actions] how many of the planner's actions travel `reach` metres at its v_max."""
         step = float(planner.limits.v_max) * float(planner.config.kappa) * float(planner.limits.control_dt)  # type: ignore[attr-defined]
         return max(self.config.final_actions, math.ceil(self.config.reach / max(step, 1e-3)))
 
@@ -388,7 +388,7 @@ class ImaginationTerm:
         target_gap = ranked[0] - ranked[1] if len(ranked) > 1 else math.nan
         chosen = [candidates[i] for i in top]
         if cfg.layer == "first" and context.planner is not None:  # imagine as far as the final layer reaches
-            n = cfg.final_actions if cfg.reach <= 0 else self.reach_actions(chosen[0], context.planner)
+            n = cfg.final_actions if cfg.reach <= 0 else self.reach_actions(context.planner)
             chosen = [context.planner.extend(c, n - len(c.actions)) for c in chosen]
         actions, steps = self.model_actions(chosen)
         if steps < 1:

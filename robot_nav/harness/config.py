@@ -92,6 +92,11 @@ IMAGINATION_READINGS = ("poses", "route")  # = value.fusion.READINGS (tested)
 IMAGINATION_SCALES = ("none", "gap")  # = value.fusion.TARGET_SCALES (tested)
 
 
+def _is_number(x: object) -> bool:
+    """An int or float that is not a bool (NaN passes: the range checks after it reject NaN)."""
+    return isinstance(x, int | float) and not isinstance(x, bool)
+
+
 @dataclass(frozen=True)
 class ImaginationOptions:
     """Overrides of the imagination term's config for `run` / `eval` (sweeps, val_seen tuning). None = the
@@ -117,8 +122,7 @@ class ImaginationOptions:
     def __post_init__(self) -> None:
         theta = self.gate_theta
         if theta is not None:
-            number = isinstance(theta, int | float) and not isinstance(theta, bool)
-            if not number or not 0.0 <= theta <= 1.0:  # NaN fails the range
+            if not _is_number(theta) or not 0.0 <= theta <= 1.0:  # NaN fails the range
                 raise ConfigError(f"--gate-theta must be a number in [0, 1] (a percentile), got {theta!r}")
         if self.selection is not None and self.selection not in IMAGINATION_SELECTIONS:
             raise ConfigError(
@@ -127,8 +131,7 @@ class ImaginationOptions:
             )
         l1 = self.l1
         if l1 is not None:
-            number = isinstance(l1, int | float) and not isinstance(l1, bool)
-            if not number or not (math.isfinite(l1) and l1 >= 0.0):
+            if not _is_number(l1) or not (math.isfinite(l1) and l1 >= 0.0):
                 raise ConfigError(f"--imagination-l1 must be a finite number >= 0, got {l1!r}")
         steps = self.sample_steps
         if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
@@ -144,13 +147,11 @@ class ImaginationOptions:
                 raise ConfigError(f"{flag} must be one of {', '.join(choices)}, got {value!r}")
         g = self.route_gamma
         if g is not None:
-            number = isinstance(g, int | float) and not isinstance(g, bool)
-            if not number or not 0.0 < g <= 1.0:
+            if not _is_number(g) or not 0.0 < g <= 1.0:
                 raise ConfigError(f"--imagination-route-gamma must be a number in (0, 1], got {g!r}")
         r = self.reach
         if r is not None:
-            number = isinstance(r, int | float) and not isinstance(r, bool)
-            if not number or not 0.0 <= r <= 20.0:
+            if not _is_number(r) or not 0.0 <= r <= 20.0:
                 raise ConfigError(f"--imagination-reach must be a number of metres in [0, 20], got {r!r}")
         n = self.decode_every
         if n is not None and (not isinstance(n, int) or isinstance(n, bool) or n < 1):

@@ -553,23 +553,31 @@ def execute_jobs(
         for job in jobs:
             yield job, worker(job)
     else:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(
-            max_workers=min(config.workers, len(jobs)), mp_context=ctx, initializer=_worker_init
-        ) as pool:
-            pending: dict[Future, EvalJob] = {pool.submit(worker, job): job for job in jobs}
-            while pending:
-                finished, _ = wait(set(pending), return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    job = pending.pop(fut)
-                    try:
-                        rec = fut.result()
-                    except BrokenProcessPool as exc:
-                        raise RobotNavError(
-                            f"a worker process died ({exc}); results so far are in {where}, "
-                            "rerun the same command to resume"
-                        ) from None
-                    yield job, rec
+        yield from _run_pool(list(jobs), worker, config.workers, where)
+
+
+def _run_pool(
+    units: list[Any], task: Callable[[Any], Any], workers: int, where: Path
+) -> Iterable[tuple[Any, Any]]:
+    """(unit, task(unit)) for every unit, run on a spawn process pool of at most `workers`, as each finishes;
+    a dead worker process aborts with the message to rerun (results so far are in `where`)."""
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(
+        max_workers=min(workers, len(units)), mp_context=ctx, initializer=_worker_init
+    ) as pool:
+        pending: dict[Future, Any] = {pool.submit(task, u): u for u in units}
+        while pending:
+            finished, _ = wait(set(pending), return_when=FIRST_COMPLETED)
+            for fut in finished:
+                unit = pending.pop(fut)
+                try:
+                    result = fut.result()
+                except BrokenProcessPool as exc:
+                    raise RobotNavError(
+                        f"a worker process died ({exc}); results so far are in {where}, "
+                        "rerun the same command to resume"
+                    ) from None
+                yield unit, result
 
 
 def _lockstep_job(job: EvalJob, components: ComponentRegistry) -> dict[str, Any]:
@@ -617,24 +625,8 @@ def batches_of(jobs: Sequence[EvalJob], batch: int) -> list[tuple[EvalJob, ...]]
 def _run_pool_batches(
     jobs: Sequence[EvalJob], config: EvalConfig, where: Path
 ) -> Iterable[tuple[EvalJob, dict[str, Any]]]:
-    units = batches_of(jobs, config.batch)
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(
-        max_workers=min(config.workers, len(units)), mp_context=ctx, initializer=_worker_init
-    ) as pool:
-        pending: dict[Future, tuple[EvalJob, ...]] = {pool.submit(_batch_task, u): u for u in units}
-        while pending:
-            finished, _ = wait(set(pending), return_when=FIRST_COMPLETED)
-            for fut in finished:
-                unit = pending.pop(fut)
-                try:
-                    recs = fut.result()
-                except BrokenProcessPool as exc:
-                    raise RobotNavError(
-                        f"a worker process died ({exc}); results so far are in {where}, "
-                        "rerun the same command to resume"
-                    ) from None
-                yield from zip(unit, recs, strict=True)
+    for unit, recs in _run_pool(batches_of(jobs, config.batch), _batch_task, config.workers, where):
+        yield from zip(unit, recs, strict=True)
 
 
 def finish_eval(plan: EvalPlan, n_run: int, t0: float) -> EvalResult:

@@ -582,18 +582,27 @@ def parse_instruction(text: str, config: ParseConfig | None = None) -> ParsedIns
     return ParsedInstruction(clean, tuple(subs), tuple(landmarks), goal, goal_phrase, directions)
 
 
+def _r2r_default_path() -> Path:
+    from robot_nav.paths import shared_dir
+
+    return shared_dir() / "instructions" / "R2R_val_unseen.json"
+
+
+def r2r_texts(path: Path | None = None) -> list[str]:
+    """Every instruction text of an R2R-format JSON file (default: the shared R2R val_unseen file), in order.
+    Raises FileNotFoundError if it is absent."""
+    import json
+
+    data = json.loads(Path(path or _r2r_default_path()).read_text())
+    return [t for entry in data for t in entry["instructions"]]
+
+
 def r2r_goal_coverage(path: Path | None = None, limit: int | None = None) -> tuple[int, int, list[str]]:
     """(instructions with a goal landmark, total, sample goal phrases) on the shared R2R val_unseen file.
 
     Reads /work/shared (via `robot_nav.paths.shared_dir()`); raises FileNotFoundError if it is absent.
     """
-    import json
-
-    from robot_nav.paths import shared_dir
-
-    path = path or shared_dir() / "instructions" / "R2R_val_unseen.json"
-    data = json.loads(Path(path).read_text())
-    texts = [t for entry in data for t in entry["instructions"]][:limit]
+    texts = r2r_texts(path)[:limit]
     hits, samples = 0, []
     for t in texts:
         p = parse_instruction(t)
@@ -607,14 +616,10 @@ def r2r_direction_coverage(path: Path | None = None) -> dict[str, object]:
     """How the parser reads the routes of the shared human R2R instructions: sub-instructions per
     instruction, shares of sub-instructions with a turn / a side / a route relation / a stop, and the
     counts of each turn and relation. Raises FileNotFoundError if the shared file is absent."""
-    import json
     from collections import Counter
 
-    from robot_nav.paths import shared_dir
-
-    path = Path(path or shared_dir() / "instructions" / "R2R_val_unseen.json")
-    data = json.loads(path.read_text())
-    texts = [t for entry in data for t in entry["instructions"]]
+    path = Path(path or _r2r_default_path())
+    texts = r2r_texts(path)
     subs = turned = sided = related = stops = with_turn = 0
     turns: Counter[str] = Counter()
     relations: Counter[str] = Counter()

@@ -330,6 +330,21 @@ def goal_distance_fn(
 # Aggregation with bootstrap confidence intervals.
 
 
+def episode_bootstrap_ci(
+    episodes: Sequence[np.ndarray], rng: np.random.Generator, n: int = 2000
+) -> tuple[np.ndarray, np.ndarray]:
+    """95 % percentile-bootstrap CI of the pooled mean of per-decision rows, resampling whole episodes.
+
+    episodes: one (n_i, C) array per episode (decisions within an episode are not independent); returns
+    (low, high), each (C,). Draws `n` resamples of len(episodes) episode indices from `rng`."""
+    boots = []
+    for _ in range(n):
+        pick = rng.integers(0, len(episodes), len(episodes))
+        boots.append(np.concatenate([episodes[i] for i in pick]).mean(axis=0))
+    lo, hi = np.percentile(np.asarray(boots), [2.5, 97.5], axis=0)
+    return lo, hi
+
+
 @dataclass(frozen=True)
 class BootstrapConfig:
     n_resamples: int = 2000  # [-] bootstrap resamples
