@@ -31,8 +31,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from robot_nav.agent.interfaces import Reasoner, ScoreContext, ScoreTerm, ValueConcentrationSource
+from robot_nav.agent.interfaces import (
+    LandmarkEvidenceSource,
+    Reasoner,
+    RouteState,
+    ScoreContext,
+    ScoreTerm,
+    ValueConcentrationSource,
+)
 from robot_nav.agent.planner import Candidate, GoalTarget, Planner, PlannerConfig, PlannerLimits, PlanResult
+from robot_nav.agent.route import RouteConfig, RouteTerm, RouteTracker, route_steps
 from robot_nav.agent.scoring import PointGoalTerm, PriorTermConfig, PriorValueTerm
 from robot_nav.agent.stop import GoalSignal, StopConfig, StopDecision, StopReason, StopRule
 from robot_nav.errors import ConfigError
@@ -96,6 +104,9 @@ class AgentConfig:
     escape: EscapeConfig | None = None  # reverse out of obstacles inside the footprint; None = off
     # the goal position given instead of language (the `pointgoal` ceiling); None = language-guided
     point_goal: PointGoalConfig | None = None
+    # instruction progress: follow the instruction clause by clause, scoring the turn each clause asks for
+    # (robot_nav.agent.route); None = off
+    route: RouteConfig | None = None
 
     def __post_init__(self) -> None:
         if not self.variant or not isinstance(self.variant, str):
@@ -125,6 +136,8 @@ class AgentConfig:
 VARIANTS: dict[str, AgentConfig] = {
     "frontier": AgentConfig(variant="frontier"),
     "vlfm": AgentConfig(variant="vlfm", prior=PriorTermConfig()),
+    # vlfm + instruction progress (the clause's turn scored, clause by clause): robot_nav.agent.route
+    "vlfm_route": AgentConfig(variant="vlfm_route", prior=PriorTermConfig(), route=RouteConfig()),
     # imagination variants: the term comes from robot_nav.agent.imagination_term.build_score_term(name)
     "vista": AgentConfig(variant="vista", prior=PriorTermConfig(), use_imagination=True),
     "vistav2": AgentConfig(variant="vistav2", prior=PriorTermConfig(), use_imagination=True),
@@ -176,6 +189,7 @@ class StepInfo:
     timings: StepTimings
     term_debug: tuple[object, ...] = ()  # per term: its `last_debug` of this step (None if it has none)
     localization: MatchResult | None = None  # the scan matcher's decision for this frame (None: off)
+    route: RouteState | None = None  # instruction progress at this decision (AgentConfig.route), else None
 
     @property
     def chosen(self) -> Candidate | None:
@@ -218,6 +232,11 @@ class Agent:
         self._point_term = PointGoalTerm(config.point_goal) if config.point_goal is not None else None
         if self._point_term is not None:
             terms.append(self._point_term)
+        if config.route is not None and reasoner is None:
+            raise ConfigError(f"agent variant {config.variant!r} follows instructions, needs a reasoner")
+        self._route = RouteTracker(config.route) if config.route is not None else None
+        if config.route is not None:
+            terms.append(RouteTerm(config.route))
         self.terms: tuple[ScoreTerm, ...] = tuple(terms)
         self.instruction = ""
         self._last: StepInfo | None = None
@@ -244,6 +263,8 @@ class Agent:
             self.reasoner.reset(instruction)
             parsed = getattr(self.reasoner, "parsed", None)  # LanguageReasoner: the parsed instruction
             clauses = max(1, len(getattr(parsed, "sub_instructions", ()) or ()))
+            if self._route is not None:
+                self._route.reset(route_steps(parsed) if parsed is not None else ())
         self.stop_rule.reset(clauses=clauses)
         self._travelled = 0.0  # [m] odometry path length this episode
         self._last_xy: tuple[float, float] | None = None
@@ -306,9 +327,16 @@ class Agent:
                         f"Reasoner.prior must return a finite grid of the map's shape {state.shape}, "
                         f"got {v_prior.shape}"
                     )
+        route: RouteState | None = None
+        if self._route is not None:
+            source = self.reasoner
+            evidence = source.landmark_evidence if isinstance(source, LandmarkEvidenceSource) else ()
+            route = self._route.update(obs.odom, evidence)
         t_reason = time.perf_counter()
 
-        context = ScoreContext(self._step, self.instruction, obs, state, v_prior, planner=self.planner)
+        context = ScoreContext(
+            self._step, self.instruction, obs, state, v_prior, planner=self.planner, route=route
+        )
         scoring = _Scoring(self.terms, context)
         plan: PlanResult | None = None
         term_scores = np.zeros((len(self.terms), 0))
@@ -380,6 +408,7 @@ class Agent:
             ),
             term_debug=tuple(_step_debug(t, self._step) for t in self.terms),
             localization=self.localizer.last if self.localizer is not None else None,
+            route=route,
         )
         self._step += 1
         self._last = info

@@ -34,6 +34,32 @@ class Reasoner(Protocol):
         """How confidently the goal landmark is grounded now, how far it is, and where (odom)."""
 
 
+@dataclass(frozen=True)
+class RouteStep:
+    """One thing to do on the route: a turn, landmarks to reach, or both (the turn first)."""
+
+    text: str  # the clause it comes from
+    turn: str | None  # one of TURN_ANGLES' keys, None = no turn
+    phrases: tuple[str, ...]  # landmark phrases to reach, in order of mention
+    stop: bool = False  # the clause asks the robot to stop there
+
+
+@dataclass(frozen=True)
+class RouteState:
+    """The tracker's state at one decision (for the score term and for logging)."""
+
+    index: int  # current step
+    steps: tuple[RouteStep, ...]
+    reference_heading: float  # [rad] odom heading the current step's turn is relative to
+    wanted_heading: float | None  # [rad] odom heading the turn asks for while it is pending, else None
+    step_travelled: float  # [m] driven since the current step began
+    advanced_by: str  # why the current step began: "start", "landmark", "turned", "distance"
+
+    @property
+    def step(self) -> RouteStep | None:
+        return self.steps[self.index] if self.steps else None
+
+
 @dataclass(frozen=True, eq=False)
 class ScoreContext:
     """Everything a score term may look at for one decision."""
@@ -46,6 +72,7 @@ class ScoreContext:
     planner: Planner | None = (
         None  # the agent's planner (read-only: e.g. `extend` a candidate along its path)
     )
+    route: RouteState | None = None  # instruction progress (agents with AgentConfig.route), else None
 
 
 @runtime_checkable
@@ -73,6 +100,15 @@ class FrameSource(Protocol):
         at this decision (the frame's anchor) -> (rgb (N, H, W, 3) uint8, depth (N, H, W) float32 [m], 0 =
         no return) at the robot camera's own resolution and intrinsics."""
         ...
+
+
+@runtime_checkable
+class LandmarkEvidenceSource(Protocol):
+    """Optional extra of a `Reasoner`: per landmark phrase, how clearly and how near the latest frame shows
+    it (`robot_nav.language.prior.LandmarkEvidence`; the instruction-progress tracker reads it)."""
+
+    @property
+    def landmark_evidence(self) -> tuple: ...
 
 
 @runtime_checkable

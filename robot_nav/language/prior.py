@@ -157,6 +157,16 @@ class GoalGrounding:
     region: bool = False  # the goal is a room (a region to be in, not a point to drive to)
 
 
+@dataclass(frozen=True)
+class LandmarkEvidence:
+    """How clearly, and how near, the latest frame shows one landmark phrase of the instruction."""
+
+    phrase: str  # the landmark noun phrase ("hall", "dining table")
+    confidence: float  # [-] mean of the top-k patch margins p_k / (p_k + best rival) in [0, 1]
+    distance: float  # [m] median horizontal range of the pixels where the phrase clearly wins (inf: none)
+    coverage: float  # [-] fraction of the frame's patches where the phrase wins (margin >= 0.5)
+
+
 @dataclass(frozen=True, eq=False)
 class LanguagePrior:
     """V_prior on the map's grid, plus the goal-landmark map and grounding."""
@@ -520,6 +530,7 @@ class LanguageReasoner:
         self._last: LanguagePrior | None = None
         self._last_key: tuple | None = None
         self._goal_spec: GoalSpec | None = None
+        self._evidence: tuple[LandmarkEvidence, ...] = ()
 
     @classmethod
     def from_weights(cls, path=None, config: PriorConfig | None = None) -> LanguageReasoner:
@@ -533,6 +544,7 @@ class LanguageReasoner:
         self._last_frame = (0.0, math.inf)
         self._last = None
         self._last_key = None
+        self._evidence = ()
         self.scorer.query(instruction)  # parse + encode once
         self._goal_spec = self._typed_goal(instruction) if self.config.goal_signal == "typed" else None
 
@@ -635,6 +647,9 @@ class LanguageReasoner:
                 np.sort(a.s_patch[0].ravel())[-max(1, int(0.05 * a.s_patch[0].size)) :].mean()
             )
             self._last_frame = (float(flat[-k:].mean()), _goal_range(goal, obs, self.config))
+            self._evidence = _landmark_evidence(a, self.scorer.query(instruction), obs, self.config)
+        else:
+            self._evidence = ()
         conf, dist, xy, views = self._map.best_goal(obs.odom)
         region = self._goal_spec is not None and self._goal_spec.region
         grounding = GoalGrounding(conf, dist, xy, self._last_frame[0], self._last_frame[1], views, region)
@@ -647,6 +662,13 @@ class LanguageReasoner:
         self._last = LanguagePrior(geometry, *grids, grounding, frame_score)
         self._last_key = key
         return self._last
+
+    @property
+    def landmark_evidence(self) -> tuple[LandmarkEvidence, ...]:
+        """Per landmark phrase of the instruction (goal first, then the others in order of mention): how
+        clearly and how near the latest frame shows it (() before the first frame or after a dropped one).
+        `robot_nav.agent.route` reads it to follow the instruction clause by clause."""
+        return self._evidence
 
     @property
     def goal_spec(self) -> GoalSpec | None:
@@ -702,6 +724,30 @@ def _goal_range(goal: np.ndarray, obs: Observation, cfg: PriorConfig) -> float:
     z = d[sel].astype(np.float64)
     x = (u - obs.intrinsics.cx) / obs.intrinsics.fx * z
     return float(np.median(np.hypot(x, z)))
+
+
+def _landmark_evidence(a, query, obs: Observation, cfg: PriorConfig) -> tuple[LandmarkEvidence, ...]:
+    """`LandmarkEvidence` of every landmark phrase of `query` in one frame from its alignment `a`."""
+    margins = getattr(a, "landmark_margin_patch", None)
+    if margins is None:
+        return ()
+    d = obs.depth.astype(np.float64)
+    ok = np.isfinite(d) & (d >= cfg.min_depth)
+    u = np.arange(d.shape[1], dtype=np.float64)[None, :]
+    rng = np.where(ok, np.hypot((u - obs.intrinsics.cx) / obs.intrinsics.fx * d, d), np.nan)  # (H, W)
+    out = []
+    for k, phrase in enumerate(query.phrases[: margins.shape[1]]):
+        m = margins[0, k]  # (h, w)
+        top = np.sort(m.ravel())[-min(cfg.goal_top_k, m.size) :]
+        peak = float(m.max())
+        dist = math.inf
+        if peak >= 0.5:
+            up = cv2.resize(m.astype(np.float32), d.shape[::-1], interpolation=cv2.INTER_NEAREST)
+            sel = ok & (up >= max(0.5, 0.8 * peak))
+            if sel.any():
+                dist = float(np.median(rng[sel]))
+        out.append(LandmarkEvidence(phrase, float(top.mean()), dist, float((m >= 0.5).mean())))
+    return tuple(out)
 
 
 def _demo() -> int:

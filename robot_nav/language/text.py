@@ -315,7 +315,8 @@ RELATIONS = (  # Directions.relations values: how the route relates to a landmar
 _TURN_VERBS = frozenset(
     "turn turning turned make making take taking hang hanging veer veering bear bearing swing swinging go "
     "going head heading walk walking step stepping move moving exit exiting curve curving hook hooking "
-    "keep keeping stay staying continue continuing proceed proceeding another".split()
+    "keep keeping stay staying continue continuing proceed proceeding another face facing rotate rotating "
+    "pivot pivoting".split()
 )
 _TURN_FILLERS = frozenset(
     "a an the to your slight slightly sharp sharply hard immediate quick soft first second third next "

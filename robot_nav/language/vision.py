@@ -317,6 +317,9 @@ class Alignment:
     goal_patch: np.ndarray  # (B, h, w) patch-level goal probability
     goal_margin: np.ndarray | None = None  # (B, H, W) p_goal / (p_goal + max_{k != goal} p_k) in [0, 1]
     goal_margin_patch: np.ndarray | None = None  # (B, h, w) patch-level goal margin
+    # (B, L, h, w) per landmark phrase (the query's first L phrases: goal, then the others in order of
+    # mention) p_k / (p_k + max_{j != k} p_j): where each landmark of the route clearly wins
+    landmark_margin_patch: np.ndarray | None = None
 
 
 class LanguageScorer:
@@ -399,6 +402,15 @@ class LanguageScorer:
         # > 0.5 only where the goal phrase clearly beats every other phrase; r_goal is 1 for any win)
         rival = p[:, 1:].amax(dim=1) if p.shape[1] > 1 else torch.zeros_like(p[:, 0])  # (B, h, w)
         margin = p[:, 0] / (p[:, 0] + rival).clamp_min(1e-12)  # (B, h, w)
+        L = q.num_landmarks
+        if p.shape[1] > 1:  # each landmark's best rival: the top phrase, or the runner-up where it wins
+            top2 = p.topk(2, dim=1)  # values / indices (B, 2, h, w)
+            k_idx = torch.arange(L).view(1, L, 1, 1)
+            wins = top2.indices[:, :1] == k_idx  # (B, L, h, w)
+            lm_rival = torch.where(wins, top2.values[:, 1:2], top2.values[:, :1])
+        else:
+            lm_rival = torch.zeros_like(p[:, :L])
+        lm_margin = p[:, :L] / (p[:, :L] + lm_rival).clamp_min(1e-12)  # (B, L, h, w)
         up = F.interpolate(
             torch.stack([s, goal, margin], 1), size=out_hw, mode="bilinear", align_corners=False
         )
@@ -409,6 +421,7 @@ class LanguageScorer:
             goal_patch=goal.numpy(),
             goal_margin=up[:, 2].clamp(0, 1).numpy(),
             goal_margin_patch=margin.numpy(),
+            landmark_margin_patch=lm_margin.numpy(),
         )
 
     def frame_scores(
