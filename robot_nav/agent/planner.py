@@ -38,8 +38,11 @@ S_base (higher is better), every term in metres / square metres / radians:
 
 Rollouts whose poses come closer than `robot_radius` + `clearance_margin` to an obstacle cell are dropped
 (collision), except poses on the map's trail (`MapState.trail`, the odometry path already driven) while
-`trail_exempt`; a robot already closer may move but not get closer; when that drops every rollout of a
-layer, the limit falls to `collide_fallback`. With `slow_clearance` the planned forward speed also falls
+`trail_exempt`; a robot already closer may move but not get closer ("closer" than the least clearance
+of the 2 x 2 cells around its position with `start_support`: the grid's cells are 5 cm apart, and a
+robot standing near a cell boundary would otherwise count its first 2 cm of motion into the next cell as
+getting closer, dropping every rollout); when that drops every rollout of a layer, the limit falls to
+`collide_fallback`. With `slow_clearance` the planned forward speed also falls
 with the map clearance (the limiter follows the planned speeds, so its command stream slows too).
 
     python -c "from robot_nav.agent.planner import PlannerConfig; print(PlannerConfig())"
@@ -146,6 +149,8 @@ class PlannerConfig:
     clearance_margin: float = 0.04  # [m] hard margin: rollout poses closer than robot_radius + this to an
     #                                 obstacle cell are collisions (a robot starting closer may not get
     #                                 closer); 0 = the footprint radius alone
+    start_support: bool = True  # True: the start clearance is the least of the 2 x 2 cells around the
+    #                             position (its cell alone: False); benchmarks/results/no_frontier/README.md
     trail_exempt: bool = False  # True: poses on the driven trail (MapState.trail) are never collisions (the
     #                             trail also runs past walls the body hit); False: tested like any cell
     slow_clearance: float = 0.3  # [m] if > 0, planned forward speed <= v_max * (clearance - robot_radius) /
@@ -285,6 +290,19 @@ class _Rollout:
 
 
 _NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))  # each undirected 8-neighbour edge once
+
+
+def support_min(state: MapState, grid: np.ndarray, xy: np.ndarray, fill: float = 0.0) -> float:
+    """Least value of `grid` over the 2 x 2 cells whose centres surround the odom point `xy` (the cells a
+    bilinear lookup would blend; `fill` for cells outside the map)."""
+    fx = (float(xy[0]) - state.origin[0]) / state.resolution - 0.5
+    fy = (float(xy[1]) - state.origin[1]) / state.resolution - 0.5
+    ix, iy = math.floor(fx), math.floor(fy)
+    h, w = grid.shape[:2]
+    vals = [
+        float(grid[y, x]) if 0 <= y < h and 0 <= x < w else fill for y in (iy, iy + 1) for x in (ix, ix + 1)
+    ]
+    return min(vals)
 
 
 class Planner:
@@ -678,6 +696,8 @@ class Planner:
         # colliding = closer to an obstacle cell than the footprint radius; a robot already that close may
         # move but not get closer
         start_clear = float(state.sample(state.clearance, start[None, :2], fill=1e6)[0])
+        if cfg.start_support:
+            start_clear = min(start_clear, support_min(state, state.clearance, start[:2], fill=1e6))
         collide_below = min(self.robot_radius + cfg.clearance_margin, start_clear - 1e-6)
         n_scored = 0
         empty = np.zeros(0)

@@ -96,6 +96,7 @@ class AgentRecorder:
         self.rec.stream.send_blueprint(agent_blueprint())
         self.every = max(1, int(every))
         self._mode: str | None = None
+        self._route_index: int | None = None  # route step last logged as an event
         # (decision step due, tau, imagined rgb) of the chosen candidate, compared with the real view then
         self._pending: list[tuple[int, int, np.ndarray]] = []
         self._imagination_config_logged = False
@@ -184,6 +185,18 @@ class AgentRecorder:
         rec.log_scalar("agent/goal/confidence", info.goal.confidence)
         if math.isfinite(info.goal.distance):
             rec.log_scalar("agent/goal/distance", info.goal.distance)
+        route = getattr(info, "route", None)
+        if route is not None and route.steps:  # instruction progress: the clause being followed
+            rec.log_scalar("agent/route/step", float(route.index))
+            if route.index != self._route_index:
+                st = route.steps[route.index]
+                turn = f", turn {st.turn}" if st.turn else ""
+                lms = f", reach {' / '.join(st.phrases)}" if st.phrases else ""
+                rec.log_event(
+                    f"step {info.step}: route step {route.index + 1}/{len(route.steps)} ({route.advanced_by})"
+                    f": {st.text!r}{turn}{lms}"
+                )
+                self._route_index = route.index
         mode = info.mode.value
         if mode != self._mode:
             extra = f" ({info.stop.reason.value})" if info.action.stop else ""

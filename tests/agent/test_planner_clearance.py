@@ -120,3 +120,25 @@ def test_clearance_options_are_validated() -> None:
             PlannerConfig(**kw)
     default = PlannerConfig()  # measured on val_seen: benchmarks/results/collisions/README.md
     assert (default.clearance_margin, default.trail_exempt, default.slow_clearance) == (0.04, False, 0.3)
+
+
+def test_support_min_is_the_least_of_the_four_cells_around_the_point() -> None:
+    from robot_nav.agent.planner import support_min
+
+    start = Pose2D(3.2, 1.5, 0.0)
+    state = gap_state(start)
+    grid = state.clearance
+    iy, ix = (int(v) for v in state.world_to_cell(np.array([3.2, 0.4])))
+    cx = state.origin[0] + (ix + 0.5) * RES  # centre of that cell
+    cy = state.origin[1] + (iy + 0.5) * RES
+    # a point up-right of the centre lies between this cell and its +x, +y neighbours
+    got = support_min(state, grid, np.array([cx + 0.01, cy + 0.01]))
+    assert got == pytest.approx(float(grid[iy : iy + 2, ix : ix + 2].min()))
+    got = support_min(state, grid, np.array([cx - 0.01, cy - 0.01]))
+    assert got == pytest.approx(float(grid[iy - 1 : iy + 1, ix - 1 : ix + 1].min()))
+    # outside the map: the fill
+    assert support_min(state, grid, np.array([1e4, 1e4]), fill=7.0) == 7.0
+    # never above the point's own cell (what the planner's start test read before)
+    for dx, dy in ((0.02, -0.02), (-0.024, 0.024), (0.0, 0.0)):
+        xy = np.array([cx + dx, cy + dy])
+        assert support_min(state, grid, xy) <= float(state.sample(grid, xy[None])[0]) + 1e-9

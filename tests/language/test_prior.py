@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -443,3 +444,29 @@ def test_reasoner_prior_grids_are_read_only_and_not_rewritten(monkeypatch):
     before = held.copy()
     m.integrate(s, goal, depth, INTR, T_BC, Pose2D(0.3, 0, 0.2))  # fuse makes new grids
     assert m.value is not held and held.tobytes() == before.tobytes()
+
+
+def test_landmark_evidence_says_which_phrase_the_frame_shows_and_how_near(hash_encoder):
+    # left half of the view shows "sofa", right half "bed"; depth 1.5 m everywhere
+    from robot_nav.language.vision import LanguageScorer, ReasonerWeightsMeta, VisionConfig
+
+    emb = hash_encoder.encode(["sofa", "bed"])
+    meta = ReasonerWeightsMeta(VisionConfig(), ("sofa", "bed", "wall", "floor"), ("bedroom", "kitchen"))
+    scorer = LanguageScorer(_FeatureModel(emb[0], emb[1]), meta, hash_encoder)
+    r = LanguageReasoner(scorer)
+    text = "walk past the sofa and stop at the bed"
+    r.reset(text)
+    assert r.landmark_evidence == ()  # nothing seen yet
+    a = scorer.align(np.zeros((1, 64, 64, 3), np.uint8), text)
+    # the goal's landmark margin is the goal margin
+    np.testing.assert_allclose(a.landmark_margin_patch[:, 0], a.goal_margin_patch, atol=1e-6)
+    r.goal_confidence(text, _obs(Pose2D(0, 0, 0)), GEO)
+    ev = {e.phrase: e for e in r.landmark_evidence}
+    assert set(ev) == {"bed", "sofa"}
+    for e in ev.values():
+        assert e.confidence > 0.9 and 0.4 < e.coverage < 0.6
+        assert 1.5 <= e.distance < 2.0  # depth 1.5 m; off-axis pixels are a little farther
+    # a dropped frame carries no evidence
+    dropped = dataclasses.replace(_obs(Pose2D(0, 0, 0), 1.0), frame_ok=False)
+    r.goal_confidence(text, dropped, GEO)
+    assert r.landmark_evidence == ()
