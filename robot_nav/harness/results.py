@@ -140,7 +140,7 @@ class RunResult:
     seed: int  # [-]
     metrics: EpisodeMetrics | None  # None without an episode (no goal)
     stopped: bool  # the agent called STOP
-    stop_reason: str
+    stop_reason: str  # StopReason value; "step_limit" also when the run's --max-steps ended the episode
     steps: int  # [decisions] incl. STOP
     collisions: int  # [-] collision events (simulator)
     odometry_error_m: float  # [m] final |odometry - ground truth|

@@ -129,6 +129,14 @@ def _point_goal(
     return (rel.x, rel.y)
 
 
+def _stop_reason(stopped: bool, reason: StopReason, steps: int, max_steps: int) -> str:
+    """The recorded stop reason: the agent's own when it stopped, `step_limit` when the run's step limit
+    ended the episode first (the same reason the stop rule gives at its own limit), else `none`."""
+    if not stopped and steps >= max_steps:
+        return StopReason.STEP_LIMIT.value
+    return reason.value
+
+
 def _guard_snapshot(driver: Any) -> Any:
     """A copy of a GuardedRobot's counters (GuardStats is mutable)."""
     stats = driver.stats
@@ -289,9 +297,9 @@ def execute_run(
             seed=config.seed,
             metrics=metrics,
             stopped=trace.stopped,
-            stop_reason=trace.stop_reason.value
-            if hasattr(trace.stop_reason, "value")
-            else str(trace.stop_reason),
+            stop_reason=_stop_reason(
+                trace.stopped, StopReason(trace.stop_reason), trace.n_steps, config.max_steps
+            ),
             steps=trace.n_steps,
             collisions=collisions,
             odometry_error_m=odom_err,

@@ -65,6 +65,30 @@ def test_run_free_instruction_writes_json_and_readable_rrd(tmp_path: Path) -> No
         assert entity in text, entity
 
 
+def test_run_that_ends_at_max_steps_reports_the_step_limit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`--max-steps` ending the episode is the step limit (as the stop rule's own limit records it), not
+    "none"; in the printed summary and in the JSON."""
+    argv = ["run", "--scene", "test_room", "--instruction", "walk to the bed", "--variant", "frontier"]
+    argv += ["--max-steps", "2", "--no-grounding", "--no-progress", "--json", str(tmp_path / "r.json")]
+    assert main(argv) == 0
+    head = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("run:"))
+    assert "(2 steps, stop: step_limit," in head
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert data["stop_reason"] == "step_limit" and data["stopped"] is False and data["steps"] == 2
+
+
+def test_stop_reason_is_the_agents_own_unless_the_run_limit_ended_it() -> None:
+    from robot_nav.agent.stop import StopReason
+    from robot_nav.harness.run import _stop_reason
+
+    assert _stop_reason(False, StopReason.NONE, 5, 5) == "step_limit"
+    assert _stop_reason(True, StopReason.GOAL_GROUNDED, 5, 5) == "goal_grounded"  # STOP on the last step
+    assert _stop_reason(True, StopReason.NO_FRONTIER, 3, 5) == "no_frontier"
+    assert _stop_reason(False, StopReason.NONE, 3, 5) == "none"  # ended otherwise (a real-time tick limit)
+
+
 def test_default_episode_is_a_shipped_procedural_one() -> None:
     ep = default_episode(DEFAULT_SPLIT)
     assert ep.task == "r2r" and ep.scene_id.startswith("proc_")
@@ -92,6 +116,7 @@ def test_run_episode_has_metrics(tmp_path: Path) -> None:
     assert res.episode_id == ep.episode_id and res.task == "r2r"
     m = res.metrics
     assert m is not None and m.steps == 3 and m.success == 0.0  # the step limit is not a STOP call
+    assert res.stop_reason == "step_limit" and not res.stopped
     assert m.ne > 0 and m.geodesic_start > 0
     data = json.loads((tmp_path / "r.json").read_text())
     for key in ("success", "spl", "ne", "tl", "osr", "ndtw", "sdtw", "success_1m", "collisions", "steps"):
