@@ -30,8 +30,13 @@ def _json(rel: str) -> Any:
     return json.loads((RESULTS / rel).read_text())
 
 
+def _num(x: Any, spec: str = ".2f") -> str:
+    """`x` formatted; "–" for a value a summary holds as null (not a finite number) or NaN (older files)."""
+    return "–" if x is None or x != x else format(x, spec)
+
+
 def _ci(d: dict[str, Any], mean: str = "mean_diff") -> str:
-    return f"{d[mean]:+.2f} [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]"
+    return f"{_num(d[mean], '+.2f')} [{_num(d['ci_low'], '+.2f')}, {_num(d['ci_high'], '+.2f')}]"
 
 
 @dataclass(frozen=True)
@@ -256,7 +261,7 @@ def _ceilings() -> str:
     parts = []
     for v in ("vlfm", "pointgoal"):
         m = t[v]["metrics"]
-        parts.append(f"{v} SR {m['success']['mean']:.2f} (oracle stop {m['osr']['mean']:.2f})")
+        parts.append(f"{v} SR {_num(m['success']['mean'])} (oracle stop {_num(m['osr']['mean'])})")
     return "; ".join(parts) + f" (n {t['vlfm']['n_ok']})"
 
 

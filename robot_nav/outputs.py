@@ -15,7 +15,9 @@ nothing else is created. The CLI (`robot_nav.cli.main`) runs it on every output 
 
 `write_text_atomic` writes a file through a temporary sibling and `os.replace`, so a reader (or a crash)
 never sees half a file; `dumps_strict` is `json.dumps` with non-finite floats written as null (strict
-JSON parsers reject the NaN / Infinity tokens Python writes by default).
+JSON parsers reject the NaN / Infinity tokens Python writes by default). `finite_json` is that conversion
+alone: a reader applies it to what `json.loads` returned from a file written before (NaN / Infinity tokens,
+which Python reads) to see null there, as in a file written now.
 """
 
 from __future__ import annotations
@@ -103,18 +105,23 @@ def write_text_atomic(path: str | os.PathLike[str], text: str) -> Path:
     return p
 
 
-def _finite(obj: Any) -> Any:
+def finite_json(obj: Any) -> Any:
+    """`obj` (JSON-like: dicts, lists, tuples, numbers, numpy scalars) with every non-finite float (NaN,
+    +-inf) replaced by None; tuples become lists, everything else is returned as is."""
     if isinstance(obj, float):
         return obj if math.isfinite(obj) else None
     if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
+        return {k: finite_json(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
+        return [finite_json(v) for v in obj]
     if hasattr(obj, "item") and hasattr(obj, "dtype") and getattr(obj, "ndim", 1) == 0:  # numpy scalar
-        return _finite(obj.item())
+        return finite_json(obj.item())
     return obj
 
 
 def dumps_strict(obj: Any, **kwargs: Any) -> str:
     """`json.dumps` that never writes the non-JSON tokens NaN / Infinity: non-finite floats become null."""
-    return json.dumps(_finite(obj), allow_nan=False, **kwargs)
+    return json.dumps(finite_json(obj), allow_nan=False, **kwargs)
+
+
+__all__ = ["KINDS", "check_output", "dumps_strict", "finite_json", "write_text_atomic"]

@@ -17,6 +17,8 @@ import json
 import sys
 from pathlib import Path
 
+from robot_nav.outputs import finite_json
+
 # fields that depend on the machine or the code version, not on what the robot did
 VOLATILE = frozenset({"wall_time_s", "sim_time_s", "latency", "step_times", "code_sha"})
 # wall-clock timings inside a field: (field, key)
@@ -32,10 +34,12 @@ def _strip(rec: dict) -> dict:
 
 
 def load(path: Path) -> dict[tuple[str, str], dict]:
+    """(episode_id, variant) -> record; NaN / Infinity of files written before results.jsonl was strict JSON
+    read as null, as written now (and NaN would never compare equal to itself)."""
     out = {}
     for line in path.read_text().splitlines():
         if line.strip():
-            rec = _strip(json.loads(line))
+            rec = _strip(finite_json(json.loads(line)))
             out[(rec["episode_id"], rec["variant"])] = rec
     return out
 

@@ -14,6 +14,10 @@ Files in `--out`:
   agent latency (median / p95), counts of failed episodes, and the resolved config.
 - `results.md`: the same as Markdown tables.
 
+Both JSON files are strict JSON: a value that is not a finite number (the NE of an episode whose goal is
+unreachable, the mean of a metric no episode defines) is null. Files written with NaN / Infinity tokens
+still load: `read_results` turns those into null too.
+
 Per-episode seeds are `episode_seed(split, episode_id, variant, base_seed)` (SHA-256), so results do not
 depend on the worker count or the order episodes finish in. Episodes are chosen deterministically: per task,
 the split's episodes interleaved across scenes (first episode of every scene, then the second, ...), and N
@@ -53,6 +57,7 @@ from robot_nav.harness.progress import tick as _tick
 from robot_nav.harness.results import finite_or_none as _finite
 from robot_nav.harness.run import RunHooks, execute_run
 from robot_nav.optional import import_ray
+from robot_nav.outputs import dumps_strict, finite_json
 from robot_nav.robot.spec import RobotConfig
 from robot_nav.sim.config import SimConfig
 from robot_nav.tasks.episodes import Episode
@@ -286,7 +291,7 @@ def read_results(path: Path, repair: bool = False) -> list[dict[str, Any]]:
         if not line.strip():
             continue
         try:
-            rec = json.loads(line)
+            rec = finite_json(json.loads(line))  # NaN / Infinity of older files: null, as written now
             _key(rec)
         except (json.JSONDecodeError, KeyError, TypeError) as exc:
             if n == len(lines):  # a torn final write that happened to end in a newline byte
@@ -316,7 +321,7 @@ class ResultWriter:
         self._fh = open(self.path, "a", encoding="utf-8")  # closed in close()
 
     def write(self, record: dict[str, Any]) -> None:
-        self._fh.write(json.dumps(record, separators=(",", ":"), allow_nan=True) + "\n")
+        self._fh.write(dumps_strict(record, separators=(",", ":")) + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())
 
@@ -634,7 +639,7 @@ def finish_eval(plan: EvalPlan, n_run: int, t0: float) -> EvalResult:
     config, out = plan.config, plan.out_dir
     selected = plan.selected_records()
     summary = summarize(selected, config.variants, plan.resolved)
-    (out / SUMMARY_FILE).write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
+    (out / SUMMARY_FILE).write_text(dumps_strict(summary, indent=2) + "\n")
     (out / TABLE_FILE).write_text(markdown_table(summary))
     n_failed = sum(1 for r in selected if r.get("status") != "ok")
     n_pairs = len(plan.episodes) * len(config.variants)
@@ -852,11 +857,23 @@ def _counts(values: Iterable[Any]) -> dict[str, int]:
     return dict(sorted(c.items()))
 
 
-def format_stat(stat: dict[str, Any] | None, digits: int = 2) -> str:
-    """`mean [ci_low, ci_high]` of an aggregate() statistic; "–" when it has no finite mean."""
-    if not stat or stat.get("n", 0) == 0 or stat.get("mean") is None or not math.isfinite(stat["mean"]):
+def _is_finite(x: Any) -> bool:
+    """A finite number (not None, as a summary read back from JSON has for NaN / inf)."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def format_stat(stat: dict[str, Any] | None, digits: int = 2, mean: str = "mean", sign: bool = False) -> str:
+    """`mean [ci_low, ci_high]` of an aggregate() statistic (`mean`: the key of the mean, e.g. "mean_diff"
+    of a paired difference; `sign`: with a + sign); "–" when it has no finite mean (NaN or null), the mean
+    alone when its CI is not finite."""
+    if not stat or not stat.get("n") or not _is_finite(stat.get(mean)):
         return "–"
-    return f"{stat['mean']:.{digits}f} [{stat['ci_low']:.{digits}f}, {stat['ci_high']:.{digits}f}]"
+    f = f"{'+' if sign else ''}.{digits}f"
+    text = format(stat[mean], f)
+    lo, hi = stat.get("ci_low"), stat.get("ci_high")
+    if not (_is_finite(lo) and _is_finite(hi)):
+        return text
+    return f"{text} [{format(lo, f)}, {format(hi, f)}]"
 
 
 # oracle-stop row: table column -> the metric read for it (SR: had it stopped at its closest point = OSR)
@@ -919,11 +936,7 @@ def markdown_table(summary: dict[str, Any]) -> str:
             for v, p in block["paired_vs_first"].items():
                 cells = [v, str(p["n"])]
                 for _, f in TABLE_METRICS:
-                    d = p["diff"].get(f)
-                    if d is None or d["n"] == 0 or not math.isfinite(d["mean_diff"]):
-                        cells.append("–")
-                    else:
-                        cells.append(f"{d['mean_diff']:+.2f} [{d['ci_low']:+.2f}, {d['ci_high']:+.2f}]")
+                    cells.append(format_stat(p["diff"].get(f), mean="mean_diff", sign=True))
                 lines.append("| " + " | ".join(cells) + " |")
         pose_lines = []
         for v, e in block["variants"].items():

@@ -18,7 +18,6 @@ paired difference to the nominal run of the same variant on the episodes both fi
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,6 +35,7 @@ from robot_nav.harness.evaluate import (
 )
 from robot_nav.harness.progress import progress_bar, tick
 from robot_nav.harness.results import finite_or_none
+from robot_nav.outputs import dumps_strict
 from robot_nav.sim.faults import FAULT_NAMES, FaultSpec, fault_info
 from robot_nav.tasks.metrics import EpisodeMetrics, aggregate, compare_paired
 
@@ -143,7 +143,7 @@ def run_robustness(config: RobustnessConfig) -> RobustnessResult:
     for c in conds:
         finish_eval(plans[c.name], 0, t0)
     summary = summarize_robustness(config, conds, plans)
-    (out / JSON_FILE).write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
+    (out / JSON_FILE).write_text(dumps_strict(summary, indent=2) + "\n")
     (out / TABLE_FILE).write_text(robustness_table(summary))
     n_failed = sum(
         sum(e["n_failed"] for e in row["variants"].values()) for row in summary["conditions"].values()

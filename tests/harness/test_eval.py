@@ -19,11 +19,14 @@ from robot_nav.harness.evaluate import (
     SUMMARY_FILE,
     TABLE_FILE,
     EvalConfig,
+    ResultWriter,
+    markdown_table,
     plan_eval,
     read_results,
     run_eval,
     select_episodes,
     selected_episodes,
+    summarize,
 )
 from robot_nav.tasks.splits import split_episodes as load_split_episodes
 
@@ -69,6 +72,15 @@ def _cfg(out: Path, episodes, **kw) -> EvalConfig:
 
 def _lines(out: Path) -> list[dict]:
     return [json.loads(x) for x in (out / RESULTS_FILE).read_text().splitlines()]
+
+
+def _strict(text: str) -> object:
+    """`json.loads` that refuses the non-JSON tokens NaN / Infinity / -Infinity."""
+
+    def refuse(token: str) -> None:
+        raise ValueError(f"not strict JSON: {token}")
+
+    return json.loads(text, parse_constant=refuse)
 
 
 def _strip(rec: dict) -> dict:
@@ -330,3 +342,87 @@ def test_pointgoal_gets_no_language_reasoner_even_with_grounding() -> None:
     assert agent.reasoner is None and grounding == "none" and not loaded
     assert any("point goal" in n for n in notes)
     assert "pointgoal" not in preferred_variants()  # never the "best available" default of `run`
+
+
+def _record(episode_id: str, ne: float, odometry_error_m: float, variant: str = "frontier") -> dict:
+    """A minimal ok eval record (the fields summarize reads)."""
+    zeros = dict.fromkeys(("success", "spl", "osr", "success_1m", "spl_1m", "osr_1m", "oracle_spl"), 0.0)
+    metrics = dict(episode_id=episode_id, task="r2r", ne=ne, oracle_ne=ne, tl=1.0, ndtw=None, sdtw=None)
+    metrics.update(zeros, geodesic_start=5.0, collisions=0, steps=3)
+    return dict(
+        episode_id=episode_id,
+        variant=variant,
+        task="r2r",
+        status="ok",
+        error=None,
+        metrics=metrics,
+        steps=3,
+        stop_reason="step_limit",
+        step_times=[0.01, 0.02, 0.03],
+        wall_time_s=1.0,
+        odometry_error_m=odometry_error_m,
+        pose_error_m=odometry_error_m,
+    )
+
+
+def test_results_and_summary_are_strict_json_non_finite_values_null(tmp_path: Path) -> None:
+    """NaN / inf in a record (an unreachable goal's NE, no ground truth) are written as null; summarize
+    aggregates over the defined values; a metric no episode defines is a null mean in summary.json and
+    "–" in the table made from it."""
+    path = tmp_path / RESULTS_FILE
+    writer = ResultWriter(path)
+    writer.write(_record("a", float("inf"), float("nan")))
+    writer.write(_record("b", 2.0, 0.5))
+    writer.write(_record("c", 4.0, 0.25))
+    writer.close()
+    lines = path.read_text().splitlines()
+    assert [_strict(x)["metrics"]["ne"] for x in lines] == [None, 2.0, 4.0]
+    assert _strict(lines[0])["odometry_error_m"] is None
+    recs = read_results(path)
+    assert recs[0]["metrics"]["ne"] is None and recs[0]["odometry_error_m"] is None
+    summary = summarize(recs, ["frontier"], {"split": "val_unseen", "episode_ids": ["a", "b", "c"]})
+    e = summary["tasks"]["r2r"]["variants"]["frontier"]
+    assert e["metrics"]["ne"]["n"] == 2 and e["metrics"]["ne"]["mean"] == pytest.approx(3.0)
+    assert e["pose_error"]["odometry_m"] == pytest.approx(0.375)  # the null one is not a median input
+    from robot_nav.outputs import dumps_strict
+
+    loaded = _strict(dumps_strict(summary, indent=2))
+    ndtw = loaded["tasks"]["r2r"]["variants"]["frontier"]["metrics"]["ndtw"]
+    assert ndtw["n"] == 0 and ndtw["mean"] is None and ndtw["ci_low"] is None
+    table = markdown_table(loaded)  # the table also reads a summary back from its file
+    row = next(line for line in table.splitlines() if line.startswith("| frontier |"))
+    assert "| 3.00 [2.00, 4.00] |" in row  # NE over the two defined episodes
+
+
+def test_paired_differences_read_back_as_null_show_a_dash() -> None:
+    diff = {
+        "success": {"mean_diff": None, "ci_low": None, "ci_high": None, "n": 2},
+        "spl": {"mean_diff": 0.25, "ci_low": -0.5, "ci_high": 1.0, "n": 2},
+    }
+    paired = {"vlfm": {"vs": "frontier", "n": 2, "diff": diff}}
+    summary = {
+        "variants": ["frontier", "vlfm"],
+        "config": {},
+        "tasks": {"r2r": {"variants": {}, "paired_vs_first": paired}},
+    }
+    row = next(line for line in markdown_table(summary).splitlines() if line.startswith("| vlfm | 2 |"))
+    assert row.startswith("| vlfm | 2 | – | +0.25 [-0.50, +1.00] |")
+
+
+def test_resume_reads_an_older_results_file_with_nan_as_null(tmp_path: Path, episodes) -> None:
+    """A results.jsonl written with NaN / Infinity tokens (before it was strict JSON) resumes: its pairs
+    are skipped, and the summary rewritten from it is strict JSON with those values null."""
+    out = tmp_path / "ev"
+    run_eval(_cfg(out, episodes[:1]))
+    rec = json.loads((out / RESULTS_FILE).read_text())
+    rec["metrics"]["ne"], rec["odometry_error_m"] = float("nan"), float("inf")
+    (out / RESULTS_FILE).write_text(json.dumps(rec, allow_nan=True) + "\n")  # the older writer
+    assert "NaN" in (out / RESULTS_FILE).read_text()
+    [back] = read_results(out / RESULTS_FILE)
+    assert back["metrics"]["ne"] is None and back["odometry_error_m"] is None
+    res = run_eval(_cfg(out, episodes[:1]))
+    assert (res.n_run, res.n_skipped) == (0, 1)
+    summary = _strict((out / SUMMARY_FILE).read_text())
+    ne = summary["tasks"]["r2r"]["variants"]["frontier"]["metrics"]["ne"]
+    assert ne["n"] == 0 and ne["mean"] is None
+    assert "| frontier | 1 |" in (out / TABLE_FILE).read_text()

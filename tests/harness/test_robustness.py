@@ -38,6 +38,10 @@ def _cfg(out: Path, episodes, **kw) -> RobustnessConfig:
     return RobustnessConfig(eval=eval_cfg(out, episodes, max_steps=STEPS), **kw)
 
 
+def _refuse(token: str) -> None:
+    raise ValueError(f"not strict JSON: {token}")
+
+
 def test_every_fault_has_two_valid_table_levels() -> None:
     for info in FAULTS:
         assert len(info.table_levels) == 2, info.name
@@ -78,7 +82,7 @@ def test_robustness_runs_conditions_pairs_them_and_resumes(tmp_path: Path, episo
         assert len(recs) == len(episodes)
         assert all(r["faults"] == [str(f) for f in c.faults] for r in recs)
         assert all(r["limit_violations"] == 0 and r["commands"] == STEPS for r in recs)
-    summary = json.loads((out / JSON_FILE).read_text())
+    summary = json.loads((out / JSON_FILE).read_text(), parse_constant=_refuse)  # strict JSON
     rows = summary["conditions"]
     assert list(rows) == [NOMINAL, "stuck_wheel=0", "late_obstacle=10"]
     assert rows[NOMINAL]["variants"]["frontier"]["paired_vs_nominal"] is None
