@@ -8,6 +8,7 @@ from collections.abc import Sequence
 
 import numpy as np
 import pytest
+from t_world import CAM, INTR, LIMITS, T_WORLD, make_robot
 
 from robot_nav.agent import (
     VARIANTS,
@@ -15,7 +16,6 @@ from robot_nav.agent import (
     AgentConfig,
     Candidate,
     GoalSignal,
-    PlannerLimits,
     Reasoner,
     ScoreContext,
     ScoreTerm,
@@ -26,28 +26,8 @@ from robot_nav.agent import (
 )
 from robot_nav.errors import ConfigError
 from robot_nav.mapping import MapState
-from robot_nav.mapping.synthetic import SegmentWorld, SegmentWorldRobot, forward_camera
-from robot_nav.robot.types import CameraIntrinsics, Observation, Pose2D
-
-INTR = CameraIntrinsics.from_hfov(128, 128, 79.0)
-CAM = forward_camera(0.6)
-LIMITS = PlannerLimits(v_max=0.5, omega_max=2.0, control_dt=0.1, a_max=1.0, robot_radius=0.2)
-# T-shaped world: start in the stem, branches to the left (y > 0) and right (y < 0) in odom.
-T_WORLD = SegmentWorld.from_polylines(
-    [
-        [
-            (-1.0, -0.8),
-            (3.0, -0.8),
-            (3.0, -6.0),
-            (4.8, -6.0),
-            (4.8, 6.0),
-            (3.0, 6.0),
-            (3.0, 0.8),
-            (-1.0, 0.8),
-        ],
-        [(-1.0, -0.8), (-1.0, 0.8)],
-    ]
-)
+from robot_nav.mapping.synthetic import SegmentWorld, SegmentWorldRobot
+from robot_nav.robot.types import Observation, Pose2D
 
 
 class SideReasoner:
@@ -71,10 +51,6 @@ class SideReasoner:
             return GoalSignal.none()
         d = math.dist((obs.odom.x, obs.odom.y), self.goal_xy)
         return GoalSignal(0.9 if d < 4.0 else 0.0, d, self.goal_xy if d < 4.0 else None)
-
-
-def make_robot(start: Pose2D | None = None, **kw) -> SegmentWorldRobot:
-    return SegmentWorldRobot(T_WORLD, INTR, CAM, start or Pose2D(0.0, 0.0, 0.0), radius=0.2, **kw)
 
 
 def test_registry_and_protocols() -> None:

@@ -6,13 +6,13 @@ import math
 
 import numpy as np
 import pytest
+from t_world import LIMITS, make_robot
 
 from robot_nav.agent import (
     VARIANTS,
     Agent,
     AgentConfig,
     Candidate,
-    PlannerLimits,
     PointGoalConfig,
     PointGoalTerm,
     StepMode,
@@ -20,32 +20,11 @@ from robot_nav.agent import (
     run_episode,
 )
 from robot_nav.errors import ConfigError
-from robot_nav.mapping.synthetic import SegmentWorld, SegmentWorldRobot, forward_camera
-from robot_nav.robot.types import CameraIntrinsics, Pose2D
-
-INTR = CameraIntrinsics.from_hfov(128, 128, 79.0)
-CAM = forward_camera(0.6)
-LIMITS = PlannerLimits(v_max=0.5, omega_max=2.0, control_dt=0.1, a_max=1.0, robot_radius=0.2)
-# T-shaped world: start in the stem, branches to the left (y > 0) and right (y < 0)
-T_WORLD = SegmentWorld.from_polylines(
-    [
-        [
-            (-1.0, -0.8),
-            (3.0, -0.8),
-            (3.0, -6.0),
-            (4.8, -6.0),
-            (4.8, 6.0),
-            (3.0, 6.0),
-            (3.0, 0.8),
-            (-1.0, 0.8),
-        ],
-        [(-1.0, -0.8), (-1.0, 0.8)],
-    ]
-)
+from robot_nav.mapping.synthetic import SegmentWorldRobot
 
 
 def _robot() -> SegmentWorldRobot:
-    return SegmentWorldRobot(T_WORLD, INTR, CAM, Pose2D(0.0, 0.0, 0.0), radius=0.2, seed=3)
+    return make_robot(seed=3)
 
 
 @pytest.mark.parametrize("goal", [(3.9, 4.5), (3.9, -4.5)])
