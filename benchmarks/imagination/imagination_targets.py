@@ -8,12 +8,12 @@
 Closed-loop SR needs hundreds of episodes to show a small effect; this asks the sharper question at every
 decision. vistav2 runs with `--imagination-selection per_target` (the best candidate of every target is
 imagined; at the shipped l1 = 1 the term almost never changes the target, so the robot drives like vlfm)
-through the ordinary eval machinery (`plan_eval` / `run_job`: same episodes and seeds as `robot-nav eval`,
-results.jsonl with the usual records, resumable). A step hook records, per imagined decision and per target
-the term saw: the pre-score (S_base + V_prior, best candidate of the target), the imagination term's raw
-value and gate of each of its imagined candidates, the planner's path length to the target, and the
-ground-truth geodesic distance from the target to the goal (the target mapped from the agent's frame into
-the world through the robot's true pose). Oracle cost of a target = path length + geodesic to goal.
+through the ordinary eval machinery (`robot_nav.harness.probe.run_probe_eval`: same episodes and seeds as
+`robot-nav eval`, results.jsonl with the usual records, resumable). The probe records, per imagined decision
+and per target the term saw: the pre-score (S_base + V_prior, best candidate of the target), the imagination
+term's raw value and gate of each of its imagined candidates, the planner's path length to the target, and
+the ground-truth geodesic distance from the target to the goal (the target mapped from the agent's frame
+into the world through the robot's true pose). Oracle cost of a target = path length + geodesic to goal.
 
 Reported over decisions with >= 2 targets whose geodesic is defined: regret [m] (oracle cost of the chosen
 target minus the best target's) and top-1 agreement with the oracle for choosing by
@@ -33,7 +33,6 @@ import argparse
 import json
 import math
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -108,21 +107,17 @@ def novelty(d: Any, map_state: Any, map_range: float = math.inf) -> dict[str, An
             "novel_cells_in_range": int((seen & near & ~explored).sum()), "camera_ahead_m": far}  # fmt: skip
 
 
-def work(job: Any) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """One episode in a worker: the eval record and the probed decisions."""
-    from robot_nav.harness.evaluate import run_job
-    from robot_nav.harness.run import RunHooks
-    from robot_nav.tasks.metrics import goal_distance_fn, metric_grid
+def make_probe(job: Any) -> Any:
+    """One episode's decision probe (`robot_nav.harness.probe`): `probe` at every decision."""
+    from robot_nav.harness.probe import Probe, ProbeStep
 
-    rows: list[dict[str, Any]] = []
-    dist_fn = goal_distance_fn(metric_grid(job.episode.scene_id), job.episode.goals_xy())
+    del job  # the same probe for every episode
 
-    def hook(sim: Any, agent: Any, info: Any) -> None:
-        row = probe(sim, info, dist_fn, agent.mapper.config.max_range)
-        if row is not None:
-            rows.append(row)
+    def on_decision(step: ProbeStep) -> dict[str, Any] | None:
+        ctx = step.context
+        return probe(ctx.sim, step.info, step.goal_distance, ctx.agent.mapper.config.max_range)
 
-    return run_job(job, RunHooks(on_step=lambda ctx, info: hook(ctx.sim, ctx.agent, info))), rows
+    return Probe(on_decision)
 
 
 # ------------------------------------------------------------------------------------------ analysis
@@ -344,7 +339,8 @@ def main(argv: list[str] | None = None) -> int:
     dec_path = out / DECISIONS_FILE
     if not args.summary_only:
         from robot_nav.harness.config import ImaginationOptions
-        from robot_nav.harness.evaluate import EvalConfig, ResultWriter, execute_jobs, finish_eval, plan_eval
+        from robot_nav.harness.evaluate import EvalConfig
+        from robot_nav.harness.probe import run_probe_eval
 
         config = EvalConfig(
             split=args.split,
@@ -358,17 +354,7 @@ def main(argv: list[str] | None = None) -> int:
             imagination_options=ImaginationOptions(selection=args.selection),
             progress=False,
         )
-        plan = plan_eval(config)
-        jobs = list(plan.jobs)  # pairs without a record (their decisions, if any, are replaced)
-        writer = ResultWriter(plan.results_path)
-        t0 = time.perf_counter()
-        for job, (rec, rows) in execute_jobs(jobs, config, plan.results_path, worker=work):
-            with dec_path.open("a") as f:  # before the record: a pair is skipped only once both exist
-                f.write(json.dumps({"episode_id": job.episode.episode_id, "decisions": rows}) + "\n")
-            writer.write(rec)
-            print(f"{job.episode.episode_id}: {rec.get('status')} {len(rows)} decisions", flush=True)
-        writer.close()
-        finish_eval(plan, len(jobs), t0)
+        run_probe_eval(config, make_probe, dec_path)  # pairs without a record (their decisions are replaced)
     summary = summarise(read_decisions(dec_path))
     command = " ".join(["python", "benchmarks/imagination/imagination_targets.py", *(argv or sys.argv[1:])])
     old_path = out / "targets.json"

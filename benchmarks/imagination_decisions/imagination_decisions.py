@@ -6,15 +6,15 @@
     python $S --out $R/val_unseen --summary-only --tuned $R/val_seen/decisions.json
 
 The agent drives closed loop with the planner's own choice (vistav2 with l1 = 0, so every decision is
-vlfm's) through the ordinary eval machinery (`plan_eval` / `run_job`, the eval's episodes and seeds,
-resumable). At every decision the imagination term acts where the target is chosen (`layer = "first"`: the
-best candidate of each of the K = 8 best targets, extended along its path to the final layer's 8 actions)
-twice, on the same state: with the world model's frames (the term the agent carries) and with the true
-frames at the same imagined camera poses (a second term with `frames = "oracle"`, added by the RunHooks'
-`on_start` and given a `SimFrameSource`). Neither changes the decision (l1 = 0): this is a probe, so
-every rule is judged on the same states.
+vlfm's) through the ordinary eval machinery (`robot_nav.harness.probe.run_probe_eval`, the eval's episodes
+and seeds, resumable). At every decision the imagination term acts where the target is chosen
+(`layer = "first"`: the best candidate of each of the K = 8 best targets, extended along its path to the
+final layer's 8 actions) twice, on the same state: with the world model's frames (the term the agent
+carries) and with the true frames at the same imagined camera poses (a second term with
+`frames = "oracle"`, added by the probe's `extra_terms` and given a `SimFrameSource`). Neither changes the
+decision (l1 = 0): this is a probe, so every rule is judged on the same states.
 
-Per decision and imagined target the step hook records: the pre-score (S_base + V_prior of the target's
+Per decision and imagined target the probe records: the pre-score (S_base + V_prior of the target's
 best first-layer candidate), the planner's path length to the target, the true geodesic from the target to
 the goal (mapped from the agent's frame to the world through the robot's true pose), sigma_A, and the
 imagination's raw value of the target under several readings of the same V_img maps:
@@ -47,7 +47,6 @@ import functools
 import json
 import math
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -257,20 +256,17 @@ def episode_sources(episodes: list[dict[str, Any]]) -> tuple[str, ...]:
     return tuple(sorted(found, key=lambda s: (s != "model", s)))
 
 
-def work(
-    job: Any, sources: tuple[str, ...] = ("model", "oracle")
-) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """One episode in a worker: the eval record and the probed decisions."""
-    from robot_nav.harness.evaluate import run_job
+def make_probe(job: Any, sources: tuple[str, ...] = ("model", "oracle")) -> Any:
+    """One episode's decision probe (`robot_nav.harness.probe`): the agent's imagination term and one more
+    term per further source in `sources` (probes only: l1 = 0 adds nothing to the scores), `probe` at every
+    decision."""
     from robot_nav.harness.frames import SimFrameSource
-    from robot_nav.harness.run import RunHooks
-    from robot_nav.tasks.metrics import goal_distance_fn, metric_grid
+    from robot_nav.harness.probe import Probe, ProbeStep
 
-    rows: list[dict[str, Any]] = []
-    dist_fn = goal_distance_fn(metric_grid(job.episode.scene_id), job.episode.goals_xy())
+    del job  # the same probe for every episode
     terms: dict[str, Any] = {}
 
-    def on_start(ctx: Any) -> None:
+    def extra_terms(ctx: Any) -> list[Any]:
         model = next(t for t in ctx.agent.terms if t.name == "imagination")
         terms["model"] = model
         for name in sources:
@@ -280,16 +276,14 @@ def work(
             if source_spec(name)[0] == "oracle":
                 term.set_frame_source(SimFrameSource(ctx.sim))
             term.reset(ctx.agent.instruction)
-            ctx.agent.terms = (*ctx.agent.terms, term)  # probes only: l1 = 0 adds nothing to the scores
             terms[name] = term
+        return [t for name, t in terms.items() if name != "model"]
 
-    def on_step(ctx: Any, info: Any) -> None:
-        row = probe(ctx.sim, info, dist_fn, terms, ctx.robot.last_obs)
-        if row is not None:
-            rows.append(row)
+    def on_decision(step: ProbeStep) -> dict[str, Any] | None:
+        ctx = step.context
+        return probe(ctx.sim, step.info, step.goal_distance, terms, ctx.robot.last_obs)
 
-    rec = run_job(job, RunHooks(on_start=on_start, on_step=on_step))
-    return rec, rows
+    return Probe(on_decision, extra_terms=extra_terms)
 
 
 # ------------------------------------------------------------------------------------------ analysis
@@ -689,7 +683,8 @@ def main(argv: list[str] | None = None) -> int:
     probes = out / PROBES_FILE
     if not args.summary_only:
         from robot_nav.harness.config import ImaginationOptions
-        from robot_nav.harness.evaluate import EvalConfig, ResultWriter, execute_jobs, finish_eval, plan_eval
+        from robot_nav.harness.evaluate import EvalConfig
+        from robot_nav.harness.probe import run_probe_eval
 
         config = EvalConfig(
             split=args.split,
@@ -703,22 +698,10 @@ def main(argv: list[str] | None = None) -> int:
             imagination_options=ImaginationOptions(**PROBE_OPTIONS),
             progress=False,
         )
-        plan = plan_eval(config)
-        jobs = list(plan.jobs)
-        writer = ResultWriter(plan.results_path)
-        t0 = time.perf_counter()
         sources = tuple(dict.fromkeys(["model", *args.sources.split(",")]))
         for name in sources:
             source_spec(name)  # fail before any episode runs
-        worker = functools.partial(work, sources=sources)
-        for job, (rec, rows) in execute_jobs(jobs, config, plan.results_path, worker=worker):
-            with probes.open("a") as f:  # before the record: a pair is skipped only once both exist
-                f.write(json.dumps({"episode_id": job.episode.episode_id, "task": job.episode.task,
-                                    "decisions": rows}) + "\n")  # fmt: skip
-            writer.write(rec)
-            print(f"{job.episode.episode_id}: {rec.get('status')} {len(rows)} decisions", flush=True)
-        writer.close()
-        finish_eval(plan, len(jobs), t0)
+        run_probe_eval(config, functools.partial(make_probe, sources=sources), probes)
     tuned = json.loads(args.tuned.read_text())["tuned"] if args.tuned is not None else None
     summary = summarise(read_probes(probes), tuned)
     summary["command"] = " ".join(

@@ -1,0 +1,118 @@
+"""Decision probes (`robot_nav.harness.probe`): a row per decision from the run's ground truth,
+observation-only score terms beside the agent's, and an eval that writes rows next to its records and resumes.
+
+    python -m pytest tests/harness/test_probe.py -q
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from robot_nav.harness.evaluate import RESULTS_FILE, SUMMARY_FILE, EvalConfig, EvalJob, plan_eval
+from robot_nav.harness.probe import Probe, ProbeStep, run_probe_eval, run_probed_job
+from robot_nav.harness.run import RunContext
+
+STEPS = 3  # [decisions] per episode
+
+
+@pytest.fixture(scope="module")
+def episodes():
+    """Two episodes generated now on the smallest procedural val_unseen scene (never stale)."""
+    from robot_nav.scenes.registry import list_scenes, load_named_spec
+    from robot_nav.tasks.generate import GenerationConfig, generate_scene_episodes
+
+    scenes = sorted(
+        (s for s in list_scenes("val_unseen") if s.source == "procedural"), key=lambda s: s.area_m2
+    )
+    cfg = GenerationConfig(episodes_per_scene=2, objectnav_per_scene=0)
+    return tuple(generate_scene_episodes(load_named_spec(scenes[0].name), "val_unseen", cfg))
+
+
+def _cfg(out: Path, episodes) -> EvalConfig:
+    return EvalConfig(
+        split="val_unseen",
+        variants=("frontier",),
+        episodes=len(episodes),
+        out_dir=out,
+        workers=0,
+        max_steps=STEPS,
+        progress=False,
+        grounding=False,
+        episode_list=tuple(episodes),
+    )
+
+
+def ground_truth_probe(job: EvalJob) -> Probe:
+    """Every decision but the second: its step, the true position and its geodesic to the goal."""
+
+    def on_decision(step: ProbeStep) -> dict[str, Any] | None:
+        if step.info.step == 1:
+            return None  # no row for this decision
+        pose = step.context.sim.ground_truth_pose()
+        d = float(step.goal_distance(np.array([[pose.x, pose.y]]))[0])
+        return {"episode": job.episode.episode_id, "step": step.info.step, "d_goal_m": d}
+
+    return Probe(on_decision)
+
+
+class ZeroTerm:
+    """An observation-only score term: scores every candidate 0."""
+
+    name = "zero_probe"
+
+    def __init__(self) -> None:
+        self.instruction = ""
+
+    def reset(self, instruction: str) -> None:
+        self.instruction = instruction
+
+    def score(self, candidates: Sequence[Any], context: Any) -> np.ndarray:
+        return np.zeros(len(candidates))
+
+
+def test_probed_job_returns_the_record_and_one_row_per_probed_decision(tmp_path: Path, episodes) -> None:
+    (job, _) = plan_eval(_cfg(tmp_path, episodes)).jobs
+    record, rows = run_probed_job(job, ground_truth_probe)
+    assert record["status"] == "ok" and record["steps"] == STEPS
+    assert [r["step"] for r in rows] == [0, 2] and {r["episode"] for r in rows} == {job.episode.episode_id}
+    # after the last decision's action the robot is where the episode ended: the probe's geodesic is NE
+    assert rows[-1]["d_goal_m"] == pytest.approx(record["metrics"]["ne"], abs=1e-6)
+
+
+def test_extra_terms_are_scored_beside_the_agents_own(tmp_path: Path, episodes) -> None:
+    (job, _) = plan_eval(_cfg(tmp_path, episodes)).jobs
+    term = ZeroTerm()
+    seen: list[tuple[str, ...]] = []
+
+    def extra(ctx: RunContext) -> list[ZeroTerm]:
+        term.reset(ctx.agent.instruction)
+        return [term]
+
+    def probe(job: EvalJob) -> Probe:
+        return Probe(lambda step: seen.append(step.info.term_names), extra_terms=extra)
+
+    record, rows = run_probed_job(job, probe)
+    assert record["status"] == "ok" and rows == []  # on_decision returned None every time
+    assert len(seen) == STEPS and all(names[-1] == "zero_probe" for names in seen)
+    assert term.instruction == job.episode.instruction.instruction_text  # (3 decisions: the initial spin)
+
+
+def test_probe_eval_writes_rows_before_records_and_resumes(tmp_path: Path, episodes) -> None:
+    out, lines = tmp_path / "probe", []
+    probes = out / "probes.jsonl"
+    res = run_probe_eval(_cfg(out, episodes), ground_truth_probe, probes, log=lines.append)
+    assert (res.n_run, res.n_failed) == (2, 0) and (out / SUMMARY_FILE).is_file()
+    written = [json.loads(x) for x in probes.read_text().splitlines()]
+    records = [json.loads(x) for x in (out / RESULTS_FILE).read_text().splitlines()]
+    ids = [e.episode_id for e in episodes]
+    assert [w["episode_id"] for w in written] == ids == [r["episode_id"] for r in records]
+    assert all(w["task"] == "r2r" and [d["step"] for d in w["decisions"]] == [0, 2] for w in written)
+    assert lines == [f"{i}: ok 2 decisions" for i in ids]
+    again = run_probe_eval(_cfg(out, episodes), ground_truth_probe, probes, log=None)
+    assert (again.n_run, again.n_skipped) == (0, 2) and len(probes.read_text().splitlines()) == 2
