@@ -1,8 +1,9 @@
 """`SimTruth`: the served simulator's ground truth, read from its `/sim/*` topics for the run's metrics.
 
 The agent's driver (`Ros2Robot`) never subscribes to these topics; only the harness reads them, through
-this class, exactly as it reads `SimRobot.ground_truth_pose()` in process. It offers the same ground-truth
-methods the harness uses on a `SimRobot` (ground_truth_pose, collisions, odometry errors, sim_time).
+this class, exactly as it reads `SimRobot.ground_truth_pose()` in process. Like a `SimRobot` it is a
+`robot_nav.robot.interface.GroundTruthSource` (ground_truth_pose, collisions, odometry errors, sim_time), and
+a `GroundTruthStream` (`wait_ready`: the harness waits for the first messages before the episode).
 
 `ros2_driver(config)` is the harness's robot factory for `robot-nav run --driver ros2`: it builds the
 `Ros2Robot` (with `/sim/reset`) and, beside it, a `SimTruth` on the same domain.

@@ -11,7 +11,8 @@ episode given (the eval harness, `robot_nav.harness.evaluate`, calls it once per
 
 `execute_run(..., driver=factory)` drives another robot than the in-process simulator (e.g. the ROS 2 driver
 against `robot-nav serve-sim`, robot_nav.drivers.truth.ros2_driver): the factory returns the robot and the
-ground-truth source the metrics read (None: no ground truth, no metrics).
+ground-truth source the metrics read (a `robot_nav.robot.interface.GroundTruthSource`, anything else is a
+ConfigError; None: no ground truth, no metrics).
 
 `RunHooks` are the public extension points of a run: adjust the variant's `AgentConfig` before the agent
 is built, see the agent, robot and simulator before the first decision (`on_start`, e.g. to wrap the
@@ -39,7 +40,7 @@ from robot_nav.harness.frames import FRAMES_ORACLE, attach_frame_source, detach_
 from robot_nav.harness.progress import RunProgress
 from robot_nav.harness.results import ImaginationTally, RunResult
 from robot_nav.harness.watched import WatchedRobot
-from robot_nav.robot.interface import Robot
+from robot_nav.robot.interface import GroundTruthSource, GroundTruthStream, Robot
 from robot_nav.robot.spec import load_robot_spec
 from robot_nav.robot.types import Pose2D, VelocityProfile
 from robot_nav.scenes.registry import resolve_scene_and_spec
@@ -51,7 +52,7 @@ from robot_nav.viz.agent_view import AgentRecorder
 
 # (robot spec, resolved RunConfig, BuiltScene) -> (the robot the agent drives, the ground-truth source beside
 # it or None)
-RobotFactory = Callable[[Any, RunConfig, Any], tuple[Robot, Any | None]]
+RobotFactory = Callable[[Any, RunConfig, Any], tuple[Robot, GroundTruthSource | None]]
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,7 @@ class RunContext:
 
     config: RunConfig  # the resolved config (variant, scene, seed filled in)
     episode: Episode | None
-    sim: SimRobot | Any  # the in-process simulator, or a driver's ground-truth source (None: none)
+    sim: SimRobot | GroundTruthSource | None  # the in-process simulator, a driver's ground truth, or None
     robot: WatchedRobot
     agent: Agent
 
@@ -111,7 +112,7 @@ def run_episode_cli(
 
 
 def _point_goal(
-    agent: Any, episode: Episode | None, sim: Any, start: Pose2D | None
+    agent: Any, episode: Episode | None, sim: GroundTruthSource | None, start: Pose2D | None
 ) -> tuple[float, float] | None:
     """The episode's goal in the odom frame the agent starts in, for a point-goal variant (else None): the
     goal nearest the start (object goals: the nearest instance's approach point, straight line), relative to
@@ -120,8 +121,9 @@ def _point_goal(
         return None
     if episode is None:
         raise ConfigError(f"variant {agent.config.variant!r} needs an episode (its goal position is given)")
-    origin = getattr(sim, "odom_origin", None) if sim is not None else None
-    if not isinstance(origin, Pose2D):
+    if sim is not None:
+        origin = sim.odom_origin
+    else:
         origin = start if start is not None else Pose2D(0.0, 0.0, 0.0)
     goals = np.asarray(episode.goals_xy(), dtype=np.float64).reshape(-1, 2)
     k = int(np.argmin(np.hypot(goals[:, 0] - origin.x, goals[:, 1] - origin.y)))
@@ -203,11 +205,19 @@ def execute_run(
     else:
         start = None  # the scene's start hint
 
+    sim: SimRobot | GroundTruthSource | None
     if driver is None:
-        sim: Any = SimRobot(spec, scene, resolved.sim)
+        sim = SimRobot(spec, scene, resolved.sim)
         base: Robot = sim
     else:
         base, sim = driver(spec, resolved, scene)
+        if sim is not None and not isinstance(sim, GroundTruthSource):
+            base.close()
+            raise ConfigError(
+                f"the driver's ground-truth source {type(sim).__name__} is not a GroundTruthSource "
+                "(robot_nav.robot.interface): it needs ground_truth_pose, collisions, sim_time, odom_origin, "
+                "odometry_in_map, pose_estimate_error, odometry_error, odometry_heading_error and close"
+            )
         notes.append(f"driver: {type(base).__name__}" + ("" if sim is not None else ", no ground truth"))
         if config.rrd_path is not None and not isinstance(sim, SimRobot):
             base.close()
@@ -225,7 +235,7 @@ def execute_run(
     try:
         attach_frame_source(agent, base, frames or "model")  # oracle: the simulator it drives renders them
         robot.connect()
-        if hasattr(sim, "wait_ready"):  # a ground-truth source of its own (the served simulator's topics)
+        if isinstance(sim, GroundTruthStream):  # fed by messages (the served simulator's topics)
             sim.wait_ready()
         robot.reset(start, seed=config.seed)
         if recorder is not None:

@@ -5,7 +5,7 @@ spec = load_robot_spec()                      # our robot, robots/rn_diffbot/rn_
 profile = Limiter(spec).step(Action(0.05, 0.0, 0.1))
 """
 
-from robot_nav.robot.interface import Robot
+from robot_nav.robot.interface import GroundTruthSource, GroundTruthStream, Robot
 from robot_nav.robot.kinematics import action_to_twist, arc_endpoint, body_twist, wheel_speeds
 from robot_nav.robot.limiter import Limiter, LimiterLimits, LimiterStats, violation_mask
 from robot_nav.robot.presets import PRESETS, PublishedLimits, published_limits
@@ -34,6 +34,8 @@ __all__ = [
     "Action",
     "CameraIntrinsics",
     "GroundTruth",
+    "GroundTruthSource",
+    "GroundTruthStream",
     "InvalidActionError",
     "Limiter",
     "LimiterLimits",

@@ -238,6 +238,77 @@ def test_execute_run_calls_the_step_hook_after_every_decision() -> None:
     assert [s for s, _ in seen] == [0, 1, 2] and res.steps == 3
 
 
+class StreamedTruth:
+    """A driver's ground-truth source fed by messages (as `drivers.truth.SimTruth`), here read off the
+    in-process simulator; counts its `wait_ready` calls."""
+
+    def __init__(self, sim) -> None:
+        self.sim, self.waits = sim, 0
+
+    def wait_ready(self, timeout: float = 10.0) -> None:
+        self.waits += 1
+
+    @property
+    def collisions(self) -> int:
+        return self.sim.collisions
+
+    @property
+    def sim_time(self) -> float:
+        return self.sim.sim_time
+
+    @property
+    def odom_origin(self):
+        return self.sim.odom_origin
+
+    def ground_truth_pose(self):
+        return self.sim.ground_truth_pose()
+
+    def odometry_in_map(self):
+        return self.sim.odometry_in_map()
+
+    def pose_estimate_error(self, estimate):
+        return self.sim.pose_estimate_error(estimate)
+
+    def odometry_error(self) -> float:
+        return self.sim.odometry_error()
+
+    def odometry_heading_error(self) -> float:
+        return self.sim.odometry_heading_error()
+
+    def close(self) -> None:
+        pass
+
+
+def test_driver_ground_truth_is_a_protocol_a_stream_is_waited_on_and_anything_else_refused() -> None:
+    from robot_nav.robot.interface import GroundTruthSource, GroundTruthStream
+    from robot_nav.sim.sim_robot import SimRobot
+
+    cfg = RunConfig(
+        scene="test_room", instruction="walk to the bed", variant="frontier", max_steps=2, grounding=False
+    )
+    made: list[StreamedTruth] = []
+
+    def streamed(spec, run_config, scene):
+        sim = SimRobot(spec, scene, run_config.sim)
+        made.append(StreamedTruth(sim))
+        return sim, made[-1]
+
+    res = execute_run(cfg, None, driver=streamed)
+    truth = made[0]
+    assert isinstance(truth, GroundTruthSource) and isinstance(truth, GroundTruthStream)
+    assert not isinstance(truth.sim, GroundTruthStream)  # the in-process simulator is not waited on
+    assert isinstance(truth.sim, GroundTruthSource) and truth.waits == 1 and res.steps == 2
+
+    class NoTruth:  # no ground-truth methods: refused before anything runs, naming the type
+        pass
+
+    def bad(spec, run_config, scene):
+        return SimRobot(spec, scene, run_config.sim), NoTruth()
+
+    with pytest.raises(ConfigError, match="NoTruth is not a GroundTruthSource"):
+        execute_run(cfg, None, driver=bad)
+
+
 def test_oracle_frames_are_named_in_the_result_and_refused_where_they_cannot_be_rendered() -> None:
     """--imagination-frames: None in the result of a variant without imagination (the option is ignored);
     refused with --realtime (the planner's thread would render while the simulator steps)."""
