@@ -32,6 +32,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from robot_nav.agent.agent import StepInfo
 from robot_nav.agent.interfaces import ScoreTerm
 from robot_nav.harness.evaluate import (
@@ -66,6 +68,10 @@ class Probe:
     extra_terms: Callable[[RunContext], Sequence[ScoreTerm]] | None = None
 
 
+def _no_goal_distance(xy: np.ndarray) -> np.ndarray:
+    raise RuntimeError("the goal distance is set when the run starts, before the first decision")
+
+
 # EvalJob -> that episode's Probe; called in the worker, so it must be picklable (a module-level function
 # or a functools.partial of one)
 ProbeFactory = Callable[[EvalJob], Probe]
@@ -75,11 +81,13 @@ def run_probed_job(job: EvalJob, probe: ProbeFactory) -> tuple[dict[str, Any], l
     """Run one pair as `run_job` does (never raises for a failing episode) with `probe(job)` called after
     every decision; (the eval record, the rows it returned in decision order)."""
     rows: list[dict[str, Any]] = []
-    goal_distance = goal_distance_fn(metric_grid(job.episode.scene_id), job.episode.goals_xy())
     p = probe(job)
     extra_terms = p.extra_terms
+    goal_distance: DistanceToGoal = _no_goal_distance
 
     def on_start(ctx: RunContext) -> None:
+        nonlocal goal_distance  # here, not before the run: a scene that fails to load is the record's error
+        goal_distance = goal_distance_fn(metric_grid(job.episode.scene_id), job.episode.goals_xy())
         if extra_terms is not None:
             ctx.agent.terms = (*ctx.agent.terms, *extra_terms(ctx))
 

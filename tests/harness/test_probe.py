@@ -116,3 +116,12 @@ def test_probe_eval_writes_rows_before_records_and_resumes(tmp_path: Path, episo
     assert lines == [f"{i}: ok 2 decisions" for i in ids]
     again = run_probe_eval(_cfg(out, episodes), ground_truth_probe, probes, log=None)
     assert (again.n_run, again.n_skipped) == (0, 2) and len(probes.read_text().splitlines()) == 2
+
+
+def test_a_failing_episode_is_its_error_record_with_no_rows(tmp_path: Path, episodes) -> None:
+    import dataclasses
+
+    bogus = dataclasses.replace(episodes[0], episode_id="bogus_episode", scene_id="no_such_scene")
+    (job,) = plan_eval(_cfg(tmp_path, (bogus,))).jobs
+    record, rows = run_probed_job(job, ground_truth_probe)
+    assert record["status"] == "error" and record["error"]["type"] == "SceneError" and rows == []
