@@ -65,6 +65,30 @@ def test_run_free_instruction_writes_json_and_readable_rrd(tmp_path: Path) -> No
         assert entity in text, entity
 
 
+def test_run_that_ends_at_max_steps_reports_the_step_limit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`--max-steps` ending the episode is the step limit (as the stop rule's own limit records it), not
+    "none"; in the printed summary and in the JSON."""
+    argv = ["run", "--scene", "test_room", "--instruction", "walk to the bed", "--variant", "frontier"]
+    argv += ["--max-steps", "2", "--no-grounding", "--no-progress", "--json", str(tmp_path / "r.json")]
+    assert main(argv) == 0
+    head = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("run:"))
+    assert "(2 steps, stop: step_limit," in head
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert data["stop_reason"] == "step_limit" and data["stopped"] is False and data["steps"] == 2
+
+
+def test_stop_reason_is_the_agents_own_unless_the_run_limit_ended_it() -> None:
+    from robot_nav.agent.stop import StopReason
+    from robot_nav.harness.run import _stop_reason
+
+    assert _stop_reason(False, StopReason.NONE, 5, 5) == "step_limit"
+    assert _stop_reason(True, StopReason.GOAL_GROUNDED, 5, 5) == "goal_grounded"  # STOP on the last step
+    assert _stop_reason(True, StopReason.NO_FRONTIER, 3, 5) == "no_frontier"
+    assert _stop_reason(False, StopReason.NONE, 3, 5) == "none"  # ended otherwise (a real-time tick limit)
+
+
 def test_default_episode_is_a_shipped_procedural_one() -> None:
     ep = default_episode(DEFAULT_SPLIT)
     assert ep.task == "r2r" and ep.scene_id.startswith("proc_")
@@ -92,6 +116,7 @@ def test_run_episode_has_metrics(tmp_path: Path) -> None:
     assert res.episode_id == ep.episode_id and res.task == "r2r"
     m = res.metrics
     assert m is not None and m.steps == 3 and m.success == 0.0  # the step limit is not a STOP call
+    assert res.stop_reason == "step_limit" and not res.stopped
     assert m.ne > 0 and m.geodesic_start > 0
     data = json.loads((tmp_path / "r.json").read_text())
     for key in ("success", "spl", "ne", "tl", "osr", "ndtw", "sdtw", "success_1m", "collisions", "steps"):
@@ -211,6 +236,77 @@ def test_execute_run_calls_the_step_hook_after_every_decision() -> None:
     hooks = RunHooks(on_step=lambda ctx, info: seen.append((info.step, ctx.sim.collisions)))
     res = execute_run(cfg, None, hooks=hooks)
     assert [s for s, _ in seen] == [0, 1, 2] and res.steps == 3
+
+
+class StreamedTruth:
+    """A driver's ground-truth source fed by messages (as `drivers.truth.SimTruth`), here read off the
+    in-process simulator; counts its `wait_ready` calls."""
+
+    def __init__(self, sim) -> None:
+        self.sim, self.waits = sim, 0
+
+    def wait_ready(self, timeout: float = 10.0) -> None:
+        self.waits += 1
+
+    @property
+    def collisions(self) -> int:
+        return self.sim.collisions
+
+    @property
+    def sim_time(self) -> float:
+        return self.sim.sim_time
+
+    @property
+    def odom_origin(self):
+        return self.sim.odom_origin
+
+    def ground_truth_pose(self):
+        return self.sim.ground_truth_pose()
+
+    def odometry_in_map(self):
+        return self.sim.odometry_in_map()
+
+    def pose_estimate_error(self, estimate):
+        return self.sim.pose_estimate_error(estimate)
+
+    def odometry_error(self) -> float:
+        return self.sim.odometry_error()
+
+    def odometry_heading_error(self) -> float:
+        return self.sim.odometry_heading_error()
+
+    def close(self) -> None:
+        pass
+
+
+def test_driver_ground_truth_is_a_protocol_a_stream_is_waited_on_and_anything_else_refused() -> None:
+    from robot_nav.robot.interface import GroundTruthSource, GroundTruthStream
+    from robot_nav.sim.sim_robot import SimRobot
+
+    cfg = RunConfig(
+        scene="test_room", instruction="walk to the bed", variant="frontier", max_steps=2, grounding=False
+    )
+    made: list[StreamedTruth] = []
+
+    def streamed(spec, run_config, scene):
+        sim = SimRobot(spec, scene, run_config.sim)
+        made.append(StreamedTruth(sim))
+        return sim, made[-1]
+
+    res = execute_run(cfg, None, driver=streamed)
+    truth = made[0]
+    assert isinstance(truth, GroundTruthSource) and isinstance(truth, GroundTruthStream)
+    assert not isinstance(truth.sim, GroundTruthStream)  # the in-process simulator is not waited on
+    assert isinstance(truth.sim, GroundTruthSource) and truth.waits == 1 and res.steps == 2
+
+    class NoTruth:  # no ground-truth methods: refused before anything runs, naming the type
+        pass
+
+    def bad(spec, run_config, scene):
+        return SimRobot(spec, scene, run_config.sim), NoTruth()
+
+    with pytest.raises(ConfigError, match="NoTruth is not a GroundTruthSource"):
+        execute_run(cfg, None, driver=bad)
 
 
 def test_oracle_frames_are_named_in_the_result_and_refused_where_they_cannot_be_rendered() -> None:
