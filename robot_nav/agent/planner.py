@@ -38,8 +38,8 @@ S_base (higher is better), every term in metres / square metres / radians:
 
 Rollouts whose poses come closer than `robot_radius` + `clearance_margin` to an obstacle cell are dropped
 (collision), except poses on the map's trail (`MapState.trail`, the odometry path already driven) while
-`trail_exempt`; a robot already closer may move but not get closer ("closer" than the least clearance
-of the 2 x 2 cells around its position with `start_support`: the grid's cells are 5 cm apart, and a
+`trail_exempt`; a robot already closer may move but not get closer (with `start_support`, "closer"
+than the least clearance of the 2 x 2 cells around its position: the grid's cells are 5 cm apart, and a
 robot standing near a cell boundary would otherwise count its first 2 cm of motion into the next cell as
 getting closer, dropping every rollout); when that drops every rollout of a layer, the limit falls to
 `collide_fallback`. With `slow_clearance` the planned forward speed also falls
@@ -149,8 +149,10 @@ class PlannerConfig:
     clearance_margin: float = 0.04  # [m] hard margin: rollout poses closer than robot_radius + this to an
     #                                 obstacle cell are collisions (a robot starting closer may not get
     #                                 closer); 0 = the footprint radius alone
-    start_support: bool = True  # True: the start clearance is the least of the 2 x 2 cells around the
-    #                             position (its cell alone: False); benchmarks/results/no_frontier/README.md
+    start_support: bool = False  # True: the start clearance is the least of the 2 x 2 cells around the
+    #                              position (False: its own cell). Opt-in: it halves the decisions without
+    #                              a candidate but lost 3 of 6 successes on 24 val_seen R2R episodes
+    #                              (benchmarks/results/no_frontier/README.md)
     trail_exempt: bool = False  # True: poses on the driven trail (MapState.trail) are never collisions (the
     #                             trail also runs past walls the body hit); False: tested like any cell
     slow_clearance: float = 0.3  # [m] if > 0, planned forward speed <= v_max * (clearance - robot_radius) /
