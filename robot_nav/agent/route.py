@@ -7,8 +7,9 @@ you enter the kitchen, take a right") is two steps: reach the landmark, then tur
 
 `RouteTracker` keeps the current step. It advances when
 
-- a landmark of the current or of a later step (never the last step, which holds the goal) is seen clearly
-  and near: the reasoner's `LandmarkEvidence` for the phrase has confidence >= `reach_confidence`, and its
+- a landmark of the current or of a later step (never the last step, which holds the goal, and never past
+  a turn not yet taken: not while the current step's turn is pending, nor beyond a later step that turns)
+  is seen clearly and near: the reasoner's `LandmarkEvidence` for the phrase has confidence >= `reach_confidence`, and its
   pixels lie within `reach_object` [m] (objects) or `reach_room` [m] while covering >= `room_coverage` of
   the frame (rooms and other regions: being in one means seeing it all around);
 - a turn-only step has been driven for `turn_distance` [m];
@@ -54,7 +55,7 @@ _AT_LANDMARK = re.compile(r"\b(at|once|when|after|upon|as soon as)\b", re.IGNORE
 
 @dataclass(frozen=True)
 class RouteConfig:
-    w_turn: float = 1.0  # [-] score of a path heading exactly the wanted way (-w_turn: the opposite way)
+    w_turn: float = 2.0  # [-] score of a path heading exactly the wanted way (-w_turn: the opposite way)
     look_ahead: float = 1.5  # [m] a candidate's heading is the direction to its grid path's point this far
     turn_distance: float = 1.5  # [m] a step's turn is followed over this much driving from the step's start
     reach_confidence: float = 0.6  # [-] landmark evidence confidence for the landmark to count as reached
@@ -170,8 +171,13 @@ class RouteTracker:
         if self.index < last:
             by_phrase = {ev.phrase: ev for ev in evidence}
             driven = self._travelled - self._step_start
-            reached = [j for j in range(self.index, last) if self._reached(self.steps[j], by_phrase)]
             step = self.steps[self.index]
+            # landmarks may skip steps, but never a turn not taken yet: not while the current step's turn is
+            # pending, and not past a later step that turns (advancing *to* it is fine)
+            reached = []
+            if step.turn is None or driven >= cfg.turn_distance:
+                stop_at = next((k for k in range(self.index + 1, last) if self.steps[k].turn), last)
+                reached = [j for j in range(self.index, stop_at) if self._reached(self.steps[j], by_phrase)]
             new, why = self.index, ""
             if reached:
                 new, why = max(reached) + 1, "landmark"

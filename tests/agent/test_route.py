@@ -179,3 +179,17 @@ def test_agent_takes_the_branch_the_instruction_turns_to():
 
     assert final_side("Turn right down the hall and stop at the bed.") == -1.0
     assert final_side("Turn left down the hall and stop at the bed.") == +1.0
+
+
+def test_a_landmark_never_skips_a_turn_not_taken_yet():
+    steps = route_steps(
+        parse_instruction("Turn right. Walk past the sink. Turn left into the hall. Stop at the bed.")
+    )
+    assert [(s.turn, s.phrases) for s in steps][:3] == [("right", ()), (None, ("sink",)), ("left", ("hall",))]
+    t = RouteTracker(RouteConfig(turn_distance=1.0))
+    t.reset(steps)
+    # the sink (and the hall) are in view at the start: the first turn is still pending, nothing advances
+    assert t.update(Pose2D(0, 0, 0), [_ev("sink"), _ev("hall", coverage=0.5)]).index == 0
+    s = _drive(t, np.arange(0.1, 1.15, 0.1), evidence=[_ev("sink"), _ev("hall", coverage=0.5)])
+    # the turn done; the sink then reached at once, but the hall belongs to a step whose turn comes first
+    assert s.index == 2 and s.step.turn == "left" and s.wanted_heading is not None
