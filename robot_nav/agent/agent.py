@@ -332,6 +332,8 @@ class Agent:
             source = self.reasoner
             evidence = source.landmark_evidence if isinstance(source, LandmarkEvidenceSource) else ()
             route = self._route.update(obs.odom, evidence)
+            if self._route.config.gate_goal and route.steps and route.index < len(route.steps) - 1:
+                goal = GoalSignal.none()  # the goal clause is not reached yet: neither a target nor a stop
         t_reason = time.perf_counter()
 
         context = ScoreContext(

@@ -9,9 +9,10 @@ you enter the kitchen, take a right") is two steps: reach the landmark, then tur
 
 - a landmark of the current or of a later step (never the last step, which holds the goal, and never past
   a turn not yet taken: not while the current step's turn is pending, nor beyond a later step that turns)
-  is seen clearly and near: the reasoner's `LandmarkEvidence` for the phrase has confidence >= `reach_confidence`, and its
-  pixels lie within `reach_object` [m] (objects) or `reach_room` [m] while covering >= `room_coverage` of
-  the frame (rooms and other regions: being in one means seeing it all around);
+  is seen clearly and near: the reasoner's `LandmarkEvidence` for the phrase has confidence >=
+  `reach_confidence`, and its pixels lie within `reach_object` [m] (objects) or `reach_room` [m] while
+  covering >= `room_coverage` of the frame (rooms and other regions: being in one means seeing it all
+  around);
 - a turn-only step has been driven for `turn_distance` [m];
 - a step whose landmark is never seen has been driven for `clause_distance` [m] (it was missed or not
   recognised; the instruction goes on).
@@ -23,6 +24,9 @@ the direction the robot drove over its last `heading_window` metres when the ste
 each candidate scores `w_turn * cos(h - h_wanted)`, h = direction from the robot to its grid path's point
 `look_ahead` metres along, h_wanted = reference heading + the turn (left +90 deg, right -90 deg, straight
 0, around 180 deg). It needs no ground truth: the landmark evidence comes from the robot's own camera.
+
+With `gate_goal` the agent ignores the grounded goal (as a target and for stopping) until the tracker is on
+the last step.
 """
 
 from __future__ import annotations
@@ -65,6 +69,9 @@ class RouteConfig:
     clause_distance: float = 6.0  # [m] a step whose landmark is never reached is given up after this
     heading_window: float = 1.0  # [m] the reference heading is the direction of the last metres driven
     trail_step: float = 0.05  # [m] the driven trail keeps a point every this much motion
+    # True: the grounded goal is neither a planner target nor a stop before the last step (the goal's
+    # clause) is reached, so a look-alike of the goal seen early on the route is passed by
+    gate_goal: bool = False
 
     def __post_init__(self) -> None:
         for name in (

@@ -193,3 +193,41 @@ def test_a_landmark_never_skips_a_turn_not_taken_yet():
     s = _drive(t, np.arange(0.1, 1.15, 0.1), evidence=[_ev("sink"), _ev("hall", coverage=0.5)])
     # the turn done; the sink then reached at once, but the hall belongs to a step whose turn comes first
     assert s.index == 2 and s.step.turn == "left" and s.wanted_heading is not None
+
+
+def test_gate_goal_ignores_the_grounded_goal_until_the_last_step():
+    import dataclasses
+
+    from robot_nav.agent import VARIANTS, Agent
+    from tests.agent.test_agent import LIMITS, SideReasoner, make_robot
+
+    class GoalReasoner(SideReasoner):
+        def __init__(self):
+            super().__init__(side=0.0, goal_xy=(2.5, 0.0))  # grounded (0.9) within 4 m
+            self.text = ""
+
+        def reset(self, instruction):
+            self.text = instruction
+
+        @property
+        def parsed(self):
+            return parse_instruction(self.text)
+
+        @property
+        def landmark_evidence(self):
+            return ()
+
+    def first_goal(gate: bool) -> float:
+        robot = make_robot(Pose2D(1.5, 0.0, 0.0))
+        route = RouteConfig(gate_goal=gate)
+        agent = Agent(
+            dataclasses.replace(VARIANTS["vlfm_route"], route=route), LIMITS, reasoner=GoalReasoner()
+        )
+        agent.reset("Turn right down the hall and stop at the bed.")
+        robot.connect() if hasattr(robot, "connect") else None
+        info = agent.step(robot.observe())
+        assert info.route is not None and info.route.index == 0
+        return info.goal.confidence
+
+    assert first_goal(False) == pytest.approx(0.9)
+    assert first_goal(True) == 0.0  # the turn (step 0 of 2) comes first
