@@ -270,9 +270,8 @@ def _route() -> str:
     for split, d in (("val_seen", "route/val_seen_r2r_24"), ("val_unseen", "route/val_unseen_r2r_36")):
         p = _json(f"{d}/summary.json")["tasks"]["r2r"]["paired_vs_first"]["vlfm_route"]
         diff = p["diff"]
-        parts.append(
-            f"{split} (n {p['n']}): SR {_ci(diff['success'])}, SPL {_ci(diff['spl'])}, nDTW {_ci(diff['ndtw'])}"
-        )
+        sr, spl, ndtw = _ci(diff["success"]), _ci(diff["spl"]), _ci(diff["ndtw"])
+        parts.append(f"{split} (n {p['n']}): SR {sr}, SPL {spl}, nDTW {ndtw}")
     return "; ".join(parts) + " (no gain: `vlfm_route` stays opt-in)"
 
 
@@ -415,8 +414,8 @@ ROWS: tuple[Row, ...] = (
         "instruction progress: `vlfm_route` (clause-by-clause turns) − `vlfm`, R2R, 300 decisions, paired",
         ("route/val_seen_r2r_24/summary.json", "route/val_unseen_r2r_36/summary.json"),
         _route,
-        "`robot-nav eval --split val_unseen --variants vlfm,vlfm_route --task r2r --episodes 36 --max-steps 300 "
-        "--workers 2 --out DIR` (val_seen: `--episodes 24`; `benchmarks/results/route/README.md`)",
+        "`robot-nav eval --split val_unseen --variants vlfm,vlfm_route --task r2r --episodes 36 "
+        "--max-steps 300 --workers 2 --out DIR` (val_seen: `--episodes 24`; `benchmarks/results/route/README.md`)",
     ),
     Row(
         "fresh non-editable install, `robot-nav run --max-steps 20` from an empty directory",
