@@ -415,7 +415,8 @@ ROWS: tuple[Row, ...] = (
         ("route/val_seen_r2r_24/summary.json", "route/val_unseen_r2r_36/summary.json"),
         _route,
         "`robot-nav eval --split val_unseen --variants vlfm,vlfm_route --task r2r --episodes 36 "
-        "--max-steps 300 --workers 2 --out DIR` (val_seen: `--episodes 24`; `benchmarks/results/route/README.md`)",
+        "--max-steps 300 --workers 2 --out DIR` (val_seen: `--episodes 24`; "
+        "`benchmarks/results/route/README.md`)",
     ),
     Row(
         "fresh non-editable install, `robot-nav run --max-steps 20` from an empty directory",
