@@ -59,6 +59,7 @@ from robot_nav.agent.planner import Candidate
 from robot_nav.agent.scoring import PriorTermConfig, PriorValueTerm
 from robot_nav.agent.stop import ValueConcentration
 from robot_nav.errors import CheckpointError, ConfigError, RobotNavError
+from robot_nav.imagination.cdit import ATTENTION_KERNELS
 from robot_nav.robot.kinematics import relative_poses
 from robot_nav.robot.types import Observation, Pose2D
 from robot_nav.value.fusion import (
@@ -125,6 +126,9 @@ class ImaginationTermConfig:
     reach: float = 0.0
     bf16: bool | None = None  # bf16 (True) / fp32 (False) world model; None = bf16 only where the CPU
     # has bf16 hardware (AMX / AVX512-BF16; `rollout.inference_dtype`). Sampler arithmetic stays fp32.
+    # the world model's attention kernel (ATTENTION_KERNELS): "sdpa" = flash, as trained; "bmm" = matmul,
+    # softmax, matmul in the model dtype (faster, not bit-identical: benchmarks/results/world_model_cost/)
+    attention: str = "sdpa"
     seed: int = 0  # [-] rollout noise seed (reset per episode)
     threads: int = 0  # [threads] torch threads during the rollout; 0 = leave torch's setting (loaded: use 1)
     fusion: FusionConfig = field(default_factory=FusionConfig)
@@ -144,6 +148,10 @@ class ImaginationTermConfig:
         if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
             raise ConfigError(
                 f"ImaginationTermConfig.sample_steps must be None or an int >= 1, got {self.sample_steps!r}"
+            )
+        if self.attention not in ATTENTION_KERNELS:
+            raise ConfigError(
+                f"ImaginationTermConfig.attention must be one of {ATTENTION_KERNELS}, got {self.attention!r}"
             )
         if self.frames not in FRAME_SOURCES:
             raise ConfigError(
@@ -333,11 +341,19 @@ class ImaginationTerm:
         steps = min(self.model_horizon, n_actions // self.stride)
         return [(t + 1) * self.stride for t in range(steps)]
 
-    def model_actions(self, candidates: Sequence[Candidate]) -> tuple[torch.Tensor, int]:
-        """(K, H_m, 4) model-step actions (each model step's share of the candidate actions composed), H_m."""
+    def candidate_step_ends(self, candidates: Sequence[Candidate]) -> list[int]:
+        """`step_ends` of the shortest of `candidates` (the model steps all of them are imagined over)."""
+        return self.step_ends(min(len(c.actions) for c in candidates))
+
+    def model_actions(
+        self, candidates: Sequence[Candidate], ends: Sequence[int] | None = None
+    ) -> tuple[torch.Tensor, int]:
+        """(K, H_m, 4) model-step actions (each model step's share of the candidate actions composed), H_m.
+        `ends`: a precomputed `candidate_step_ends(candidates)`."""
         from robot_nav.imagination.data import compose_actions
 
-        ends = self.step_ends(min(len(c.actions) for c in candidates))
+        if ends is None:
+            ends = self.candidate_step_ends(candidates)
         out = np.zeros((len(candidates), len(ends), 4))
         for k, c in enumerate(candidates):
             acts = np.array([[a.dx, a.dy, a.dtheta, a.kappa] for a in c.actions], dtype=np.float64)
@@ -345,9 +361,13 @@ class ImaginationTerm:
                 out[k, t] = compose_actions(acts[(ends[t - 1] if t else 0) : end])
         return torch.from_numpy(out).float(), len(ends)
 
-    def pose_indices(self, candidates: Sequence[Candidate], taus: Sequence[int]) -> list[int]:
-        """Index into Candidate.poses of the camera pose c_tau of each model step tau (1-based)."""
-        ends = self.step_ends(min(len(c.actions) for c in candidates))
+    def pose_indices(
+        self, candidates: Sequence[Candidate], taus: Sequence[int], ends: Sequence[int] | None = None
+    ) -> list[int]:
+        """Index into Candidate.poses of the camera pose c_tau of each model step tau (1-based); `ends`: a
+        precomputed `candidate_step_ends(candidates)`."""
+        if ends is None:
+            ends = self.candidate_step_ends(candidates)
         n_poses = min(len(c.poses) for c in candidates)
         return [min(ends[int(t) - 1], n_poses) - 1 for t in taus]
 
@@ -390,12 +410,13 @@ class ImaginationTerm:
         if cfg.layer == "first" and context.planner is not None:  # imagine as far as the final layer reaches
             n = cfg.final_actions if cfg.reach <= 0 else self.reach_actions(context.planner)
             chosen = [context.planner.extend(c, n - len(c.actions)) for c in chosen]
-        actions, steps = self.model_actions(chosen)
+        ends = self.candidate_step_ends(chosen)  # once per decision: rollout, poses c_tau, recording
+        actions, steps = self.model_actions(chosen, ends)
         if steps < 1:
             return out
         t_roll = time.perf_counter()
         if cfg.frames == "oracle":
-            res = self._oracle_rollout(chosen, steps, context)
+            res = self._oracle_rollout(chosen, steps, context, ends)
         else:
             res = self._model_rollout(actions)
         t_i2v = time.perf_counter()
@@ -419,7 +440,7 @@ class ImaginationTerm:
             keep, thr = np.ones(K, dtype=bool), math.inf
         else:
             v_img, observed, raw, regions, cells, routes = self._value_maps(
-                chosen, rgb, depth, res, taus, context
+                chosen, rgb, depth, res, taus, context, ends
             )
             keep, thr = gate(sigma, cfg.fusion.theta)
             kept = np.where(observed & keep[:, None, None], v_img, 0.0)
@@ -450,7 +471,7 @@ class ImaginationTerm:
             variant=cfg.variant,
             candidates=tuple(chosen),
             decoded_steps=tuple(int(t) for t in taus),
-            pose_index=tuple(self.pose_indices(chosen, taus)),
+            pose_index=tuple(self.pose_indices(chosen, taus, ends)),
             frame_stride=self.stride,
             rgb=(rgb[:, 0].permute(0, 1, 3, 4, 2).clamp(0, 1).numpy() * 255).round().astype(np.uint8),
             depth=depth[:, 0].numpy().astype(np.float16),
@@ -506,7 +527,13 @@ class ImaginationTerm:
                 torch.set_num_threads(prev_threads)
         return res
 
-    def _oracle_rollout(self, chosen: Sequence[Candidate], steps: int, context: ScoreContext) -> OracleFrames:
+    def _oracle_rollout(
+        self,
+        chosen: Sequence[Candidate],
+        steps: int,
+        context: ScoreContext,
+        ends: Sequence[int] | None = None,
+    ) -> OracleFrames:
         """The true frames at the camera poses the world model would imagine (frames = "oracle"): the same
         decoded model steps and poses c_tau, rendered by the attached FrameSource, resized like the real
         observations (RGB INTER_AREA, depth INTER_NEAREST); one "sample", no spread, sigma_A = 0."""
@@ -517,7 +544,7 @@ class ImaginationTerm:
                 "simulator (robot-nav run / eval attach one); no other driver can provide them"
             )
         dec = tuple(range(cfg.decode_every, steps + 1, cfg.decode_every)) or (steps,)
-        idx = self.pose_indices(chosen, dec)
+        idx = self.pose_indices(chosen, dec, ends)
         poses = np.array([c.poses[i] for c in chosen for i in idx], dtype=np.float64)
         rgb_n, depth_n = self.frame_source.render(poses, context.observation.odom)
         R = cfg.resolution
@@ -539,6 +566,7 @@ class ImaginationTerm:
         res: object,
         taus: np.ndarray,
         context: ScoreContext,
+        ends: Sequence[int] | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None, tuple]:
         """I2V -> splat -> LSE -> fusion: (V_img (K, G, G), observed (K, G, G), raw term (K,), and for the
         "route" reading the regions read (K, G, G), their observed cells (K,) and the routes (egocentric))."""
@@ -560,7 +588,7 @@ class ImaginationTerm:
         )
         pi = self.head.confidence(cues)  # (K*H', R, R)
         ego = obs.odom
-        idx = self.pose_indices(chosen, taus)
+        idx = self.pose_indices(chosen, taus, ends)
         c_tau = np.array([c.poses[i] for c in chosen for i in idx])
         c_tau_ego = relative_poses(c_tau, ego)  # (K*H', 3)
         proj, seen = splat(
@@ -693,7 +721,9 @@ def build_score_term(variant: str, config: ImaginationTermConfig | None = None) 
     from robot_nav.imagination.checkpoint import load_world_model
     from robot_nav.imagination.rollout import inference_dtype
 
-    wm = load_world_model(path, sample_steps=cfg.sample_steps, dtype=inference_dtype(cfg.bf16))
+    wm = load_world_model(
+        path, sample_steps=cfg.sample_steps, dtype=inference_dtype(cfg.bf16), attention=cfg.attention
+    )
     try:
         from robot_nav.language.text import shared_text_encoder
         from robot_nav.language.vision import LanguageScorer

@@ -10,6 +10,12 @@ O(N * m * N): linear in m (self-attention over all m + 1 frames, as in a plain D
 Context keys/values depend only on the context, so a sampler computes them once per rollout step
 (`encode_context`) and reuses them for every denoising step.
 
+Attention kernels (`ATTENTION_KERNELS`, the `attention` argument of `CDiT.forward_kv`): "sdpa" =
+`F.scaled_dot_product_attention` (flash on CPU: what the model was trained and evaluated with); "bmm" =
+`bmm_attention`, softmax(q k^T / sqrt(d)) v as two matmuls and a softmax in the input dtype (in bf16 the
+scores and probabilities round to bf16; flash keeps them in fp32). "bmm" is faster for the rollout's small
+shapes and not bit-identical (`benchmarks/world_model_cost/`, `wm_options.py`).
+
 Conditioning vector c (B, D) = t_embedder(diffusion t) + a_embedder(action token) + step_embedder(tau)
 + mode_embedder(turn/straight) + y_embedder(instruction embedding), where the action token is
 `[dx/sx, dy/sy, sin dtheta, cos dtheta, kappa/sk]` with (sx, sy, sk) from the training manifest,
@@ -72,6 +78,32 @@ def cdit_config(size: str, **overrides: object) -> CDiTConfig:
     if size not in CDiT_models:
         raise ConfigError(f"unknown CDiT size {size!r}; choose one of {sorted(CDiT_models)}")
     return replace(CDiT_models[size], **overrides)
+
+
+ATTENTION_KERNELS = ("sdpa", "bmm")
+
+
+def check_attention(kernel: object) -> str:
+    """`kernel` if it is one of `ATTENTION_KERNELS`, else ConfigError naming it."""
+    if kernel not in ATTENTION_KERNELS:
+        raise ConfigError(f"attention kernel must be one of {ATTENTION_KERNELS}, got {kernel!r}")
+    return kernel  # type: ignore[return-value]
+
+
+def bmm_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    """softmax(q k^T / sqrt(d)) v for q (B, heads, N, d), k, v (B, heads, M, d) -> (B, heads, N, d).
+
+    Two matmuls and a softmax in the input dtype, q scaled before the first matmul. Keys / values that are
+    a broadcast view of one batch row (stride 0 over B: the shared context of `rollout_latents`) are read
+    once: the queries of all B rows are stacked into one (heads, B*N, d) matmul per head.
+    """
+    B, h, N, d = q.shape
+    q = q * d**-0.5
+    if B > 1 and k.stride(0) == 0 and v.stride(0) == 0:
+        qf = q.transpose(0, 1).reshape(1, h, B * N, d)
+        o = torch.matmul(torch.matmul(qf, k[:1].transpose(-1, -2)).softmax(-1), v[:1])
+        return o.view(h, B, N, d).transpose(0, 1)
+    return torch.matmul(torch.matmul(q, k.transpose(-1, -2)).softmax(-1), v)
 
 
 def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
@@ -162,14 +194,20 @@ class TimestepEmbedder(nn.Module):
 
 
 class PatchEmbed(nn.Module):
-    """(B, C, h, w) -> (B, N, D) with a p x p strided conv."""
+    """(B, C, h, w) -> (B, N, D) with a p x p strided conv.
+
+    The tokens are returned contiguous (token-major): the conv's (B, D, N) layout transposed is a view with
+    the features strided by N, and every later op of the residual stream inherited it (addcmul with the
+    layer's contiguous outputs took a slow mixed-stride path; each LayerNorm copied its input). Same values,
+    ~9 % less CPU per rollout (bf16, one thread, AVX512-BF16 EPYC).
+    """
 
     def __init__(self, channels: int, hidden: int, patch: int) -> None:
         super().__init__()
         self.proj = nn.Conv2d(channels, hidden, patch, stride=patch)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.proj(x).flatten(2).transpose(1, 2)
+        return self.proj(x).flatten(2).transpose(1, 2).contiguous()
 
 
 class Attention(nn.Module):
@@ -192,7 +230,13 @@ class Attention(nn.Module):
         k, v = self.kv(ctx).chunk(2, dim=-1)
         return self._split(k), self._split(v)
 
-    def forward(self, x: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+    def forward(
+        self,
+        x: torch.Tensor,
+        kv: tuple[torch.Tensor, torch.Tensor] | None = None,
+        kernel: str = "sdpa",
+    ) -> torch.Tensor:
+        """x (B, N, D) -> (B, N, D); `kernel` one of `ATTENTION_KERNELS`."""
         B, N, D = x.shape
         if self.cross:
             assert kv is not None
@@ -200,7 +244,12 @@ class Attention(nn.Module):
             k, v = kv
         else:  # one view + permute of the fused projection (same values as chunk + three splits)
             q, k, v = self.qkv(x).view(B, N, 3, self.heads, D // self.heads).permute(2, 0, 3, 1, 4).unbind(0)
-        o = F.scaled_dot_product_attention(q, k, v)  # (B, heads, N, D/heads)
+        if kernel == "sdpa":
+            o = F.scaled_dot_product_attention(q, k, v)  # (B, heads, N, D/heads)
+        elif kernel == "bmm":
+            o = bmm_attention(q, k, v)
+        else:
+            check_attention(kernel)
         return self.proj(o.transpose(1, 2).reshape(B, N, D))
 
 
@@ -221,17 +270,24 @@ class CDiTBlock(nn.Module):
         return self.cross_attn.context_kv(self.norm_ctx(ctx))
 
     def forward(
-        self, x: torch.Tensor, c: torch.Tensor, kv: tuple[torch.Tensor, torch.Tensor]
+        self,
+        x: torch.Tensor,
+        c: torch.Tensor,
+        kv: tuple[torch.Tensor, torch.Tensor],
+        attention: str = "sdpa",
     ) -> torch.Tensor:
-        """x (B, N, D) target tokens, c (B, D) conditioning, kv from `context_kv` -> (B, N, D).
+        """x (B, N, D) target tokens, c (B, D) conditioning, kv from `context_kv` -> (B, N, D);
+        `attention`: the kernel of both attentions (`ATTENTION_KERNELS`).
 
         modulate and the gated residuals are single addcmul ops (shift + LN(x) * (1 + scale),
         x + gate * f(.)): the same arithmetic as `modulate` and x + g * f with fewer passes over memory.
         """
         mod = self.adaLN_modulation(c).unsqueeze(1)  # (B, 1, 9D)
         s1, b1, g1, s2, b2, g2, s3, b3, g3 = mod.chunk(9, dim=2)  # each (B, 1, D)
-        x = torch.addcmul(x, g1, self.attn(torch.addcmul(b1, self.norm1(x), 1 + s1)))
-        x = torch.addcmul(x, g2, self.cross_attn(torch.addcmul(b2, self.norm2(x), 1 + s2), kv))
+        x = torch.addcmul(x, g1, self.attn(torch.addcmul(b1, self.norm1(x), 1 + s1), kernel=attention))
+        x = torch.addcmul(
+            x, g2, self.cross_attn(torch.addcmul(b2, self.norm2(x), 1 + s2), kv, kernel=attention)
+        )
         return torch.addcmul(x, g3, self.mlp(torch.addcmul(b3, self.norm3(x), 1 + s3)))
 
 
@@ -368,13 +424,16 @@ class CDiT(nn.Module):
         cond: Conditioning,
         kvs: list[tuple[torch.Tensor, torch.Tensor]],
         static: torch.Tensor | None = None,
+        attention: str = "sdpa",
     ) -> torch.Tensor:
         """x (B, C, h, w) noisy target latent, t (B,) -> model output (B, C, h, w) (v-prediction).
-        `static`: a precomputed `static_condition(cond)` (B, D) (the sampler reuses it across steps)."""
+        `static`: a precomputed `static_condition(cond)` (B, D) (the sampler reuses it across steps);
+        `attention`: the attention kernel (`ATTENTION_KERNELS`; "sdpa" = the trained model's)."""
+        check_attention(attention)
         h = self.x_embedder(x.to(self.pos_embed.dtype)) + self.pos_embed  # (B, N, D)
         c = self.condition(t, cond, static)  # (B, D)
         for blk, kv in zip(self.blocks, kvs, strict=True):
-            h = blk(h, c, kv)
+            h = blk(h, c, kv, attention)
         return self.unpatchify(self.final_layer(h, c))  # (B, C, h, w)
 
     def forward(

@@ -132,16 +132,21 @@ def action_stats_from_checkpoint(ck: dict[str, Any], path: str | Path) -> Action
 
 
 def load_world_model(
-    path: str | Path, ema: bool = True, sample_steps: int | None = None, dtype: torch.dtype = torch.float32
+    path: str | Path,
+    ema: bool = True,
+    sample_steps: int | None = None,
+    dtype: torch.dtype = torch.float32,
+    attention: str = "sdpa",
 ):
-    """A world-model or student checkpoint -> `WorldModel` (VAE embedded; student defaults to its steps)."""
+    """A world-model or student checkpoint -> `WorldModel` (VAE embedded; student defaults to its steps;
+    `attention`: the CDiT's attention kernel, `cdit.ATTENTION_KERNELS`)."""
     from robot_nav.imagination.rollout import WorldModel
 
     ck = load_checkpoint(path, ("world_model", "student"))
     vae = vae_from_checkpoint(ck, path, embedded=True)
     cdit = cdit_from_checkpoint(ck, path, ema)
     steps = sample_steps or int(ck.get("sample_steps", 50))
-    return WorldModel(vae, cdit, action_stats_from_checkpoint(ck, path), steps, dtype)
+    return WorldModel(vae, cdit, action_stats_from_checkpoint(ck, path), steps, dtype, attention)
 
 
 def config_json(cfg: object) -> str:

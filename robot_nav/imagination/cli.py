@@ -145,6 +145,7 @@ def _cmd_eval(a: argparse.Namespace) -> int:
         teacher=a.teacher or "", split=a.split,
         windows=a.windows, samples=a.samples, json_out=a.json or "", seed=a.seed,
         teacher_steps=a.teacher_steps, ckpt_steps=a.ckpt_steps, rrd=a.rrd or "", rrd_windows=a.rrd_windows,
+        attention=a.attention,
     )  # fmt: skip
     res = run_eval_wm(cfg)
     if not a.json:
@@ -237,4 +238,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", default="", help="write the results JSON here")
     p.add_argument("--rrd", default="", help="Rerun recording: imagined vs true future frames per window")
     p.add_argument("--rrd-windows", type=int, default=8, help="windows written to --rrd")
+    p.add_argument(
+        "--attention",
+        default="sdpa",
+        help="CDiT attention kernel: sdpa (default: the trained model's) or bmm (faster, not bit-identical)",
+    )
     p.set_defaults(func=_cmd_eval)

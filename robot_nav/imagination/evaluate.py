@@ -212,8 +212,12 @@ class EvalConfig:
     bf16: bool | None = None  # inference dtype: bf16 / fp32; None = bf16 only where the CPU has bf16 hardware
     rrd: str = ""  # Rerun recording of imagined vs true frames ("" = none)
     rrd_windows: int = 8  # [windows] written to the recording
+    attention: str = "sdpa"  # CDiT attention kernel (cdit.ATTENTION_KERNELS) of every evaluated model
 
     def __post_init__(self) -> None:
+        from robot_nav.imagination.cdit import check_attention
+
+        check_attention(self.attention)
         if self.windows < 2 or self.samples < 1 or self.teacher_steps < 1:
             raise ConfigError(f"windows >= 2, samples >= 1, teacher_steps >= 1 required, got {self}")
         if self.ckpt_steps is not None and self.ckpt_steps < 1:
@@ -262,7 +266,7 @@ def run_eval_wm(cfg: EvalConfig) -> dict:
 
     man = load_manifest(cfg.data)
     dtype = inference_dtype(cfg.bf16)
-    student = load_world_model(cfg.ckpt, sample_steps=cfg.ckpt_steps, dtype=dtype)
+    student = load_world_model(cfg.ckpt, sample_steps=cfg.ckpt_steps, dtype=dtype, attention=cfg.attention)
     m, H = student.m, student.cdit.config.horizon
     ds = WindowDataset(cfg.data, m, H, seed=cfg.seed, epochs=1, stride=student.cdit.config.frame_stride)
     wins = [w for _, w in zip(range(cfg.windows), ds, strict=False)]
@@ -275,7 +279,10 @@ def run_eval_wm(cfg: EvalConfig) -> dict:
     other = torch.roll(b.actions, 1, 0)
     models = {"student": (student, student.sample_steps)}
     if cfg.teacher:
-        models["teacher"] = (load_world_model(cfg.teacher, dtype=dtype), cfg.teacher_steps)
+        models["teacher"] = (
+            load_world_model(cfg.teacher, dtype=dtype, attention=cfg.attention),
+            cfg.teacher_steps,
+        )
     rgb_t = ((b.frames[:, m:, :3] + 1) * 0.5).permute(0, 1, 3, 4, 2).numpy()  # (B, H, R, R, 3)
     d_t = b.depth[:, m:].numpy()
     rgb_last = ((b.frames[:, m - 1, :3] + 1) * 0.5).permute(0, 2, 3, 1).numpy()

@@ -12,6 +12,7 @@ sigma_A (per candidate) = mean over steps and latent elements of the std across 
 
 from __future__ import annotations
 
+import copy
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -20,7 +21,7 @@ from pathlib import Path
 import torch
 
 from robot_nav.errors import ConfigError
-from robot_nav.imagination.cdit import CDiT, Conditioning, action_tokens
+from robot_nav.imagination.cdit import CDiT, Conditioning, action_tokens, check_attention
 from robot_nav.imagination.data import ActionStats, channel_to_depth
 from robot_nav.imagination.diffusion import ddim_step, time_grid
 from robot_nav.imagination.vae import VAE
@@ -111,16 +112,25 @@ class WorldModel:
         action_stats: ActionStats,
         sample_steps: int = 4,
         dtype: torch.dtype = torch.float32,
+        attention: str = "sdpa",
     ) -> None:
         """dtype: weights/activations of inference (bf16 runs ~2x faster on AMX CPUs and ~2x slower on
         CPUs without bf16 hardware: see `inference_dtype`; the diffusion state z and the sampler
-        arithmetic stay fp32)."""
+        arithmetic stay fp32). attention: the CDiT's attention kernel (`cdit.ATTENTION_KERNELS`: "sdpa"
+        the trained model's, "bmm" faster and not bit-identical; `with_attention`)."""
         self.vae, self.cdit = vae.eval().to(dtype), cdit.eval().to(dtype)
         # channels_last convolutions: VAE decode of 32 frames 0.34 -> 0.23 CPU s (fp32, 1 thread, Xeon)
         self.vae.to(memory_format=torch.channels_last)
         self.action_stats = action_stats
         self.sample_steps = sample_steps
         self.dtype = dtype
+        self.attention = check_attention(attention)
+
+    def with_attention(self, attention: str) -> WorldModel:
+        """The same model (shared weights, no copy) rolling out with attention kernel `attention`."""
+        other = copy.copy(self)
+        other.attention = check_attention(attention)
+        return other
 
     @property
     def m(self) -> int:
@@ -203,6 +213,7 @@ class WorldModel:
             )
             text_rows = text.repeat_interleave(rows, dim=0)
         times = [torch.full((B,), t, dtype=torch.float32) for t in grid]
+        attention = self.attention
         preds: list[torch.Tensor] = []
         for tau in range(H):
             cond = Conditioning(tok[:, tau], torch.full((B,), float(tau + 1)), mode[:, tau], text_rows)
@@ -216,7 +227,7 @@ class WorldModel:
                 kvs: list = kvs,
                 static: torch.Tensor = static,
             ) -> torch.Tensor:
-                return cdit.forward_kv(z, t, cond, kvs, static)
+                return cdit.forward_kv(z, t, cond, kvs, static, attention)
 
             if noise is not None:
                 z = noise[:, tau]

@@ -594,3 +594,48 @@ def test_recorder_logs_what_each_target_saw_and_why_the_chosen_one_won(tiny_wm: 
     out = text.stdout + text.stderr
     for entity in ("agent/imagination/read", "agent/imagination/read/routes", "agent/imagination/targets"):
         assert entity in out, entity
+
+
+def test_step_ends_are_computed_once_per_decision(tiny_wm: Path) -> None:
+    """One `step_ends` per imagined decision, shared by the model actions, the poses c_tau of the value maps
+    and the recording; the same pose indices as computing them anew."""
+    term = make_term(tiny_wm)
+    calls = []
+    orig = term.step_ends
+
+    def spy(n_actions: int) -> list[int]:
+        calls.append(n_actions)
+        return orig(n_actions)
+
+    term.step_ends = spy  # type: ignore[method-assign]
+    agent, robot = make_agent(term)
+    agent.step(robot.observe())
+    d = term.last_debug
+    assert d is not None and len(calls) == 1
+    term.step_ends = orig  # type: ignore[method-assign]
+    assert d.pose_index == tuple(term.pose_indices(d.candidates, d.decoded_steps))
+
+
+def test_attention_option_reaches_the_world_model(tiny_wm: Path) -> None:
+    with pytest.raises(ConfigError, match=r"attention.*'flash'"):
+        ImaginationTermConfig(attention="flash")
+    term = build_score_term(
+        "vistav2", ImaginationTermConfig(weights=str(tiny_wm), bf16=False, attention="bmm")
+    )
+    assert term.wm.attention == "bmm"
+    assert build_score_term("vistav2", ImaginationTermConfig(weights=str(tiny_wm))).wm.attention == "sdpa"
+
+
+def test_bmm_attention_term_scores_close_to_sdpa(tiny_wm: Path) -> None:
+    """fp32: the bmm kernel changes the term's scores only by fp32 rounding (same noise, same decision)."""
+    out = {}
+    for kernel in ("sdpa", "bmm"):
+        term = make_term(tiny_wm, attention=kernel)
+        term.wm = term.wm.with_attention(kernel)
+        agent, robot = make_agent(term)
+        agent.step(robot.observe())
+        out[kernel] = term.last_debug
+    a, b = out["sdpa"], out["bmm"]
+    np.testing.assert_allclose(b.sigma, a.sigma, rtol=1e-3, atol=1e-6)
+    np.testing.assert_allclose(b.raw, a.raw, rtol=1e-3, atol=1e-6)
+    np.testing.assert_allclose(b.scores, a.scores, rtol=1e-3, atol=1e-6)
