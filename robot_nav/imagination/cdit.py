@@ -93,16 +93,13 @@ def check_attention(kernel: object) -> str:
 def bmm_attention(q: torch.Tensor, k: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
     """softmax(q k^T / sqrt(d)) v for q (B, heads, N, d), k, v (B, heads, M, d) -> (B, heads, N, d).
 
-    Two matmuls and a softmax in the input dtype, q scaled before the first matmul. Keys / values that are
-    a broadcast view of one batch row (stride 0 over B: the shared context of `rollout_latents`) are read
-    once: the queries of all B rows are stacked into one (heads, B*N, d) matmul per head.
+    Two batched matmuls and a softmax in the input dtype, q scaled by 1/sqrt(d) before the first matmul.
+    Every batch row is its own matmul of the same shape, whether k / v are copies or a broadcast view of
+    one row (the shared context of `rollout_latents`): a lone rollout and a batch of requests
+    (`rollout_many`) get the same values. (Stacking the queries of all rows over a shared context into one
+    matmul per head was ~1.2x faster for that call, 1 % of a rollout, and gives other bits than the batch.)
     """
-    B, h, N, d = q.shape
-    q = q * d**-0.5
-    if B > 1 and k.stride(0) == 0 and v.stride(0) == 0:
-        qf = q.transpose(0, 1).reshape(1, h, B * N, d)
-        o = torch.matmul(torch.matmul(qf, k[:1].transpose(-1, -2)).softmax(-1), v[:1])
-        return o.view(h, B, N, d).transpose(0, 1)
+    q = q * q.shape[-1] ** -0.5
     return torch.matmul(torch.matmul(q, k.transpose(-1, -2)).softmax(-1), v)
 
 

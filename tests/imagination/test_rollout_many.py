@@ -112,3 +112,34 @@ def test_rollout_many_groups_requests_of_different_horizons() -> None:
 def test_bad_request_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match="samples"):
         RolloutRequest(torch.zeros(4, 4, 4, 4), torch.zeros(2, 4, 4), torch.zeros(384), samples=0)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_rollout_many_with_bmm_attention_is_close_to_one_rollout_per_request(dtype: torch.dtype) -> None:
+    """With the "bmm" kernel too a batch of requests gives each request its lone rollout's values, up to the
+    GEMMs' dependence on the batch size (the same bound as the flash kernel's test)."""
+    wm = _wm(dtype).with_attention("bmm")
+    reqs = _requests(3)
+    gens = [torch.Generator().manual_seed(r["seed"]) for r in reqs]
+    alone = [
+        wm.rollout(r["context"], r["actions"], r["text"], samples=r["samples"], decode_every=2, generator=g)
+        for r, g in zip(reqs, gens, strict=True)
+    ]
+    many = wm.rollout_many(
+        [
+            RolloutRequest(
+                r["context"],
+                r["actions"],
+                r["text"],
+                r["samples"],
+                None,
+                2,
+                torch.Generator().manual_seed(r["seed"]),
+            )
+            for r in reqs
+        ]
+    )
+    for a, b in zip(alone, many, strict=True):
+        for f in FIELDS:
+            x, y = getattr(a, f).float(), getattr(b, f).float()
+            assert torch.allclose(x, y, rtol=1e-4, atol=1e-4), (f, float((x - y).abs().max()))

@@ -58,14 +58,13 @@ def test_bmm_attention_in_bf16_is_within_bf16_rounding_of_exact(shared: bool) ->
     assert bmm_attention(q, k, v).dtype == torch.bfloat16
 
 
-def test_shared_context_path_equals_the_copied_keys() -> None:
-    """A broadcast view of one row of keys (stride 0) takes the stacked-queries matmul; copies of the same
-    row take the batched one: the same attention up to fp32 rounding."""
-    q, k, v = _qkv(32, torch.float32, shared=True)
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_shared_context_view_and_copies_give_the_same_bits(dtype: torch.dtype) -> None:
+    """A broadcast view of one row of keys (stride 0, a lone rollout's shared context) and B copies of it
+    (a batch of requests) give bit-identical attention: one matmul per row either way."""
+    q, k, v = _qkv(32, dtype, shared=True)
     assert k.stride(0) == 0
-    torch.testing.assert_close(
-        bmm_attention(q, k, v), bmm_attention(q, k.contiguous(), v.contiguous()), atol=1e-6, rtol=0
-    )
+    assert torch.equal(bmm_attention(q, k, v), bmm_attention(q, k.contiguous(), v.contiguous()))
 
 
 def _perturbed_cdit(seed: int = 0) -> CDiT:
