@@ -1,5 +1,7 @@
 """CPU time of one world-model rollout with each attention kernel (`cdit.ATTENTION_KERNELS`), side by side
-in one process, and how far each kernel's outputs are from the default's ("sdpa").
+in one process, and how far each kernel's outputs are from the default's ("sdpa"); plus "sdpa_strided":
+the flash kernel with the patch embedding's tokens left in the conv's strided layout (the code before
+`PatchEmbed` made them contiguous; same values), to time that bit-identical change in the same process.
 
     python benchmarks/world_model_cost/wm_options.py --rounds 6 --repeats 3 \
         --out benchmarks/results/world_model_cost/wm_options.json
@@ -79,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from robot_nav.imagination.cdit import ATTENTION_KERNELS
+    from robot_nav.imagination.cdit import ATTENTION_KERNELS, PatchEmbed
     from robot_nav.imagination.checkpoint import load_world_model
     from robot_nav.imagination.rollout import inference_dtype
     from robot_nav.machine import cpu_model
@@ -87,6 +89,12 @@ def main(argv: list[str] | None = None) -> int:
 
     base = load_world_model(default_wm_weights(), dtype=inference_dtype(None))
     models = {k: base.with_attention(k) for k in ATTENTION_KERNELS}
+    models["sdpa_strided"] = base.with_attention("sdpa")
+    contiguous = PatchEmbed.forward
+
+    def strided(self: PatchEmbed, x: torch.Tensor) -> torch.Tensor:  # the layout before: a transposed view
+        return self.proj(x).flatten(2).transpose(1, 2)
+
     torch.manual_seed(0)
     cases = []
     for _ in range(4):
@@ -94,20 +102,25 @@ def main(argv: list[str] | None = None) -> int:
         acts = torch.randn(8, 4, 4) * 0.1 + torch.tensor([0.1, 0.0, 0.0, 1.0])
         cases.append((ctx, acts, torch.randn(384)))
 
-    def run(wm) -> list:
-        return [
-            wm.rollout(c, a, t, 2, None, 2, torch.Generator().manual_seed(i))
-            for i, (c, a, t) in enumerate(cases)
-        ]
+    def run(name: str) -> list:
+        PatchEmbed.forward = strided if name == "sdpa_strided" else contiguous
+        try:
+            wm = models[name]
+            return [
+                wm.rollout(c, a, t, 2, None, 2, torch.Generator().manual_seed(i))
+                for i, (c, a, t) in enumerate(cases)
+            ]
+        finally:
+            PatchEmbed.forward = contiguous
 
-    outputs = {k: run(wm) for k, wm in models.items()}  # warm-up, and the outputs
+    outputs = {k: run(k) for k in models}  # warm-up, and the outputs
     ms: dict[str, list[float]] = {k: [] for k in models}
     order = list(models)
     for r in range(args.rounds):
         for k in order if r % 2 == 0 else order[::-1]:
             t = time.process_time()
             for _ in range(args.repeats):
-                run(models[k])
+                run(k)
             ms[k].append(round(1000 * (time.process_time() - t) / (args.repeats * len(cases)), 2))
             print(k, r, ms[k][-1], flush=True)
     ref = outputs["sdpa"]
@@ -138,12 +151,19 @@ def main(argv: list[str] | None = None) -> int:
         "ms_per_rollout": ms,
         "ms_median": med,
         "speedup_vs_sdpa": {k: round(sum(ms["sdpa"]) / sum(v), 3) for k, v in ms.items()},
+        "speedup_contiguous_tokens": round(sum(ms["sdpa_strided"]) / sum(ms["sdpa"]), 3),
         "max_difference_vs_sdpa": diffs,
+        "sdpa_strided_bit_identical": all(
+            torch.equal(getattr(a, f), getattr(b, f))
+            for a, b in zip(outputs["sdpa_strided"], ref, strict=True)
+            for f in FIELDS
+        ),
         "kernels": kernels(),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps({k: result[k] for k in ("ms_median", "speedup_vs_sdpa", "max_difference_vs_sdpa")}))
+    keys = ("ms_median", "speedup_vs_sdpa", "speedup_contiguous_tokens", "sdpa_strided_bit_identical")
+    print(json.dumps({k: result[k] for k in keys}))
     return 0
 
 

@@ -1,8 +1,11 @@
 """Decision effect of a world-model option: the shipped vistav2 term and a twin with the option, on the same
 decisions.
 
-    python benchmarks/world_model_cost/wm_options_decisions.py --option attention=bmm --split val_seen \
-        --episodes 4 --max-steps 60 --out benchmarks/results/world_model_cost/decisions_attention_bmm
+    python benchmarks/world_model_cost/wm_options_decisions.py --option attention=sdpa --split val_seen \
+        --episodes 4 --task r2r --max-steps 50 --out OUT
+
+(The shipped term's attention kernel is "bmm"; before it was, the same comparison was `--option
+attention=bmm` against the flash shipped term: benchmarks/results/world_model_cost/README.md.)
 
 The agent drives closed loop with the shipped term (the eval's episodes, seeds and machinery: `plan_eval` /
 `run_job`, one episode at a time in this process). A twin term (the same config with `--option` applied,
@@ -34,10 +37,10 @@ from typing import Any
 
 import numpy as np
 
-# option name -> values other than the shipped one. Besides the options under test, two yardsticks of how
-# much decisions move anyway: "bf16=false" (the fp32 world model, what a CPU without bf16 hardware runs:
+# option name -> values to compare with the shipped term. Besides the options under test, two yardsticks of
+# how much decisions move anyway: "bf16=false" (the fp32 world model, what a CPU without bf16 hardware runs:
 # `rollout.inference_dtype`) and "seed=1" (other rollout noise: the sampler's own variation)
-OPTIONS = {"attention": ("bmm",), "bf16": ("false",), "seed": ("1",)}
+OPTIONS = {"attention": ("sdpa", "bmm"), "bf16": ("false",), "seed": ("1",)}
 
 
 def parse_option(text: str) -> tuple[str, object]:
@@ -57,7 +60,10 @@ def _twin(term: Any, agent: Any, option: tuple[str, object]) -> Any:
         from robot_nav.imagination.rollout import inference_dtype
 
         wm = load_world_model(
-            cfg.weights_path(), sample_steps=cfg.sample_steps, dtype=inference_dtype(cfg.bf16)
+            cfg.weights_path(),
+            sample_steps=cfg.sample_steps,
+            dtype=inference_dtype(cfg.bf16),
+            attention=cfg.attention,
         )
     else:
         wm = term.wm.with_attention(cfg.attention)

@@ -1,7 +1,8 @@
 """The imagination score term of the `vista` / `vistav2` agent variants (VISTAv2's re-ranking).
 
 `build_score_term(variant)` loads the shipped world model (`weights/wm_student_2step.pt`; bf16 where the CPU
-has bf16 hardware, else fp32: `rollout.inference_dtype`; the env
+has bf16 hardware, else fp32: `rollout.inference_dtype`; the "bmm" attention kernel,
+`ImaginationTermConfig.attention`; the env
 `ROBOT_NAV_WM_WEIGHTS` or `ImaginationTermConfig.weights` override the path), the language scorer (per-pixel
 alignment of imagined RGB) and, for `vistav2`, the I2V head (`weights/i2v_head.safetensors`; the default
 head parameters when it is missing), and returns an `ImaginationTerm` — a `robot_nav.agent.interfaces`
@@ -126,9 +127,10 @@ class ImaginationTermConfig:
     reach: float = 0.0
     bf16: bool | None = None  # bf16 (True) / fp32 (False) world model; None = bf16 only where the CPU
     # has bf16 hardware (AMX / AVX512-BF16; `rollout.inference_dtype`). Sampler arithmetic stays fp32.
-    # the world model's attention kernel (ATTENTION_KERNELS): "sdpa" = flash, as trained; "bmm" = matmul,
-    # softmax, matmul in the model dtype (faster, not bit-identical: benchmarks/results/world_model_cost/)
-    attention: str = "sdpa"
+    # the world model's attention kernel (ATTENTION_KERNELS): "bmm" = matmul, softmax, matmul in the model
+    # dtype (1.1x less CPU per rollout in bf16, 0 of 115 decisions changed); "sdpa" = flash, as the model
+    # was trained and `eval-wm` runs it (benchmarks/results/world_model_cost/README.md)
+    attention: str = "bmm"
     seed: int = 0  # [-] rollout noise seed (reset per episode)
     threads: int = 0  # [threads] torch threads during the rollout; 0 = leave torch's setting (loaded: use 1)
     fusion: FusionConfig = field(default_factory=FusionConfig)

@@ -619,11 +619,12 @@ def test_step_ends_are_computed_once_per_decision(tiny_wm: Path) -> None:
 def test_attention_option_reaches_the_world_model(tiny_wm: Path) -> None:
     with pytest.raises(ConfigError, match=r"attention.*'flash'"):
         ImaginationTermConfig(attention="flash")
+    assert ImaginationTermConfig().attention == "bmm"  # the shipped term's kernel
     term = build_score_term(
-        "vistav2", ImaginationTermConfig(weights=str(tiny_wm), bf16=False, attention="bmm")
+        "vistav2", ImaginationTermConfig(weights=str(tiny_wm), bf16=False, attention="sdpa")
     )
-    assert term.wm.attention == "bmm"
-    assert build_score_term("vistav2", ImaginationTermConfig(weights=str(tiny_wm))).wm.attention == "sdpa"
+    assert term.wm.attention == "sdpa"
+    assert build_score_term("vistav2", ImaginationTermConfig(weights=str(tiny_wm))).wm.attention == "bmm"
 
 
 def test_bmm_attention_term_scores_close_to_sdpa(tiny_wm: Path) -> None:
