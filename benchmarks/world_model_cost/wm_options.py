@@ -135,6 +135,12 @@ def main(argv: list[str] | None = None) -> int:
         num = sum(float(((a.latents - b.latents) ** 2).sum()) for a, b in zip(res, ref, strict=True))
         den = sum(float((b.latents**2).sum()) for b in ref)
         d["latents_rel_rms"] = round((num / den) ** 0.5, 5)
+        # against the spread the method has anyway: the difference between a rollout's two noise samples
+        pair = sum(float(((b.latents[:, 0] - b.latents[:, 1]) ** 2).sum()) * 2 for b in ref)
+        d["latents_rms_over_sample_difference"] = round((num / pair) ** 0.5, 5)
+        num_rgb = sum(float(((a.rgb - b.rgb) ** 2).sum()) for a, b in zip(res, ref, strict=True))
+        pair_rgb = sum(float(((b.rgb[:, 0] - b.rgb[:, 1]) ** 2).sum()) * 2 for b in ref)
+        d["rgb_rms_over_sample_difference"] = round((num_rgb / pair_rgb) ** 0.5, 5)
         d["sigma_mean_abs_rel"] = round(
             sum(float(((a.sigma - b.sigma).abs() / b.sigma).mean()) for a, b in zip(res, ref, strict=True))
             / len(ref),
