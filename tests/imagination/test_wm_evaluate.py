@@ -120,3 +120,22 @@ def test_eval_wm_ckpt_steps_pairs_runs(wm_ckpt, syn_dir):
     assert c["model"] != a["model"] and c["baselines"] == a["baselines"]  # same windows, other sampler
     with pytest.raises(ConfigError, match="ckpt_steps"):
         EvalConfig(ckpt_steps=0)
+
+
+def test_eval_wm_attention_kernel_pairs_runs(wm_ckpt, syn_dir, capsys):
+    """`attention` reaches the evaluated model: fp32 bmm gives the flash kernel's metrics up to rounding on
+    the same windows and noise; a bad kernel is refused naming it, also from the CLI."""
+    from robot_nav.cli import main
+
+    cfg = EvalConfig(data=str(syn_dir), ckpt=str(wm_ckpt), windows=4, samples=2, bf16=False)
+    a = run_eval_wm(cfg)
+    b = run_eval_wm(dataclasses.replace(cfg, attention="bmm"))
+    assert b["config"]["attention"] == "bmm" and a["config"]["attention"] == "sdpa"
+    assert b["baselines"] == a["baselines"]
+    for ma, mb in zip(a["model"]["student"], b["model"]["student"], strict=True):
+        assert ma["psnr"] == pytest.approx(mb["psnr"], abs=1e-3)
+        assert ma["abs_rel"] == pytest.approx(mb["abs_rel"], abs=1e-4)
+    with pytest.raises(ConfigError, match=r"'flash'"):
+        EvalConfig(attention="flash")
+    rc = main(["eval-wm", "--data", str(syn_dir), "--ckpt", str(wm_ckpt), "--attention", "fast"])
+    assert rc == 2 and "'fast'" in capsys.readouterr().err
