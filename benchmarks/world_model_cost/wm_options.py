@@ -1,7 +1,7 @@
 """CPU time of one world-model rollout with each attention kernel (`cdit.ATTENTION_KERNELS`), side by side
 in one process, and how far each kernel's outputs are from the default's ("sdpa"); plus "sdpa_strided":
-the flash kernel with the patch embedding's tokens left in the conv's strided layout (the code before
-`PatchEmbed` made them contiguous; same values), to time that bit-identical change in the same process.
+the flash kernel with the patch embedding's tokens left in the conv's strided layout (the conv's layout,
+as at 470fdb2; same values), to time that bit-identical change in the same process.
 
     python benchmarks/world_model_cost/wm_options.py --rounds 6 --repeats 3 \
         --out benchmarks/results/world_model_cost/wm_options.json
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     models["sdpa_strided"] = base.with_attention("sdpa")
     contiguous = PatchEmbed.forward
 
-    def strided(self: PatchEmbed, x: torch.Tensor) -> torch.Tensor:  # the layout before: a transposed view
+    def strided(self: PatchEmbed, x: torch.Tensor) -> torch.Tensor:  # the conv's layout: a transposed view
         return self.proj(x).flatten(2).transpose(1, 2)
 
     torch.manual_seed(0)

@@ -4,8 +4,8 @@ decisions.
     python benchmarks/world_model_cost/wm_options_decisions.py --option attention=sdpa --split val_seen \
         --episodes 4 --task r2r --max-steps 50 --out OUT
 
-(The shipped term's attention kernel is "bmm"; before it was, the same comparison was `--option
-attention=bmm` against the flash shipped term: benchmarks/results/world_model_cost/README.md.)
+(The shipped term's attention kernel is "bmm"; at a4bafb4 it was "sdpa" and the comparison `--option
+attention=bmm`: benchmarks/results/world_model_cost/README.md.)
 
 The agent drives closed loop with the shipped term (the eval's episodes, seeds and machinery: `plan_eval` /
 `run_job`, one episode at a time in this process). A twin term (the same config with `--option` applied,

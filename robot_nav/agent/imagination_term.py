@@ -128,8 +128,8 @@ class ImaginationTermConfig:
     bf16: bool | None = None  # bf16 (True) / fp32 (False) world model; None = bf16 only where the CPU
     # has bf16 hardware (AMX / AVX512-BF16; `rollout.inference_dtype`). Sampler arithmetic stays fp32.
     # the world model's attention kernel (ATTENTION_KERNELS): "bmm" = matmul, softmax, matmul in the model
-    # dtype (1.1x less CPU per rollout in bf16, 0 of 115 decisions changed); "sdpa" = flash, as the model
-    # was trained and `eval-wm` runs it (benchmarks/results/world_model_cost/README.md)
+    # dtype (1.08-1.13x less CPU per rollout in bf16; no chosen candidate changed in 229 decisions);
+    # "sdpa" = flash, as the model was trained and `eval-wm` runs it (benchmarks/results/world_model_cost/)
     attention: str = "bmm"
     seed: int = 0  # [-] rollout noise seed (reset per episode)
     threads: int = 0  # [threads] torch threads during the rollout; 0 = leave torch's setting (loaded: use 1)

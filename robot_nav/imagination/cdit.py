@@ -194,9 +194,10 @@ class PatchEmbed(nn.Module):
     """(B, C, h, w) -> (B, N, D) with a p x p strided conv.
 
     The tokens are returned contiguous (token-major): the conv's (B, D, N) layout transposed is a view with
-    the features strided by N, and every later op of the residual stream inherited it (addcmul with the
-    layer's contiguous outputs took a slow mixed-stride path; each LayerNorm copied its input). Same values,
-    ~9 % less CPU per rollout (bf16, one thread, AVX512-BF16 EPYC).
+    the features strided by N, which every later op of the residual stream would inherit (addcmul with the
+    layers' contiguous outputs takes a slow mixed-stride path; each LayerNorm copies its input). Same
+    values, 1.04-1.11x less CPU per rollout (bf16, one thread, AVX512-BF16 EPYC;
+    benchmarks/results/world_model_cost/).
     """
 
     def __init__(self, channels: int, hidden: int, patch: int) -> None:
