@@ -20,6 +20,7 @@ fp64 attention of the same bf16 inputs (flash is not exact either).
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import sys
 import time
@@ -89,11 +90,23 @@ def main(argv: list[str] | None = None) -> int:
 
     base = load_world_model(default_wm_weights(), dtype=inference_dtype(None))
     models = {k: base.with_attention(k) for k in ATTENTION_KERNELS}
-    models["sdpa_strided"] = base.with_attention("sdpa")
-    contiguous = PatchEmbed.forward
 
-    def strided(self: PatchEmbed, x: torch.Tensor) -> torch.Tensor:  # the conv's layout: a transposed view
-        return self.proj(x).flatten(2).transpose(1, 2)
+    class StridedPatchEmbed(torch.nn.Module):
+        """`PatchEmbed` with the conv's layout: the tokens a transposed view (features strided by N)."""
+
+        def __init__(self, embed: PatchEmbed) -> None:
+            super().__init__()
+            self.proj = embed.proj
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return self.proj(x).flatten(2).transpose(1, 2)
+
+    strided = copy.copy(
+        base
+    )  # the same VAE, stats and settings; a copy of the CDiT with the strided embedding
+    strided.cdit = copy.deepcopy(base.cdit)
+    strided.cdit.x_embedder = StridedPatchEmbed(strided.cdit.x_embedder)
+    models["sdpa_strided"] = strided
 
     torch.manual_seed(0)
     cases = []
@@ -103,15 +116,11 @@ def main(argv: list[str] | None = None) -> int:
         cases.append((ctx, acts, torch.randn(384)))
 
     def run(name: str) -> list:
-        PatchEmbed.forward = strided if name == "sdpa_strided" else contiguous
-        try:
-            wm = models[name]
-            return [
-                wm.rollout(c, a, t, 2, None, 2, torch.Generator().manual_seed(i))
-                for i, (c, a, t) in enumerate(cases)
-            ]
-        finally:
-            PatchEmbed.forward = contiguous
+        wm = models[name]
+        return [
+            wm.rollout(c, a, t, 2, None, 2, torch.Generator().manual_seed(i))
+            for i, (c, a, t) in enumerate(cases)
+        ]
 
     outputs = {k: run(k) for k in models}  # warm-up, and the outputs
     ms: dict[str, list[float]] = {k: [] for k in models}
