@@ -57,6 +57,7 @@ IMAGINATION_FRAMES_CHOICES: tuple[str, ...] = ("model", "oracle")
 IMAGINATION_LAYER_CHOICES: tuple[str, ...] = ("final", "first")
 IMAGINATION_READING_CHOICES: tuple[str, ...] = ("poses", "route")
 IMAGINATION_SCALE_CHOICES: tuple[str, ...] = ("none", "gap")
+IMAGINATION_ATTENTION_CHOICES: tuple[str, ...] = ("sdpa", "bmm")  # = harness.config.IMAGINATION_ATTENTIONS
 
 
 def _add_localization_arg(p: argparse.ArgumentParser) -> None:
@@ -161,6 +162,14 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         metavar="N",
         help="decode (and read) every N-th imagined model step (default: the shipped 2; 1 = every step)",
     )
+    g.add_argument(
+        "--imagination-attention",
+        choices=IMAGINATION_ATTENTION_CHOICES,
+        default=None,
+        help="the world model's attention kernel: bmm (the term's default; one matmul per row) or sdpa "
+        "(the kernel it was trained with); results differ by ~2 %% of the sampling noise "
+        "(benchmarks/results/world_model_cost/README.md)",
+    )
 
 
 def _imagination_options(args: argparse.Namespace) -> Any:
@@ -178,6 +187,7 @@ def _imagination_options(args: argparse.Namespace) -> Any:
         route_gamma=args.imagination_route_gamma,
         reach=args.imagination_reach,
         decode_every=args.imagination_decode_every,
+        attention=args.imagination_attention,
     )
 
 

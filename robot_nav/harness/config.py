@@ -90,6 +90,7 @@ IMAGINATION_FRAMES = ("model", "oracle")  # = agent.imagination_term.FRAME_SOURC
 IMAGINATION_LAYERS = ("final", "first")  # = agent.imagination_term.LAYERS (tested)
 IMAGINATION_READINGS = ("poses", "route")  # = value.fusion.READINGS (tested)
 IMAGINATION_SCALES = ("none", "gap")  # = value.fusion.TARGET_SCALES (tested)
+IMAGINATION_ATTENTIONS = ("sdpa", "bmm")  # = imagination.cdit.ATTENTION_KERNELS (tested)
 
 
 def _is_number(x: object) -> bool:
@@ -118,6 +119,7 @@ class ImaginationOptions:
     reach: float | None = None  # [m] ImaginationTermConfig.reach (layer "first": imagine this far along
     #                             each target's route), in [0, 20]
     decode_every: int | None = None  # [model steps] ImaginationTermConfig.decode_every (1 = every step)
+    attention: str | None = None  # [-] the world model's attention kernel (ImaginationTermConfig.attention)
 
     def __post_init__(self) -> None:
         theta = self.gate_theta
@@ -141,6 +143,7 @@ class ImaginationOptions:
             ("reading", "--imagination-reading", IMAGINATION_READINGS),
             ("layer", "--imagination-layer", IMAGINATION_LAYERS),
             ("target_scale", "--imagination-scale", IMAGINATION_SCALES),
+            ("attention", "--imagination-attention", IMAGINATION_ATTENTIONS),
         ):
             value = getattr(self, name)
             if (value is not None or name == "frames") and value not in choices:
@@ -193,6 +196,8 @@ class ImaginationOptions:
             out = dataclasses.replace(out, reach=float(self.reach))
         if self.decode_every is not None:
             out = dataclasses.replace(out, decode_every=self.decode_every)
+        if self.attention is not None:
+            out = dataclasses.replace(out, attention=self.attention)
         fusion = out.fusion
         if self.reading is not None and variant == "vistav2":
             fusion = dataclasses.replace(fusion, reading=self.reading)

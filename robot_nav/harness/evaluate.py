@@ -111,13 +111,14 @@ _RESUME_DEFAULTS: dict[str, Any] = {
         "selection": None,
         "l1": None,
         "sample_steps": None,
-        "frames": "model",  # before true-future frames existed (2026-12-20): the world model's
+        "frames": "model",  # before true-future frames existed: the world model's
         "reading": None,
         "layer": None,
         "target_scale": None,
         "route_gamma": None,
         "reach": None,
         "decode_every": None,
+        "attention": None,
     },
 }
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in

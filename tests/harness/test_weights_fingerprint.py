@@ -128,3 +128,22 @@ def test_decision_options_reach_the_term_and_choices_agree() -> None:
     ):
         with pytest.raises(ConfigError, match=r"--imagination-"):
             ImaginationOptions(**bad)
+
+
+def test_attention_option_reaches_the_term_and_choices_agree() -> None:
+    from robot_nav.agent.imagination_term import default_term_config
+    from robot_nav.errors import ConfigError
+    from robot_nav.harness import cli
+    from robot_nav.harness import config as hc
+    from robot_nav.harness.config import ImaginationOptions
+    from robot_nav.imagination.cdit import ATTENTION_KERNELS
+
+    assert cli.IMAGINATION_ATTENTION_CHOICES == hc.IMAGINATION_ATTENTIONS == ATTENTION_KERNELS
+    base = default_term_config("vistav2")
+    assert base.attention == "bmm"
+    opts = ImaginationOptions(attention="sdpa")
+    assert not opts.is_default() and "attention='sdpa'" in opts.key()
+    assert opts.apply(base, "vistav2").attention == "sdpa"
+    assert ImaginationOptions().apply(base, "vistav2").attention == "bmm"
+    with pytest.raises(ConfigError, match="--imagination-attention"):
+        ImaginationOptions(attention="flash")
