@@ -280,6 +280,7 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
         "route_gamma": None,
         "reach": None,
         "decode_every": None,
+        "attention": None,
     }
     assert rec["imagination_frames"] is None  # named in every record (None: no imagination term)
     del old["imagination_options"]  # written before the key existed: the shipped term
