@@ -168,6 +168,21 @@ def _cuts() -> str:
     return "; ".join(parts)
 
 
+def _bmm_decision() -> str:
+    d = _json("decision_cost/vistav2_attention_bmm.json")
+    o, n = d["old"], d["new"]
+    wo, wn = o["parts_cpu_ms_per_decision"]["world_model"], n["parts_cpu_ms_per_decision"]["world_model"]
+    twins = [_json(f"world_model_cost/decisions_attention_{k}/summary.json") for k in ("bmm", "sdpa")]
+    n_dec = sum(t["decisions"] for t in twins)
+    changed = sum(t["choice_changed"] + t["target_changed"] for t in twins)
+    return (
+        f"CPU per decision {o['cpu_ms_per_decision']:.0f} -> **{n['cpu_ms_per_decision']:.0f} ms** "
+        f"({d['speedup']:.2f}x; world model {wo:.0f} -> {wn:.0f} ms), {n['decisions']} decisions per side, "
+        f"same decisions and stop: {d['outcomes_identical']}; choices or targets the kernel changed: "
+        f"{changed} of {n_dec} val_seen decisions"
+    )
+
+
 def _profile() -> str:
     d = _json("episode_profile/profile.json")["variants"]
     parts = []
@@ -409,6 +424,18 @@ ROWS: tuple[Row, ...] = (
         _ceilings,
         "`robot-nav eval --split val_seen --variants vlfm,pointgoal --task r2r --episodes 12 --max-steps 300 "
         "--out DIR`",
+    ),
+    Row(
+        "vistav2 decision with the `bmm` attention kernel and contiguous tokens vs 470fdb2, 1 val_seen "
+        "episode x 40 decisions x 4 rounds, shared 2-core EPYC, bf16",
+        (
+            "decision_cost/vistav2_attention_bmm.json",
+            "world_model_cost/decisions_attention_bmm/summary.json",
+            "world_model_cost/decisions_attention_sdpa/summary.json",
+        ),
+        _bmm_decision,
+        "`python benchmarks/decision_cost/decision_cost.py --old-tree ../base --variant vistav2 --episodes 1 "
+        "--max-steps 40 --rounds 4 --out F` (`benchmarks/results/world_model_cost/README.md`)",
     ),
     Row(
         "instruction progress: `vlfm_route` (clause-by-clause turns) − `vlfm`, R2R, 300 decisions, paired",
