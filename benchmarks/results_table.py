@@ -280,6 +280,22 @@ def _ceilings() -> str:
     return "; ".join(parts) + f" (n {t['vlfm']['n_ok']})"
 
 
+def _baseline_n() -> str:
+    t = _json("closed_loop/baselines/defaults_n/val_unseen/summary.json")["tasks"]["r2r"]
+    parts = []
+    for v in ("frontier", "vlfm"):
+        m = t["variants"][v]["metrics"]
+        parts.append(
+            f"{v} SR {_num(m['success']['mean'])} (oracle stop {_num(m['osr']['mean'])}), SPL "
+            f"{_num(m['spl']['mean'])}, nDTW {_num(m['ndtw']['mean'])}, "
+            f"collisions {_num(m['collisions']['mean'])}"
+        )
+    p = t["paired_vs_first"]["vlfm"]
+    d = p["diff"]
+    parts.append(f"vlfm − frontier (n {p['n']}): SR {_ci(d['success'])}, SPL {_ci(d['spl'])}")
+    return "; ".join(parts)
+
+
 def _route() -> str:
     parts = []
     for split, d in (("val_seen", "route/val_seen_r2r_24"), ("val_unseen", "route/val_unseen_r2r_36")):
@@ -436,6 +452,14 @@ ROWS: tuple[Row, ...] = (
         _bmm_decision,
         "`python benchmarks/decision_cost/decision_cost.py --old-tree ../base --variant vistav2 --episodes 1 "
         "--max-steps 40 --rounds 4 --out F` (`benchmarks/results/world_model_cost/README.md`)",
+    ),
+    Row(
+        "baselines at the current defaults, val_unseen R2R, 500 decisions, the first N of a 150-episode "
+        "selection",
+        ("closed_loop/baselines/defaults_n/val_unseen/summary.json",),
+        _baseline_n,
+        "`robot-nav eval --split val_unseen --variants frontier,vlfm --task r2r --episodes 150 --workers 2 "
+        "--out DIR` (`benchmarks/results/closed_loop/baselines/defaults_n/README.md`)",
     ),
     Row(
         "instruction progress: `vlfm_route` (clause-by-clause turns) − `vlfm`, R2R, 300 decisions, paired",
