@@ -454,8 +454,7 @@ ROWS: tuple[Row, ...] = (
         "--max-steps 40 --rounds 4 --out F` (`benchmarks/results/world_model_cost/README.md`)",
     ),
     Row(
-        "baselines at the current defaults, val_unseen R2R, 500 decisions, the first N of a 150-episode "
-        "selection",
+        "baselines at the current defaults, val_unseen R2R, 150 episodes, 500 decisions, paired",
         ("closed_loop/baselines/defaults_n/val_unseen/summary.json",),
         _baseline_n,
         "`robot-nav eval --split val_unseen --variants frontier,vlfm --task r2r --episodes 150 --workers 2 "
