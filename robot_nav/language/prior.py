@@ -531,6 +531,7 @@ class LanguageReasoner:
         self._last_key: tuple | None = None
         self._goal_spec: GoalSpec | None = None
         self._evidence: tuple[LandmarkEvidence, ...] = ()
+        self._evidence_input: tuple | None = None  # (alignment, query, obs) of the latest frame, until read
 
     @classmethod
     def from_weights(cls, path=None, config: PriorConfig | None = None) -> LanguageReasoner:
@@ -544,7 +545,7 @@ class LanguageReasoner:
         self._last_frame = (0.0, math.inf)
         self._last = None
         self._last_key = None
-        self._evidence = ()
+        self._evidence, self._evidence_input = (), None
         self.scorer.query(instruction)  # parse + encode once
         self._goal_spec = self._typed_goal(instruction) if self.config.goal_signal == "typed" else None
 
@@ -647,9 +648,10 @@ class LanguageReasoner:
                 np.sort(a.s_patch[0].ravel())[-max(1, int(0.05 * a.s_patch[0].size)) :].mean()
             )
             self._last_frame = (float(flat[-k:].mean()), _goal_range(goal, obs, self.config))
-            self._evidence = _landmark_evidence(a, self.scorer.query(instruction), obs, self.config)
+            # computed when read (only instruction-progress tracking reads it)
+            self._evidence, self._evidence_input = (), (a, self.scorer.query(instruction), obs)
         else:
-            self._evidence = ()
+            self._evidence, self._evidence_input = (), None
         conf, dist, xy, views = self._map.best_goal(obs.odom)
         region = self._goal_spec is not None and self._goal_spec.region
         grounding = GoalGrounding(conf, dist, xy, self._last_frame[0], self._last_frame[1], views, region)
@@ -668,6 +670,9 @@ class LanguageReasoner:
         """Per landmark phrase of the instruction (goal first, then the others in order of mention): how
         clearly and how near the latest frame shows it (() before the first frame or after a dropped one).
         `robot_nav.agent.route` reads it to follow the instruction clause by clause."""
+        if self._evidence_input is not None:
+            self._evidence = _landmark_evidence(*self._evidence_input, self.config)
+            self._evidence_input = None
         return self._evidence
 
     @property

@@ -141,17 +141,14 @@ def test_route_config_validation_names_the_field():
         RouteConfig(look_ahead=0.0)
 
 
-def test_agent_takes_the_branch_the_instruction_turns_to():
-    # the T world of test_agent: a stem facing +x, branches to the left (y > 0) and the right (y < 0); the
-    # prior is flat, so only the instruction's turn can choose the branch
-    import dataclasses
+def _parsing_reasoner(goal_xy=None):
+    """test_agent's SideReasoner with a flat prior (side 0) that parses its instruction and sees no landmark;
+    with `goal_xy` the goal is grounded (0.9) within 4 m of it."""
+    from tests.agent.test_agent import SideReasoner
 
-    from robot_nav.agent import VARIANTS, Agent, run_episode
-    from tests.agent.test_agent import LIMITS, SideReasoner, make_robot
-
-    class FlatReasoner(SideReasoner):
+    class ParsingReasoner(SideReasoner):
         def __init__(self):
-            super().__init__(side=0.0)
+            super().__init__(side=0.0, goal_xy=goal_xy)
             self.text = ""
 
         def reset(self, instruction):
@@ -165,11 +162,22 @@ def test_agent_takes_the_branch_the_instruction_turns_to():
         def landmark_evidence(self):
             return ()
 
+    return ParsingReasoner()
+
+
+def test_agent_takes_the_branch_the_instruction_turns_to():
+    # the T world of test_agent: a stem facing +x, branches to the left (y > 0) and the right (y < 0); the
+    # prior is flat, so only the instruction's turn can choose the branch
+    import dataclasses
+
+    from robot_nav.agent import VARIANTS, Agent, run_episode
+    from tests.agent.test_agent import LIMITS, make_robot
+
     def final_side(text):
         robot = make_robot(Pose2D(1.5, 0.0, 0.0))
         route = RouteConfig(look_ahead=3.0, turn_distance=3.0, w_turn=2.0)
         config = dataclasses.replace(VARIANTS["vlfm_route"], initial_spin=False, route=route)
-        agent = Agent(config, LIMITS, reasoner=FlatReasoner())
+        agent = Agent(config, LIMITS, reasoner=_parsing_reasoner())
         agent.reset(text)
         trace = run_episode(robot, agent, 40)
         assert trace.collisions == 0
@@ -199,29 +207,15 @@ def test_gate_goal_ignores_the_grounded_goal_until_the_last_step():
     import dataclasses
 
     from robot_nav.agent import VARIANTS, Agent
-    from tests.agent.test_agent import LIMITS, SideReasoner, make_robot
-
-    class GoalReasoner(SideReasoner):
-        def __init__(self):
-            super().__init__(side=0.0, goal_xy=(2.5, 0.0))  # grounded (0.9) within 4 m
-            self.text = ""
-
-        def reset(self, instruction):
-            self.text = instruction
-
-        @property
-        def parsed(self):
-            return parse_instruction(self.text)
-
-        @property
-        def landmark_evidence(self):
-            return ()
+    from tests.agent.test_agent import LIMITS, make_robot
 
     def first_goal(gate: bool) -> float:
         robot = make_robot(Pose2D(1.5, 0.0, 0.0))
         route = RouteConfig(gate_goal=gate)
         agent = Agent(
-            dataclasses.replace(VARIANTS["vlfm_route"], route=route), LIMITS, reasoner=GoalReasoner()
+            dataclasses.replace(VARIANTS["vlfm_route"], route=route),
+            LIMITS,
+            reasoner=_parsing_reasoner(goal_xy=(2.5, 0.0)),
         )
         agent.reset("Turn right down the hall and stop at the bed.")
         robot.connect() if hasattr(robot, "connect") else None
