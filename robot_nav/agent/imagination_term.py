@@ -265,6 +265,12 @@ class ImaginationTerm:
         self.m = int(cdit_cfg.context_frames)
         self.stride = int(getattr(cdit_cfg, "frame_stride", 1))
         self.model_horizon = int(cdit_cfg.horizon)
+        if config.reach <= 0 and self.stride > config.final_actions:
+            raise ConfigError(
+                f"the world model's frame stride ({self.stride} actions per model step) is longer than the "
+                f"candidates it would imagine ({config.final_actions} actions): imagine along the route "
+                "(--imagination-layer first --imagination-reach M, M > 0)"
+            )
         self.last_debug: ImaginationDebug | None = None
         self.frame_source: FrameSource | None = None  # frames = "oracle": attached by the harness
         self.reset("")

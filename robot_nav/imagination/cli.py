@@ -120,7 +120,8 @@ def _cmd_collect(a: argparse.Namespace) -> int:
     cfg = CollectConfig(
         split=a.split, out=a.out or default_data_dir(a.split), frames=a.frames, resolution=a.resolution,
         seed=a.seed, frames_per_shard=a.frames_per_shard,
-        chunks=a.chunks, backend=a.backend, ray_address=a.ray_address,
+        chunks=a.chunks, backend=a.backend, ray_address=a.ray_address, workers=a.workers,
+        traj_frames=tuple(a.traj_frames),
     )  # fmt: skip
     t0 = time.perf_counter()
     man = run_collect(cfg)
@@ -215,6 +216,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--backend", choices=("local", "ray"), default="local", help="run the chunks here or as Ray tasks"
     )
     p.add_argument("--ray-address", default=None, help="Ray cluster to join (default: a local Ray instance)")
+    p.add_argument(
+        "--workers", type=int, default=1, help="local backend: chunks collected at once, one process each"
+    )
+    p.add_argument(
+        "--traj-frames", type=int, nargs=2, default=(40, 160), metavar=("MIN", "MAX"),
+        help="[frames] trajectory length range (a model of --stride s needs windows of 7 s + 1 frames)",
+    )  # fmt: skip
     p.set_defaults(func=_cmd_collect, output_kinds={"out": "dir"})
 
     p = subparsers.add_parser("eval-wm", help="evaluate the world model against simulator ground truth")

@@ -12,10 +12,10 @@ The stored action between frames is the executed ground-truth motion (what the i
 commanded action is stored beside it. A trajectory ends at its length limit or at a collision.
 
 Scale-out (`--chunks N`, `--backend ray`): the split's scenes (in the seed's order) are dealt round-robin into
-N disjoint chunks; chunk i collects frames / N frames with its own seed into `OUT/chunk_00i/` (locally one
-after another, or as N Ray tasks of 1 CPU each), then `merge_chunks` moves the shards to `OUT/` as
-`shard_c00i_0000k.npz` (distinct prefixes) and writes one manifest (shard lists concatenated, action
-statistics pooled). A chunk directory that already has its manifest is reused on a rerun, so a killed
+N disjoint chunks; chunk i collects frames / N frames with its own seed into `OUT/chunk_00i/` (locally,
+`--workers W` processes at a time, or as N Ray tasks of 1 CPU each), then `merge_chunks` moves the shards
+to `OUT/` as `shard_c00i_0000k.npz` (distinct prefixes) and writes one manifest (shard lists concatenated,
+action statistics pooled). A chunk directory that already has its manifest is reused on a rerun, so a killed
 chunked collect only redoes the unfinished chunks. The default (`--chunks 1 --backend local`) is the
 single-process collect.
 
@@ -68,7 +68,8 @@ class CollectConfig:
     max_scenes: int = 0  # 0 = all scenes of the split (cycled)
     scenes: tuple[str, ...] = ()  # explicit scene names (cycled in this order); () = the split's scenes
     chunks: int = 1  # [-] disjoint scene chunks, each its own sub-collect (1 = the single-process collect)
-    backend: str = "local"  # "local": chunks one after another here | "ray": one Ray task per chunk
+    backend: str = "local"  # "local": chunks here (`workers` at a time) | "ray": one Ray task per chunk
+    workers: int = 1  # [processes] local chunks collected at once (1 = one after another)
     ray_address: str | None = None  # Ray cluster to join ("auto", "ray://host:10001"); None = local instance
 
     def __post_init__(self) -> None:
@@ -76,6 +77,11 @@ class CollectConfig:
             raise ConfigError(f"--backend must be one of {', '.join(BACKENDS)}, got {self.backend!r}")
         if isinstance(self.chunks, bool) or not isinstance(self.chunks, int) or self.chunks < 1:
             raise ConfigError(f"--chunks must be an int >= 1, got {self.chunks!r}")
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
+            raise ConfigError(f"--workers must be an int >= 1, got {self.workers!r}")
+        lo, hi = self.traj_frames
+        if not (isinstance(lo, int) and isinstance(hi, int)) or lo < 8 or hi < lo:
+            raise ConfigError(f"--traj-frames must be two ints 8 <= MIN <= MAX, got {self.traj_frames!r}")
         if self.chunks > self.frames:
             raise ConfigError(f"--chunks ({self.chunks}) must not exceed --frames ({self.frames})")
         if self.frames < 1 or self.resolution < 8 or self.frames_per_shard < 16:
@@ -296,6 +302,7 @@ def chunk_configs(cfg: CollectConfig) -> list[CollectConfig]:
                 max_scenes=0,
                 chunks=1,
                 backend="local",
+                workers=1,
                 ray_address=None,
             )
         )
@@ -407,7 +414,8 @@ def merge_chunks(out: str | Path, chunk_dirs: list[Path]) -> Manifest:
 
 
 def run_collect_chunked(cfg: CollectConfig) -> Manifest:
-    """`cfg.chunks` disjoint scene chunks collected locally one after another or as Ray tasks, then merged."""
+    """`cfg.chunks` disjoint scene chunks collected locally (`cfg.workers` processes at a time) or as Ray
+    tasks, then merged."""
     out = Path(cfg.out)
     if (out / MANIFEST_NAME).exists():
         raise DataFormatError(f"{out} already holds a data set ({MANIFEST_NAME}); choose a new --out")
@@ -415,6 +423,12 @@ def run_collect_chunked(cfg: CollectConfig) -> Manifest:
     out.mkdir(parents=True, exist_ok=True)
     if cfg.backend == "ray":
         _run_chunks_ray(configs, cfg.ray_address)
+    elif cfg.workers > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(cfg.workers, len(configs)), mp_context=mp.get_context("spawn")) as pool:
+            list(pool.map(_collect_chunk, configs))  # a chunk's error is raised here; finished chunks stay
     else:
         for c in configs:
             _collect_chunk(c)

@@ -640,3 +640,20 @@ def test_bmm_attention_term_scores_close_to_sdpa(tiny_wm: Path) -> None:
     np.testing.assert_allclose(b.sigma, a.sigma, rtol=1e-3, atol=1e-6)
     np.testing.assert_allclose(b.raw, a.raw, rtol=1e-3, atol=1e-6)
     np.testing.assert_allclose(b.scores, a.scores, rtol=1e-3, atol=1e-6)
+
+
+def test_long_stride_model_needs_reach(tmp_path: Path) -> None:
+    """A model whose step composes more actions than a final-layer candidate has can only imagine along the
+    route: without reach the term is refused with the option to set, with reach it runs."""
+    torch.manual_seed(0)
+    cfg = CDiTConfig(latent_size=16, patch_size=4, hidden_size=32, depth=1, num_heads=2, frame_stride=12)
+    payload = wm_payload("student", cfg, cfg, VAE(VAEConfig(base_channels=8)), ActionStats.default(), 2)
+    payload.update(model=CDiT(cfg).state_dict(), step=0)
+    path = tmp_path / "wm_long.pt"
+    save_checkpoint(path, payload)
+    with pytest.raises(ConfigError, match="imagination-reach"):
+        make_term(path)
+    term = make_term(path, layer="first", first_actions=4, final_actions=8, reach=2.0)
+    agent, robot = make_agent(term)
+    agent.step(robot.observe())
+    assert term.last_debug is not None and len(term.last_debug.decoded_steps) >= 1
