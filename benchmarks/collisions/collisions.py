@@ -5,14 +5,15 @@ every collision event (the decision it happened in, what the map and the plan sh
         --max-steps 300 --set planner.squeeze_margin=None --out DIR
     python benchmarks/collisions/collisions.py --report DIR1 DIR2 ...       # per-directory tallies
 
-`--episode-ids A,B` runs those episodes of the split instead. `--set SECTION.FIELD=VALUE` (repeatable)
-replaces one field of the variant's AgentConfig (`planner.*`,
-`mapper.*`, `escape.*`, or a top-level field; `--set escape=on` turns the escape on at its defaults);
-VALUE is a Python literal (None, 0.02, True, (0.0, 0.4)). The
-overrides are written to DIR/overrides.json and into every record (`overrides`), so a directory is one
-condition; results.jsonl / summary.json are the eval's own files (same selection and per-episode seeds
-as `robot-nav eval` with the same split / episodes / seed / max-steps), plus per record `collision_log`:
-one entry per decision in which the collision count rose, with
+`--episode-ids A,B` runs those episodes of the split instead. `--set SECTION.FIELD=VALUE` (repeatable) is
+`robot-nav eval --set` (robot_nav.harness.overrides): it replaces one field of the variant's AgentConfig
+(`planner.*`, `mapper.*`, `escape.*`, or a top-level field; `--set escape=on` turns the escape on at its
+defaults, and must come with any `escape.*` of a variant that has it off); VALUE is parsed to the field's
+type (None, 0.02, True, 0.0,0.4). The overrides are part of the eval's config (a directory is one
+condition: resuming it with others is refused), are named in every record (`overrides`) and written to
+DIR/overrides.json; results.jsonl / summary.json are the eval's own files (same selection and per-episode
+seeds as `robot-nav eval` with the same split / episodes / seed / max-steps / --set), plus per record
+`collision_log`: one entry per decision in which the collision count rose, with
 
 - step, mode (spin / plan / search), hits (collision events), bodies (scene instances touched),
 - the commanded forward speed of the decision's action and the peak speed the limiter let through,
@@ -30,8 +31,6 @@ Runs in this process (one worker, one torch thread).
 from __future__ import annotations
 
 import argparse
-import ast
-import dataclasses
 import json
 import math
 import sys
@@ -42,58 +41,32 @@ from typing import Any
 import numpy as np
 import torch
 
-from robot_nav.agent.agent import AgentConfig, EscapeConfig, StepInfo
-from robot_nav.harness.evaluate import (
-    EvalConfig,
-    ResultWriter,
-    code_fingerprint,
-    finish_eval,
-    plan_eval,
-    run_job,
-)
-from robot_nav.harness.run import RunContext, RunHooks
+from robot_nav.agent.agent import StepInfo
+from robot_nav.errors import ConfigError
+from robot_nav.harness.evaluate import EvalConfig, EvalJob, code_fingerprint
+from robot_nav.harness.overrides import overrides_record, parse_overrides
+from robot_nav.harness.probe import Probe, ProbeStep, run_probe_eval
+from robot_nav.harness.run import RunContext
+
+OVERRIDES_FILE = "overrides.json"  # the directory's condition: the parsed --set items (also in every record)
 
 
-def parse_sets(items: list[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        key, _, raw = item.partition("=")
-        if not key or not _:
-            raise SystemExit(f"--set needs SECTION.FIELD=VALUE, got {item!r}")
-        try:
-            out[key] = ast.literal_eval(raw)
-        except (ValueError, SyntaxError):
-            out[key] = raw
-    return out
-
-
-# optional AgentConfig sections (None = off): `--set escape=on` switches one on at its defaults
-OPTIONAL_SECTIONS = {"escape": EscapeConfig}
-
-
-def apply_overrides(config: AgentConfig, overrides: dict[str, Any]) -> AgentConfig:
-    for key, value in overrides.items():
-        if key in OPTIONAL_SECTIONS and value == "on":
-            config = dataclasses.replace(config, **{key: OPTIONAL_SECTIONS[key]()})
-            continue
-        if "." in key:
-            section, name = key.split(".", 1)
-            sub = getattr(config, section)
-            if sub is None and section in OPTIONAL_SECTIONS:
-                sub = OPTIONAL_SECTIONS[section]()
-            if isinstance(value, list):
-                value = tuple(value)
-            config = dataclasses.replace(config, **{section: dataclasses.replace(sub, **{name: value})})
-        else:
-            config = dataclasses.replace(config, **{key: value})
-    return config
+def write_overrides(out: Path, items: tuple[str, ...]) -> dict[str, Any]:
+    """The parsed `items`, written to out/overrides.json unless it holds another condition (SystemExit: use
+    a fresh --out; the eval's own resume check refuses it too, this keeps the file from being replaced)."""
+    overrides = overrides_record(parse_overrides(items))
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / OVERRIDES_FILE
+    if path.is_file() and json.loads(path.read_text()) != overrides:
+        raise SystemExit(f"{out} holds another condition ({path.read_text().strip()}); use a fresh --out")
+    path.write_text(json.dumps(overrides, indent=2) + "\n")
+    return overrides
 
 
 class CollisionLog:
-    """on_step hook: one entry per decision whose action raised the simulator's collision count."""
+    """A probe: one entry per decision whose action raised the simulator's collision count."""
 
     def __init__(self) -> None:
-        self.entries: list[dict[str, Any]] = []
         self.prev_count = 0
         self.prev_events = 0
         self.before_clear = math.nan
@@ -103,12 +76,20 @@ class CollisionLog:
         self.prev_count = int(ctx.sim.collisions)
         self.prev_events = len(ctx.sim.collision_events)
 
-    def on_step(self, ctx: RunContext, info: StepInfo) -> None:
+    def on_decision(self, step: ProbeStep) -> dict[str, Any] | None:
+        ctx, info = step.context, step.info
+        entry = self.entry(ctx, info)
+        self.prev_count = int(ctx.sim.collisions)
+        self.prev_events = len(ctx.sim.collision_events)
+        return entry
+
+    def entry(self, ctx: RunContext, info: StepInfo) -> dict[str, Any] | None:
         ms = info.map_state
         pose = np.array([[ms.pose.x, ms.pose.y]])
         clear_now = float(ms.sample(ms.clearance, pose, fill=math.nan)[0])
         trail = ms.trail is not None and float(ms.sample(ms.trail, pose, fill=0.0)[0]) >= 0.5
         count = int(ctx.sim.collisions)
+        entry = None
         if count > self.prev_count:
             events = ctx.sim.collision_events[self.prev_events :]
             chosen = info.chosen
@@ -118,80 +99,64 @@ class CollisionLog:
             a = info.action
             T = max(a.kappa * 0.1, 1e-9)
             gt = ctx.sim.ground_truth_pose()
-            self.entries.append(
-                {
-                    "step": info.step,
-                    "mode": info.mode.value,
-                    "hits": count - self.prev_count,
-                    "bodies": sorted({str(name) for _, name in events}),
-                    "v_cmd": math.hypot(a.dx, a.dy) / T,
-                    "w_cmd": a.dtheta / T,
-                    "clear_map_before": self.before_clear,
-                    "clear_map_after": clear_now,
-                    "on_trail": self.before_trail,
-                    "plan_min_clear": plan_min,
-                    "gt_xy": [float(gt.x), float(gt.y)],
-                }
-            )
-        self.prev_count = count
-        self.prev_events = len(ctx.sim.collision_events)
+            entry = {
+                "step": info.step,
+                "mode": info.mode.value,
+                "hits": count - self.prev_count,
+                "bodies": sorted({str(name) for _, name in events}),
+                "v_cmd": math.hypot(a.dx, a.dy) / T,
+                "w_cmd": a.dtheta / T,
+                "clear_map_before": self.before_clear,
+                "clear_map_after": clear_now,
+                "on_trail": self.before_trail,
+                "plan_min_clear": plan_min,
+                "gt_xy": [float(gt.x), float(gt.y)],
+            }
         self.before_clear, self.before_trail = clear_now, trail
+        return entry
+
+
+def make_probe(job: EvalJob) -> Probe:
+    """An episode's collision log (its rows: the record's `collision_log`)."""
+    log = CollisionLog()
+    return Probe(log.on_decision, on_start=log.on_start)
+
+
+def describe(job: EvalJob, rec: dict[str, Any], rows: list[dict[str, Any]]) -> str:
+    m = rec.get("metrics") or {}
+    return (
+        f"{job.episode.episode_id}: {rec.get('steps')} steps, {rec.get('collisions')} collisions, "
+        f"success {m.get('success')}, {rec.get('wall_time_s', 0):.0f} s"
+    )
 
 
 def run(args: argparse.Namespace) -> None:
-    overrides = parse_sets(args.set or [])
     chosen = None
     if args.episode_ids:
         from robot_nav.tasks.splits import find_episode
 
         chosen = tuple(find_episode(args.split, e) for e in args.episode_ids.split(",") if e)
-    config = EvalConfig(
-        episode_list=chosen,
-        split=args.split,
-        variants=(args.variant,),
-        episodes=len(chosen) if chosen else args.episodes,
-        out_dir=Path(args.out),
-        workers=0,
-        seed=args.seed,
-        max_steps=args.max_steps,
-        task=args.task,
-        progress=False,
-        guard=args.guard,
-    )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    ov_path = out / "overrides.json"
-    if ov_path.is_file() and json.loads(ov_path.read_text()) != overrides:
-        raise SystemExit(f"{out} holds another condition ({ov_path.read_text().strip()}); use a fresh --out")
-    ov_path.write_text(json.dumps(overrides, indent=2) + "\n")
-    plan = plan_eval(config)
-    code_fingerprint()  # of the sources imported now, as an eval worker records it
-    torch.set_num_threads(1)  # one thread, as an eval worker
-    writer = ResultWriter(plan.results_path)
-    import time
-
-    t0 = time.perf_counter()
     try:
-        for job in plan.jobs:
-            log = CollisionLog()
-            hooks = RunHooks(
-                agent_config=(lambda c: apply_overrides(c, overrides)) if overrides else None,
-                on_start=log.on_start,
-                on_step=log.on_step,
-            )
-            rec = run_job(job, hooks=hooks)
-            rec["overrides"] = overrides
-            rec["collision_log"] = log.entries
-            writer.write(rec)
-            m = rec.get("metrics") or {}
-            print(
-                f"{job.episode.episode_id}: {rec.get('steps')} steps, {rec.get('collisions')} collisions, "
-                f"success {m.get('success')}, {rec.get('wall_time_s', 0):.0f} s",
-                flush=True,
-            )
-    finally:
-        writer.close()
-    finish_eval(plan, len(plan.jobs), t0)
+        config = EvalConfig(
+            episode_list=chosen,
+            split=args.split,
+            variants=(args.variant,),
+            episodes=len(chosen) if chosen else args.episodes,
+            out_dir=Path(args.out),
+            workers=0,
+            seed=args.seed,
+            max_steps=args.max_steps,
+            task=args.task,
+            progress=False,
+            guard=args.guard,
+            overrides=tuple(args.set or ()),
+        )
+        write_overrides(Path(args.out), config.overrides)
+        code_fingerprint()  # of the sources imported now, as an eval worker records it
+        torch.set_num_threads(1)  # one thread, as an eval worker
+        run_probe_eval(config, make_probe, None, rows_key="collision_log", describe=describe)
+    except ConfigError as exc:
+        raise SystemExit(f"collisions: {exc}") from None
 
 
 def report(dirs: list[str]) -> dict[str, Any]:

@@ -4,7 +4,7 @@ commanded speeds, the chosen candidate's smallest clearance and the collision co
     python benchmarks/collisions/trace.py --split val_seen --episode ID --variant vlfm --from 95 --to 130 \
         --set planner.clearance_margin=0.04
 
-Same seed as `robot-nav eval --seed 0` (or `--seed`); `--set` as in collisions.py.
+Same seed as `robot-nav eval --seed 0` (or `--seed`); `--set` as `robot-nav run --set`.
 """
 
 from __future__ import annotations
@@ -12,13 +12,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-from collisions import apply_overrides, parse_sets
 
 from robot_nav.harness.config import RunConfig
 from robot_nav.harness.evaluate import episode_seed
@@ -36,7 +31,6 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--to", dest="last", type=int, default=300)
     ap.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE")
     args = ap.parse_args(argv)
-    overrides = parse_sets(args.set or [])
     episode = find_episode(args.split, args.episode)
 
     def on_step(ctx, info) -> None:
@@ -57,12 +51,14 @@ def main(argv: list[str] | None = None) -> int:
 
     seed = episode_seed(args.split, args.episode, args.variant, args.seed)
     config = RunConfig(
-        split=args.split, episode_id=args.episode, variant=args.variant, max_steps=args.last + 1, seed=seed
+        split=args.split,
+        episode_id=args.episode,
+        variant=args.variant,
+        max_steps=args.last + 1,
+        seed=seed,
+        overrides=tuple(args.set or ()),  # robot_nav.harness.overrides, as `robot-nav run --set`
     )
-    hooks = RunHooks(
-        agent_config=(lambda c: apply_overrides(c, overrides)) if overrides else None, on_step=on_step
-    )
-    execute_run(config, episode, hooks=hooks)
+    execute_run(config, episode, hooks=RunHooks(on_step=on_step))
     return 0
 
 

@@ -5,8 +5,8 @@ candidate, for `robot-nav eval` pairs (same selection and per-episode seeds), wi
         --max-steps 300 --out DIR [--set planner.squeeze_margin=0.0 ...]
     python benchmarks/no_frontier/no_frontier.py --report DIR1 DIR2 ... [--json F]
 
-`--shard K/N` runs every N-th pair from the K-th (one process per core, each with its own --out; report
-the shards as one condition with `--report DIR_A+DIR_B`).
+`--shard K/N` runs every N-th pair of the eval from the K-th (one process per core, each with its own --out;
+a shard writes no summary; report the shards as one condition with `--report DIR_A+DIR_B`).
 
 Per record `search_log`: one entry per decision in SEARCH mode (the planner returned no candidate), with
 `why`, the first that applies:
@@ -22,7 +22,8 @@ Per record `search_log`: one entry per decision in SEARCH mode (the planner retu
   obstacle cell (the collision test, not the grid, said no);
 
 plus the map clearance at the pose, the start snap distance, frontier counts, and the ground-truth
-position. `--set SECTION.FIELD=VALUE` as in benchmarks/collisions/collisions.py. The report tallies the
+position. `--set SECTION.FIELD=VALUE` is `robot-nav eval --set`, as in benchmarks/collisions/collisions.py
+(recorded in every record, `overrides`, and in DIR/overrides.json). The report tallies the
 `why` of each episode's last search decision for the episodes that stopped with no_frontier, and SR / SPL.
 Runs in this process (one worker, one torch thread).
 """
@@ -33,7 +34,6 @@ import argparse
 import json
 import math
 import sys
-import time
 from collections import Counter
 from pathlib import Path
 from typing import Any
@@ -42,18 +42,13 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "collisions"))
-from collisions import apply_overrides, parse_sets
+from collisions import write_overrides
 
 from robot_nav.agent.agent import StepInfo, StepMode
-from robot_nav.harness.evaluate import (
-    EvalConfig,
-    ResultWriter,
-    code_fingerprint,
-    finish_eval,
-    plan_eval,
-    run_job,
-)
-from robot_nav.harness.run import RunContext, RunHooks
+from robot_nav.errors import ConfigError
+from robot_nav.harness.evaluate import EvalConfig, EvalJob, code_fingerprint
+from robot_nav.harness.probe import Probe, ProbeStep, run_probe_eval
+from robot_nav.harness.run import RunContext
 
 
 def classify(ctx: RunContext, info: StepInfo) -> dict[str, Any]:
@@ -103,66 +98,61 @@ def classify(ctx: RunContext, info: StepInfo) -> dict[str, Any]:
     return {**entry, "why": "rollouts"}
 
 
-class SearchLog:
-    def __init__(self) -> None:
-        self.entries: list[dict[str, Any]] = []
+def search_entry(step: ProbeStep) -> dict[str, Any] | None:
+    """A probe's row: the classified decision when the planner had no candidate (SEARCH mode, or a stop with
+    an empty plan), else None."""
+    info = step.info
+    no_candidate = info.plan is not None and not info.plan.candidates
+    if info.mode is StepMode.SEARCH or (info.action.stop and no_candidate):
+        return classify(step.context, info)
+    return None
 
-    def on_step(self, ctx: RunContext, info: StepInfo) -> None:
-        no_candidate = info.plan is not None and not info.plan.candidates
-        if info.mode is StepMode.SEARCH or (info.action.stop and no_candidate):
-            self.entries.append(classify(ctx, info))
+
+def make_probe(job: EvalJob) -> Probe:
+    """An episode's search log (its rows: the record's `search_log`)."""
+    return Probe(search_entry)
+
+
+def describe(job: EvalJob, rec: dict[str, Any], rows: list[dict[str, Any]]) -> str:
+    m = rec.get("metrics") or {}
+    last = rows[-1]["why"] if rows else "-"
+    return (
+        f"{job.episode.episode_id}: {rec.get('steps')} steps, stop {rec.get('stop_reason')}, "
+        f"last search: {last}, success {m.get('success')}, {rec.get('wall_time_s', 0):.0f} s"
+    )
+
+
+def parse_shard(text: str | None) -> tuple[int, int] | None:
+    if not text:
+        return None
+    try:
+        k, n = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise SystemExit(f"--shard needs K/N, got {text!r}") from None
+    return k, n
 
 
 def run(args: argparse.Namespace) -> None:
-    overrides = parse_sets(args.set or [])
-    config = EvalConfig(
-        split=args.split,
-        variants=(args.variant,),
-        episodes=args.episodes,
-        out_dir=Path(args.out),
-        workers=0,
-        seed=args.seed,
-        max_steps=args.max_steps,
-        task=args.task,
-        progress=False,
-    )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    ov_path = out / "overrides.json"
-    if ov_path.is_file() and json.loads(ov_path.read_text()) != overrides:
-        raise SystemExit(f"{out} holds another condition ({ov_path.read_text().strip()}); use a fresh --out")
-    ov_path.write_text(json.dumps(overrides, indent=2) + "\n")
-    plan = plan_eval(config)
-    code_fingerprint()
-    torch.set_num_threads(1)
-    writer = ResultWriter(plan.results_path)
-    t0 = time.perf_counter()
     try:
-        jobs = plan.jobs
-        if args.shard:
-            k, n = (int(v) for v in args.shard.split("/"))
-            jobs = jobs[k::n]
-        for job in jobs:
-            log = SearchLog()
-            hooks = RunHooks(
-                agent_config=(lambda c: apply_overrides(c, overrides)) if overrides else None,
-                on_step=log.on_step,
-            )
-            rec = run_job(job, hooks=hooks)
-            rec["overrides"] = overrides
-            rec["search_log"] = log.entries
-            writer.write(rec)
-            m = rec.get("metrics") or {}
-            last = log.entries[-1]["why"] if log.entries else "-"
-            print(
-                f"{job.episode.episode_id}: {rec.get('steps')} steps, stop {rec.get('stop_reason')}, "
-                f"last search: {last}, success {m.get('success')}, {rec.get('wall_time_s', 0):.0f} s",
-                flush=True,
-            )
-    finally:
-        writer.close()
-    if not args.shard:
-        finish_eval(plan, len(plan.jobs), t0)
+        config = EvalConfig(
+            split=args.split,
+            variants=(args.variant,),
+            episodes=args.episodes,
+            out_dir=Path(args.out),
+            workers=0,
+            seed=args.seed,
+            max_steps=args.max_steps,
+            task=args.task,
+            progress=False,
+            overrides=tuple(args.set or ()),
+        )
+        shard = parse_shard(args.shard)
+        write_overrides(Path(args.out), config.overrides)
+        code_fingerprint()
+        torch.set_num_threads(1)
+        run_probe_eval(config, make_probe, None, rows_key="search_log", describe=describe, shard=shard)
+    except ConfigError as exc:
+        raise SystemExit(f"no_frontier: {exc}") from None
 
 
 def report(dirs: list[str]) -> dict[str, Any]:

@@ -191,6 +191,19 @@ def _imagination_options(args: argparse.Namespace) -> Any:
     )
 
 
+def _add_set_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.FIELD=VALUE",
+        help="override one field of the variant's agent config (repeatable), e.g. "
+        "planner.clearance_margin=0.04, escape=on, stop.value_mass_threshold=None; VALUE is parsed to the "
+        "field's type; recorded with the results (docs/run_eval.md)",
+    )
+
+
 DRIVER_CHOICES: tuple[str, ...] = ("sim", "ros2", "ros2-robot")
 
 
@@ -255,12 +268,11 @@ def _ros2_driver(args: argparse.Namespace) -> Any:
     return ros2_driver(cfg, ground_truth=args.driver == "ros2")
 
 
-def _run(args: argparse.Namespace) -> int:
+def _run_config(args: argparse.Namespace) -> Any:
     from robot_nav.harness.config import RunConfig
-    from robot_nav.harness.run import run_episode_cli
     from robot_nav.robot.cli import robot_config_from_args
 
-    cfg = RunConfig(
+    return RunConfig(
         robot_urdf=args.robot,
         robot=robot_config_from_args(args),
         scene=args.scene,
@@ -280,7 +292,14 @@ def _run(args: argparse.Namespace) -> int:
         goal_signal=args.goal_signal,
         localization=args.localization,
         imagination_options=_imagination_options(args),
+        overrides=tuple(args.overrides),
     )
+
+
+def _run(args: argparse.Namespace) -> int:
+    from robot_nav.harness.run import run_episode_cli
+
+    cfg = _run_config(args)
     r = run_episode_cli(cfg, driver=_driver(args), progress=not args.no_progress)
     head = f"run: {r.variant} on {r.episode_id or r.scene} ({r.steps} steps, stop: {r.stop_reason}"
     head += f", {r.collisions} collisions, median step {1000 * r.latency.median_s:.0f} ms)"
@@ -301,6 +320,8 @@ def _run(args: argparse.Namespace) -> int:
     if cfg.sim.faults:
         faults = ", ".join(str(f) for f in cfg.sim.faults)
         print(f"  faults: {faults}; {r.limit_violations} limit violations in {r.commands} commands")
+    if cfg.overrides:
+        print(f"  overrides: {', '.join(cfg.overrides)}")
     for note in r.notes:
         print(f"  note: {note}")
     for path in (cfg.json_path, cfg.rrd_path, getattr(args, "bag", None)):
@@ -344,6 +365,7 @@ def _eval_config(args: argparse.Namespace, sim: SimConfig) -> Any:
         selection=args.selection,
         localization=args.localization,
         imagination_options=_imagination_options(args),
+        overrides=tuple(args.overrides),
     )
 
 
@@ -450,6 +472,7 @@ def _add_eval_args(e: argparse.ArgumentParser) -> None:
     _add_goal_signal_arg(e)
     _add_localization_arg(e)
     _add_imagination_args(e)
+    _add_set_arg(e)
     e.add_argument(
         "--selection",
         choices=("sources", "scenes"),
@@ -498,6 +521,7 @@ def register(subparsers: Any) -> None:
     _add_goal_signal_arg(p)
     _add_localization_arg(p)
     _add_imagination_args(p)
+    _add_set_arg(p)
     _add_fault_arg(p)
     p.set_defaults(func=_run)
 

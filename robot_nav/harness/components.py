@@ -12,18 +12,17 @@ episodes); tests and benchmarks may build their own, or register their own loade
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 from collections.abc import Callable
 from functools import cache, lru_cache
 from pathlib import Path
 from typing import Any
 
-from robot_nav.agent.agent import VARIANTS, Agent, AgentConfig, variant_config
+from robot_nav.agent.agent import VARIANTS, Agent, AgentConfig
 from robot_nav.agent.planner import PlannerLimits
 from robot_nav.errors import ConfigError, RobotNavError
 from robot_nav.harness.config import VARIANT_PREFERENCE, ImaginationOptions, check_localization
-from robot_nav.mapping.scan_match import ScanMatchConfig
+from robot_nav.harness.overrides import localized_config
 
 # loader(registry, variant, goal_signal, imagination options) -> the component, or RobotNavError saying why
 # it is missing
@@ -169,11 +168,7 @@ class ComponentRegistry:
         `agent_config` maps the variant's config to the one the agent is built with
         (RunHooks.agent_config)."""
         check_localization(localization)
-        config = variant_config(variant)
-        if localization == "odometry":
-            config = dataclasses.replace(config, localization=None)
-        elif config.localization is None:
-            config = dataclasses.replace(config, localization=ScanMatchConfig())
+        config = localized_config(variant, localization)
         if agent_config is not None:
             config = agent_config(config)
             if not isinstance(config, AgentConfig):

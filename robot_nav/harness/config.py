@@ -11,6 +11,7 @@ from typing import Any
 
 from robot_nav.agent.agent import VARIANTS, variant_config
 from robot_nav.errors import ConfigError
+from robot_nav.harness.overrides import check_overrides, checked_overrides
 from robot_nav.robot.spec import RobotConfig
 from robot_nav.sim.config import SimConfig
 from robot_nav.tasks.splits import DEFAULT_SPLIT
@@ -46,10 +47,14 @@ class RunConfig:
     localization: str = "scan_match"  # [-] LOCALIZATIONS: pose the agent maps with
     # overrides of the imagination term (vista / vistav2) for sweeps and tuning; other variants ignore them
     imagination_options: ImaginationOptions = field(default_factory=lambda: ImaginationOptions())
+    # agent-config overrides, "SECTION.FIELD=VALUE" (--set; robot_nav.harness.overrides), applied to the
+    # variant's AgentConfig before the agent is built (before RunHooks.agent_config)
+    overrides: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         check_goal_signal(self.goal_signal)
         check_localization(self.localization)
+        object.__setattr__(self, "overrides", checked_overrides(self.overrides, "RunConfig"))
         if not isinstance(self.imagination_options, ImaginationOptions):
             raise ConfigError(
                 "RunConfig.imagination_options must be an ImaginationOptions, got "
@@ -83,6 +88,9 @@ class RunConfig:
             raise ConfigError(f"RunConfig.sim must be a SimConfig, got {type(self.sim).__name__}")
         if self.variant is not None and self.variant not in VARIANTS:
             variant_config(self.variant)  # ConfigError naming the known variants
+        # the types always; the values against the variant's config when it is known (None: when built)
+        known = (self.variant,) if self.variant is not None else ()
+        check_overrides(self.overrides, known, self.localization)
 
 
 IMAGINATION_SELECTIONS = ("top", "per_target")  # = agent.imagination_term.SELECTIONS (tested)

@@ -4,7 +4,8 @@
 
 Files in `--out`:
 - `eval_config.json`: the resolved config of the first run. A rerun must agree on everything that changes
-  results (split, base seed, step limit, robot, simulator); it may add variants or episodes.
+  results (split, base seed, step limit, robot, simulator, agent-config overrides `--set`); it may add
+  variants or episodes.
 - `results.jsonl`: one JSON object per (episode, variant), appended, flushed and fsync'ed as each finishes.
   A rerun skips the pairs already there (also failed ones, unless `--retry-failed`) and drops a truncated
   last line (a run killed mid-write), so no episode is lost or duplicated.
@@ -30,6 +31,7 @@ episode is recorded with its error type and message and the run goes on.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -52,6 +54,14 @@ from robot_nav.agent.loop import LatencySummary
 from robot_nav.errors import ConfigError, EpisodeError, RobotNavError
 from robot_nav.harness.components import ComponentRegistry, shared_components, variant_requirements
 from robot_nav.harness.config import ImaginationOptions, RunConfig, check_goal_signal, check_localization
+from robot_nav.harness.overrides import (
+    apply_overrides,
+    check_overrides,
+    checked_overrides,
+    localized_config,
+    overrides_record,
+    parse_overrides,
+)
 from robot_nav.harness.progress import progress_bar as _progress
 from robot_nav.harness.progress import tick as _tick
 from robot_nav.harness.results import finite_or_none as _finite
@@ -98,6 +108,7 @@ _RESUME_KEYS: tuple[str, ...] = (
     "localization",
     "record_version",
     "imagination_options",
+    "overrides",
 )
 # value of a resume key in an eval_config.json written before the key existed
 _RESUME_DEFAULTS: dict[str, Any] = {
@@ -120,6 +131,7 @@ _RESUME_DEFAULTS: dict[str, Any] = {
         "decode_every": None,
         "attention": None,
     },
+    "overrides": {},  # before --set existed: the variants' own configs
 }
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in
 # proportion; "scenes" = interleave scenes in file order (a small N draws procedural scenes only; the
@@ -156,6 +168,9 @@ class EvalConfig:
     # [episodes] stepped in lockstep in one process, their world-model rollouts batched
     # (robot_nav.harness.lockstep); 1 = one episode at a time. Results do not depend on it.
     batch: int = 1
+    # agent-config overrides "SECTION.FIELD=VALUE" (--set; robot_nav.harness.overrides) applied to every
+    # variant's AgentConfig; a resume key, and named in every record ("overrides")
+    overrides: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         check_goal_signal(self.goal_signal)
@@ -176,6 +191,8 @@ class EvalConfig:
                 variant_config(v)  # ConfigError naming the known variants
         if len(set(self.variants)) != len(self.variants):
             raise ConfigError(f"--variants has duplicates: {','.join(self.variants)}")
+        object.__setattr__(self, "overrides", checked_overrides(self.overrides, "EvalConfig"))
+        check_overrides(self.overrides, self.variants, self.localization)
         for name in ("episodes", "workers", "seed", "max_steps", "batch"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
@@ -388,6 +405,7 @@ def run_job(
         "faults": [str(f) for f in job.run.sim.faults],
         "episode_sha": episode_fingerprint(job.episode),
         "code_sha": code_fingerprint(),
+        "overrides": overrides_record(parse_overrides(job.run.overrides)),  # {} = the variant's own config
     }
     try:
         result = execute_run(job.run, job.episode, job.scene_hash, hooks=hooks, components=components)
@@ -410,6 +428,7 @@ def _resolved_config(config: EvalConfig, episodes: Sequence[Episode]) -> dict[st
     d = to_jsonable(dataclasses.replace(config, episode_list=None))
     d.pop("episode_list", None)
     d["record_version"] = RECORD_VERSION
+    d["overrides"] = overrides_record(parse_overrides(config.overrides))  # parsed: "0.10" is "0.1"
     d["episode_ids"] = [e.episode_id for e in episodes]
     return d
 
@@ -430,7 +449,8 @@ def _check_resume(out: Path, resolved: dict[str, Any], write: bool = True) -> No
             was = {**_RESUME_DEFAULTS[k], **was}  # fields added since it was written
         if was != now:  # scalars are named with both values (e.g. --selection scenes resumes old results)
             scalar = isinstance(was, str | int | float | bool | None) and isinstance(now, str | int | float)
-            diff.append(f"{k}: recorded {was!r}, now {now!r}" if scalar else k)
+            named = scalar or k == "overrides"
+            diff.append(f"{k}: recorded {was!r}, now {now!r}" if named else k)
     if diff:
         raise ConfigError(
             f"{out} holds results of a different eval config ({'; '.join(diff)}); use a fresh --out"
@@ -521,9 +541,18 @@ def plan_eval(config: EvalConfig) -> EvalPlan:
                 goal_signal=config.goal_signal,
                 localization=config.localization,
                 imagination_options=config.imagination_options,
+                overrides=config.overrides,
             )
             jobs.append(EvalJob(ep, v, seed, run, hashes(ep.scene_id)))
-    _check_variants_runnable(config.variants, jobs, config.goal_signal, config.imagination_options)
+    _check_variants_runnable(
+        config.variants,
+        jobs,
+        config.goal_signal,
+        config.imagination_options,
+        agent_config=functools.partial(
+            _agent_config, overrides=config.overrides, localization=config.localization
+        ),
+    )
     return EvalPlan(config, out, episodes, resolved, current, tuple(jobs), n_skipped)
 
 
@@ -594,7 +623,7 @@ def _prepare_lockstep_job(job: EvalJob, components: ComponentRegistry) -> None:
     """Reset the episode's reasoner and imagination term with its instruction (in episode order, before its
     thread starts): shared caches (the sentence encoder's phrase embeddings, whose last bits depend on the
     batch a phrase was first encoded in) then fill in the order of the episode-at-a-time path."""
-    cfg = variant_config(job.variant)
+    cfg = _agent_config(job.variant, job.run.overrides, job.run.localization)
     text = job.episode.instruction.instruction_text
     try:
         if job.run.grounding or cfg.prior is not None:
@@ -742,19 +771,26 @@ def _mix_sources(
     return out
 
 
+def _agent_config(variant: str, overrides: Sequence[str] = (), localization: str = "scan_match") -> Any:
+    """The AgentConfig a run of `variant` builds its agent from (the overrides applied)."""
+    return apply_overrides(localized_config(variant, localization), parse_overrides(overrides))
+
+
 def _check_variants_runnable(
     variants: Sequence[str],
     jobs: Sequence[EvalJob],
     goal_signal: str | None = None,
     imagination: ImaginationOptions | None = None,
+    agent_config: Callable[[str], Any] = variant_config,
 ) -> None:
     """Fail before any episode when a variant's required components are missing here (clear message); the
-    reasoner is loaded with the eval's goal signal (the one in-process runs then reuse)."""
+    reasoner is loaded with the eval's goal signal (the one in-process runs then reuse). `agent_config`:
+    variant -> the config its agent is built from (what it requires)."""
     needed = {j.variant for j in jobs}
     for v in variants:
         if v not in needed:
             continue
-        for comp in variant_requirements(variant_config(v)):
+        for comp in variant_requirements(agent_config(v)):
             try:
                 shared_components().load(comp, v, goal_signal, imagination)
             except RobotNavError as exc:

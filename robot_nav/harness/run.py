@@ -14,9 +14,12 @@ against `robot-nav serve-sim`, robot_nav.drivers.truth.ros2_driver): the factory
 ground-truth source the metrics read (a `robot_nav.robot.interface.GroundTruthSource`, anything else is a
 ConfigError; None: no ground truth, no metrics).
 
+`RunConfig.overrides` (`--set SECTION.FIELD=VALUE`, robot_nav.harness.overrides) change fields of the
+variant's `AgentConfig` before the agent is built.
+
 `RunHooks` are the public extension points of a run: adjust the variant's `AgentConfig` before the agent
-is built, see the agent, robot and simulator before the first decision (`on_start`, e.g. to wrap the
-agent's stop rule for a diagnostic), and after every decision (`on_step`).
+is built (after the overrides), see the agent, robot and simulator before the first decision (`on_start`,
+e.g. to wrap the agent's stop rule for a diagnostic), and after every decision (`on_step`).
 """
 
 from __future__ import annotations
@@ -37,6 +40,7 @@ from robot_nav.errors import ConfigError, EpisodeError
 from robot_nav.harness.components import ComponentRegistry, shared_components
 from robot_nav.harness.config import RunConfig
 from robot_nav.harness.frames import FRAMES_ORACLE, attach_frame_source, detach_frame_source
+from robot_nav.harness.overrides import overrides_hook
 from robot_nav.harness.progress import RunProgress
 from robot_nav.harness.results import ImaginationTally, RunResult
 from robot_nav.harness.watched import WatchedRobot
@@ -70,7 +74,7 @@ class RunContext:
 class RunHooks:
     """Extension points of `execute_run` (all optional)."""
 
-    # the variant's AgentConfig -> the config the agent is built with (ablations, diagnostics)
+    # the variant's AgentConfig (RunConfig.overrides applied) -> the config the agent is built with
     agent_config: Callable[[AgentConfig], AgentConfig] | None = None
     # after reset, before the first decision
     on_start: Callable[[RunContext], None] | None = None
@@ -191,7 +195,7 @@ def execute_run(
         config.goal_signal,
         config.localization,
         config.imagination_options,
-        agent_config=hooks.agent_config,
+        agent_config=overrides_hook(config.overrides, hooks.agent_config),
     )
     notes.extend(agent_notes)
     frames = config.imagination_options.frames if agent.config.use_imagination else None

@@ -125,3 +125,51 @@ def test_a_failing_episode_is_its_error_record_with_no_rows(tmp_path: Path, epis
     (job,) = plan_eval(_cfg(tmp_path, (bogus,))).jobs
     record, rows = run_probed_job(job, ground_truth_probe)
     assert record["status"] == "error" and record["error"]["type"] == "SceneError" and rows == []
+
+
+def counting_probe(job: EvalJob) -> Probe:
+    """A row per decision with the simulator's collision count at the start (`on_start`) beside it."""
+    start: dict[str, int] = {}
+
+    def on_start(ctx: RunContext) -> None:
+        start["collisions"] = int(ctx.sim.collisions)
+
+    def on_decision(step: ProbeStep) -> dict[str, Any]:
+        return {"step": step.info.step, "start_collisions": start["collisions"]}
+
+    return Probe(on_decision, on_start=on_start)
+
+
+def test_rows_can_be_a_record_field_of_one_shard_without_a_probes_file(tmp_path: Path, episodes) -> None:
+    from robot_nav.errors import ConfigError
+
+    out, lines = tmp_path / "shard", []
+
+    def describe(job: EvalJob, record: dict[str, Any], rows: list[dict[str, Any]]) -> str:
+        return f"{job.episode.episode_id} {record['steps']} steps"
+
+    res = run_probe_eval(
+        _cfg(out, episodes),
+        counting_probe,
+        None,
+        lines.append,
+        rows_key="log",
+        describe=describe,
+        shard=(1, 2),
+    )
+    (rec,) = [json.loads(x) for x in (out / RESULTS_FILE).read_text().splitlines()]
+    assert rec["episode_id"] == episodes[1].episode_id  # every 2nd pair from the 2nd: the second episode
+    assert [r["step"] for r in rec["log"]] == list(range(STEPS)) and rec["log"][0]["start_collisions"] == 0
+    assert lines == [f"{episodes[1].episode_id} {STEPS} steps"]
+    assert (res.n_pairs, res.n_run, res.n_skipped, res.n_failed) == (1, 1, 0, 0) and res.summary == {}
+    assert not (out / SUMMARY_FILE).exists() and sorted(p.name for p in out.iterdir()) == [
+        "eval_config.json",
+        RESULTS_FILE,
+    ]
+    # resumed, the shard is the same pairs (of the eval, not of what is left): nothing to run
+    again = run_probe_eval(_cfg(out, episodes), counting_probe, None, None, rows_key="log", shard=(1, 2))
+    assert (again.n_run, again.n_skipped) == (0, 1)
+    with pytest.raises(ConfigError, match="0 <= k < n"):
+        run_probe_eval(_cfg(out, episodes), counting_probe, None, None, rows_key="log", shard=(2, 2))
+    with pytest.raises(ConfigError, match="probes file or a rows_key"):
+        run_probe_eval(_cfg(out, episodes), counting_probe, None, None)
