@@ -216,35 +216,47 @@ def probe(sim: Any, info: Any, dist_fn: Any, terms: dict[str, Any], obs: Any = N
     }
 
 
+# probe frame sources: the shipped world model, true frames, the world model of --long-weights
+FRAME_KINDS = ("model", "oracle", "long")
+
+
 def source_spec(name: str) -> tuple[str, float]:
     """A probe source's (frames, reach [m]): "model" / "oracle" (as far as the final layer reaches) or
-    "model_r{M}" / "oracle_r{M}" (imagined M metres along each target's route, every model step decoded)."""
+    "model_r{M}" / "oracle_r{M}" (imagined M metres along each target's route, every model step decoded);
+    "long_r{M}": as model_r{M} with the world model of `--long-weights` (a long-stride one needs a reach)."""
     frames, _, reach = name.partition("_r")
-    if frames not in ("model", "oracle") or (reach and not reach.replace(".", "", 1).isdigit()):
-        raise SystemExit(f"unknown probe source {name!r}: model, oracle, model_r<metres>, oracle_r<metres>")
+    if frames not in FRAME_KINDS or (reach and not reach.replace(".", "", 1).isdigit()):
+        raise SystemExit(
+            f"unknown probe source {name!r}: model, oracle, model_r<metres>, oracle_r<metres>, long_r<metres>"
+        )
     return frames, float(reach or 0.0)
 
 
-def extra_term(model_term: Any, agent: Any, name: str) -> Any:
-    """A further imagination term with the same world model, scorer, head and config, on the frames and at
-    the reach of probe source `name` (`source_spec`)."""
+def extra_term(model_term: Any, agent: Any, name: str, long_weights: str = "") -> Any:
+    """A further imagination term with the same scorer, head and config, on the frames and at the reach of
+    probe source `name` (`source_spec`); the same world model, or for "long" the one in `long_weights`."""
     from robot_nav.agent.imagination_term import ImaginationTerm
 
     frames, reach = source_spec(name)
-    cfg = dataclasses.replace(model_term.config, frames=frames, reach=reach)
+    cfg = dataclasses.replace(model_term.config, frames="model" if frames == "long" else frames, reach=reach)
     if reach > 0:  # every model step decoded: frames spread along the whole reach
         cfg = dataclasses.replace(cfg, decode_every=1)
+    wm = model_term.wm
+    if frames == "long":
+        from robot_nav.imagination.checkpoint import load_world_model
+
+        cfg = dataclasses.replace(cfg, weights=long_weights)
+        wm = load_world_model(long_weights, dtype=model_term.wm.dtype, attention=cfg.attention)
     term = ImaginationTerm(
-        cfg, model_term.wm, model_term.scorer, model_term.text_encoder, prior=agent.config.prior,
-        head=model_term.head,
-    )  # fmt: skip
+        cfg, wm, model_term.scorer, model_term.text_encoder, prior=agent.config.prior, head=model_term.head
+    )
     term.name = f"imagination_{name}"
     return term
 
 
 def is_model(src: str) -> bool:
     """Whether probe source `src` has world-model frames (a sigma_A gate to replay)."""
-    return source_spec(src)[0] == "model"
+    return source_spec(src)[0] in ("model", "long")
 
 
 def episode_sources(episodes: list[dict[str, Any]]) -> tuple[str, ...]:
@@ -256,7 +268,7 @@ def episode_sources(episodes: list[dict[str, Any]]) -> tuple[str, ...]:
     return tuple(sorted(found, key=lambda s: (s != "model", s)))
 
 
-def make_probe(job: Any, sources: tuple[str, ...] = ("model", "oracle")) -> Any:
+def make_probe(job: Any, sources: tuple[str, ...] = ("model", "oracle"), long_weights: str = "") -> Any:
     """One episode's decision probe (`robot_nav.harness.probe`): the agent's imagination term and one more
     term per further source in `sources` (probes only: l1 = 0 adds nothing to the scores), `probe` at every
     decision."""
@@ -272,7 +284,7 @@ def make_probe(job: Any, sources: tuple[str, ...] = ("model", "oracle")) -> Any:
         for name in sources:
             if name == "model":
                 continue
-            term = extra_term(model, ctx.agent, name)
+            term = extra_term(model, ctx.agent, name, long_weights)
             if source_spec(name)[0] == "oracle":
                 term.set_frame_source(SimFrameSource(ctx.sim))
             term.reset(ctx.agent.instruction)
@@ -526,6 +538,9 @@ def contrasts(episodes: list[dict[str, Any]], tuned: dict[str, str], seed: int =
                 pairs.append((tuned[f"{src}_{kind}"], tuned[f"model_{kind}"]))
         for src in sources:  # each reach against the final layer's, same frames
             frames, reach = source_spec(src)
+            twin = f"model_r{reach:g}"  # the long-stride world model against the shipped one, same reach
+            if frames == "long" and f"{src}_{kind}" in tuned and f"{twin}_{kind}" in tuned:
+                pairs.append((tuned[f"{src}_{kind}"], tuned[f"{twin}_{kind}"]))
             if reach > 0 and f"{src}_{kind}" in tuned and f"{frames}_{kind}" in tuned:
                 pairs.append((tuned[f"{src}_{kind}"], tuned[f"{frames}_{kind}"]))
     rules = list(dict.fromkeys(r for pair in pairs for r in pair))
@@ -676,7 +691,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--sources",
         default="model,oracle",
-        help="probe sources: model, oracle, model_r<M>, oracle_r<M> (M metres along each route)",
+        help="probe sources: model, oracle, model_r<M>, oracle_r<M> (M metres along each route), long_r<M>",
+    )
+    ap.add_argument(
+        "--long-weights",
+        default="weights/wm_long.pt",
+        help="world model of the long_r<M> sources (default: the shipped long-stride model)",
     )
     args = ap.parse_args(argv)
     out = args.out
@@ -701,7 +721,10 @@ def main(argv: list[str] | None = None) -> int:
         sources = tuple(dict.fromkeys(["model", *args.sources.split(",")]))
         for name in sources:
             source_spec(name)  # fail before any episode runs
-        run_probe_eval(config, functools.partial(make_probe, sources=sources), probes)
+        if any(source_spec(n)[0] == "long" for n in sources) and not Path(args.long_weights).is_file():
+            raise SystemExit(f"--long-weights {args.long_weights} does not exist")
+        probe = functools.partial(make_probe, sources=sources, long_weights=args.long_weights)
+        run_probe_eval(config, probe, probes)
     tuned = json.loads(args.tuned.read_text())["tuned"] if args.tuned is not None else None
     summary = summarise(read_probes(probes), tuned)
     summary["command"] = " ".join(

@@ -125,6 +125,12 @@ class ImaginationTermConfig:
     # evenly over it (one model step = the composition of that many actions); 0 = as far as the final beam
     # layer's actions reach (~0.7 m for the shipped planner)
     reach: float = 0.0
+    # [decisions] layer "first": the world model runs on every this-th decision only; in between, each
+    # target takes the raw value imagined for the nearest target of the last imagined decision within
+    # reuse_radius (scaled and gated with the current decision's targets), a target without one gets no
+    # term. 1 = imagine at every decision. Frontier targets move little between decisions.
+    imagine_every: int = 1
+    reuse_radius: float = 0.5  # [m] how far a target may have moved and still take its last imagined value
     bf16: bool | None = None  # bf16 (True) / fp32 (False) world model; None = bf16 only where the CPU
     # has bf16 hardware (AMX / AVX512-BF16; `rollout.inference_dtype`). Sampler arithmetic stays fp32.
     # the world model's attention kernel (ATTENTION_KERNELS): "bmm" = matmul, softmax, matmul in the model
@@ -171,7 +177,26 @@ class ImaginationTermConfig:
                 f"ImaginationTermConfig.reach {reach!r} needs layer 'first' (it imagines along each "
                 "target's route)"
             )
-        for name in ("samples", "decode_every", "resolution", "top_k", "final_actions", "first_actions"):
+        if self.imagine_every != 1 and self.layer != "first":
+            raise ConfigError(
+                f"ImaginationTermConfig.imagine_every {self.imagine_every!r} needs layer 'first' (it reuses "
+                "each target's imagined value)"
+            )
+        rr = self.reuse_radius
+        if isinstance(rr, bool) or not isinstance(rr, (int, float)) or not (0.0 <= rr < math.inf):
+            raise ConfigError(
+                f"ImaginationTermConfig.reuse_radius must be a finite number of metres >= 0, got {rr!r}"
+            )
+        names = (
+            "samples",
+            "decode_every",
+            "resolution",
+            "top_k",
+            "final_actions",
+            "first_actions",
+            "imagine_every",
+        )
+        for name in names:
             value = getattr(self, name)
             if not (isinstance(value, int) and value >= 1):
                 raise ConfigError(f"ImaginationTermConfig.{name} must be an int >= 1, got {value!r}")
@@ -305,6 +330,9 @@ class ImaginationTerm:
         self.last_debug = None
         # layer = "first": (decision step, target -> term) of the layer the term acted on, for later layers
         self._target_terms: tuple[int, dict[tuple[float, float], float]] = (-1, {})
+        # imagine_every > 1: (decision step, targets (K, 2), raw values (K,), scored (K,)) last imagined
+        self._imagined: tuple[int, np.ndarray, np.ndarray, np.ndarray] | None = None
+        self.reused_decisions = 0  # [decisions] of this episode that reused imagined values
 
     def _observe(self, obs: Observation) -> None:
         key = (id(obs), float(obs.stamp))
@@ -415,6 +443,12 @@ class ImaginationTerm:
         ranked = sorted(best_per_target.values(), reverse=True)
         target_gap = ranked[0] - ranked[1] if len(ranked) > 1 else math.nan
         chosen = [candidates[i] for i in top]
+        if (
+            cfg.layer == "first"
+            and self._imagined is not None
+            and context.step - self._imagined[0] < cfg.imagine_every
+        ):
+            return self._reuse(chosen, targets, target_gap, context.step)
         if cfg.layer == "first" and context.planner is not None:  # imagine as far as the final layer reaches
             n = cfg.final_actions if cfg.reach <= 0 else self.reach_actions(context.planner)
             chosen = [context.planner.extend(c, n - len(c.actions)) for c in chosen]
@@ -466,6 +500,9 @@ class ImaginationTerm:
                 target_terms[c.target] = float(sc)
             out[:] = [target_terms.get(t, 0.0) for t in targets]
             self._target_terms = (context.step, target_terms)
+            if cfg.imagine_every > 1:
+                xy = np.array([c.target for c in chosen], dtype=np.float64).reshape(-1, 2)
+                self._imagined = (context.step, xy, raw_f.copy(), scored.copy())
         else:
             out[top] = scores
         if v_fused is not None:
@@ -514,6 +551,43 @@ class ImaginationTerm:
             target_scores=target_terms,
         )
         return out
+
+    @property
+    def target_terms(self) -> tuple[int, dict[tuple[float, float], float]]:
+        """(decision step, target -> term) of the last decision the term acted on with layer "first"."""
+        return self._target_terms[0], dict(self._target_terms[1])
+
+    def _reuse(
+        self,
+        chosen: Sequence[Candidate],
+        targets: Sequence[tuple[float, float]],
+        target_gap: float,
+        step: int,
+    ) -> np.ndarray:
+        """A decision between imagined ones (imagine_every > 1): each of `chosen`'s targets takes the raw
+        value of the nearest target of the last imagined decision within reuse_radius, scaled and gated
+        as `score` does with this decision's target gap; per candidate term (len(targets),)."""
+        cfg = self.config
+        assert self._imagined is not None
+        _, xy, raw0, scored0 = self._imagined
+        raw = np.zeros(len(chosen))
+        scored = np.zeros(len(chosen), dtype=bool)
+        for k, c in enumerate(chosen):
+            if len(xy):
+                d = np.hypot(xy[:, 0] - c.target[0], xy[:, 1] - c.target[1])
+                j = int(np.argmin(d))
+                if d[j] <= cfg.reuse_radius and scored0[j]:
+                    raw[k], scored[k] = raw0[j], True
+        fu = cfg.fusion
+        if fu.target_scale == "gap":
+            scores = scale_to_gap(raw, scored, fu.l1, fu.center, target_gap, fu.spread_floor)
+        else:
+            scores = apply_gate(raw, scored, fu.l1, fu.center)
+        terms = {c.target: float(sc) for c, sc in zip(chosen, scores, strict=True)}
+        self._target_terms = (step, terms)
+        self.reused_decisions += 1
+        self.last_debug = None  # nothing was imagined at this decision
+        return np.array([terms.get(t, 0.0) for t in targets])
 
     def _model_rollout(self, actions: torch.Tensor) -> object:
         """The world model's imagined frames of the candidates' model-step actions (K, H_m, 4)."""

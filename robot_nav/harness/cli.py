@@ -170,6 +170,22 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         "(the kernel it was trained with); results differ by ~2 %% of the sampling noise "
         "(benchmarks/results/world_model_cost/README.md)",
     )
+    g.add_argument(
+        "--imagination-every",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --imagination-layer first: run the world model every N-th decision and reuse each "
+        "target's imagined value in between (default 1: every decision)",
+    )
+    g.add_argument(
+        "--world-model",
+        default=None,
+        metavar="PATH",
+        help="world-model weights for the imagination term (default: the shipped 2-step student; "
+        "weights/wm_long.pt imagines ~0.4 m per model step and needs --imagination-layer first "
+        "--imagination-reach M)",
+    )
 
 
 def _imagination_options(args: argparse.Namespace) -> Any:
@@ -188,6 +204,8 @@ def _imagination_options(args: argparse.Namespace) -> Any:
         reach=args.imagination_reach,
         decode_every=args.imagination_decode_every,
         attention=args.imagination_attention,
+        weights=args.world_model,
+        imagine_every=args.imagination_every,
     )
 
 

@@ -128,8 +128,12 @@ class ImaginationOptions:
     #                             each target's route), in [0, 20]
     decode_every: int | None = None  # [model steps] ImaginationTermConfig.decode_every (1 = every step)
     attention: str | None = None  # [-] the world model's attention kernel (ImaginationTermConfig.attention)
+    imagine_every: int | None = None  # [decisions] ImaginationTermConfig.imagine_every (layer "first")
+    weights: str | None = None  # world-model file (ImaginationTermConfig.weights); None = the shipped default
 
     def __post_init__(self) -> None:
+        if self.weights is not None and (not isinstance(self.weights, str) or not self.weights.strip()):
+            raise ConfigError(f"--world-model must be a file path, got {self.weights!r}")
         theta = self.gate_theta
         if theta is not None:
             if not _is_number(theta) or not 0.0 <= theta <= 1.0:  # NaN fails the range
@@ -167,6 +171,9 @@ class ImaginationOptions:
         n = self.decode_every
         if n is not None and (not isinstance(n, int) or isinstance(n, bool) or n < 1):
             raise ConfigError(f"--imagination-decode-every must be an int >= 1, got {n!r}")
+        n = self.imagine_every
+        if n is not None and (not isinstance(n, int) or isinstance(n, bool) or n < 1):
+            raise ConfigError(f"--imagination-every must be an int >= 1, got {n!r}")
 
     def is_default(self) -> bool:
         return self == ImaginationOptions()
@@ -206,6 +213,10 @@ class ImaginationOptions:
             out = dataclasses.replace(out, decode_every=self.decode_every)
         if self.attention is not None:
             out = dataclasses.replace(out, attention=self.attention)
+        if self.weights is not None:
+            out = dataclasses.replace(out, weights=self.weights)
+        if self.imagine_every is not None:
+            out = dataclasses.replace(out, imagine_every=self.imagine_every)
         fusion = out.fusion
         if self.reading is not None and variant == "vistav2":
             fusion = dataclasses.replace(fusion, reading=self.reading)

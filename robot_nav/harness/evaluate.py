@@ -130,6 +130,8 @@ _RESUME_DEFAULTS: dict[str, Any] = {
         "reach": None,
         "decode_every": None,
         "attention": None,
+        "weights": None,
+        "imagine_every": None,
     },
     "overrides": {},  # before --set existed: the variants' own configs
 }

@@ -657,3 +657,46 @@ def test_long_stride_model_needs_reach(tmp_path: Path) -> None:
     agent, robot = make_agent(term)
     agent.step(robot.observe())
     assert term.last_debug is not None and len(term.last_debug.decoded_steps) >= 1
+
+
+def test_imagine_every_reuses_each_targets_imagined_value(tiny_wm: Path) -> None:
+    """imagine_every = 3 (layer "first"): the world model runs at decisions 0 and 3 only; in between each
+    target takes the raw value last imagined for the same target (scaled with the current decision), and
+    the agent's term row is that value; a radius of 0 m matches only targets that did not move at all."""
+    with pytest.raises(ConfigError, match="imagine_every"):
+        ImaginationTermConfig(imagine_every=2)  # layer "final"
+    with pytest.raises(ConfigError, match="imagine_every"):
+        ImaginationTermConfig(layer="first", imagine_every=0)
+    with pytest.raises(ConfigError, match="reuse_radius"):
+        ImaginationTermConfig(layer="first", reuse_radius=-0.1)
+    term = make_term(tiny_wm, layer="first", first_actions=4, final_actions=8, imagine_every=3)
+    calls = []
+    orig = term.wm.rollout
+
+    def spy(ctx, actions, *a, **kw):
+        calls.append(term_step[0])
+        return orig(ctx, actions, *a, **kw)
+
+    term.wm.rollout = spy
+    term_step = [0]
+    agent, robot = make_agent(term)
+    imagined = None
+    for step in range(5):
+        term_step[0] = step
+        info = agent.step(robot.observe())
+        if step == 0:
+            imagined = term.last_debug
+            raw0 = {c.target: float(r) for c, r in zip(imagined.candidates, imagined.raw, strict=True)}
+        elif step in (1, 2):
+            assert term.last_debug is None  # nothing imagined at this decision
+            step_of, terms = term.target_terms
+            assert step_of == step and terms
+            reused = [t for t in terms if t in raw0]
+            assert reused, "frontier targets persist between decisions in the T world"
+            row = dict(zip([id(c) for c in info.plan.candidates], info.term_scores[1], strict=True))
+            for c in info.plan.candidates:
+                assert math.isclose(row[id(c)], terms.get(c.target, 0.0), abs_tol=1e-12)
+        robot.apply(info.action)
+    assert calls == [0, 3] and term.reused_decisions == 3
+    term.reset("go to the box")
+    assert term.target_terms == (-1, {}) and term.reused_decisions == 0

@@ -147,3 +147,44 @@ def test_attention_option_reaches_the_term_and_choices_agree() -> None:
     assert ImaginationOptions().apply(base, "vistav2").attention == "bmm"
     with pytest.raises(ConfigError, match="--imagination-attention"):
         ImaginationOptions(attention="flash")
+
+
+def test_world_model_option_reaches_the_term_and_the_cli(tmp_path) -> None:
+    from robot_nav.agent.imagination_term import default_term_config
+    from robot_nav.cli import build_parser
+    from robot_nav.errors import ConfigError
+    from robot_nav.harness.cli import _imagination_options
+    from robot_nav.harness.config import ImaginationOptions
+
+    base = default_term_config("vistav2")
+    other = str(tmp_path / "wm_other.pt")
+    opts = ImaginationOptions(weights=other)
+    assert not opts.is_default() and f"weights={other!r}" in opts.key()
+    assert str(opts.apply(base, "vistav2").weights_path()) == other
+    assert ImaginationOptions().apply(base, "vistav2").weights == base.weights
+    args = build_parser().parse_args(["run", "--world-model", other])
+    assert _imagination_options(args).weights == other
+    assert _imagination_options(build_parser().parse_args(["run"])).weights is None
+    for bad in ("", "  ", 3):
+        with pytest.raises(ConfigError, match="--world-model"):
+            ImaginationOptions(weights=bad)
+
+
+def test_imagination_every_option_reaches_the_term_and_the_cli() -> None:
+    from robot_nav.agent.imagination_term import default_term_config
+    from robot_nav.cli import build_parser
+    from robot_nav.errors import ConfigError
+    from robot_nav.harness.cli import _imagination_options
+    from robot_nav.harness.config import ImaginationOptions
+
+    base = default_term_config("vistav2")
+    opts = ImaginationOptions(layer="first", imagine_every=4)
+    assert opts.apply(base, "vistav2").imagine_every == 4 and "imagine_every=4" in opts.key()
+    assert ImaginationOptions().apply(base, "vistav2").imagine_every == base.imagine_every == 1
+    args = build_parser().parse_args(
+        ["eval", "--variants", "vistav2", "--episodes", "1", "--imagination-every", "3", "--out", "x"]
+    )
+    assert _imagination_options(args).imagine_every == 3
+    for bad in (0, 1.5, True):
+        with pytest.raises(ConfigError, match="--imagination-every"):
+            ImaginationOptions(imagine_every=bad)
