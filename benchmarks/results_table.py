@@ -84,6 +84,20 @@ def _world_model() -> str:
     )
 
 
+def _world_model_long() -> str:
+    d = _json("world_model/long/eval_val_unseen.json")
+    i1, i4 = d["tau"].index(1), d["tau"].index(4)
+    s, t, c = d["model"]["student"], d["model"]["teacher"], d["baselines"]["copy_last"]
+    r = d["baselines"]["reprojection"]
+    return (
+        f"RGB PSNR tau 1 / 4: {s[i1]['psnr']:.1f} / {s[i4]['psnr']:.1f} dB (shipped 2-step student at these "
+        f"steps {t[i1]['psnr']:.1f} / {t[i4]['psnr']:.1f}, copy-last {c[i1]['psnr']:.1f} / "
+        f"{c[i4]['psnr']:.1f}, "
+        f"true-pose reprojection {r[i1]['psnr']:.1f} / {r[i4]['psnr']:.1f}); depth AbsRel tau 4 "
+        f"{s[i4]['abs_rel']:.2f} (student {t[i4]['abs_rel']:.2f}, copy-last {c[i4]['abs_rel']:.2f})"
+    )
+
+
 def _imagination_targets() -> str:
     r = _json("imagination/targets/val_seen/targets.json")["rules"]["imagination"]
     lo, hi = r["regret_minus_pre_ci"]
@@ -332,6 +346,13 @@ ROWS: tuple[Row, ...] = (
         ("world_model/eval_val_unseen.json",),
         _world_model,
         "`robot-nav eval-wm --data DIR --ckpt weights/wm_student.pt --json F`",
+    ),
+    Row(
+        "long-stride world model (`wm_long.pt`, ~0.4 m per model step), held-out val_unseen, 64 windows",
+        ("world_model/long/eval_val_unseen.json",),
+        _world_model_long,
+        "`robot-nav eval-wm --data DIR --ckpt weights/wm_long.pt --teacher weights/wm_student_2step.pt "
+        "--teacher-steps 2 --json F` (docs/world_model.md)",
     ),
     Row(
         "does imagination pick the better target? (vistav2, every target imagined, val_seen)",

@@ -18,6 +18,15 @@ With `--old-tree DIR` the old side is another checkout instead (e.g. a git workt
 
     old   DIR's code, --old-batch (default 1)       new   this checkout's code, --batch N
 
+With `--old-options JSON` / `--new-options JSON` each side runs with its own imagination options
+(`robot_nav.harness.config.ImaginationOptions` fields; this checkout only), e.g. the world model every 4th
+decision against every decision, where the records are expected to differ and the per-episode outcomes
+(success, SPL, NE, steps) are listed side by side:
+
+    python benchmarks/eval_throughput/eval_throughput.py --variants vistav2 --episodes 8 --max-steps 120 \
+        --old-batch 1 --batch 1 --old-options '{"layer": "first", "reach": 2.0}' \
+        --new-options '{"layer": "first", "reach": 2.0, "imagine_every": 4}' --out F
+
 Each side then runs `run_eval` in a fresh process whose `PYTHONPATH` is that side's checkout (cwd = the
 checkout, so its weights and scenes; ROBOT_NAV_CACHE, if set, is shared), and its CPU time is that process
 and its workers (`RUSAGE_CHILDREN`): interpreter start, imports and model loading are in both sides.
@@ -100,7 +109,15 @@ def _run_tree(tree: Path, variant: str, batch: int, args: argparse.Namespace, ou
     return cpu, wall, int(res.stdout.split()[-1])
 
 
-def _run(variant: str, batch: int, args: argparse.Namespace, out: Path, tree: Path | None = None) -> dict:
+def _run(
+    variant: str,
+    batch: int,
+    args: argparse.Namespace,
+    out: Path,
+    tree: Path | None = None,
+    options: dict | None = None,
+) -> dict:
+    from robot_nav.harness.config import ImaginationOptions
     from robot_nav.harness.evaluate import EvalConfig, run_eval
 
     if out.exists():
@@ -118,6 +135,7 @@ def _run(variant: str, batch: int, args: argparse.Namespace, out: Path, tree: Pa
             batch=batch,
             max_steps=args.max_steps,
             progress=False,
+            imagination_options=ImaginationOptions(**(options or {})),
         )
         c0, w0 = _cpu(), time.perf_counter()
         failed = run_eval(cfg).n_failed
@@ -131,6 +149,14 @@ def _run(variant: str, batch: int, args: argparse.Namespace, out: Path, tree: Pa
         "decisions": steps,
         "cpu_s": round(cpu, 2),
         "wall_s": round(wall, 2),
+        "options": options or {},
+        "outcomes": {
+            eid: {
+                **{k: (r.get("metrics") or {}).get(k) for k in ("success", "spl", "ne")},
+                **{k: r.get(k) for k in ("steps", "collisions", "stop_reason")},
+            }
+            for eid, r in sorted(recs.items())
+        },
         "episodes_per_cpu_hour": round(len(recs) / (cpu / 3600.0), 2),
         "episodes_per_wall_hour": round(len(recs) / (wall / 3600.0), 2),
         "cpu_ms_per_decision": round(1000 * cpu / max(steps, 1), 1),
@@ -177,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--old-batch", type=int, default=1, help="--batch of the old side")
     ap.add_argument("--rounds", type=int, default=1, help="old/new pairs per variant (--old-tree mode)")
+    ap.add_argument("--old-options", type=json.loads, default=None, help="ImaginationOptions of the old side")
+    ap.add_argument("--new-options", type=json.loads, default=None, help="ImaginationOptions of the new side")
     ap.add_argument(
         "--work", type=Path, default=None, help="eval directories (default: a new temporary directory)"
     )
@@ -228,7 +256,15 @@ def main(argv: list[str] | None = None) -> int:
             "its eval worker: interpreter start, imports and model loading are in both; old and new "
             "alternate within one run"
         )
-    batches = {"old": args.old_batch if trees else 1, "new": args.batch}
+    if trees is not None and (args.old_options or args.new_options):
+        raise SystemExit(
+            "--old-options / --new-options compare options of this checkout, not with --old-tree"
+        )
+    batches = {
+        "old": args.old_batch if trees or args.old_options or args.new_options else 1,
+        "new": args.batch,
+    }
+    options = {"old": args.old_options, "new": args.new_options}
     for i, v in enumerate(variants):
         runs: dict[str, dict] = {}
         orders = []
@@ -237,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
             orders.append(list(order))
             for side in order:
                 out = args.work / f"{side}_{v}" if r == 0 else args.work / f"{side}_{v}_r{r}"
-                run = _run(v, batches[side], args, out, trees[side] if trees else None)
+                run = _run(v, batches[side], args, out, trees[side] if trees else None, options[side])
                 print(v, side, r, json.dumps(run), flush=True)
                 runs[side] = run if side not in runs else _add(runs[side], run)
         cmp = compare(_records(args.work / f"old_{v}"), _records(args.work / f"new_{v}"))

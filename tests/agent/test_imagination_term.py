@@ -700,3 +700,24 @@ def test_imagine_every_reuses_each_targets_imagined_value(tiny_wm: Path) -> None
     assert calls == [0, 3] and term.reused_decisions == 3
     term.reset("go to the box")
     assert term.target_terms == (-1, {}) and term.reused_decisions == 0
+
+
+def test_shipped_long_stride_model_imagines_along_the_route() -> None:
+    """weights/wm_long.pt: a 16-action model step, refused without reach; with reach 3 m its last decoded
+    camera is more than a metre from the robot (the shipped 2-step student's stays within ~0.5 m)."""
+    from robot_nav.paths import repo_root
+
+    path = repo_root() / "weights" / "wm_long.pt"
+    if not path.is_file():
+        pytest.skip("weights/wm_long.pt is not in this checkout")
+    assert load_world_model(path).cdit.config.frame_stride == 16
+    with pytest.raises(ConfigError, match="imagination-reach"):
+        make_term(path)
+    term = make_term(path, layer="first", first_actions=4, final_actions=8, reach=3.0, decode_every=1)
+    agent, robot = make_agent(term)
+    agent.step(robot.observe())
+    d = term.last_debug
+    assert d is not None and d.frame_stride == 16 and d.decoded_steps == (1, 2, 3, 4)
+    far = max(math.hypot(c.poses[d.pose_index[-1]][0] - d.ego.x, c.poses[d.pose_index[-1]][1] - d.ego.y)
+              for c in d.candidates)  # fmt: skip
+    assert far > 1.0 and np.isfinite(d.raw).any() and d.rgb.shape[1] == 4
