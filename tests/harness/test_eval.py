@@ -281,6 +281,8 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
         "reach": None,
         "decode_every": None,
         "attention": None,
+        "imagine_every": None,
+        "weights": None,
     }
     assert rec["imagination_frames"] is None  # named in every record (None: no imagination term)
     del old["imagination_options"]  # written before the key existed: the shipped term
@@ -304,6 +306,11 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
         run_eval(
             _cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, imagination_options=steps2)
         )
+    for changed in (ImaginationOptions(weights="weights/wm_long.pt"), ImaginationOptions(imagine_every=4)):
+        with pytest.raises(ConfigError, match="imagination_options"):
+            run_eval(
+                _cfg(tmp_path, episodes[:1], variants=("frontier",), max_steps=2, imagination_options=changed)
+            )
     with pytest.raises(ConfigError, match="ImaginationOptions"):
         EvalConfig(imagination_options={"gate_theta": 0.4})  # type: ignore[arg-type]
 
