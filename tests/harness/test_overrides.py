@@ -16,6 +16,7 @@ from robot_nav.errors import ConfigError
 from robot_nav.harness.config import RunConfig
 from robot_nav.harness.evaluate import RESULTS_FILE, EvalConfig, plan_eval, run_eval
 from robot_nav.harness.overrides import ON, apply_overrides, overrides_record, parse_overrides
+from tests.harness.test_eval import fresh_episodes
 
 STEPS = 3  # [decisions] per episode
 
@@ -23,14 +24,7 @@ STEPS = 3  # [decisions] per episode
 @pytest.fixture(scope="module")
 def episodes():
     """Episodes generated now on the smallest procedural val_unseen scene (never stale)."""
-    from robot_nav.scenes.registry import list_scenes, load_named_spec
-    from robot_nav.tasks.generate import GenerationConfig, generate_scene_episodes
-
-    scenes = sorted(
-        (s for s in list_scenes("val_unseen") if s.source == "procedural"), key=lambda s: s.area_m2
-    )
-    cfg = GenerationConfig(episodes_per_scene=1, objectnav_per_scene=0)
-    return tuple(generate_scene_episodes(load_named_spec(scenes[0].name), "val_unseen", cfg))
+    return fresh_episodes(n_r2r=1, n_obj=0)
 
 
 def _cfg(out: Path, episodes, **kw) -> EvalConfig:

@@ -17,6 +17,7 @@ import pytest
 from robot_nav.harness.evaluate import RESULTS_FILE, SUMMARY_FILE, EvalConfig, EvalJob, plan_eval
 from robot_nav.harness.probe import Probe, ProbeStep, run_probe_eval, run_probed_job
 from robot_nav.harness.run import RunContext
+from tests.harness.test_eval import fresh_episodes
 
 STEPS = 3  # [decisions] per episode
 
@@ -24,14 +25,7 @@ STEPS = 3  # [decisions] per episode
 @pytest.fixture(scope="module")
 def episodes():
     """Two episodes generated now on the smallest procedural val_unseen scene (never stale)."""
-    from robot_nav.scenes.registry import list_scenes, load_named_spec
-    from robot_nav.tasks.generate import GenerationConfig, generate_scene_episodes
-
-    scenes = sorted(
-        (s for s in list_scenes("val_unseen") if s.source == "procedural"), key=lambda s: s.area_m2
-    )
-    cfg = GenerationConfig(episodes_per_scene=2, objectnav_per_scene=0)
-    return tuple(generate_scene_episodes(load_named_spec(scenes[0].name), "val_unseen", cfg))
+    return fresh_episodes(n_r2r=2, n_obj=0)
 
 
 def _cfg(out: Path, episodes) -> EvalConfig:
