@@ -563,6 +563,9 @@ def contrasts(episodes: list[dict[str, Any]], tuned: dict[str, str], seed: int =
 
 def summarise(episodes: list[dict[str, Any]], tuned: dict[str, str] | None = None) -> dict[str, Any]:
     tuned_here = tuned is None
+    if tuned is not None:  # rules of sources this split was not probed with are left out
+        have = set(episode_sources(episodes))
+        tuned = {k: r for k, r in tuned.items() if r.split(":")[0] in have}
     tuned = tune(episodes) if tuned is None else tuned
     rules = [
         "random",
