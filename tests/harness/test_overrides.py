@@ -16,7 +16,7 @@ from robot_nav.errors import ConfigError
 from robot_nav.harness.config import RunConfig
 from robot_nav.harness.evaluate import RESULTS_FILE, EvalConfig, plan_eval, run_eval
 from robot_nav.harness.overrides import ON, apply_overrides, overrides_record, parse_overrides
-from tests.harness.test_eval import fresh_episodes
+from tests.harness.test_eval import _cfg, fresh_episodes
 
 STEPS = 3  # [decisions] per episode
 
@@ -25,22 +25,6 @@ STEPS = 3  # [decisions] per episode
 def episodes():
     """Episodes generated now on the smallest procedural val_unseen scene (never stale)."""
     return fresh_episodes(n_r2r=1, n_obj=0)
-
-
-def _cfg(out: Path, episodes, **kw) -> EvalConfig:
-    base = dict(
-        split="val_unseen",
-        variants=("frontier",),
-        episodes=len(episodes),
-        out_dir=out,
-        workers=0,
-        max_steps=STEPS,
-        progress=False,
-        grounding=False,  # no language model: fast
-        episode_list=tuple(episodes),
-    )
-    base.update(kw)
-    return EvalConfig(**base)
 
 
 def _applied(*items: str, variant: str = "vlfm"):

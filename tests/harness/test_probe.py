@@ -14,10 +14,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from robot_nav.harness.evaluate import RESULTS_FILE, SUMMARY_FILE, EvalConfig, EvalJob, plan_eval
+from robot_nav.harness.evaluate import RESULTS_FILE, SUMMARY_FILE, EvalJob, plan_eval
 from robot_nav.harness.probe import Probe, ProbeStep, run_probe_eval, run_probed_job
 from robot_nav.harness.run import RunContext
-from tests.harness.test_eval import fresh_episodes
+from tests.harness.test_eval import _cfg, fresh_episodes
 
 STEPS = 3  # [decisions] per episode
 
@@ -26,20 +26,6 @@ STEPS = 3  # [decisions] per episode
 def episodes():
     """Two episodes generated now on the smallest procedural val_unseen scene (never stale)."""
     return fresh_episodes(n_r2r=2, n_obj=0)
-
-
-def _cfg(out: Path, episodes) -> EvalConfig:
-    return EvalConfig(
-        split="val_unseen",
-        variants=("frontier",),
-        episodes=len(episodes),
-        out_dir=out,
-        workers=0,
-        max_steps=STEPS,
-        progress=False,
-        grounding=False,
-        episode_list=tuple(episodes),
-    )
 
 
 def ground_truth_probe(job: EvalJob) -> Probe:
