@@ -106,6 +106,12 @@ def _is_number(x: object) -> bool:
     return isinstance(x, int | float) and not isinstance(x, bool)
 
 
+# ImaginationOptions fields that set the ImaginationTermConfig field of the same name as they are
+_TERM_FIELDS: tuple[str, ...] = (
+    "selection", "sample_steps", "layer", "reach", "decode_every", "attention", "weights", "imagine_every",
+)  # fmt: skip
+
+
 @dataclass(frozen=True)
 class ImaginationOptions:
     """Overrides of the imagination term's config for `run` / `eval` (sweeps, val_seen tuning). None = the
@@ -192,39 +198,26 @@ class ImaginationOptions:
         )
 
     def apply(self, config: Any, variant: str) -> Any:
-        """`config` (an ImaginationTermConfig) with these overrides applied (the gate only for vistav2)."""
-        fusion = config.fusion
-        if self.gate_theta is not None and variant == "vistav2":
-            fusion = dataclasses.replace(fusion, theta=float(self.gate_theta))
-        if self.l1 is not None:
-            fusion = dataclasses.replace(fusion, l1=float(self.l1))
-        out = dataclasses.replace(config, fusion=fusion)
-        if self.selection is not None:
-            out = dataclasses.replace(out, selection=self.selection)
-        if self.sample_steps is not None:
-            out = dataclasses.replace(out, sample_steps=self.sample_steps)
+        """`config` (an ImaginationTermConfig) with these overrides applied (the gate, the reading and the
+        route discount only for vistav2)."""
+        term = {name: getattr(self, name) for name in _TERM_FIELDS if getattr(self, name) is not None}
+        if "reach" in term:
+            term["reach"] = float(term["reach"])
         if self.frames != "model":
-            out = dataclasses.replace(out, frames=self.frames)
-        if self.layer is not None:
-            out = dataclasses.replace(out, layer=self.layer)
-        if self.reach is not None:
-            out = dataclasses.replace(out, reach=float(self.reach))
-        if self.decode_every is not None:
-            out = dataclasses.replace(out, decode_every=self.decode_every)
-        if self.attention is not None:
-            out = dataclasses.replace(out, attention=self.attention)
-        if self.weights is not None:
-            out = dataclasses.replace(out, weights=self.weights)
-        if self.imagine_every is not None:
-            out = dataclasses.replace(out, imagine_every=self.imagine_every)
-        fusion = out.fusion
-        if self.reading is not None and variant == "vistav2":
-            fusion = dataclasses.replace(fusion, reading=self.reading)
-        if self.route_gamma is not None and variant == "vistav2":
-            fusion = dataclasses.replace(fusion, route_gamma=float(self.route_gamma))
+            term["frames"] = self.frames
+        fusion: dict[str, Any] = {}
+        if self.l1 is not None:
+            fusion["l1"] = float(self.l1)
         if self.target_scale is not None:
-            fusion = dataclasses.replace(fusion, target_scale=self.target_scale)
-        return dataclasses.replace(out, fusion=fusion)
+            fusion["target_scale"] = self.target_scale
+        if variant == "vistav2":
+            if self.gate_theta is not None:
+                fusion["theta"] = float(self.gate_theta)
+            if self.reading is not None:
+                fusion["reading"] = self.reading
+            if self.route_gamma is not None:
+                fusion["route_gamma"] = float(self.route_gamma)
+        return dataclasses.replace(config, **term, fusion=dataclasses.replace(config.fusion, **fusion))
 
 
 # RunConfig.localization: "scan_match" = odometry corrected against the map (robot_nav.mapping.scan_match);
