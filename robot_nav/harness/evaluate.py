@@ -116,23 +116,9 @@ _RESUME_DEFAULTS: dict[str, Any] = {
     "goal_signal": None,
     "selection": "scenes",
     "localization": "odometry",  # directories written before scan matching existed
-    # the shipped term; a directory written before a field existed has the field's default (None)
-    "imagination_options": {
-        "gate_theta": None,
-        "selection": None,
-        "l1": None,
-        "sample_steps": None,
-        "frames": "model",  # before true-future frames existed: the world model's
-        "reading": None,
-        "layer": None,
-        "target_scale": None,
-        "route_gamma": None,
-        "reach": None,
-        "decode_every": None,
-        "attention": None,
-        "weights": None,
-        "imagine_every": None,
-    },
+    # the shipped term; a directory written before a field existed has the field's default (None; frames:
+    # "model", the world model's, as before true-future frames existed)
+    "imagination_options": dataclasses.asdict(ImaginationOptions()),
     "overrides": {},  # before --set existed: the variants' own configs
 }
 # EvalConfig.selection: "sources" = interleave scenes mixing the scene sources (procedural / floorplan) in
