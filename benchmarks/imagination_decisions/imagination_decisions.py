@@ -232,6 +232,14 @@ def source_spec(name: str) -> tuple[str, float]:
     return frames, float(reach or 0.0)
 
 
+@functools.lru_cache(maxsize=2)
+def _long_world_model(path: str, dtype: Any, attention: str) -> Any:
+    """The world model of `--long-weights`, loaded once per worker process (not once per episode)."""
+    from robot_nav.imagination.checkpoint import load_world_model
+
+    return load_world_model(path, dtype=dtype, attention=attention)
+
+
 def extra_term(model_term: Any, agent: Any, name: str, long_weights: str = "") -> Any:
     """A further imagination term with the same scorer, head and config, on the frames and at the reach of
     probe source `name` (`source_spec`); the same world model, or for "long" the one in `long_weights`."""
@@ -243,10 +251,8 @@ def extra_term(model_term: Any, agent: Any, name: str, long_weights: str = "") -
         cfg = dataclasses.replace(cfg, decode_every=1)
     wm = model_term.wm
     if frames == "long":
-        from robot_nav.imagination.checkpoint import load_world_model
-
         cfg = dataclasses.replace(cfg, weights=long_weights)
-        wm = load_world_model(long_weights, dtype=model_term.wm.dtype, attention=cfg.attention)
+        wm = _long_world_model(long_weights, model_term.wm.dtype, cfg.attention)
     term = ImaginationTerm(
         cfg, wm, model_term.scorer, model_term.text_encoder, prior=agent.config.prior, head=model_term.head
     )
@@ -690,6 +696,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--summary-only", action="store_true")
+    ap.add_argument(
+        "--i2v-head",
+        default=None,
+        help="I2V head every source reads its frames with (default: weights/i2v_head.safetensors)",
+    )
     ap.add_argument("--tuned", type=Path, default=None, help="decisions.json whose tuned rules to evaluate")
     ap.add_argument(
         "--sources",
@@ -718,7 +729,7 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             max_steps=args.max_steps,
             task=args.task,
-            imagination_options=ImaginationOptions(**PROBE_OPTIONS),
+            imagination_options=ImaginationOptions(**PROBE_OPTIONS, head_weights=args.i2v_head),
             progress=False,
         )
         sources = tuple(dict.fromkeys(["model", *args.sources.split(",")]))
@@ -726,6 +737,8 @@ def main(argv: list[str] | None = None) -> int:
             source_spec(name)  # fail before any episode runs
         if any(source_spec(n)[0] == "long" for n in sources) and not Path(args.long_weights).is_file():
             raise SystemExit(f"--long-weights {args.long_weights} does not exist")
+        if args.i2v_head is not None and not Path(args.i2v_head).is_file():
+            raise SystemExit(f"--i2v-head {args.i2v_head} does not exist")
         probe = functools.partial(make_probe, sources=sources, long_weights=args.long_weights)
         run_probe_eval(config, probe, probes)
     tuned = json.loads(args.tuned.read_text())["tuned"] if args.tuned is not None else None

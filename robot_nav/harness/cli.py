@@ -186,6 +186,13 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         "weights/wm_long.pt imagines ~0.4 m per model step and needs --imagination-layer first "
         "--imagination-reach M)",
     )
+    g.add_argument(
+        "--i2v-head",
+        default=None,
+        metavar="PATH",
+        help="I2V value-head weights for the imagination term (default: $ROBOT_NAV_I2V_WEIGHTS or "
+        "weights/i2v_head.safetensors; `robot-nav train i2v --wm-weights W` fits one on W's frames)",
+    )
 
 
 def _imagination_options(args: argparse.Namespace) -> Any:
@@ -206,6 +213,7 @@ def _imagination_options(args: argparse.Namespace) -> Any:
         attention=args.imagination_attention,
         weights=args.world_model,
         imagine_every=args.imagination_every,
+        head_weights=args.i2v_head,
     )
 
 

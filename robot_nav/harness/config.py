@@ -109,6 +109,7 @@ def _is_number(x: object) -> bool:
 # ImaginationOptions fields that set the ImaginationTermConfig field of the same name as they are
 _TERM_FIELDS: tuple[str, ...] = (
     "selection", "sample_steps", "layer", "reach", "decode_every", "attention", "weights", "imagine_every",
+    "head_weights",
 )  # fmt: skip
 
 
@@ -136,10 +137,14 @@ class ImaginationOptions:
     attention: str | None = None  # [-] the world model's attention kernel (ImaginationTermConfig.attention)
     imagine_every: int | None = None  # [decisions] ImaginationTermConfig.imagine_every (layer "first")
     weights: str | None = None  # world-model file (ImaginationTermConfig.weights); None = the shipped default
+    head_weights: str | None = None  # I2V head file (ImaginationTermConfig.head_weights); None = the shipped
 
     def __post_init__(self) -> None:
         if self.weights is not None and (not isinstance(self.weights, str) or not self.weights.strip()):
             raise ConfigError(f"--world-model must be a file path, got {self.weights!r}")
+        head = self.head_weights
+        if head is not None and (not isinstance(head, str) or not head.strip()):
+            raise ConfigError(f"--i2v-head must be a file path, got {head!r}")
         theta = self.gate_theta
         if theta is not None:
             if not _is_number(theta) or not 0.0 <= theta <= 1.0:  # NaN fails the range

@@ -170,6 +170,29 @@ def test_world_model_option_reaches_the_term_and_the_cli(tmp_path) -> None:
             ImaginationOptions(weights=bad)
 
 
+def test_i2v_head_option_reaches_the_term_and_the_cli(tmp_path) -> None:
+    from robot_nav.agent.imagination_term import default_term_config
+    from robot_nav.cli import build_parser
+    from robot_nav.errors import ConfigError
+    from robot_nav.harness.cli import _imagination_options
+    from robot_nav.harness.config import ImaginationOptions
+
+    base = default_term_config("vistav2")
+    other = str(tmp_path / "head_other.safetensors")
+    opts = ImaginationOptions(head_weights=other)
+    assert not opts.is_default() and f"head_weights={other!r}" in opts.key()
+    assert str(opts.apply(base, "vistav2").head_path()) == other
+    assert ImaginationOptions().apply(base, "vistav2").head_weights == base.head_weights
+    args = build_parser().parse_args(
+        ["eval", "--variants", "vistav2", "--episodes", "1", "--i2v-head", other, "--out", "x"]
+    )
+    assert _imagination_options(args).head_weights == other
+    assert _imagination_options(build_parser().parse_args(["run"])).head_weights is None
+    for bad in ("", "  ", 3):
+        with pytest.raises(ConfigError, match="--i2v-head"):
+            ImaginationOptions(head_weights=bad)
+
+
 def test_imagination_every_option_reaches_the_term_and_the_cli() -> None:
     from robot_nav.agent.imagination_term import default_term_config
     from robot_nav.cli import build_parser
