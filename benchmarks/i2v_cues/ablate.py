@@ -118,7 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         )
         return head
 
-    score("current head (legacy, progress)", current, None, current.cue_names, None)
+    label = "current head (legacy, progress)" if a.current is None else f"current head ({a.current.name})"
+    score(label, current, None, current.cue_names, None)
     heads = {}
     for name, target, cues in _rows(a.target):
         cfg = I2VFitConfig(target=target, head_cues=cues, steps=a.steps, inputs=a.inputs)
