@@ -310,6 +310,19 @@ def _baseline_n() -> str:
     return "; ".join(parts)
 
 
+def _vistav2_long() -> str:
+    pooled = _json("closed_loop/vistav2_long/pooled.json")
+    parts = []
+    for task in ("r2r", "objectnav"):
+        if task in pooled:
+            m = pooled[task]
+            parts.append(
+                f"{task} (n {m['spl']['n']}): SPL {_ci(m['spl'], 'diff')}, SR {_ci(m['success'], 'diff')}, "
+                f"collisions {_ci(m['collisions'], 'diff')}"
+            )
+    return "; ".join(parts) + " (no SPL or SR gain with a CI excluding 0)"
+
+
 def _route() -> str:
     parts = []
     for split, d in (("val_seen", "route/val_seen_r2r_24"), ("val_unseen", "route/val_unseen_r2r_36")):
@@ -480,6 +493,15 @@ ROWS: tuple[Row, ...] = (
         _baseline_n,
         "`robot-nav eval --split val_unseen --variants frontier,vlfm --task r2r --episodes 150 --workers 2 "
         "--out DIR` (`benchmarks/results/closed_loop/baselines/defaults_n/README.md`)",
+    ),
+    Row(
+        "`vistav2` imagining 3 m along each target's route (long-stride model, every 4th decision, tuned "
+        "fusion) − `vlfm`, closed loop, val_unseen + test pooled, 500 decisions, paired",
+        ("closed_loop/vistav2_long/pooled.json",),
+        _vistav2_long,
+        "`robot-nav eval --split val_unseen --variants vistav2 --task r2r --episodes 150 --workers 2 "
+        "--world-model weights/wm_long.pt --imagination-layer first --imagination-reach 3 "
+        "--imagination-every 4 ... --out DIR` (`benchmarks/results/closed_loop/vistav2_long/README.md`)",
     ),
     Row(
         "instruction progress: `vlfm_route` (clause-by-clause turns) − `vlfm`, R2R, 300 decisions, paired",
