@@ -283,6 +283,7 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
         "attention": None,
         "imagine_every": None,
         "weights": None,
+        "head_weights": None,
     }
     assert rec["imagination_frames"] is None  # named in every record (None: no imagination term)
     del old["imagination_options"]  # written before the key existed: the shipped term
