@@ -190,10 +190,10 @@ class ImaginationOptions:
         return self == ImaginationOptions()
 
     def for_variant(self, variant: str) -> ImaginationOptions:
-        """Only the overrides `variant` uses (vista has no gate and no value map to read)."""
+        """Only the overrides `variant` uses (vista has no gate, no value map to read and no I2V head)."""
         if variant == "vistav2":
             return self
-        return dataclasses.replace(self, gate_theta=None, reading=None, route_gamma=None)
+        return dataclasses.replace(self, gate_theta=None, reading=None, route_gamma=None, head_weights=None)
 
     def key(self) -> str:
         """A stable text form of the overrides set (component cache key; the default frames are not named)."""

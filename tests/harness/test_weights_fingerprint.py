@@ -182,6 +182,7 @@ def test_i2v_head_option_reaches_the_term_and_the_cli(tmp_path) -> None:
     opts = ImaginationOptions(head_weights=other)
     assert not opts.is_default() and f"head_weights={other!r}" in opts.key()
     assert str(opts.apply(base, "vistav2").head_path()) == other
+    assert opts.for_variant("vista").is_default()  # vista reads no I2V head
     assert ImaginationOptions().apply(base, "vistav2").head_weights == base.head_weights
     args = build_parser().parse_args(
         ["eval", "--variants", "vistav2", "--episodes", "1", "--i2v-head", other, "--out", "x"]
