@@ -149,7 +149,14 @@ def test_attention_option_reaches_the_term_and_choices_agree() -> None:
         ImaginationOptions(attention="flash")
 
 
-def test_world_model_option_reaches_the_term_and_the_cli(tmp_path) -> None:
+@pytest.mark.parametrize(
+    ("field", "flag", "name", "path_of"),
+    [
+        ("weights", "--world-model", "wm_other.pt", "weights_path"),
+        ("head_weights", "--i2v-head", "head_other.safetensors", "head_path"),
+    ],
+)
+def test_weights_file_options_reach_the_term_and_the_cli(tmp_path, field, flag, name, path_of) -> None:
     from robot_nav.agent.imagination_term import default_term_config
     from robot_nav.cli import build_parser
     from robot_nav.errors import ConfigError
@@ -157,41 +164,26 @@ def test_world_model_option_reaches_the_term_and_the_cli(tmp_path) -> None:
     from robot_nav.harness.config import ImaginationOptions
 
     base = default_term_config("vistav2")
-    other = str(tmp_path / "wm_other.pt")
-    opts = ImaginationOptions(weights=other)
-    assert not opts.is_default() and f"weights={other!r}" in opts.key()
-    assert str(opts.apply(base, "vistav2").weights_path()) == other
-    assert ImaginationOptions().apply(base, "vistav2").weights == base.weights
-    args = build_parser().parse_args(["run", "--world-model", other])
-    assert _imagination_options(args).weights == other
-    assert _imagination_options(build_parser().parse_args(["run"])).weights is None
-    for bad in ("", "  ", 3):
-        with pytest.raises(ConfigError, match="--world-model"):
-            ImaginationOptions(weights=bad)
-
-
-def test_i2v_head_option_reaches_the_term_and_the_cli(tmp_path) -> None:
-    from robot_nav.agent.imagination_term import default_term_config
-    from robot_nav.cli import build_parser
-    from robot_nav.errors import ConfigError
-    from robot_nav.harness.cli import _imagination_options
-    from robot_nav.harness.config import ImaginationOptions
-
-    base = default_term_config("vistav2")
-    other = str(tmp_path / "head_other.safetensors")
-    opts = ImaginationOptions(head_weights=other)
-    assert not opts.is_default() and f"head_weights={other!r}" in opts.key()
-    assert str(opts.apply(base, "vistav2").head_path()) == other
-    assert opts.for_variant("vista").is_default()  # vista reads no I2V head
-    assert ImaginationOptions().apply(base, "vistav2").head_weights == base.head_weights
+    other = str(tmp_path / name)
+    opts = ImaginationOptions(**{field: other})
+    assert not opts.is_default() and f"{field}={other!r}" in opts.key()
+    assert str(getattr(opts.apply(base, "vistav2"), path_of)()) == other
+    assert getattr(ImaginationOptions().apply(base, "vistav2"), field) == getattr(base, field)
     args = build_parser().parse_args(
-        ["eval", "--variants", "vistav2", "--episodes", "1", "--i2v-head", other, "--out", "x"]
+        ["eval", "--variants", "vistav2", "--episodes", "1", flag, other, "--out", "x"]
     )
-    assert _imagination_options(args).head_weights == other
-    assert _imagination_options(build_parser().parse_args(["run"])).head_weights is None
+    assert getattr(_imagination_options(args), field) == other
+    assert getattr(_imagination_options(build_parser().parse_args(["run"])), field) is None
     for bad in ("", "  ", 3):
-        with pytest.raises(ConfigError, match="--i2v-head"):
-            ImaginationOptions(head_weights=bad)
+        with pytest.raises(ConfigError, match=flag):
+            ImaginationOptions(**{field: bad})
+
+
+def test_vista_reads_no_i2v_head() -> None:
+    from robot_nav.harness.config import ImaginationOptions
+
+    assert ImaginationOptions(head_weights="h.safetensors").for_variant("vista").is_default()
+    assert not ImaginationOptions(head_weights="h.safetensors").for_variant("vistav2").is_default()
 
 
 def test_imagination_every_option_reaches_the_term_and_the_cli() -> None:
