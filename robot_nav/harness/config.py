@@ -111,6 +111,8 @@ _TERM_FIELDS: tuple[str, ...] = (
     "selection", "sample_steps", "layer", "reach", "decode_every", "attention", "weights", "imagine_every",
     "head_weights",
 )  # fmt: skip
+# ImaginationOptions fields only vistav2 reads (vista has no gate, no value map and no I2V head)
+_VISTAV2_ONLY: tuple[str, ...] = ("gate_theta", "reading", "route_gamma", "head_weights")
 
 
 @dataclass(frozen=True)
@@ -193,7 +195,7 @@ class ImaginationOptions:
         """Only the overrides `variant` uses (vista has no gate, no value map to read and no I2V head)."""
         if variant == "vistav2":
             return self
-        return dataclasses.replace(self, gate_theta=None, reading=None, route_gamma=None, head_weights=None)
+        return dataclasses.replace(self, **dict.fromkeys(_VISTAV2_ONLY))
 
     def key(self) -> str:
         """A stable text form of the overrides set (component cache key; the default frames are not named)."""
@@ -204,24 +206,24 @@ class ImaginationOptions:
 
     def apply(self, config: Any, variant: str) -> Any:
         """`config` (an ImaginationTermConfig) with these overrides applied (the gate, the reading and the
-        route discount only for vistav2)."""
-        term = {name: getattr(self, name) for name in _TERM_FIELDS if getattr(self, name) is not None}
+        route discount only for vistav2: `for_variant`)."""
+        o = self.for_variant(variant)
+        term = {name: getattr(o, name) for name in _TERM_FIELDS if getattr(o, name) is not None}
         if "reach" in term:
             term["reach"] = float(term["reach"])
-        if self.frames != "model":
-            term["frames"] = self.frames
+        if o.frames != "model":
+            term["frames"] = o.frames
         fusion: dict[str, Any] = {}
-        if self.l1 is not None:
-            fusion["l1"] = float(self.l1)
-        if self.target_scale is not None:
-            fusion["target_scale"] = self.target_scale
-        if variant == "vistav2":
-            if self.gate_theta is not None:
-                fusion["theta"] = float(self.gate_theta)
-            if self.reading is not None:
-                fusion["reading"] = self.reading
-            if self.route_gamma is not None:
-                fusion["route_gamma"] = float(self.route_gamma)
+        if o.l1 is not None:
+            fusion["l1"] = float(o.l1)
+        if o.target_scale is not None:
+            fusion["target_scale"] = o.target_scale
+        if o.gate_theta is not None:
+            fusion["theta"] = float(o.gate_theta)
+        if o.reading is not None:
+            fusion["reading"] = o.reading
+        if o.route_gamma is not None:
+            fusion["route_gamma"] = float(o.route_gamma)
         return dataclasses.replace(config, **term, fusion=dataclasses.replace(config.fusion, **fusion))
 
 
