@@ -135,7 +135,7 @@ def _run(
             batch=batch,
             max_steps=args.max_steps,
             progress=False,
-            imagination_options=ImaginationOptions(**(options or {})),
+            imagination_options=ImaginationOptions.from_mapping(options),
         )
         c0, w0 = _cpu(), time.perf_counter()
         failed = run_eval(cfg).n_failed
@@ -260,11 +260,12 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(
             "--old-options / --new-options compare options of this checkout, not with --old-tree"
         )
-    batches = {
-        "old": args.old_batch if trees or args.old_options or args.new_options else 1,
-        "new": args.batch,
-    }
+    batches = {"old": args.old_batch, "new": args.batch}
     options = {"old": args.old_options, "new": args.new_options}
+    from robot_nav.harness.config import ImaginationOptions
+
+    for side, opts in options.items():  # a bad key fails here, not after the other side's run
+        ImaginationOptions.from_mapping(opts, f"--{side}-options")
     for i, v in enumerate(variants):
         runs: dict[str, dict] = {}
         orders = []

@@ -188,6 +188,22 @@ class ImaginationOptions:
         if n is not None and (not isinstance(n, int) or isinstance(n, bool) or n < 1):
             raise ConfigError(f"--imagination-every must be an int >= 1, got {n!r}")
 
+    @classmethod
+    def from_mapping(cls, mapping: Any, where: str = "imagination options") -> ImaginationOptions:
+        """Options from a JSON object of field names (benchmark CLIs); a ConfigError names any unknown key
+        or a value that is not an object."""
+        if mapping is None:
+            return cls()
+        if not isinstance(mapping, dict):
+            raise ConfigError(f"{where} must be a JSON object of field names, got {mapping!r}")
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(str(k) for k in mapping if k not in known)
+        if unknown:
+            raise ConfigError(
+                f"{where}: unknown field(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
+            )
+        return cls(**mapping)
+
     def is_default(self) -> bool:
         return self == ImaginationOptions()
 

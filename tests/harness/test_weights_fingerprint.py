@@ -204,3 +204,20 @@ def test_imagination_every_option_reaches_the_term_and_the_cli() -> None:
     for bad in (0, 1.5, True):
         with pytest.raises(ConfigError, match="--imagination-every"):
             ImaginationOptions(imagine_every=bad)
+
+
+def test_imagination_options_from_a_json_object_name_unknown_keys() -> None:
+    from robot_nav.errors import ConfigError
+    from robot_nav.harness.config import ImaginationOptions
+
+    opts = ImaginationOptions.from_mapping({"layer": "first", "reach": 3.0, "imagine_every": 4})
+    assert (opts.layer, opts.reach, opts.imagine_every) == ("first", 3.0, 4)
+    assert (
+        ImaginationOptions.from_mapping(None) == ImaginationOptions.from_mapping({}) == ImaginationOptions()
+    )
+    with pytest.raises(ConfigError, match=r"--new-options: unknown field\(s\) every, laye;"):
+        ImaginationOptions.from_mapping({"laye": "first", "every": 4}, "--new-options")
+    with pytest.raises(ConfigError, match="must be a JSON object"):
+        ImaginationOptions.from_mapping(["layer"], "--old-options")
+    with pytest.raises(ConfigError, match="--imagination-every"):  # values are validated as usual
+        ImaginationOptions.from_mapping({"imagine_every": 0})
