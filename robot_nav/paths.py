@@ -83,9 +83,18 @@ def weights_dir() -> Path:
 
 
 def default_wm_weights() -> Path:
-    """The world model the imagination variants load: the 2-step student, one progressive-distillation
-    stage beyond `wm_student.pt` (the 4-step student it was distilled from; docs/world_model.md)."""
+    """The short-stride world model (one model step = 2 actions, ~0.05 m): the 2-step student, one
+    progressive-distillation stage beyond `wm_student.pt` (the 4-step student it was distilled from;
+    docs/world_model.md). `eval-wm`'s default, and the imagination term's when it imagines no further than
+    the planner's final beam layer (`ImaginationTermConfig.reach` 0)."""
     return weights_dir() / "wm_student_2step.pt"
+
+
+def route_wm_weights() -> Path:
+    """The long-stride world model (one model step = 16 actions, ~0.4 m; docs/world_model.md "The
+    long-stride model"): the imagination term's default when it imagines along each target's route
+    (`ImaginationTermConfig.reach` > 0), as `vistav2` does by default."""
+    return weights_dir() / "wm_long.pt"
 
 
 def default_robot_urdf() -> Path:

@@ -66,7 +66,8 @@ L1 = {
 }
 GAPN_FLOOR = 1e-12  # FusionConfig.spread_floor of the "gapn" rules
 THETAS = (0.4, 0.6, 0.8, 1.0)  # model gate percentiles replayed on the recorded sigma_A
-PROBE_OPTIONS = {"l1": 0.0, "layer": "first", "reading": "route"}  # the driving term: neutral, acts first
+# the driving term: the final-layer preset's short-stride model, neutral (l1 0), acting on the first layer
+PROBE_OPTIONS = {"preset": "near", "l1": 0.0, "layer": "first", "reading": "route"}
 
 
 def _path_length(path: np.ndarray) -> float:

@@ -1,17 +1,19 @@
 """The imagination score term of the `vista` / `vistav2` agent variants (VISTAv2's re-ranking).
 
-`build_score_term(variant)` loads the shipped world model (`weights/wm_student_2step.pt`; bf16 where the CPU
-has bf16 hardware, else fp32: `rollout.inference_dtype`; the "bmm" attention kernel,
-`ImaginationTermConfig.attention`; the env
-`ROBOT_NAV_WM_WEIGHTS` or `ImaginationTermConfig.weights` override the path), the language scorer (per-pixel
-alignment of imagined RGB) and, for `vistav2`, the I2V head (`weights/i2v_head.safetensors`; the default
-head parameters when it is missing), and returns an `ImaginationTerm` — a `robot_nav.agent.interfaces`
-`ScoreTerm` (and `ValueConcentrationSource`).
+`build_score_term(variant)` builds the variant's shipped term config (`default_term_config`: preset "route"
+for vistav2, "near" for vista), loads its world model (`ImaginationTermConfig.weights_path`: the long-stride
+`weights/wm_long.pt` when the term imagines along the route, else the 2-step student
+`weights/wm_student_2step.pt`; bf16 where the CPU has bf16 hardware, else fp32: `rollout.inference_dtype`;
+the "bmm" attention kernel, `ImaginationTermConfig.attention`; the env `ROBOT_NAV_WM_WEIGHTS` or
+`ImaginationTermConfig.weights` override the path), the language scorer (per-pixel alignment of imagined
+RGB) and, for `vistav2`, the I2V head (`weights/i2v_head.safetensors`; the default head parameters when it
+is missing), and returns an `ImaginationTerm` — a `robot_nav.agent.interfaces` `ScoreTerm` (and
+`ValueConcentrationSource`).
 
-Per decision, by default only on the planner's final beam layer (candidates with n*H actions): the
-candidates are pre-ranked by S_base + the variant's V_prior term (the same `PriorTermConfig` the agent
-uses), the top K (default 8) get one batched world-model rollout (K candidates x S samples; every
-`frame_stride` candidate actions composed into one model step), and
+The dataclass defaults of `ImaginationTermConfig` are the "near" term: per decision, only on the planner's
+final beam layer (candidates with n*H actions), the candidates are pre-ranked by S_base + the variant's
+V_prior term (the same `PriorTermConfig` the agent uses), the top K (default 8) get one batched world-model
+rollout (K candidates x S samples; every `frame_stride` candidate actions composed into one model step), and
 
 - `vista`:   S_img = l1 * sum_tau gamma_img^tau frame_score(imagined RGB_tau)  (mean over samples; no map,
              no traversability, no gating);
@@ -25,7 +27,9 @@ on their mean, so the term re-ranks and never rewards merely being imagined. The
 observations spaced `frame_stride` decisions apart (padded with the oldest at the episode start).
 `term.last_debug` (`ImaginationDebug`) holds the step's imagined frames, maps, gate and timings.
 
-Options for deciding between targets (docs/imagination_decisions.md), each off by default:
+Options for deciding between targets (docs/imagination_decisions.md), each off in the dataclass defaults;
+vistav2's "route" preset sets the first two (the route reading, layer "first") with reach 3 m, every 4th
+decision, l1 = 20 and no gate:
 
 - `FusionConfig.reading = "route"`: V_img is read over the cells the imagined frames observe along the
   candidate's route toward its target (observed cells only), not at x_tau, which no imagined frame sees;
@@ -50,6 +54,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 
 import cv2
 import numpy as np
@@ -90,6 +95,8 @@ TERM_VARIANTS = ("vista", "vistav2")
 SELECTIONS = ("top", "per_target")  # ImaginationTermConfig.selection
 FRAME_SOURCES = ("model", "oracle")  # ImaginationTermConfig.frames
 LAYERS = ("final", "first")  # ImaginationTermConfig.layer
+PRESETS = ("near", "route")  # shipped term configs (default_term_config)
+DEFAULT_PRESETS = MappingProxyType({"vista": "near", "vistav2": "route"})  # variant -> its shipped preset
 WM_WEIGHTS_ENV = "ROBOT_NAV_WM_WEIGHTS"
 HEAD_WEIGHTS_ENV = "ROBOT_NAV_I2V_WEIGHTS"
 
@@ -97,9 +104,8 @@ HEAD_WEIGHTS_ENV = "ROBOT_NAV_I2V_WEIGHTS"
 @dataclass(frozen=True)
 class ImaginationTermConfig:
     variant: str = "vistav2"  # "vista" (frame-level scores) or "vistav2" (I2V value map + fusion + gate)
-    weights: str | None = (
-        None  # world-model checkpoint; None = $ROBOT_NAV_WM_WEIGHTS or weights/wm_student_2step.pt
-    )
+    weights: str | None = None  # world-model checkpoint; None = $ROBOT_NAV_WM_WEIGHTS, else the shipped
+    # model for the reach: weights/wm_long.pt when reach > 0, else weights/wm_student_2step.pt (weights_path)
     head_weights: str | None = None  # I2V head; None = $ROBOT_NAV_I2V_WEIGHTS or weights/i2v_head.safetensors
     samples: int = 2  # S [rollouts] per candidate (different noise) for sigma_A and the spreads
     sample_steps: int | None = None  # [denoising steps] of the student sampler; None = the checkpoint's
@@ -175,12 +181,13 @@ class ImaginationTermConfig:
         if reach > 0 and self.layer != "first":
             raise ConfigError(
                 f"ImaginationTermConfig.reach {reach!r} needs layer 'first' (it imagines along each "
-                "target's route)"
+                "target's route); the final-layer term is preset 'near' (--imagination-preset near)"
             )
         if self.imagine_every != 1 and self.layer != "first":
             raise ConfigError(
                 f"ImaginationTermConfig.imagine_every {self.imagine_every!r} needs layer 'first' (it reuses "
-                "each target's imagined value)"
+                "each target's imagined value); the final-layer term is preset 'near' "
+                "(--imagination-preset near)"
             )
         rr = self.reuse_radius
         if isinstance(rr, bool) or not isinstance(rr, (int, float)) or not (0.0 <= rr < math.inf):
@@ -208,9 +215,12 @@ class ImaginationTermConfig:
             raise ConfigError(f"ImaginationTermConfig.resolution must be >= 8 px, got {self.resolution}")
 
     def weights_path(self) -> Path:
-        from robot_nav.paths import default_wm_weights
+        """`weights`, else $ROBOT_NAV_WM_WEIGHTS, else the shipped world model for this reach: the
+        long-stride `weights/wm_long.pt` along the route (reach > 0), the 2-step student otherwise."""
+        from robot_nav.paths import default_wm_weights, route_wm_weights
 
-        return Path(self.weights or os.environ.get(WM_WEIGHTS_ENV) or default_wm_weights())
+        shipped = route_wm_weights() if self.reach > 0 else default_wm_weights()
+        return Path(self.weights or os.environ.get(WM_WEIGHTS_ENV) or shipped)
 
     def head_path(self) -> Path:
         return Path(self.head_weights or os.environ.get(HEAD_WEIGHTS_ENV) or default_head_path())
@@ -776,10 +786,36 @@ def select_candidates(
     return order[np.argsort(rank[order], kind="stable")][:k]
 
 
-def default_term_config(variant: str) -> ImaginationTermConfig:
-    """The shipped term config of `variant` (what `build_score_term(variant)` uses)."""
+def default_term_config(variant: str, preset: str | None = None) -> ImaginationTermConfig:
+    """The shipped term config of `variant` in `preset` (PRESETS; None = the variant's DEFAULT_PRESETS):
+    what `build_score_term(variant)` uses.
+
+    - "near": the term at the planner's final beam layer (~0.7 m of candidate actions) with the short-stride
+      2-step student, every decision, re-ranking the top K candidates; V_img read at the poses x_tau.
+    - "route" (vistav2 only): the term on the first beam layer, one imagined candidate per target (the K best
+      targets) continued 3 m along its route with the long-stride world model, every 4th decision; V_img
+      read over the cells the imagined frames see along the route (route discount 0.8 per metre); weight
+      l1 = 20, no sigma_A gate. The fusion was tuned on val_seen at the decision level
+      (benchmarks/imagination_decisions/, rule `long_r3:route_g0.8:none:l1=20:theta=1`) and measured closed
+      loop against vlfm (benchmarks/results/closed_loop/vistav2_long/).
+    """
+    if variant not in TERM_VARIANTS:
+        raise ConfigError(f"no imagination term for variant {variant!r}; known: {', '.join(TERM_VARIANTS)}")
+    preset = DEFAULT_PRESETS[variant] if preset is None else preset
+    if preset not in PRESETS:
+        raise ConfigError(f"imagination preset must be one of {', '.join(PRESETS)}, got {preset!r}")
     # vista uses no uncertainty (no gate, no spread cue): one sample per candidate is all it needs
-    return ImaginationTermConfig(variant=variant, samples=1 if variant == "vista" else 2)
+    samples = 1 if variant == "vista" else 2
+    if preset == "near":
+        return ImaginationTermConfig(variant=variant, samples=samples)
+    if variant != "vistav2":
+        raise ConfigError(
+            f"imagination preset {preset!r} reads V_img along the route: vistav2 only, not {variant!r}"
+        )
+    fusion = FusionConfig(reading="route", route_gamma=0.8, l1=20.0, theta=1.0)
+    return ImaginationTermConfig(
+        variant=variant, samples=samples, layer="first", reach=3.0, imagine_every=4, fusion=fusion
+    )
 
 
 def build_score_term(variant: str, config: ImaginationTermConfig | None = None) -> ImaginationTerm:
@@ -836,8 +872,10 @@ def _replace(cfg: ImaginationTermConfig, **kw: object) -> ImaginationTermConfig:
 
 
 __all__ = [
+    "DEFAULT_PRESETS",
     "FRAME_SOURCES",
     "LAYERS",
+    "PRESETS",
     "SELECTIONS",
     "ImaginationDebug",
     "ImaginationTerm",

@@ -55,6 +55,7 @@ IMAGINATION_SELECTION_CHOICES: tuple[str, ...] = ("top", "per_target")
 # = harness.config.IMAGINATION_{FRAMES,LAYERS,READINGS,SCALES} (tests check they agree)
 IMAGINATION_FRAMES_CHOICES: tuple[str, ...] = ("model", "oracle")
 IMAGINATION_LAYER_CHOICES: tuple[str, ...] = ("final", "first")
+IMAGINATION_PRESET_CHOICES: tuple[str, ...] = ("near", "route")
 IMAGINATION_READING_CHOICES: tuple[str, ...] = ("poses", "route")
 IMAGINATION_SCALE_CHOICES: tuple[str, ...] = ("none", "gap")
 IMAGINATION_ATTENTION_CHOICES: tuple[str, ...] = ("sdpa", "bmm")  # = harness.config.IMAGINATION_ATTENTIONS
@@ -83,11 +84,20 @@ def _add_goal_signal_arg(p: argparse.ArgumentParser) -> None:
 def _add_imagination_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("imagination term overrides (vista / vistav2; other variants ignore them)")
     g.add_argument(
+        "--imagination-preset",
+        choices=IMAGINATION_PRESET_CHOICES,
+        default=None,
+        help="the shipped term config the other overrides apply to: 'route' (vistav2's default: the first "
+        "beam layer, 3 m along each target's route with weights/wm_long.pt, every 4th decision) or 'near' "
+        "(vista's default: the final beam layer's top 8 candidates with the short-stride 2-step student)",
+    )
+    g.add_argument(
         "--gate-theta",
         type=float,
         default=None,
         metavar="THETA",
-        help="vistav2's sigma_A gate percentile in [0, 1] (default: the shipped 0.6; 1 = never gate)",
+        help="vistav2's sigma_A gate percentile in [0, 1] (default: the preset's, route 1 = never gate, "
+        "near 0.6)",
     )
     g.add_argument(
         "--imagination-selection",
@@ -101,7 +111,7 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="L1",
-        help="weight of the imagination term in the fused score (default: the shipped 1.0)",
+        help="weight of the imagination term in the fused score (default: the preset's, route 20, near 1)",
     )
     g.add_argument(
         "--sample-steps",
@@ -123,15 +133,16 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         "--imagination-reading",
         choices=IMAGINATION_READING_CHOICES,
         default=None,
-        help="where V_img is read: poses = at the candidate's poses x_tau + along its path (default); route "
-        "= the observed cells along its route toward its target",
+        help="where V_img is read: poses = at the candidate's poses x_tau + along its path (preset near); "
+        "route = the observed cells along its route toward its target (preset route)",
     )
     g.add_argument(
         "--imagination-layer",
         choices=IMAGINATION_LAYER_CHOICES,
         default=None,
-        help="beam layer the term acts on: final (default) = the final layer's top K; first = one imagined "
-        "candidate per target on the first layer, so it can change which target is pursued",
+        help="beam layer the term acts on: final (preset near) = the final layer's top K; first (preset "
+        "route) = one imagined candidate per target on the first layer, so it can change which target is "
+        "pursued",
     )
     g.add_argument(
         "--imagination-scale",
@@ -145,7 +156,8 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         metavar="G",
-        help="route reading: weight G ** s of a cell s metres along the route (default 1: no discount)",
+        help="route reading: weight G ** s of a cell s metres along the route (default: preset route 0.8, "
+        "else 1 = no discount)",
     )
     g.add_argument(
         "--imagination-reach",
@@ -153,7 +165,8 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="M",
         help="with --imagination-layer first: imagine M metres along each target's route (the model's "
-        "steps spread over it; default 0 = as far as the final beam layer reaches, ~0.7 m)",
+        "steps spread over it; default: preset route 3, near 0 = as far as the final beam layer reaches, "
+        "~0.7 m)",
     )
     g.add_argument(
         "--imagination-decode-every",
@@ -176,15 +189,15 @@ def _add_imagination_args(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="N",
         help="with --imagination-layer first: run the world model every N-th decision and reuse each "
-        "target's imagined value in between (default 1: every decision)",
+        "target's imagined value in between (default: preset route 4, near 1 = every decision)",
     )
     g.add_argument(
         "--world-model",
         default=None,
         metavar="PATH",
-        help="world-model weights for the imagination term (default: the shipped 2-step student; "
-        "weights/wm_long.pt imagines ~0.4 m per model step and needs --imagination-layer first "
-        "--imagination-reach M)",
+        help="world-model weights for the imagination term (default: $ROBOT_NAV_WM_WEIGHTS, else the "
+        "long-stride weights/wm_long.pt, ~0.4 m per model step, when the term imagines along the route "
+        "(--imagination-reach M > 0), the short-stride 2-step student otherwise)",
     )
     g.add_argument(
         "--i2v-head",
@@ -199,6 +212,7 @@ def _imagination_options(args: argparse.Namespace) -> Any:
     from robot_nav.harness.config import ImaginationOptions
 
     return ImaginationOptions(
+        preset=args.imagination_preset,
         gate_theta=args.gate_theta,
         selection=args.imagination_selection,
         l1=args.imagination_l1,

@@ -71,7 +71,7 @@ def load_imagination(
     if options is None or options.is_default():
         term = imagination_term.build_score_term(variant)
     else:
-        base = imagination_term.default_term_config(variant)
+        base = imagination_term.default_term_config(variant, options.preset)
         term = imagination_term.build_score_term(variant, options.apply(base, variant))
     shas: dict[str, str] = {}
     cfg = term.config

@@ -96,6 +96,7 @@ class RunConfig:
 IMAGINATION_SELECTIONS = ("top", "per_target")  # = agent.imagination_term.SELECTIONS (tested)
 IMAGINATION_FRAMES = ("model", "oracle")  # = agent.imagination_term.FRAME_SOURCES (tested)
 IMAGINATION_LAYERS = ("final", "first")  # = agent.imagination_term.LAYERS (tested)
+IMAGINATION_PRESETS = ("near", "route")  # = agent.imagination_term.PRESETS (tested)
 IMAGINATION_READINGS = ("poses", "route")  # = value.fusion.READINGS (tested)
 IMAGINATION_SCALES = ("none", "gap")  # = value.fusion.TARGET_SCALES (tested)
 IMAGINATION_ATTENTIONS = ("sdpa", "bmm")  # = imagination.cdit.ATTENTION_KERNELS (tested)
@@ -111,8 +112,9 @@ _TERM_FIELDS: tuple[str, ...] = (
     "selection", "sample_steps", "layer", "reach", "decode_every", "attention", "weights", "imagine_every",
     "head_weights",
 )  # fmt: skip
-# ImaginationOptions fields only vistav2 reads (vista has no gate, no value map and no I2V head)
-_VISTAV2_ONLY: tuple[str, ...] = ("gate_theta", "reading", "route_gamma", "head_weights")
+# ImaginationOptions fields only vistav2 reads (vista has no gate, no value map, no I2V head and only the
+# "near" preset)
+_VISTAV2_ONLY: tuple[str, ...] = ("preset", "gate_theta", "reading", "route_gamma", "head_weights")
 
 
 @dataclass(frozen=True)
@@ -120,6 +122,9 @@ class ImaginationOptions:
     """Overrides of the imagination term's config for `run` / `eval` (sweeps, val_seen tuning). None = the
     shipped value. Variants without an imagination term ignore them; vista ignores the gate."""
 
+    # [-] the shipped term config the other overrides apply to (agent.imagination_term.PRESETS): "near" (the
+    # final beam layer, the short-stride model) or "route" (vistav2's default: 3 m along each target's route)
+    preset: str | None = None
     gate_theta: float | None = None  # [-] vistav2's sigma_A gate percentile (FusionConfig.theta), in [0, 1]
     selection: str | None = None  # [-] which candidates are imagined (ImaginationTermConfig.selection)
     l1: float | None = None  # [-] weight of the imagination term (FusionConfig.l1), >= 0
@@ -164,6 +169,7 @@ class ImaginationOptions:
         if steps is not None and (not isinstance(steps, int) or isinstance(steps, bool) or steps < 1):
             raise ConfigError(f"--sample-steps must be an int >= 1, got {steps!r}")
         for name, flag, choices in (
+            ("preset", "--imagination-preset", IMAGINATION_PRESETS),
             ("frames", "--imagination-frames", IMAGINATION_FRAMES),
             ("reading", "--imagination-reading", IMAGINATION_READINGS),
             ("layer", "--imagination-layer", IMAGINATION_LAYERS),

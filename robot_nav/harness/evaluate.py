@@ -117,7 +117,7 @@ _RESUME_DEFAULTS: dict[str, Any] = {
     "selection": "scenes",
     "localization": "odometry",  # directories written before scan matching existed
     # the shipped term; a directory written before a field existed has the field's default (None; frames:
-    # "model", the world model's, as before true-future frames existed)
+    # "model", the world model's, as before true-future frames existed; preset: `_legacy_preset`)
     "imagination_options": dataclasses.asdict(ImaginationOptions()),
     "overrides": {},  # before --set existed: the variants' own configs
 }
@@ -421,6 +421,18 @@ def _resolved_config(config: EvalConfig, episodes: Sequence[Episode]) -> dict[st
     return d
 
 
+def _legacy_preset(old: dict[str, Any], now: dict[str, Any]) -> str | None:
+    """The imagination preset of a directory written before presets existed: "near" (the one term config
+    there was) when it holds a variant that reads the preset (vistav2: `ImaginationOptions.for_variant`; an
+    unknown name counts), so that it resumes only with --imagination-preset near; else the preset asked for
+    now (it does not touch the other variants)."""
+    variants = old.get("variants") or []
+    reads = any(
+        v not in VARIANTS or ImaginationOptions(preset="near").for_variant(v).preset for v in variants
+    )
+    return "near" if reads else now.get("preset")
+
+
 def _check_resume(out: Path, resolved: dict[str, Any], write: bool = True) -> None:
     path = out / CONFIG_FILE
     if not path.is_file():
@@ -434,9 +446,15 @@ def _check_resume(out: Path, resolved: dict[str, Any], write: bool = True) -> No
     for k in _RESUME_KEYS:
         was, now = old.get(k, _RESUME_DEFAULTS.get(k)), resolved.get(k)
         if isinstance(was, dict) and isinstance(_RESUME_DEFAULTS.get(k), dict):
+            if k == "imagination_options" and isinstance(now, dict) and "preset" not in was:
+                was = {**was, "preset": _legacy_preset(old, now)}
             was = {**_RESUME_DEFAULTS[k], **was}  # fields added since it was written
         if was != now:  # scalars are named with both values (e.g. --selection scenes resumes old results)
             scalar = isinstance(was, str | int | float | bool | None) and isinstance(now, str | int | float)
+            if k == "imagination_options" and isinstance(was, dict) and isinstance(now, dict):
+                fields = sorted(f for f in {*was, *now} if was.get(f) != now.get(f))
+                diff.extend(f"{k}.{f}: recorded {was.get(f)!r}, now {now.get(f)!r}" for f in fields)
+                continue
             named = scalar or k == "overrides"
             diff.append(f"{k}: recorded {was!r}, now {now!r}" if named else k)
     if diff:

@@ -269,6 +269,7 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
     cfg_path = tmp_path / "eval_config.json"
     old = json.loads(cfg_path.read_text())
     assert old["imagination_options"] == {
+        "preset": None,
         "gate_theta": None,
         "selection": None,
         "l1": None,
@@ -314,6 +315,24 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
             )
     with pytest.raises(ConfigError, match="ImaginationOptions"):
         EvalConfig(imagination_options={"gate_theta": 0.4})  # type: ignore[arg-type]
+    # written before presets existed, with a variant that reads the preset (vistav2): its term was the
+    # "near" one, so it resumes only with --imagination-preset near (summary_only: no episode runs)
+    legacy = {**old, "variants": ["vistav2"], "imagination_options": dict(old["imagination_options"])}
+    legacy["imagination_options"].pop("preset", None)
+    cfg_path.write_text(json.dumps(legacy))
+    with pytest.raises(ConfigError, match=r"imagination_options\.preset: recorded 'near', now None"):
+        run_eval(_cfg(tmp_path, episodes[:1], variants=("vistav2",), max_steps=2, summary_only=True))
+    near = ImaginationOptions(preset="near")
+    run_eval(
+        _cfg(
+            tmp_path,
+            episodes[:1],
+            variants=("vistav2",),
+            max_steps=2,
+            summary_only=True,
+            imagination_options=near,
+        )
+    )
 
 
 def test_pointgoal_row_and_oracle_stop_rows_sit_beside_the_variants(tmp_path: Path, episodes) -> None:

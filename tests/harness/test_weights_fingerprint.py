@@ -51,10 +51,10 @@ def test_imagination_options_give_their_own_term_and_are_validated() -> None:
         4.0,
     )
     assert (default.config.fusion.theta, default.config.selection, default.config.fusion.l1) == (
-        0.6,
-        "top",
         1.0,
-    )
+        "top",
+        20.0,
+    )  # the "route" preset
     assert swept.config.fusion.beta == default.config.fusion.beta  # the rest stays the shipped config
     assert swept.config.sample_steps is None and swept.wm.sample_steps == default.wm.sample_steps == 2
     fast = REG.load("imagination", "vistav2", imagination=ImaginationOptions(sample_steps=1))
@@ -196,7 +196,8 @@ def test_imagination_every_option_reaches_the_term_and_the_cli() -> None:
     base = default_term_config("vistav2")
     opts = ImaginationOptions(layer="first", imagine_every=4)
     assert opts.apply(base, "vistav2").imagine_every == 4 and "imagine_every=4" in opts.key()
-    assert ImaginationOptions().apply(base, "vistav2").imagine_every == base.imagine_every == 1
+    assert ImaginationOptions().apply(base, "vistav2").imagine_every == base.imagine_every == 4
+    assert default_term_config("vistav2", "near").imagine_every == 1
     args = build_parser().parse_args(
         ["eval", "--variants", "vistav2", "--episodes", "1", "--imagination-every", "3", "--out", "x"]
     )
@@ -221,3 +222,41 @@ def test_imagination_options_from_a_json_object_name_unknown_keys() -> None:
         ImaginationOptions.from_mapping(["layer"], "--old-options")
     with pytest.raises(ConfigError, match="--imagination-every"):  # values are validated as usual
         ImaginationOptions.from_mapping({"imagine_every": 0})
+
+
+def test_presets_are_the_shipped_term_configs_and_route_is_vistav2s_default(monkeypatch) -> None:
+    from robot_nav.agent.imagination_term import PRESETS, ImaginationTermConfig, default_term_config
+    from robot_nav.cli import build_parser
+    from robot_nav.errors import ConfigError
+    from robot_nav.harness import cli
+    from robot_nav.harness import config as hc
+    from robot_nav.harness.cli import _imagination_options
+    from robot_nav.harness.config import ImaginationOptions
+
+    monkeypatch.delenv("ROBOT_NAV_WM_WEIGHTS", raising=False)
+    assert cli.IMAGINATION_PRESET_CHOICES == hc.IMAGINATION_PRESETS == PRESETS
+    route = default_term_config("vistav2")
+    assert route == default_term_config("vistav2", "route")
+    assert (route.layer, route.reach, route.imagine_every, route.samples) == ("first", 3.0, 4, 2)
+    fu = route.fusion
+    assert (fu.reading, fu.route_gamma, fu.l1, fu.theta, fu.target_scale) == ("route", 0.8, 20.0, 1.0, "none")
+    assert route.weights_path().name == "wm_long.pt"  # along the route: the long-stride model
+    near = default_term_config("vistav2", "near")
+    assert near == ImaginationTermConfig(variant="vistav2", samples=2)
+    assert near.weights_path().name == "wm_student_2step.pt"
+    assert default_term_config("vista") == ImaginationTermConfig(variant="vista", samples=1)
+    with pytest.raises(ConfigError, match="vistav2 only"):
+        default_term_config("vista", "route")
+    with pytest.raises(ConfigError, match="preset must be one of near, route"):
+        default_term_config("vistav2", "far")
+    loaded = REG.load("imagination", "vistav2", imagination=ImaginationOptions(preset="near")).config
+    assert loaded == near and REG.load("imagination", "vistav2").config == route
+    assert ImaginationOptions(preset="route").for_variant("vista").preset is None  # vista: "near" only
+    with pytest.raises(ConfigError, match="--imagination-preset near"):  # the final layer needs its preset
+        ImaginationOptions(layer="final").apply(route, "vistav2")
+    assert ImaginationOptions(layer="final", preset="near").apply(near, "vistav2").layer == "final"
+    args = build_parser().parse_args(["run", "--imagination-preset", "near"])
+    assert _imagination_options(args).preset == "near"
+    assert _imagination_options(build_parser().parse_args(["run"])).preset is None
+    with pytest.raises(ConfigError, match="--imagination-preset"):
+        ImaginationOptions(preset="far")
