@@ -495,13 +495,13 @@ ROWS: tuple[Row, ...] = (
         "--out DIR` (`benchmarks/results/closed_loop/baselines/defaults_n/README.md`)",
     ),
     Row(
-        "`vistav2` imagining 3 m along each target's route (long-stride model, every 4th decision, tuned "
-        "fusion) − `vlfm`, closed loop, val_unseen + test pooled, 500 decisions, paired",
+        "`vistav2` (its default `route` preset: 3 m along each target's route, long-stride model, every 4th "
+        "decision, tuned fusion) − `vlfm`, closed loop, val_unseen + test pooled, 500 decisions, paired",
         ("closed_loop/vistav2_long/pooled.json",),
         _vistav2_long,
         "`robot-nav eval --split val_unseen --variants vistav2 --task r2r --episodes 150 --workers 2 "
-        "--world-model weights/wm_long.pt --imagination-layer first --imagination-reach 3 "
-        "--imagination-every 4 ... --out DIR` (`benchmarks/results/closed_loop/vistav2_long/README.md`)",
+        "--out DIR` (records made with the preset's options spelled out; "
+        "`benchmarks/results/closed_loop/vistav2_long/README.md`)",
     ),
     Row(
         "instruction progress: `vlfm_route` (clause-by-clause turns) − `vlfm`, R2R, 300 decisions, paired",

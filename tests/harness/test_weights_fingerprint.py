@@ -260,3 +260,37 @@ def test_presets_are_the_shipped_term_configs_and_route_is_vistav2s_default(monk
     assert _imagination_options(build_parser().parse_args(["run"])).preset is None
     with pytest.raises(ConfigError, match="--imagination-preset"):
         ImaginationOptions(preset="far")
+
+
+def test_every_imagination_option_has_a_cli_flag() -> None:
+    """A new ImaginationOptions field without a `run` / `eval` flag (or one `_imagination_options` does not
+    pass on) fails here."""
+    import dataclasses
+
+    from robot_nav.cli import build_parser
+    from robot_nav.harness.cli import _imagination_options
+    from robot_nav.harness.config import ImaginationOptions
+
+    flags = {  # field -> (flag, a non-default value as typed, the parsed value)
+        "preset": ("--imagination-preset", "near", "near"),
+        "gate_theta": ("--gate-theta", "0.3", 0.3),
+        "selection": ("--imagination-selection", "per_target", "per_target"),
+        "l1": ("--imagination-l1", "2", 2.0),
+        "sample_steps": ("--sample-steps", "1", 1),
+        "frames": ("--imagination-frames", "oracle", "oracle"),
+        "reading": ("--imagination-reading", "route", "route"),
+        "layer": ("--imagination-layer", "first", "first"),
+        "target_scale": ("--imagination-scale", "gap", "gap"),
+        "route_gamma": ("--imagination-route-gamma", "0.5", 0.5),
+        "reach": ("--imagination-reach", "2", 2.0),
+        "decode_every": ("--imagination-decode-every", "1", 1),
+        "attention": ("--imagination-attention", "sdpa", "sdpa"),
+        "imagine_every": ("--imagination-every", "3", 3),
+        "weights": ("--world-model", "w.pt", "w.pt"),
+        "head_weights": ("--i2v-head", "h.safetensors", "h.safetensors"),
+    }
+    assert set(flags) == {f.name for f in dataclasses.fields(ImaginationOptions)}
+    for command in (["run"], ["eval", "--variants", "vistav2", "--episodes", "1", "--out", "x"]):
+        argv = [a for flag, text, _ in flags.values() for a in (flag, text)]
+        opts = _imagination_options(build_parser().parse_args(command + argv))
+        assert {name: getattr(opts, name) for name in flags} == {n: v for n, (_, _, v) in flags.items()}
