@@ -10,7 +10,8 @@ the episodes both finished, plus how many episodes differ at all.
 
 `--variant-a NAME` pairs A's NAME records with every variant of B on the same episodes instead (e.g. vlfm
 in an ablation directory against vistav2 run with `--sample-steps 2` elsewhere); the seeds then differ by
-variant, as in `robot-nav eval`'s own paired differences against its first variant.
+variant, as in `robot-nav eval`'s own paired differences against its first variant. `--episodes-of DIR`
+pairs only the episodes DIR finished (three directories compared on one subset).
 """
 
 from __future__ import annotations
@@ -33,10 +34,16 @@ def ok_records(out_dir: Path) -> dict[tuple[str, str], dict[str, Any]]:
     return {k: r for k, r in recs.items() if r.get("status") == "ok" and r.get("metrics")}
 
 
-def compare_dirs(a_dir: Path, b_dir: Path, variant_a: str | None = None) -> list[dict[str, Any]]:
+def compare_dirs(
+    a_dir: Path, b_dir: Path, variant_a: str | None = None, episodes_of: Path | None = None
+) -> list[dict[str, Any]]:
     """One row per (task, variant of B): n, episodes that differ, stop reasons and paired B - A per metric.
-    A's record of a pair is the same (episode, variant), or with `variant_a` A's (episode, variant_a)."""
+    A's record of a pair is the same (episode, variant), or with `variant_a` A's (episode, variant_a);
+    with `episodes_of` only the episodes that directory finished (any variant) are paired."""
     a, b = ok_records(a_dir), ok_records(b_dir)
+    if episodes_of is not None:
+        keep = {episode for episode, _ in ok_records(episodes_of)}
+        b = {k: r for k, r in b.items() if k[0] in keep}
     groups: dict[tuple[str, str], list[tuple[str, str]]] = defaultdict(list)
     pair: dict[tuple[str, str], tuple[str, str]] = {}  # B key -> A key
     for key in sorted(b):
@@ -109,11 +116,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--variant-a", default=None, metavar="NAME", help="pair A's NAME records with every variant of B"
     )
+    p.add_argument(
+        "--episodes-of",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="pair only the episodes this eval directory finished (e.g. a partial run's subset)",
+    )
+    p.add_argument(
+        "--labels",
+        nargs=2,
+        default=None,
+        metavar=("A", "B"),
+        help="column names of A and B in the table (default: the directories' names)",
+    )
     args = p.parse_args(argv)
-    rows = compare_dirs(args.a, args.b, args.variant_a)
+    rows = compare_dirs(args.a, args.b, args.variant_a, args.episodes_of)
     if not rows:
         raise SystemExit(f"no (episode, variant) pair finished in both {args.a} and {args.b}")
-    print(markdown(rows, args.a.name, args.b.name))
+    labels = args.labels or (args.a.name, args.b.name)
+    print(markdown(rows, *labels))
     for r in rows:
         print(f"{r['task']}/{r['variant']}: stop reasons A {r['stop_reasons_a']}, B {r['stop_reasons_b']}")
         print(f"{r['task']}/{r['variant']}: pose error A {r['pose_error_a']}, B {r['pose_error_b']}")
