@@ -5,11 +5,13 @@
     python benchmarks/latency/vista_step_latency.py --sim --variant vista                 # PyBullet test room
     python benchmarks/latency/vista_step_latency.py --compare-dtypes --steps 20  # fp32 vs bf16 frames, scores
     python benchmarks/latency/vista_step_latency.py --threads 2 --steps 15 --sample-steps 2  # fewer steps
-    python benchmarks/latency/vista_step_latency.py --threads 1 --layer first --reading route --scale gap
+    python benchmarks/latency/vista_step_latency.py --threads 1 --preset near --layer first --reading route
 
-K = 8 candidates (beam width), H = 4 model steps (8 planned actions, frame_stride 2 composed into 4), the
-shipped 2-step student (`weights/wm_student_2step.pt`; bf16 where the CPU has bf16 hardware, else fp32:
-`--bf16`)
+The term is the variant's shipped config (`--preset`, default the variant's: vistav2 `route`, the long-stride
+world model imagining 3 m along each of the K = 8 best targets' routes every 4th decision; `near`: K = 8
+final-layer candidates, H = 4 model steps of 2 planned actions each, the 2-step student); the selection /
+layer / reading / scale / samples options override it (None = the preset's). bf16 where the CPU has bf16
+hardware, else fp32 (`--bf16`)
 or, with --random-weights, a random-weight tiny student of the same size (latency does not depend on the
 weights' values). The language reasoner is the shipped one (real `prior` cost). The initial spin is off,
 so every decision plans. Reported per decision: median and p95 of
@@ -32,14 +34,16 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
 from robot_nav.agent import VARIANTS, Agent, PlannerLimits, StepInfo, run_episode
+from robot_nav.agent.imagination_term import LAYERS, PRESETS, SELECTIONS
 from robot_nav.mapping.synthetic import SegmentWorld, SegmentWorldRobot, forward_camera
-from robot_nav.paths import default_wm_weights
 from robot_nav.robot.types import CameraIntrinsics, Pose2D
+from robot_nav.value.fusion import READINGS, TARGET_SCALES
 
 
 def random_student(path: Path, size: str = "tiny", frame_stride: int = 2) -> Path:
@@ -78,26 +82,34 @@ def stats(values: list[float]) -> dict[str, float]:
     return {"n": int(ms.size), "median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95))}
 
 
-def run(args: argparse.Namespace, weights: Path) -> dict:
-    from robot_nav.agent.imagination_term import ImaginationTermConfig, build_score_term
-    from robot_nav.language.prior import LanguageReasoner
-    from robot_nav.value.fusion import FusionConfig
+def term_config(args: argparse.Namespace, weights: Path | None) -> Any:
+    """The variant's shipped term config in `--preset` (default: the variant's), with the options given on
+    the command line (None = the preset's) and `weights` (None = the preset's world model) applied."""
+    from robot_nav.agent.imagination_term import default_term_config
 
+    base = default_term_config(args.variant, args.preset)
     bf16 = {"auto": None, "on": True, "off": False}[args.bf16]
-    fusion = FusionConfig(reading=args.reading, target_scale=args.scale)
-    term = build_score_term(
-        args.variant,
-        ImaginationTermConfig(
-            variant=args.variant,
-            weights=str(weights),
-            samples=args.samples,
-            bf16=bf16,
-            sample_steps=args.sample_steps,
-            selection=args.selection,
-            layer=args.layer,
-            fusion=fusion,
-        ),
-    )
+    term = {"bf16": bf16, "sample_steps": args.sample_steps}
+    for name in ("samples", "selection", "layer"):
+        if getattr(args, name) is not None:
+            term[name] = getattr(args, name)
+    if args.layer == "final":  # the final layer imagines no further than its own actions, every decision
+        term.update(reach=0.0, imagine_every=1)
+    if weights is not None:
+        term["weights"] = str(weights)
+    fusion = {}
+    if args.reading is not None:
+        fusion["reading"] = args.reading
+    if args.scale is not None:
+        fusion["target_scale"] = args.scale
+    return dataclasses.replace(base, **term, fusion=dataclasses.replace(base.fusion, **fusion))
+
+
+def run(args: argparse.Namespace, weights: Path | None) -> dict:
+    from robot_nav.agent.imagination_term import build_score_term
+    from robot_nav.language.prior import LanguageReasoner
+
+    term = build_score_term(args.variant, term_config(args, weights))
     if args.sim:
         from robot_nav.robot.spec import load_robot_spec
         from robot_nav.scenes.test_room import build_test_room
@@ -223,16 +235,13 @@ class _DtypeShadow:
         return out
 
 
-def compare_dtypes(args: argparse.Namespace, weights: Path) -> dict:
+def compare_dtypes(args: argparse.Namespace, weights: Path | None) -> dict:
     """fp32 vs bf16 world model on the same episode: how close the imagined frames and the term are."""
-    from robot_nav.agent.imagination_term import ImaginationTermConfig, build_score_term
+    from robot_nav.agent.imagination_term import build_score_term
     from robot_nav.language.prior import LanguageReasoner
 
     def make(bf16: bool) -> object:
-        cfg = ImaginationTermConfig(
-            variant=args.variant, weights=str(weights), samples=args.samples, bf16=bf16
-        )
-        return build_score_term(args.variant, cfg)
+        return build_score_term(args.variant, dataclasses.replace(term_config(args, weights), bf16=bf16))
 
     shadow = _DtypeShadow(make(False), make(True))
     intr = CameraIntrinsics.from_hfov(128, 128, 79.0)
@@ -249,22 +258,40 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--variant", choices=("vista", "vistav2"), default="vistav2")
     ap.add_argument(
+        "--preset",
+        choices=PRESETS,
+        default=None,
+        help="the shipped term config the options below apply to (default: the variant's; vistav2: route)",
+    )
+    ap.add_argument(
         "--weights",
         default=None,
-        help="world-model checkpoint (default: the agent's, paths.default_wm_weights)",
+        help="world-model checkpoint (default: the preset's, ImaginationTermConfig.weights_path)",
     )
     ap.add_argument("--random-weights", action="store_true", help="time a random tiny student instead")
     ap.add_argument("--threads", type=int, default=2, help="torch threads")
-    ap.add_argument("--samples", type=int, default=2, help="S rollouts per candidate")
+    ap.add_argument("--samples", type=int, default=None, help="S rollouts per candidate (default: preset's)")
     ap.add_argument(
         "--sample-steps", type=int, default=None, help="student denoising steps (default: the checkpoint's)"
     )
     ap.add_argument(
-        "--selection", choices=("top", "per_target"), default="top", help="which candidates are imagined"
+        "--selection",
+        choices=SELECTIONS,
+        default=None,
+        help="which candidates are imagined (default: preset's)",
     )
-    ap.add_argument("--layer", choices=("final", "first"), default="final", help="beam layer of the term")
-    ap.add_argument("--reading", choices=("poses", "route"), default="poses", help="where V_img is read")
-    ap.add_argument("--scale", choices=("none", "gap"), default="none", help="scale of the term")
+    ap.add_argument(
+        "--layer",
+        choices=LAYERS,
+        default=None,
+        help="beam layer of the term (default: preset's; final: reach 0)",
+    )
+    ap.add_argument(
+        "--reading", choices=READINGS, default=None, help="where V_img is read (default: preset's)"
+    )
+    ap.add_argument(
+        "--scale", choices=TARGET_SCALES, default=None, help="scale of the term (default: preset's)"
+    )
     ap.add_argument("--steps", type=int, default=30, help="timed decisions")
     ap.add_argument("--warmup", type=int, default=3, help="decisions not timed")
     ap.add_argument("--sim", action="store_true", help="PyBullet test room instead of the analytic world")
@@ -286,21 +313,21 @@ def main(argv: list[str] | None = None) -> int:
 
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory() as tmp:
-        weights = (
-            random_student(Path(tmp) / "wm.pt")
-            if args.random_weights
-            else Path(args.weights or default_wm_weights())
-        )
+        weights = random_student(Path(tmp) / "wm.pt") if args.random_weights else args.weights
+        cfg = term_config(args, Path(weights) if weights else None)
         result = {
             "variant": args.variant,
-            "weights": "random tiny student" if args.random_weights else str(weights),
+            "preset": args.preset or "the variant's default",
+            "weights": "random tiny student" if args.random_weights else str(cfg.weights_path()),
             "threads": args.threads,
-            "samples": args.samples,
+            "samples": cfg.samples,
             "sample_steps": args.sample_steps or "checkpoint",
-            "selection": args.selection,
-            "layer": args.layer,
-            "reading": args.reading,
-            "scale": args.scale,
+            "selection": cfg.selection,
+            "layer": cfg.layer,
+            "reach_m": cfg.reach,
+            "imagine_every": cfg.imagine_every,
+            "reading": cfg.fusion.reading,
+            "scale": cfg.fusion.target_scale,
             "world": "sim test_room" if args.sim else "analytic two rooms 8x5 m",
             "machine": platform.processor() or platform.machine(),
             "cpu_bf16_hardware": bf16_is_fast(),
