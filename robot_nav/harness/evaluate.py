@@ -446,7 +446,7 @@ def _check_resume(out: Path, resolved: dict[str, Any], write: bool = True) -> No
     for k in _RESUME_KEYS:
         was, now = old.get(k, _RESUME_DEFAULTS.get(k)), resolved.get(k)
         if isinstance(was, dict) and isinstance(_RESUME_DEFAULTS.get(k), dict):
-            if k == "imagination_options" and isinstance(now, dict) and "preset" not in was:
+            if k == "imagination_options" and isinstance(now, dict) and "preset" not in (old.get(k) or {}):
                 was = {**was, "preset": _legacy_preset(old, now)}
             was = {**_RESUME_DEFAULTS[k], **was}  # fields added since it was written
         if was != now:  # scalars are named with both values (e.g. --selection scenes resumes old results)

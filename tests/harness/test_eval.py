@@ -323,6 +323,10 @@ def test_imagination_options_are_a_resume_key_old_directories_resume_at_the_defa
     with pytest.raises(ConfigError, match=r"imagination_options\.preset: recorded 'near', now None"):
         run_eval(_cfg(tmp_path, episodes[:1], variants=("vistav2",), max_steps=2, summary_only=True))
     near = ImaginationOptions(preset="near")
+    del legacy["imagination_options"]  # written before imagination options existed at all: the same
+    cfg_path.write_text(json.dumps(legacy))
+    with pytest.raises(ConfigError, match=r"imagination_options\.preset: recorded 'near', now None"):
+        run_eval(_cfg(tmp_path, episodes[:1], variants=("vistav2",), max_steps=2, summary_only=True))
     run_eval(
         _cfg(
             tmp_path,
