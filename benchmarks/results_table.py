@@ -323,6 +323,31 @@ def _vistav2_long() -> str:
     return "; ".join(parts) + " (no SPL or SR gain with a CI excluding 0)"
 
 
+def _paired_row(path: str) -> tuple[int, dict[str, Any]]:
+    """(n, metric -> paired diff) of the R2R vistav2 row of a `compare_evals.py --json` file."""
+    row = next(r for r in _json(path)["rows"] if r["task"] == "r2r" and r["variant"] == "vistav2")
+    return row["n"], row["paired"]
+
+
+def _vistav2_oracle() -> str:
+    n, vs_vlfm = _paired_row("closed_loop/vistav2_oracle/oracle_vs_vlfm.json")
+    m, vs_model = _paired_row("closed_loop/vistav2_oracle/oracle_vs_route.json")
+    return (
+        f"true frames − vlfm (n {n}): SPL {_ci(vs_vlfm['spl'], 'diff')}, SR "
+        f"{_ci(vs_vlfm['success'], 'diff')}; "
+        f"true frames − world model (n {m}): SPL {_ci(vs_model['spl'], 'diff')}, SR "
+        f"{_ci(vs_model['success'], 'diff')}"
+    )
+
+
+def _vistav2_near() -> str:
+    n, d = _paired_row("closed_loop/vistav2_near/route_vs_near.json")
+    return (
+        f"route − near (n {n}): SPL {_ci(d['spl'], 'diff')}, SR {_ci(d['success'], 'diff')}, collisions "
+        f"{_ci(d['collisions'], 'diff')} (no CI excludes 0 at this n)"
+    )
+
+
 def _route() -> str:
     parts = []
     for split, d in (("val_seen", "route/val_seen_r2r_24"), ("val_unseen", "route/val_unseen_r2r_36")):
@@ -502,6 +527,22 @@ ROWS: tuple[Row, ...] = (
         "`robot-nav eval --split val_unseen --variants vistav2 --task r2r --episodes 150 --workers 2 "
         "--out DIR` (records made with the preset's options spelled out; "
         "`benchmarks/results/closed_loop/vistav2_long/README.md`)",
+    ),
+    Row(
+        "true-future ceiling: `vistav2 --imagination-frames oracle` (the route preset on true frames "
+        "rendered at the imagined camera poses), closed loop, val_unseen R2R, 500 decisions, paired",
+        ("closed_loop/vistav2_oracle/oracle_vs_vlfm.json", "closed_loop/vistav2_oracle/oracle_vs_route.json"),
+        _vistav2_oracle,
+        "`robot-nav eval --split val_unseen --variants vistav2 --task r2r --episodes 150 --workers 2 "
+        "--imagination-frames oracle --out DIR` (`benchmarks/results/closed_loop/vistav2_oracle/README.md`)",
+    ),
+    Row(
+        "`vistav2` default (`route` preset) − the term it replaced (`--imagination-preset near`), closed "
+        "loop, val_unseen R2R, same episodes and seeds",
+        ("closed_loop/vistav2_near/route_vs_near.json",),
+        _vistav2_near,
+        "`robot-nav eval --split val_unseen --variants vistav2 --task r2r --episodes 150 "
+        "--imagination-preset near --out DIR` (`benchmarks/results/closed_loop/vistav2_near/README.md`)",
     ),
     Row(
         "instruction progress: `vlfm_route` (clause-by-clause turns) − `vlfm`, R2R, 300 decisions, paired",
