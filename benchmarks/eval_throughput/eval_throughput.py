@@ -229,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     from robot_nav.agent.agent import variant_config
     from robot_nav.harness.components import shared_components, variant_requirements
+    from robot_nav.harness.evaluate import code_fingerprint
 
     if args.work is None:
         args.work = Path(tempfile.mkdtemp(prefix="eval_throughput_"))
@@ -240,6 +241,7 @@ def main(argv: list[str] | None = None) -> int:
     result: dict[str, object] = {
         "command": "python " + " ".join(sys.argv),
         "cpu_model": cpu_model(),
+        "code_sha": code_fingerprint(),  # this checkout's robot_nav sources (the new side with --old-tree)
         "machine": platform.machine(),
         "split": args.split,
         "episodes": args.episodes,
