@@ -187,7 +187,7 @@ class StepInfo:
     term_scores: np.ndarray  # (n_terms, K) per final candidate, same order as plan.candidates
     blocked: tuple[tuple[float, float], ...]  # [m] odom targets given up (no progress), still blocked
     timings: StepTimings
-    term_debug: tuple[object, ...] = ()  # per term: its `last_debug` of this step (None if it has none)
+    term_debug: tuple[object, ...] = ()  # per term: its `last_debug` / `last_reuse` of this step (or None)
     localization: MatchResult | None = None  # the scan matcher's decision for this frame (None: off)
     route: RouteState | None = None  # instruction progress at this decision (AgentConfig.route), else None
 
@@ -521,9 +521,13 @@ class Agent:
 
 
 def _step_debug(term: ScoreTerm, step: int) -> object:
-    """A term's `last_debug` if it describes decision `step` (e.g. the imagination term's rollouts)."""
-    debug = getattr(term, "last_debug", None)
-    return debug if debug is not None and getattr(debug, "step", None) == step else None
+    """A term's record of decision `step`: its `last_debug` (e.g. the imagination term's rollouts) or, at a
+    decision where it reused an earlier one's result, its `last_reuse`; None if neither describes `step`."""
+    for name in ("last_debug", "last_reuse"):
+        debug = getattr(term, name, None)
+        if debug is not None and getattr(debug, "step", None) == step:
+            return debug
+    return None
 
 
 class _Scoring:

@@ -25,7 +25,9 @@ rollout (K candidates x S samples; every `frame_stride` candidate actions compos
 Candidates outside the top K (and gated ones) get 0; with `FusionConfig.center` the scored ones are centred
 on their mean, so the term re-ranks and never rewards merely being imagined. The context is the last m
 observations spaced `frame_stride` decisions apart (padded with the oldest at the episode start).
-`term.last_debug` (`ImaginationDebug`) holds the step's imagined frames, maps, gate and timings.
+`term.last_debug` (`ImaginationDebug`) holds the step's imagined frames, maps, gate and timings; at a decision
+between imagined ones (`imagine_every` > 1) `term.last_reuse` (`ReuseDebug`) says which imagined values each
+target took.
 
 Options for deciding between targets (docs/imagination_decisions.md), each off in the dataclass defaults;
 vistav2's "route" preset sets the first two (the route reading, layer "first") with reach 3 m, every 4th
@@ -276,6 +278,23 @@ class ImaginationDebug:
     #                               each of its candidates ("first" layer; empty for "final")
 
 
+@dataclass(frozen=True, eq=False)
+class ReuseDebug:
+    """A decision between imagined ones (`imagine_every` > 1): what each of its K best targets took from the
+    last imagined decision (for the Rerun recorder and the run's imagination stats)."""
+
+    step: int  # decision index
+    source_step: int  # decision whose imagined values were reused
+    candidates: tuple[Candidate, ...]  # the best candidate of each of the K best targets (pre-rank)
+    pre_scores: np.ndarray  # (K,) S_base + V_prior term of those candidates
+    source_distance: np.ndarray  # (K,) [m] to the nearest imagined target of source_step (inf: none)
+    raw: np.ndarray  # (K,) the reused raw value (0 where none was within reuse_radius or it was unscored)
+    scored: np.ndarray  # (K,) bool: a value was reused
+    scores: np.ndarray  # (K,) what the term added to each target's candidates
+    target_gap: float  # as ImaginationDebug.target_gap, at this decision
+    reuse_radius: float  # [m] ImaginationTermConfig.reuse_radius
+
+
 class ImaginationTerm:
     """ScoreTerm of `vista` / `vistav2` (see the module docstring)."""
 
@@ -307,6 +326,7 @@ class ImaginationTerm:
                 "(--imagination-layer first --imagination-reach M, M > 0)"
             )
         self.last_debug: ImaginationDebug | None = None
+        self.last_reuse: ReuseDebug | None = None  # the last decision that reused imagined values
         self.frame_source: FrameSource | None = None  # frames = "oracle": attached by the harness
         self.reset("")
 
@@ -338,6 +358,7 @@ class ImaginationTerm:
         )  # (384,)
         self._gen = torch.Generator().manual_seed(self.config.seed)
         self.last_debug = None
+        self.last_reuse = None
         # layer = "first": (decision step, target -> term) of the layer the term acted on, for later layers
         self._target_terms: tuple[int, dict[tuple[float, float], float]] = (-1, {})
         # imagine_every > 1: (decision step, targets (K, 2), raw values (K,), scored (K,)) last imagined
@@ -458,7 +479,7 @@ class ImaginationTerm:
             and self._imagined is not None
             and context.step - self._imagined[0] < cfg.imagine_every
         ):
-            return self._reuse(chosen, targets, target_gap, context.step)
+            return self._reuse(chosen, pre[top], targets, target_gap, context.step)
         if cfg.layer == "first" and context.planner is not None:  # imagine as far as the final layer reaches
             n = cfg.final_actions if cfg.reach <= 0 else self.reach_actions(context.planner)
             chosen = [context.planner.extend(c, n - len(c.actions)) for c in chosen]
@@ -570,22 +591,26 @@ class ImaginationTerm:
     def _reuse(
         self,
         chosen: Sequence[Candidate],
+        pre: np.ndarray,
         targets: Sequence[tuple[float, float]],
         target_gap: float,
         step: int,
     ) -> np.ndarray:
-        """A decision between imagined ones (imagine_every > 1): each of `chosen`'s targets takes the raw
-        value of the nearest target of the last imagined decision within reuse_radius, scaled and gated
-        as `score` does with this decision's target gap; per candidate term (len(targets),)."""
+        """A decision between imagined ones (imagine_every > 1): each of `chosen`'s targets (pre-scores
+        `pre`) takes the raw value of the nearest target of the last imagined decision within
+        reuse_radius, scaled and gated as `score` does with this decision's target gap; per candidate term
+        (len(targets),). `last_reuse` records it."""
         cfg = self.config
         assert self._imagined is not None
-        _, xy, raw0, scored0 = self._imagined
+        source_step, xy, raw0, scored0 = self._imagined
         raw = np.zeros(len(chosen))
         scored = np.zeros(len(chosen), dtype=bool)
+        dist = np.full(len(chosen), math.inf)
         for k, c in enumerate(chosen):
             if len(xy):
                 d = np.hypot(xy[:, 0] - c.target[0], xy[:, 1] - c.target[1])
                 j = int(np.argmin(d))
+                dist[k] = d[j]
                 if d[j] <= cfg.reuse_radius and scored0[j]:
                     raw[k], scored[k] = raw0[j], True
         fu = cfg.fusion
@@ -597,6 +622,18 @@ class ImaginationTerm:
         self._target_terms = (step, terms)
         self.reused_decisions += 1
         self.last_debug = None  # nothing was imagined at this decision
+        self.last_reuse = ReuseDebug(
+            step=step,
+            source_step=source_step,
+            candidates=tuple(chosen),
+            pre_scores=np.asarray(pre, dtype=np.float64),
+            source_distance=dist,
+            raw=raw,
+            scored=scored,
+            scores=np.asarray(scores, dtype=np.float64),
+            target_gap=float(target_gap),
+            reuse_radius=float(cfg.reuse_radius),
+        )
         return np.array([terms.get(t, 0.0) for t in targets])
 
     def _model_rollout(self, actions: torch.Tensor) -> object:

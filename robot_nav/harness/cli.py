@@ -333,6 +333,7 @@ def _run_config(args: argparse.Namespace) -> Any:
         localization=args.localization,
         imagination_options=_imagination_options(args),
         overrides=tuple(args.overrides),
+        torch_threads=args.threads,
     )
 
 
@@ -557,6 +558,15 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("--guard", action="store_true", help="depth-based safety guard below the planner")
     p.add_argument("--no-progress", action="store_true", help="no decision progress bar on stderr")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=1,
+        metavar="N",
+        help="torch threads (default 1: as robot-nav eval's workers; the path then does not depend on the "
+        "machine's core count; 0: torch's default, faster world-model rollouts whose bf16 sums run in "
+        "another order, possibly another path)",
+    )
     _add_driver_args(p)
     _add_goal_signal_arg(p)
     _add_localization_arg(p)

@@ -50,6 +50,11 @@ class RunConfig:
     # agent-config overrides, "SECTION.FIELD=VALUE" (--set; robot_nav.harness.overrides), applied to the
     # variant's AgentConfig before the agent is built (before RunHooks.agent_config)
     overrides: tuple[str, ...] = ()
+    # [threads] torch intra-op threads of `robot-nav run` (run_episode_cli; eval workers always use 1): 1 =
+    # as eval's workers, the world model's sums in one order on any machine, so a run's path does not
+    # depend on the core count; 0 = torch's default (all cores: faster rollouts, bf16 sums in another
+    # order, other last bits and possibly another path)
+    torch_threads: int = 1
 
     def __post_init__(self) -> None:
         check_goal_signal(self.goal_signal)
@@ -72,7 +77,7 @@ class RunConfig:
             problem = instruction_length_problem(self.instruction)
             if problem is not None:
                 raise ConfigError(f"--instruction: {problem}")
-        for name in ("seed", "max_steps", "record_every"):
+        for name in ("seed", "max_steps", "record_every", "torch_threads"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ConfigError(f"RunConfig.{name} must be an int, got {value!r}")
@@ -82,6 +87,8 @@ class RunConfig:
             raise ConfigError(f"RunConfig.record_every must be >= 1, got {self.record_every}")
         if self.seed < 0:
             raise ConfigError(f"--seed must be >= 0, got {self.seed}")
+        if self.torch_threads < 0:
+            raise ConfigError(f"--threads must be >= 0 (0: torch's default), got {self.torch_threads}")
         if not isinstance(self.robot, RobotConfig):
             raise ConfigError(f"RunConfig.robot must be a RobotConfig, got {type(self.robot).__name__}")
         if not isinstance(self.sim, SimConfig):

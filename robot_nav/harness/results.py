@@ -39,6 +39,8 @@ class ImaginationStats:
     term_spread: float  # median of max - min of the term's scores over an imagined decision's candidates
     rollout_s: LatencySummary  # world-model rollout per imagined decision
     i2v_s: LatencySummary  # I2V + splatting + fusion (vistav2) / frame scoring (vista) per imagined decision
+    reused: int = 0  # [-] decisions between imagined ones that took the last imagined values (imagine_every)
+    reused_changed_choice: int = 0  # [-] of them, whose chosen candidate is not the best one without the term
 
 
 class ImaginationTally:
@@ -47,6 +49,7 @@ class ImaginationTally:
     def __init__(self, term_name: str = "imagination") -> None:
         self.term_name = term_name
         self.decisions = self.candidates = self.gated = self.changed_choice = self.changed_target = 0
+        self.reused = self.reused_changed_choice = 0
         self.rollout_s: list[float] = []
         self.i2v_s: list[float] = []
         self.final_targets: list[int] = []
@@ -61,6 +64,10 @@ class ImaginationTally:
         d = info.term_debug[i] if i < len(info.term_debug) else None
         if d is None or getattr(d, "step", None) != info.step or not len(d.candidates):
             return  # the term did not run at this decision (spin, search, an earlier beam layer)
+        if hasattr(d, "source_step"):  # ReuseDebug: a decision between imagined ones, values reused
+            self.reused += 1
+            self.reused_changed_choice += self._changed(info, i) is not None
+            return
         self.decisions += 1
         self.candidates += len(d.keep)
         self.gated += int((~np.asarray(d.keep, dtype=bool)).sum())
@@ -73,14 +80,23 @@ class ImaginationTally:
             self.target_gap.append(gap)
         scores = np.asarray(d.scores, dtype=np.float64)
         self.term_spread.append(float(scores.max() - scores.min()) if scores.size else 0.0)
+        changed = self._changed(info, i)
+        if changed is not None:
+            self.changed_choice += 1
+            self.changed_target += changed
+
+    @staticmethod
+    def _changed(info: StepInfo, i: int) -> bool | None:
+        """None if term `i` did not change the chosen candidate at this decision, else whether the one
+        chosen without it leads to another target."""
         plan = info.plan
         if plan is None or info.mode is not StepMode.PLAN or not plan.candidates:
-            return
+            return None
         without = np.asarray(plan.total_scores, dtype=np.float64) - info.term_scores[i]
         alt = int(np.argmax(without))
         if without[alt] > without[0]:  # candidates[0] is the chosen (best fused) one
-            self.changed_choice += 1
-            self.changed_target += plan.candidates[alt].target != plan.candidates[0].target
+            return bool(plan.candidates[alt].target != plan.candidates[0].target)
+        return None
 
     def stats(self) -> ImaginationStats:
         return ImaginationStats(
@@ -96,6 +112,8 @@ class ImaginationTally:
             term_spread=float(np.median(self.term_spread)) if self.term_spread else math.nan,
             rollout_s=LatencySummary.of(self.rollout_s),
             i2v_s=LatencySummary.of(self.i2v_s),
+            reused=self.reused,
+            reused_changed_choice=self.reused_changed_choice,
         )
 
 

@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -104,15 +105,30 @@ def run_episode_cli(
     scene_hash = split_scene_hash(config.split, episode.scene_id) if episode is not None else None
     bar = RunProgress(config.max_steps, enabled=progress)
     try:
-        return execute_run(
-            config,
-            episode,
-            scene_hash,
-            hooks=RunHooks(on_start=bar.on_start, on_step=bar.on_step),
-            driver=driver,
-        )
+        with torch_threads(config.torch_threads):
+            return execute_run(
+                config,
+                episode,
+                scene_hash,
+                hooks=RunHooks(on_start=bar.on_start, on_step=bar.on_step),
+                driver=driver,
+            )
     finally:
         bar.close()
+
+
+@contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """torch's intra-op thread count set to `n` inside the block (0: left as it is), restored after it."""
+    import torch
+
+    prev = torch.get_num_threads()
+    if n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(prev)
 
 
 def _point_goal(

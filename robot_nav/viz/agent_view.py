@@ -335,6 +335,9 @@ class AgentRecorder:
                 rec.log(f"agent/imagination/chosen/tau{tau}", rr.Image(pair))
         debug = next((d for d in info.term_debug if d is not None and hasattr(d, "decoded_steps")), None)
         if debug is None:
+            reuse = next((d for d in info.term_debug if d is not None and hasattr(d, "source_step")), None)
+            if reuse is not None:
+                self._log_reuse(info, reuse)
             return
         d: Any = debug
         if not self._imagination_config_logged and getattr(d, "config", None) is not None:
@@ -462,6 +465,43 @@ class AgentRecorder:
             lines.append(
                 f"chosen over the runner-up by {pre[k_best] - pre[alt]:+.2f} pre-score and "
                 f"{d.scores[k_best] - d.scores[alt]:+.2f} imagination"
+            )
+        rec.log("agent/imagination/targets", rr.TextDocument("\n".join(lines)))
+
+    def _log_reuse(self, info: Any, r: Any) -> None:
+        """A decision between imagined ones (`ReuseDebug`): why the chosen target won with the values each
+        target took from the last imagined decision (`agent/imagination/targets`); the frames and the read
+        region shown stay those of that decision."""
+        rr, rec = self.rr, self.rec
+        rec.log_scalar("agent/imagination/reused", 1.0)
+        if not (info.step % self.every == 0 or info.action.stop) or not len(r.candidates):
+            return
+        chosen = info.chosen
+        k_best = next(
+            (k for k, c in enumerate(r.candidates) if chosen is not None and c.target == chosen.target), None
+        )
+        pre, sc = np.asarray(r.pre_scores), np.asarray(r.scores)
+        order = np.argsort(-(pre + sc))
+        lines = [
+            f"step {r.step}: values reused from the imagined decision {r.source_step} (its frames and read "
+            f"region are the ones shown; nearest imagined target within {r.reuse_radius:.2f} m); "
+            f"target gap {r.target_gap:.2f}",
+            "rank | target (odom) | pre | reused V_img (from, m) | term | pre + term",
+        ]
+        for rank, k in enumerate(order):
+            c = r.candidates[k]
+            tag = " <- chosen" if k == k_best else ""
+            goal = " goal" if c.is_goal else ""
+            src = f"{r.raw[k]:.3f} ({r.source_distance[k]:.2f})" if r.scored[k] else "none"
+            lines.append(
+                f"{rank} | ({c.target[0]:.2f}, {c.target[1]:.2f}){goal} | {pre[k]:.2f} | {src} | "
+                f"{sc[k]:+.2f} | {pre[k] + sc[k]:.2f}{tag}"
+            )
+        if k_best is not None and len(order) > 1:
+            alt = next(k for k in order if k != k_best)
+            lines.append(
+                f"chosen over the runner-up by {pre[k_best] - pre[alt]:+.2f} pre-score and "
+                f"{sc[k_best] - sc[alt]:+.2f} imagination"
             )
         rec.log("agent/imagination/targets", rr.TextDocument("\n".join(lines)))
 

@@ -594,6 +594,25 @@ def test_recorder_logs_what_each_target_saw_and_why_the_chosen_one_won(tiny_wm: 
     out = text.stdout + text.stderr
     for entity in ("agent/imagination/read", "agent/imagination/read/routes", "agent/imagination/targets"):
         assert entity in out, entity
+    assert "agent/imagination/reused" not in out  # both decisions imagined
+
+    # imagine_every 2: the decision between imagined ones logs why its chosen target won (reused values)
+    term = make_term(tiny_wm, layer="first", first_actions=4, final_actions=8, imagine_every=2)
+    agent, robot = make_agent(term)
+    path = tmp_path / "reuse.rrd"
+    rec = AgentRecorder(path, config={"test": 1}, name="reuse test", instruction="go to the box")
+    kinds = []
+    for _ in range(2):
+        obs = robot.observe()
+        info = agent.step(obs)
+        kinds.append(type(info.term_debug[1]).__name__)
+        rec._log_imagination(info, obs)
+        robot.apply(info.action)
+    rec.rec.close()
+    assert kinds == ["ImaginationDebug", "ReuseDebug"]
+    text = subprocess.run([rerun_cli, "rrd", "print", str(path)], capture_output=True, text=True, timeout=60)
+    out = text.stdout + text.stderr
+    assert "agent/imagination/reused" in out
 
 
 def test_step_ends_are_computed_once_per_decision(tiny_wm: Path) -> None:
@@ -681,12 +700,17 @@ def test_imagine_every_reuses_each_targets_imagined_value(tiny_wm: Path) -> None
     term_step = [0]
     agent, robot = make_agent(term)
     imagined = None
+    from robot_nav.harness.results import ImaginationTally
+
+    tally = ImaginationTally()
     for step in range(5):
         term_step[0] = step
         info = agent.step(robot.observe())
+        tally.observe(info)
         if step == 0:
             imagined = term.last_debug
             raw0 = {c.target: float(r) for c, r in zip(imagined.candidates, imagined.raw, strict=True)}
+            assert term.last_reuse is None and info.term_debug[1] is imagined
         elif step in (1, 2):
             assert term.last_debug is None  # nothing imagined at this decision
             step_of, terms = term.target_terms
@@ -696,8 +720,22 @@ def test_imagine_every_reuses_each_targets_imagined_value(tiny_wm: Path) -> None
             row = dict(zip([id(c) for c in info.plan.candidates], info.term_scores[1], strict=True))
             for c in info.plan.candidates:
                 assert math.isclose(row[id(c)], terms.get(c.target, 0.0), abs_tol=1e-12)
+            # the decision's record: which imagined value each target took, from which decision
+            r = term.last_reuse
+            assert info.term_debug[1] is r and r.step == step and r.source_step == 0
+            assert r.scored.any(), "some target took an imagined value"
+            assert r.reuse_radius == term.config.reuse_radius
+            for k, c in enumerate(r.candidates):
+                assert math.isclose(terms[c.target], float(r.scores[k]), abs_tol=1e-12)
+                if c.target in raw0:  # the same target: distance 0, its own imagined value (if it had one)
+                    assert r.source_distance[k] == 0.0
+                    assert not r.scored[k] or r.raw[k] == raw0[c.target]
+                if not r.scored[k]:
+                    assert r.raw[k] == 0.0
         robot.apply(info.action)
     assert calls == [0, 3] and term.reused_decisions == 3
+    st = tally.stats()
+    assert (st.decisions, st.reused) == (2, 3) and 0 <= st.reused_changed_choice <= 3
     term.reset("go to the box")
     assert term.target_terms == (-1, {}) and term.reused_decisions == 0
 

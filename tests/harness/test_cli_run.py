@@ -151,6 +151,7 @@ def test_episode_seed_depends_on_all_parts() -> None:
         (["run", "--episode", "no_such_episode", "--max-steps", "1"], "no_such_episode"),
         (["eval", "--variants", "frontier,nope", "--episodes", "1", "--out", "x"], "nope"),
         (["run", "--sample-steps", "0", "--max-steps", "1"], "--sample-steps"),
+        (["run", "--threads", "-1", "--max-steps", "1"], "--threads"),
         (
             ["eval", "--variants", "vistav2", "--sample-steps", "0", "--episodes", "1", "--out", "x"],
             "--sample-steps",
@@ -185,6 +186,28 @@ def test_config_validation() -> None:
         RunConfig(episode_id="a", instruction="b")
     with pytest.raises(ConfigError, match="max-steps"):
         RunConfig(max_steps=0)
+    with pytest.raises(ConfigError, match=r"--threads.*-2"):
+        RunConfig(torch_threads=-2)
+    with pytest.raises(ConfigError, match="torch_threads must be an int"):
+        RunConfig(torch_threads=1.5)
+
+
+def test_run_uses_the_eval_workers_thread_count_and_restores_torchs() -> None:
+    """`robot-nav run` runs at --threads (default 1, as eval's workers) and leaves torch as it found it."""
+    import torch
+
+    from robot_nav.harness.run import torch_threads
+
+    prev = torch.get_num_threads()
+    seen = []
+    with torch_threads(RunConfig().torch_threads):
+        seen.append(torch.get_num_threads())
+    with torch_threads(0):  # 0: torch's own setting
+        seen.append(torch.get_num_threads())
+    assert seen == [1, prev] and torch.get_num_threads() == prev
+    with pytest.raises(RuntimeError), torch_threads(1):
+        raise RuntimeError("a failed run")
+    assert torch.get_num_threads() == prev
 
 
 def test_goal_signal_choices_match_the_prior_and_bad_ones_are_refused() -> None:
