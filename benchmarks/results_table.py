@@ -64,11 +64,30 @@ def _baselines() -> str:
 
 
 def _decision_latency() -> str:
-    total = _json("latency/decision_epyc_zen5_bf16/goal_head_student2.json")["parts"]["total"]
+    runs = {
+        k: _json(f"latency/decision_epyc_zen5_bf16/route_default_{k}.json")["parts"]
+        for k in ("t2", "t1", "t2_fp32")
+    }
+    total = runs["t2"]["total"]
     verdict = "met" if total["median_ms"] <= 500 else "missed"
+    one, fp32 = runs["t1"]["total"], runs["t2_fp32"]["total"]
+    imagined = runs["t2"]["imagined_decisions"]
     return (
-        f"median {total['median_ms']:.0f} ms, p95 {total['p95_ms']:.0f} ms, shipped defaults "
-        f"(the 0.5 s limit {verdict})"
+        f"median {total['median_ms']:.0f} ms, p95 {total['p95_ms']:.0f} ms ({imagined} "
+        f"of {total['n']} decisions imagined, rollout median {runs['t2']['rollouts']['median_ms']:.0f} ms; "
+        f"the 0.5 s limit {verdict}); 1 thread {one['median_ms']:.0f} / {one['p95_ms']:.0f} ms; fp32 "
+        f"{fp32['median_ms']:.0f} / {fp32['p95_ms']:.0f} ms"
+    )
+
+
+def _presets_cost() -> str:
+    r = _json("eval_throughput/presets.json")["vistav2"]
+    o, n = r["old"], r["new"]
+    return (
+        f"CPU per decision {o['cpu_ms_per_decision']:.0f} (`near`) -> **{n['cpu_ms_per_decision']:.0f} ms** "
+        f"(`route`), {r['speedup']:.2f}x episodes per CPU-hour ({o['episodes_per_cpu_hour']:.0f} -> "
+        f"{n['episodes_per_cpu_hour']:.0f}), {n['decisions']} decisions per side; different paths (another "
+        "term), not a like-for-like cut"
     )
 
 
@@ -206,6 +225,14 @@ def _profile() -> str:
         top = max(share, key=share.get)
         per = 1000 * ep["episode_cpu_s"] / ep["decisions"]
         parts.append(f"{v} {per:.0f} ms ({top.replace('_', ' ')} {100 * share[top]:.0f} %)")
+    parts[-1] += " with the `near` preset"
+    ep = _json("episode_profile/profile_route.json")["variants"]["vistav2"]["episodes"][0]
+    share = ep["parts_share"]
+    per = 1000 * ep["episode_cpu_s"] / ep["decisions"]
+    parts.append(
+        f"vistav2 with its `route` default {per:.0f} ms (world model {100 * share['world_model']:.0f} %, "
+        f"render {100 * share['render']:.0f} %)"
+    )
     return "CPU per decision over a whole episode: " + "; ".join(parts)
 
 
@@ -374,10 +401,20 @@ ROWS: tuple[Row, ...] = (
         "--b vlfm DIR1 DIR2`",
     ),
     Row(
-        "vistav2 decision, shipped defaults (2-step world model, goal-bearing head), 2 threads, bf16, EPYC",
-        ("latency/decision_epyc_zen5_bf16/goal_head_student2.json",),
+        "vistav2 decision, shipped defaults (`route` preset: long-stride model, 3 m along the routes, every "
+        "4th decision), analytic world, 2 threads, bf16, EPYC",
+        ("latency/decision_epyc_zen5_bf16/route_default_*.json",),
         _decision_latency,
-        "`python benchmarks/latency/vista_step_latency.py --threads 2 --steps 30 --json F`",
+        "`python benchmarks/latency/vista_step_latency.py --threads 2 --steps 60 --json F` (`--threads 1`, "
+        "`--bf16 off`)",
+    ),
+    Row(
+        "vistav2's `route` default vs the `near` preset, 8 val_seen episodes x 120 decisions, 1 thread, EPYC",
+        ("eval_throughput/presets.json",),
+        _presets_cost,
+        "`python benchmarks/eval_throughput/eval_throughput.py --variants vistav2 --episodes 8 "
+        '--max-steps 120 --old-batch 1 --batch 1 --old-options \'{"preset": "near"}\' '
+        "--new-options '{}' --out F`",
     ),
     Row(
         "world model (4-step student), held-out val_unseen, 64 windows",
@@ -433,11 +470,11 @@ ROWS: tuple[Row, ...] = (
         "`python benchmarks/harness_equivalence/compare_records.py OLD/results.jsonl NEW/results.jsonl`",
     ),
     Row(
-        "where an episode's CPU time goes (one val_seen episode per variant, shared 2-core EPYC)",
-        ("episode_profile/profile.json",),
+        "where an episode's CPU time goes (one val_seen episode per variant, 2-core EPYC)",
+        ("episode_profile/profile.json", "episode_profile/profile_route.json"),
         _profile,
         "`python benchmarks/episode_profile/episode_profile.py --variants frontier,vlfm,vistav2 "
-        "--max-steps 500 --out F`",
+        "--max-steps 500 --out F` (`route`: `--variants vistav2` at a later commit)",
     ),
     Row(
         "per-decision cuts: base commit 750ce14 vs this code (`--old-tree`), 8 val_seen episodes x 32 "
