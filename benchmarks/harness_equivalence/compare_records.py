@@ -6,14 +6,19 @@ Pairs records by (episode_id, variant) and compares every field except those tha
 (wall / sim / step times, latency, the imagination term's rollout_s / i2v_s) or name the code
 (code_sha). Exit 0 when every pair is identical, 1 otherwise; the report lists the fields that differ per
 pair. `--common-metrics` compares `metrics` on
-the keys both records have (B's code may add metric fields that A's records predate); `--ignore FIELD`
-skips more fields (e.g. what a benchmark adds to eval records), `--variant V` compares V's records only.
+the keys both records have (B's code may add metric fields that A's records predate), `--common FIELD` does
+the same for another dict field (e.g. `imagination`); `--ignore FIELD` skips more fields (e.g. what a
+benchmark adds to eval records), `--variant V` compares V's records only. `--rel-tol R` also reports, per
+pair, the fields whose numbers differ only within R (relative or absolute: last bits of another library's
+summation order, another CPU's kernels) apart from those that differ beyond it; `identical` then means
+"within R", `bit_identical` "exactly".
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -44,19 +49,40 @@ def load(path: Path) -> dict[tuple[str, str], dict]:
     return out
 
 
-def _common_metrics(ra: dict, rb: dict) -> tuple[dict, dict]:
-    ma, mb = ra.get("metrics"), rb.get("metrics")
+def _common_keys(ra: dict, rb: dict, field: str) -> tuple[dict, dict]:
+    ma, mb = ra.get(field), rb.get(field)
     if not isinstance(ma, dict) or not isinstance(mb, dict):
         return ra, rb
     keys = set(ma) & set(mb)
     return (
-        {**ra, "metrics": {k: ma[k] for k in keys}},
-        {**rb, "metrics": {k: mb[k] for k in keys}},
+        {**ra, field: {k: ma[k] for k in keys}},
+        {**rb, field: {k: mb[k] for k in keys}},
     )
 
 
-def compare(a: dict, b: dict, common_metrics: bool = False, ignore: frozenset[str] = frozenset()) -> dict:
+def close(x: object, y: object, tol: float) -> bool:
+    """x == y, with floats (also inside lists and dicts) equal within `tol` (relative or absolute)."""
+    if isinstance(x, bool) or isinstance(y, bool):
+        return x == y
+    if isinstance(x, (int, float)) and isinstance(y, (int, float)):
+        return x == y or math.isclose(x, y, rel_tol=tol, abs_tol=tol)
+    if isinstance(x, dict) and isinstance(y, dict):
+        return set(x) == set(y) and all(close(x[k], y[k], tol) for k in x)
+    if isinstance(x, list) and isinstance(y, list):
+        return len(x) == len(y) and all(close(u, v, tol) for u, v in zip(x, y, strict=True))
+    return x == y
+
+
+def compare(
+    a: dict,
+    b: dict,
+    common_metrics: bool = False,
+    ignore: frozenset[str] = frozenset(),
+    rel_tol: float = 0.0,
+    common: tuple[str, ...] = (),
+) -> dict:
     skip = VOLATILE | ignore
+    shared = (("metrics",) if common_metrics else ()) + tuple(common)
     pairs = []
     for key in sorted(set(a) | set(b)):
         if key not in a or key not in b:
@@ -64,14 +90,27 @@ def compare(a: dict, b: dict, common_metrics: bool = False, ignore: frozenset[st
                 {"episode_id": key[0], "variant": key[1], "missing_in": "a" if key not in a else "b"}
             )
             continue
-        ra, rb = _common_metrics(a[key], b[key]) if common_metrics else (a[key], b[key])
-        fields = sorted(f for f in set(ra) | set(rb) if f not in skip and ra.get(f) != rb.get(f))
-        pairs.append(
-            {"episode_id": key[0], "variant": key[1], "steps": a[key].get("steps"), "differ": fields}
-        )
+        ra, rb = a[key], b[key]
+        for field in shared:
+            ra, rb = _common_keys(ra, rb, field)
+        exact = sorted(f for f in set(ra) | set(rb) if f not in skip and ra.get(f) != rb.get(f))
+        pair = {"episode_id": key[0], "variant": key[1], "steps": a[key].get("steps")}
+        if rel_tol > 0:
+            pair["differ"] = [f for f in exact if not close(ra.get(f), rb.get(f), rel_tol)]
+            pair["within_tol"] = [f for f in exact if f not in pair["differ"]]
+        else:
+            pair["differ"] = exact
+        pairs.append(pair)
     same = all(not p.get("differ") and "missing_in" not in p for p in pairs)
     ignored = sorted(skip) + sorted(f"{f}.{k}" for f, k in VOLATILE_NESTED)
-    return {"pairs": len(pairs), "identical": same, "ignored_fields": ignored, "per_pair": pairs}
+    report = {"pairs": len(pairs), "identical": same, "ignored_fields": ignored, "per_pair": pairs}
+    if rel_tol > 0:
+        report["rel_tol"] = rel_tol
+        report["bit_identical"] = same and not any(p.get("within_tol") for p in pairs)
+        report["pairs_within_tol_only"] = sum(1 for p in pairs if p.get("within_tol") and not p["differ"])
+    if shared:
+        report["compared_on_shared_keys"] = list(shared)
+    return report
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -82,12 +121,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--common-metrics", action="store_true", help="compare metrics on shared keys only")
     ap.add_argument("--ignore", action="append", default=[], metavar="FIELD", help="also skip this field")
     ap.add_argument("--variant", default=None, help="only the records of this variant")
+    ap.add_argument(
+        "--common", action="append", default=[], metavar="FIELD", help="compare dict FIELD on shared keys"
+    )
+    ap.add_argument(
+        "--rel-tol", type=float, default=0.0, help="numbers within this are reported apart (default 0: exact)"
+    )
     args = ap.parse_args(argv)
+    if not (args.rel_tol >= 0 and math.isfinite(args.rel_tol)):
+        ap.error(f"--rel-tol must be a finite number >= 0, got {args.rel_tol}")
     a, b = load(args.a), load(args.b)
     if args.variant is not None:
         a = {k: r for k, r in a.items() if k[1] == args.variant}
         b = {k: r for k, r in b.items() if k[1] == args.variant}
-    report = compare(a, b, args.common_metrics, frozenset(args.ignore))
+    report = compare(a, b, args.common_metrics, frozenset(args.ignore), args.rel_tol, tuple(args.common))
     text = json.dumps(report, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
