@@ -80,6 +80,19 @@ def _decision_latency() -> str:
     )
 
 
+def _default_n150() -> str:
+    w = _json("eval_throughput/route_default_n150/wall.json")
+    cmp = _json("eval_throughput/route_default_n150/vs_vistav2_long.json")
+    verdict = "met" if w["wall_s"] <= 3600 else "missed"
+    return (
+        f"**{w['wall_s'] / 60:.1f} min** wall on 2 workers ({w['decisions']:,} decisions, "
+        f"{w['imagined_decisions']:,} imagined; the 60 min bar {verdict} on this machine; the same records "
+        f"took {w['earlier_run']['wall_s'] / 60:.1f} min on an earlier session's); paths the same as the "
+        f"`vistav2_long` records: {cmp['identical']} ({cmp['pairs']} pairs within {cmp['rel_tol']:g}, "
+        f"{cmp['pairs'] - cmp['pairs_within_tol_only']} bit for bit)"
+    )
+
+
 def _presets_cost() -> str:
     r = _json("eval_throughput/presets.json")["vistav2"]
     o, n = r["old"], r["new"]
@@ -407,6 +420,16 @@ ROWS: tuple[Row, ...] = (
         _decision_latency,
         "`python benchmarks/latency/vista_step_latency.py --threads 2 --steps 60 --json F` (`--threads 1`, "
         "`--bf16 off`)",
+    ),
+    Row(
+        "150-episode `vistav2` evaluation, shipped default, val_unseen R2R, alone on the 2-core EPYC",
+        (
+            "eval_throughput/route_default_n150/wall.json",
+            "eval_throughput/route_default_n150/vs_vistav2_long.json",
+        ),
+        _default_n150,
+        "`robot-nav eval --split val_unseen --variants vistav2 --task r2r --episodes 150 --workers 2 "
+        "--seed 0 --out DIR` (`benchmarks/results/eval_throughput/route_default_n150/README.md`)",
     ),
     Row(
         "vistav2's `route` default vs the `near` preset, 8 val_seen episodes x 120 decisions, 1 thread, EPYC",
