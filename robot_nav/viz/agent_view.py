@@ -18,6 +18,37 @@ from robot_nav.robot.types import Observation, Pose2D, VelocityProfile
 from robot_nav.viz.recorder import import_rerun
 
 
+def targets_text(
+    head: str,
+    value_header: str,
+    candidates: Any,
+    pre: Any,
+    scores: Any,
+    values: list[str],
+    k_best: int | None,
+) -> str:
+    """The `agent/imagination/targets` text: one row per target, best pre-score + term first, its value
+    column `values` (under `value_header`), and why the chosen one (`k_best`) beat the runner-up."""
+    pre, scores = np.asarray(pre, dtype=np.float64), np.asarray(scores, dtype=np.float64)
+    order = np.argsort(-(pre + scores))
+    lines = [head, f"rank | target (odom) | pre | {value_header} | term | pre + term"]
+    for rank, k in enumerate(order):
+        c = candidates[k]
+        tag = " <- chosen" if k == k_best else ""
+        goal = " goal" if c.is_goal else ""
+        lines.append(
+            f"{rank} | ({c.target[0]:.2f}, {c.target[1]:.2f}){goal} | {pre[k]:.2f} | {values[k]} | "
+            f"{scores[k]:+.2f} | {pre[k] + scores[k]:.2f}{tag}"
+        )
+    if k_best is not None and len(order) > 1:
+        alt = next(k for k in order if k != k_best)
+        lines.append(
+            f"chosen over the runner-up by {pre[k_best] - pre[alt]:+.2f} pre-score and "
+            f"{scores[k_best] - scores[alt]:+.2f} imagination"
+        )
+    return "\n".join(lines)
+
+
 def _colormap(values01: np.ndarray, cmap: int) -> np.ndarray:
     """(...,) values in [0, 1] -> (..., 3) uint8 RGB through an OpenCV colormap."""
     import cv2
@@ -442,7 +473,6 @@ class AgentRecorder:
         pre = getattr(d, "pre_scores", None)
         if pre is None:
             return
-        order = np.argsort(-(np.asarray(pre) + np.asarray(d.scores)))
         fl = getattr(d, "floor", None)
         head = (
             f"step {d.step}: {getattr(d, 'frames', 'model')} frames, layer {getattr(d, 'layer', 'final')}, "
@@ -450,23 +480,9 @@ class AgentRecorder:
         )
         if fl is not None:
             head += f"; floor seen from {fl.blind_from_base:.2f} m ahead of each imagined pose"
-        lines = [head, "rank | target (odom) | pre | read V_img | term | pre + term"]
-        for r, k in enumerate(order):
-            c = d.candidates[k]
-            tag = " <- chosen" if k == k_best else ""
-            gated = "" if d.keep[k] else " (gated)"
-            goal = " goal" if c.is_goal else ""
-            lines.append(
-                f"{r} | ({c.target[0]:.2f}, {c.target[1]:.2f}){goal} | {pre[k]:.2f} | "
-                f"{d.raw[k]:.3f}{gated} | {d.scores[k]:+.2f} | {pre[k] + d.scores[k]:.2f}{tag}"
-            )
-        if k_best is not None and len(order) > 1:
-            alt = next(k for k in order if k != k_best)
-            lines.append(
-                f"chosen over the runner-up by {pre[k_best] - pre[alt]:+.2f} pre-score and "
-                f"{d.scores[k_best] - d.scores[alt]:+.2f} imagination"
-            )
-        rec.log("agent/imagination/targets", rr.TextDocument("\n".join(lines)))
+        values = [f"{d.raw[k]:.3f}" + ("" if d.keep[k] else " (gated)") for k in range(K)]
+        text = targets_text(head, "read V_img", d.candidates, pre, d.scores, values, k_best)
+        rec.log("agent/imagination/targets", rr.TextDocument(text))
 
     def _log_reuse(self, info: Any, r: Any) -> None:
         """A decision between imagined ones (`ReuseDebug`): why the chosen target won with the values each
@@ -480,30 +496,19 @@ class AgentRecorder:
         k_best = next(
             (k for k, c in enumerate(r.candidates) if chosen is not None and c.target == chosen.target), None
         )
-        pre, sc = np.asarray(r.pre_scores), np.asarray(r.scores)
-        order = np.argsort(-(pre + sc))
-        lines = [
+        head = (
             f"step {r.step}: values reused from the imagined decision {r.source_step} (its frames and read "
             f"region are the ones shown; nearest imagined target within {r.reuse_radius:.2f} m); "
-            f"target gap {r.target_gap:.2f}",
-            "rank | target (odom) | pre | reused V_img (from, m) | term | pre + term",
+            f"target gap {r.target_gap:.2f}"
+        )
+        values = [
+            f"{r.raw[k]:.3f} ({r.source_distance[k]:.2f})" if r.scored[k] else "none"
+            for k in range(len(r.candidates))
         ]
-        for rank, k in enumerate(order):
-            c = r.candidates[k]
-            tag = " <- chosen" if k == k_best else ""
-            goal = " goal" if c.is_goal else ""
-            src = f"{r.raw[k]:.3f} ({r.source_distance[k]:.2f})" if r.scored[k] else "none"
-            lines.append(
-                f"{rank} | ({c.target[0]:.2f}, {c.target[1]:.2f}){goal} | {pre[k]:.2f} | {src} | "
-                f"{sc[k]:+.2f} | {pre[k] + sc[k]:.2f}{tag}"
-            )
-        if k_best is not None and len(order) > 1:
-            alt = next(k for k in order if k != k_best)
-            lines.append(
-                f"chosen over the runner-up by {pre[k_best] - pre[alt]:+.2f} pre-score and "
-                f"{sc[k_best] - sc[alt]:+.2f} imagination"
-            )
-        rec.log("agent/imagination/targets", rr.TextDocument("\n".join(lines)))
+        text = targets_text(
+            head, "reused V_img (from, m)", r.candidates, r.pre_scores, r.scores, values, k_best
+        )
+        rec.log("agent/imagination/targets", rr.TextDocument(text))
 
     # ------------------------------------------------------------------ end
     def log_result(self, result: Any) -> None:
