@@ -351,7 +351,7 @@ def _baseline_n() -> str:
 
 
 def _vistav2_long() -> str:
-    pooled = _json("closed_loop/vistav2_long/pooled.json")
+    pooled = _json("eval_throughput/route_default_n150/pooled.json")
     parts = []
     for task in ("r2r", "objectnav"):
         if task in pooled:
@@ -582,11 +582,11 @@ ROWS: tuple[Row, ...] = (
     Row(
         "`vistav2` (its default `route` preset: 3 m along each target's route, long-stride model, every 4th "
         "decision, tuned fusion) − `vlfm`, closed loop, val_unseen + test pooled, 500 decisions, paired",
-        ("closed_loop/vistav2_long/pooled.json",),
+        ("eval_throughput/route_default_n150/pooled.json",),
         _vistav2_long,
         "`robot-nav eval --split val_unseen --variants vistav2 --task r2r --episodes 150 --workers 2 "
-        "--out DIR` (records made with the preset's options spelled out; "
-        "`benchmarks/results/closed_loop/vistav2_long/README.md`)",
+        "--out DIR` (+ vlfm, test, object goal: `benchmarks/results/eval_throughput/route_default_n150/"
+        "README.md`; first run as `benchmarks/results/closed_loop/vistav2_long/`, the same records)",
     ),
     Row(
         "true-future ceiling: `vistav2 --imagination-frames oracle` (the route preset on true frames "
