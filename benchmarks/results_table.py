@@ -582,7 +582,7 @@ ROWS: tuple[Row, ...] = (
     Row(
         "`vistav2` (its default `route` preset: 3 m along each target's route, long-stride model, every 4th "
         "decision, tuned fusion) − `vlfm`, closed loop, val_unseen + test pooled, 500 decisions, paired",
-        ("eval_throughput/route_default_n150/pooled.json",),
+        ("eval_throughput/route_default_n150/pooled.json", "eval_throughput/route_default_n150/*/vs_*.json"),
         _vistav2_long,
         "`robot-nav eval --split val_unseen --variants vistav2 --task r2r --episodes 150 --workers 2 "
         "--out DIR` (+ vlfm, test, object goal: `benchmarks/results/eval_throughput/route_default_n150/"
