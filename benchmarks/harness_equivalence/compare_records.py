@@ -74,15 +74,10 @@ def close(x: object, y: object, tol: float) -> bool:
 
 
 def compare(
-    a: dict,
-    b: dict,
-    common_metrics: bool = False,
-    ignore: frozenset[str] = frozenset(),
-    rel_tol: float = 0.0,
-    common: tuple[str, ...] = (),
+    a: dict, b: dict, ignore: frozenset[str] = frozenset(), rel_tol: float = 0.0, common: tuple[str, ...] = ()
 ) -> dict:
+    """The report of A against B; `common`: dict fields compared on the keys both records have."""
     skip = VOLATILE | ignore
-    shared = (("metrics",) if common_metrics else ()) + tuple(common)
     pairs = []
     for key in sorted(set(a) | set(b)):
         if key not in a or key not in b:
@@ -91,7 +86,7 @@ def compare(
             )
             continue
         ra, rb = a[key], b[key]
-        for field in shared:
+        for field in common:
             ra, rb = _common_keys(ra, rb, field)
         exact = sorted(f for f in set(ra) | set(rb) if f not in skip and ra.get(f) != rb.get(f))
         pair = {"episode_id": key[0], "variant": key[1], "steps": a[key].get("steps")}
@@ -108,8 +103,8 @@ def compare(
         report["rel_tol"] = rel_tol
         report["bit_identical"] = same and not any(p.get("within_tol") for p in pairs)
         report["pairs_within_tol_only"] = sum(1 for p in pairs if p.get("within_tol") and not p["differ"])
-    if shared:
-        report["compared_on_shared_keys"] = list(shared)
+    if common:
+        report["compared_on_shared_keys"] = list(common)
     return report
 
 
@@ -134,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.variant is not None:
         a = {k: r for k, r in a.items() if k[1] == args.variant}
         b = {k: r for k, r in b.items() if k[1] == args.variant}
-    report = compare(a, b, args.common_metrics, frozenset(args.ignore), args.rel_tol, tuple(args.common))
+    common = (("metrics",) if args.common_metrics else ()) + tuple(args.common)
+    report = compare(a, b, frozenset(args.ignore), args.rel_tol, common)
     text = json.dumps(report, indent=2)
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

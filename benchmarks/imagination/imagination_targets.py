@@ -58,9 +58,9 @@ def probe(sim: Any, info: Any, dist_fn: Any, map_range: float = math.inf) -> dic
     if "imagination" not in info.term_names:
         return None
     d = info.term_debug[info.term_names.index("imagination")]
-    if d is None or d.step != info.step or not hasattr(d, "keep") or not len(d.candidates):
-        return None  # not imagined at this decision (or values reused: imagine_every > 1)
-    if d.pre_scores is None:
+    if d is None or d.step != info.step or hasattr(d, "source_step"):
+        return None  # not imagined at this decision (a ReuseDebug: values reused, imagine_every > 1)
+    if not len(d.candidates) or d.pre_scores is None:
         return None
     gt, est = sim.ground_truth_pose(), info.map_state.pose
     groups: dict[tuple[float, float], list[int]] = {}

@@ -25,6 +25,8 @@ e.g. to wrap the agent's stop rule for a diagnostic), and after every decision (
 from __future__ import annotations
 
 import dataclasses
+import os
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -119,16 +121,27 @@ def run_episode_cli(
 
 @contextmanager
 def torch_threads(n: int) -> Iterator[None]:
-    """torch's intra-op thread count set to `n` inside the block (0: left as it is), restored after it."""
-    import torch
-
-    prev = torch.get_num_threads()
-    if n:
+    """torch's intra-op thread count set to `n` inside the block (0: left as it is), restored after it.
+    torch is not imported for it (a run without a learned part never loads it): `OMP_NUM_THREADS` is `n`
+    inside the block, which a first import of torch there starts with, as in an eval worker."""
+    if not n:
+        yield
+        return
+    torch = sys.modules.get("torch")
+    prev_env = os.environ.get("OMP_NUM_THREADS")
+    prev = torch.get_num_threads() if torch is not None else None
+    os.environ["OMP_NUM_THREADS"] = str(n)
+    if torch is not None:
         torch.set_num_threads(n)
     try:
         yield
     finally:
-        torch.set_num_threads(prev)
+        if prev_env is None:
+            os.environ.pop("OMP_NUM_THREADS", None)
+        else:
+            os.environ["OMP_NUM_THREADS"] = prev_env
+        if torch is not None:
+            torch.set_num_threads(prev)
 
 
 def _point_goal(

@@ -493,9 +493,8 @@ class AgentRecorder:
         if not (info.step % self.every == 0 or info.action.stop) or not len(r.candidates):
             return
         chosen = info.chosen
-        k_best = next(
-            (k for k, c in enumerate(r.candidates) if chosen is not None and c.target == chosen.target), None
-        )
+        targets = [c.target for c in r.candidates]
+        k_best = targets.index(chosen.target) if chosen is not None and chosen.target in targets else None
         head = (
             f"step {r.step}: values reused from the imagined decision {r.source_step} (its frames and read "
             f"region are the ones shown; nearest imagined target within {r.reuse_radius:.2f} m); "
